@@ -1,0 +1,192 @@
+//! Initial joint angles from a static posture: the gravity and field directions each sensor
+//! sees fix its segment's orientation, and q follows by inverse kinematics of the chain,
+//! solved here as a least-squares fit of the rest readings (Levenberg-Marquardt, multi-start).
+//!
+//! Several postures can explain the same readings: the spherical shoulder's mirror solution
+//! (q1 +- pi, pi - q2, q3 + pi, q4, q5) gives exactly the same sensor readings. Among equally
+//! good fits the one inside the joints' anatomical ranges wins.
+
+use crate::error::{Error, Result};
+use crate::imu::sensor_reading;
+use crate::kinematics::{Chain, Channel, JointState};
+use nalgebra::{DMatrix, DVector, Vector3};
+use rand::{RngExt, SeedableRng};
+
+/// Mean rest direction of gravity and field seen by one sensor (unit vectors, sensor frame).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RestDirections {
+    pub up: Option<Vector3<f64>>,
+    pub field: Option<Vector3<f64>>,
+}
+
+/// Random restarts beyond the zero posture; enough to reach every basin of a 5-joint arm.
+const STARTS: usize = 96;
+/// Pulls directions the readings cannot see (e.g. heading without a magnetometer) towards zero
+/// without measurably biasing the observable ones.
+const REGULARIZATION: f64 = 1e-4;
+
+fn range_violation(chain: &Chain, q: &[f64]) -> f64 {
+    chain
+        .joints
+        .iter()
+        .zip(q)
+        .map(|(joint, &v)| match joint.range {
+            Some((lo, hi)) => (lo - v).max(0.0) + (v - hi).max(0.0),
+            None => 0.0,
+        })
+        .sum()
+}
+
+fn residual(chain: &Chain, rest: &[RestDirections], q: &[f64], out: &mut Vec<f64>) {
+    out.clear();
+    let mut reading = [0.0; 9];
+    let g_norm = chain.gravity_base.norm();
+    let m_norm = chain.field_base.norm();
+    for (s, sensor) in chain.sensors.iter().enumerate() {
+        let joints = chain.depends_on(s);
+        sensor_reading(chain, s, |k| JointState { q: q[joints[k]], dq: 0.0, ddq: 0.0 }, &mut reading);
+        for (c, channel) in sensor.channels.iter().enumerate() {
+            let predicted = Vector3::new(reading[3 * c], reading[3 * c + 1], reading[3 * c + 2]);
+            let (seen, norm) = match channel {
+                Channel::Acc => (rest[s].up, g_norm),
+                Channel::Mag => (rest[s].field, m_norm),
+                Channel::Gyr => (None, 1.0),
+            };
+            if let Some(seen) = seen {
+                out.extend((predicted / norm - seen).iter());
+            }
+        }
+    }
+    out.extend(q.iter().map(|v| REGULARIZATION * v));
+}
+
+fn cost(r: &[f64]) -> f64 {
+    r.iter().map(|v| v * v).sum()
+}
+
+fn levenberg_marquardt(chain: &Chain, rest: &[RestDirections], start: Vec<f64>) -> (Vec<f64>, f64) {
+    let n = start.len();
+    let mut q = start;
+    let mut r = Vec::new();
+    residual(chain, rest, &q, &mut r);
+    let mut current = cost(&r);
+    let mut lambda = 1e-3;
+    let (mut r_plus, mut r_minus, mut r_try) = (Vec::new(), Vec::new(), Vec::new());
+    for _ in 0..100 {
+        let m = r.len();
+        let mut jac = DMatrix::zeros(m, n);
+        let h = 1e-6;
+        for j in 0..n {
+            let mut qp = q.clone();
+            qp[j] += h;
+            residual(chain, rest, &qp, &mut r_plus);
+            qp[j] -= 2.0 * h;
+            residual(chain, rest, &qp, &mut r_minus);
+            for i in 0..m {
+                jac[(i, j)] = (r_plus[i] - r_minus[i]) / (2.0 * h);
+            }
+        }
+        let rv = DVector::from_column_slice(&r);
+        let jtj = jac.transpose() * &jac;
+        let jtr = jac.transpose() * rv;
+        let mut improved = false;
+        while lambda < 1e10 {
+            let mut a = jtj.clone();
+            for i in 0..n {
+                a[(i, i)] += lambda * (1.0 + jtj[(i, i)]);
+            }
+            let Some(chol) = a.cholesky() else {
+                lambda *= 10.0;
+                continue;
+            };
+            let step = chol.solve(&jtr);
+            let candidate: Vec<f64> = q.iter().zip(step.iter()).map(|(v, d)| v - d).collect();
+            residual(chain, rest, &candidate, &mut r_try);
+            let c = cost(&r_try);
+            if c < current {
+                let gain = current - c;
+                q = candidate;
+                std::mem::swap(&mut r, &mut r_try);
+                current = c;
+                lambda = (lambda * 0.3).max(1e-12);
+                improved = gain > 1e-16 * (1.0 + current);
+                break;
+            }
+            lambda *= 10.0;
+        }
+        if !improved {
+            break;
+        }
+    }
+    (q, current)
+}
+
+/// Joint angles that best explain the rest directions, preferring the anatomical range.
+pub fn static_posture(chain: &Chain, rest: &[RestDirections]) -> Result<Vec<f64>> {
+    if rest.len() != chain.sensors.len() {
+        return Err(Error::Input("rest directions: one entry per sensor is needed".into()));
+    }
+    if rest.iter().all(|r| r.up.is_none() && r.field.is_none()) {
+        return Err(Error::Input(
+            "no accelerometer or magnetometer reading to initialize from; use init 'zero' or give a state".into(),
+        ));
+    }
+    let n = chain.n_joints();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x1157);
+    let mut candidates = Vec::with_capacity(STARTS + 1);
+    for k in 0..=STARTS {
+        let start: Vec<f64> = if k == 0 {
+            vec![0.0; n]
+        } else {
+            chain
+                .joints
+                .iter()
+                .map(|j| {
+                    let (lo, hi) = j.range.unwrap_or((-std::f64::consts::PI, std::f64::consts::PI));
+                    rng.random_range(lo..hi)
+                })
+                .collect()
+        };
+        let (q, _) = levenberg_marquardt(chain, rest, start);
+        let q: Vec<f64> = q.iter().zip(&chain.joints).map(|(v, j)| j.equivalent_angle(*v)).collect();
+        // Re-evaluate after wrapping, since the regularization term is not periodic.
+        let mut r = Vec::new();
+        residual(chain, rest, &q, &mut r);
+        candidates.push((cost(&r), range_violation(chain, &q), q));
+    }
+    let best = candidates.iter().map(|c| c.0).fold(f64::INFINITY, f64::min);
+    let tolerance = 1e-6 + 0.05 * best;
+    let chosen = candidates
+        .into_iter()
+        .filter(|c| c.0 <= best + tolerance)
+        .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.total_cmp(&b.0)))
+        .expect("at least one candidate");
+    Ok(chosen.2)
+}
+
+/// Mean rest directions of every sensor over the first `count` rows of `z` (row-major,
+/// stacked measurement in model order).
+pub fn rest_directions(chain: &Chain, z: &[f64], count: usize) -> Vec<RestDirections> {
+    let m: usize = chain.sensors.iter().map(|s| s.dim()).sum();
+    let mut offset = 0;
+    let mut result = Vec::with_capacity(chain.sensors.len());
+    for sensor in &chain.sensors {
+        let mut directions = RestDirections { up: None, field: None };
+        for (c, channel) in sensor.channels.iter().enumerate() {
+            let col = offset + 3 * c;
+            let mut sum = Vector3::zeros();
+            for row in 0..count {
+                sum += Vector3::new(z[row * m + col], z[row * m + col + 1], z[row * m + col + 2]);
+            }
+            let direction = sum.try_normalize(1e-12);
+            match channel {
+                Channel::Acc => directions.up = direction,
+                Channel::Mag => directions.field = direction,
+                Channel::Gyr => {}
+            }
+        }
+        offset += sensor.dim();
+        result.push(directions);
+    }
+    result
+}

@@ -1,0 +1,274 @@
+//! Estimators of the joint states from sensor readings, all behind one streaming filter:
+//! a temporal update (seed eq. 13, 24-25) followed by an evidence update that is either the
+//! full-state UKF or Gaussian message passing along a schedule of sensors (seed eq. 14-23).
+
+pub mod init;
+pub mod message_passing;
+pub mod process;
+pub mod ukf;
+
+use crate::error::{Error, Result};
+use crate::gaussian::{Canonical, Moment};
+use crate::measurement::MeasurementModel;
+use crate::unscented::UtParams;
+use nalgebra::DVector;
+use std::sync::Arc;
+
+/// How a sensor that appears again in a schedule contributes its evidence.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reapply {
+    /// A second message is added on top of the first, as the seed's S2S1S2 does: the same
+    /// reading is counted twice, so the posterior is overconfident.
+    Add,
+    /// The sensor's earlier message is replaced by one linearized at the refined estimate
+    /// (iterated posterior linearization): each reading is counted once.
+    Replace,
+}
+
+/// Order in which sensors send their evidence to the joints within one time step.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Schedule {
+    pub sensors: Vec<usize>,
+    pub reapply: Reapply,
+}
+
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Algorithm {
+    /// Full-state UKF with all sensors' readings stacked (the seed's baseline).
+    Ukf,
+    /// Gaussian message passing in information form with unscented transforms.
+    MessagePassing(Schedule),
+}
+
+/// The algorithm names accepted by [`Algorithm::named`].
+pub const ALGORITHMS: [&str; 5] = ["ukf", "s2s1", "s2s1s2", "s2s1s2-replace", "schedule"];
+
+impl Algorithm {
+    /// Sensors ordered from the one with the most joints above it to the one with the fewest,
+    /// i.e. leaf to root: S2 then S1 on the arm.
+    pub fn leaf_to_root(model: &impl MeasurementModel) -> Vec<usize> {
+        let mut order: Vec<usize> = (0..model.n_sensors()).collect();
+        order.sort_by_key(|&s| std::cmp::Reverse(model.depends_on(s).len()));
+        order
+    }
+
+    /// `ukf`; `s2s1` (leaf to root); `s2s1s2` (leaf to root and back to the leaf, adding);
+    /// `s2s1s2-replace` (the same, replacing); `schedule` with explicit sensor names.
+    pub fn named(
+        name: &str,
+        model: &impl MeasurementModel,
+        schedule: Option<&[String]>,
+        reapply: Option<Reapply>,
+    ) -> Result<Algorithm> {
+        let sweep = || {
+            let down = Algorithm::leaf_to_root(model);
+            let mut all = down.clone();
+            all.extend(down.iter().rev().skip(1));
+            all
+        };
+        if name != "schedule" && schedule.is_some() {
+            return Err(Error::Input(format!(
+                "a schedule is given but the algorithm is '{name}'; use algorithm 'schedule' with it"
+            )));
+        }
+        let algorithm = match name {
+            "ukf" => {
+                if reapply.is_some() {
+                    return Err(Error::Input("reapply applies to message passing, not to 'ukf'".into()));
+                }
+                Algorithm::Ukf
+            }
+            "s2s1" => Algorithm::MessagePassing(Schedule {
+                sensors: Algorithm::leaf_to_root(model),
+                reapply: reapply.unwrap_or(Reapply::Add),
+            }),
+            "s2s1s2" => {
+                Algorithm::MessagePassing(Schedule { sensors: sweep(), reapply: reapply.unwrap_or(Reapply::Add) })
+            }
+            "s2s1s2-replace" => Algorithm::MessagePassing(Schedule { sensors: sweep(), reapply: Reapply::Replace }),
+            "schedule" => {
+                let names = schedule.ok_or_else(|| {
+                    Error::Input("algorithm 'schedule' needs a schedule: a list of sensor names".into())
+                })?;
+                let mut sensors = Vec::with_capacity(names.len());
+                for name in names {
+                    sensors.push(model.sensor_index(name).ok_or_else(|| {
+                        Error::Input(format!(
+                            "schedule names sensor '{name}', which the model does not have (sensors: {})",
+                            (0..model.n_sensors()).map(|s| model.sensor_name(s)).collect::<Vec<_>>().join(", ")
+                        ))
+                    })?);
+                }
+                if sensors.is_empty() {
+                    return Err(Error::Input("the schedule is empty".into()));
+                }
+                Algorithm::MessagePassing(Schedule { sensors, reapply: reapply.unwrap_or(Reapply::Add) })
+            }
+            other => {
+                return Err(Error::Input(format!(
+                    "unknown algorithm '{other}'; choose one of {}",
+                    ALGORITHMS.join(", ")
+                )))
+            }
+        };
+        Ok(algorithm)
+    }
+}
+
+/// Tunable settings of a filter, SI units, validated once by [`FilterParams::validate`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct FilterParams {
+    /// White-jerk spectral density per joint [rad^2/s^5].
+    pub jerk_psd: Vec<f64>,
+    /// Measurement noise standard deviation per sensor, one per measurement element.
+    pub measurement_std: Vec<DVector<f64>>,
+    pub ut: UtParams,
+    /// Add the unscented transform's linearization error (P_zz - H P H^T) to the measurement
+    /// noise of a message. With it, one message equals the UKF update for that sensor; without
+    /// it, the update is the unscented information filter of seed eq. 26-27 (Lee 2008).
+    pub linearization_error: bool,
+}
+
+impl FilterParams {
+    pub fn validate(&self, model: &impl MeasurementModel) -> Result<()> {
+        if self.jerk_psd.len() != model.n_joints() {
+            return Err(Error::Input(format!(
+                "process noise: expected {} values (one per joint), got {}",
+                model.n_joints(),
+                self.jerk_psd.len()
+            )));
+        }
+        if let Some(v) = self.jerk_psd.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
+            return Err(Error::Input(format!("process noise must be positive, got {v}")));
+        }
+        if self.measurement_std.len() != model.n_sensors() {
+            return Err(Error::Input("measurement noise: one vector per sensor is needed".into()));
+        }
+        for (s, std) in self.measurement_std.iter().enumerate() {
+            if std.len() != model.sensor_dim(s) {
+                return Err(Error::Input(format!(
+                    "measurement noise of sensor '{}': expected {} values, got {}",
+                    model.sensor_name(s),
+                    model.sensor_dim(s),
+                    std.len()
+                )));
+            }
+            if let Some(v) = std.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
+                return Err(Error::Input(format!(
+                    "measurement noise of sensor '{}' must be positive, got {v}",
+                    model.sensor_name(s)
+                )));
+            }
+        }
+        self.ut.validate()
+    }
+}
+
+/// A streaming filter: state in, one sample in, estimate out. The state (`Moment`, time) is
+/// complete, so a run split in two and resumed equals one run.
+#[derive(Debug, Clone)]
+pub struct Filter<M: MeasurementModel> {
+    model: Arc<M>,
+    algorithm: Algorithm,
+    params: FilterParams,
+    state: Moment,
+    time: Option<f64>,
+    /// Messages sent in the current step, per sensor, kept so `Reapply::Replace` can undo them.
+    messages: Vec<Option<Canonical>>,
+}
+
+impl<M: MeasurementModel> Filter<M> {
+    /// A filter whose state at the first sample's time is `initial` (per-joint blocks).
+    pub fn new(model: Arc<M>, algorithm: Algorithm, params: FilterParams, initial: Moment) -> Result<Self> {
+        params.validate(model.as_ref())?;
+        let n = 3 * model.n_joints();
+        if initial.dim() != n || initial.cov.nrows() != n || initial.cov.ncols() != n {
+            return Err(Error::Input(format!("initial state: expected dimension {n}, got {}", initial.dim())));
+        }
+        if initial.mean.iter().chain(initial.cov.iter()).any(|v| !v.is_finite()) {
+            return Err(Error::Input("initial state has non-finite values".into()));
+        }
+        crate::gaussian::cholesky(&initial.cov, "initial covariance")?;
+        let messages = vec![None; model.n_sensors()];
+        Ok(Filter { model, algorithm, params, state: initial, time: None, messages })
+    }
+
+    pub fn model(&self) -> &M {
+        &self.model
+    }
+
+    pub fn algorithm(&self) -> &Algorithm {
+        &self.algorithm
+    }
+
+    pub fn params(&self) -> &FilterParams {
+        &self.params
+    }
+
+    /// Current estimate, per-joint blocks [q, dq, ddq].
+    pub fn state(&self) -> &Moment {
+        &self.state
+    }
+
+    /// Mutable estimate, for callers that know more about the state than the filter does
+    /// (e.g. that joint angles are periodic and may be wrapped).
+    pub fn state_mut(&mut self) -> &mut Moment {
+        &mut self.state
+    }
+
+    /// Time of the last processed sample.
+    pub fn time(&self) -> Option<f64> {
+        self.time
+    }
+
+    /// Temporal update to time `t` (seed eq. 13).
+    pub fn predict(&mut self, dt: f64) {
+        process::predict_mean(&mut self.state.mean, dt);
+        process::predict_covariance(&mut self.state.cov, dt, &self.params.jerk_psd);
+    }
+
+    /// Processes one sample: temporal update from the previous sample's time (none for the
+    /// first sample, whose time the initial state refers to), then the evidence update.
+    /// `z` is the stacked measurement in model order. On error the state is left unchanged.
+    pub fn step(&mut self, t: f64, z: &[f64]) -> Result<()> {
+        if z.len() != self.model.measurement_dim() {
+            return Err(Error::Input(format!(
+                "measurement: expected {} values, got {}",
+                self.model.measurement_dim(),
+                z.len()
+            )));
+        }
+        let saved = self.state.clone();
+        if let Some(previous) = self.time {
+            let dt = t - previous;
+            if !(dt > 0.0) {
+                return Err(Error::NonIncreasingTime { index: 0, previous, t });
+            }
+            self.predict(dt);
+        }
+        let outcome = match &self.algorithm {
+            Algorithm::Ukf => ukf::update(self.model.as_ref(), &self.params, &self.state, z),
+            Algorithm::MessagePassing(schedule) => {
+                message_passing::update(self.model.as_ref(), &self.params, schedule, &self.state, z, &mut self.messages)
+            }
+        };
+        match outcome {
+            Ok(posterior) => {
+                self.state = posterior;
+                self.time = Some(t);
+                Ok(())
+            }
+            Err(e) => {
+                self.state = saved;
+                Err(e)
+            }
+        }
+    }
+}
+
+/// Copies the blocks `[q, dq, ddq]` of `joints` out of a full state into `out`.
+pub fn gather(state: &[f64], joints: &[usize], out: &mut [f64]) {
+    for (k, &j) in joints.iter().enumerate() {
+        out[3 * k..3 * k + 3].copy_from_slice(&state[3 * j..3 * j + 3]);
+    }
+}

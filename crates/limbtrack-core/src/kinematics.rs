@@ -1,0 +1,244 @@
+//! The kinematic chain: DH joints arranged as a tree of frames, and sensors hung off frames
+//! as ramifications (seed Sec. II-A). The chain is immutable model data; algorithms take it
+//! by reference together with a joint state.
+
+use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+
+/// Standard DH parameters of one revolute joint (seed eq. 1):
+/// `T = Rz(q + offset) Tz(d) Tx(a) Rx(alpha)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DhLink {
+    pub a: f64,
+    pub alpha: f64,
+    pub d: f64,
+    pub offset: f64,
+}
+
+impl DhLink {
+    /// Rotation and translation of the child frame in the parent frame, at joint angle `q`.
+    #[inline]
+    pub fn parent_from_child(&self, q: f64) -> (Matrix3<f64>, Vector3<f64>) {
+        let (st, ct) = (q + self.offset).sin_cos();
+        let (sa, ca) = self.alpha.sin_cos();
+        let rotation = Matrix3::new(ct, -st * ca, st * sa, st, ct * ca, -ct * sa, 0.0, sa, ca);
+        (rotation, Vector3::new(self.a * ct, self.a * st, self.d))
+    }
+
+    pub fn isometry(&self, q: f64) -> Isometry3<f64> {
+        let (r, p) = self.parent_from_child(q);
+        Isometry3::from_parts(
+            Translation3::from(p),
+            UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r)),
+        )
+    }
+}
+
+/// Frame 0 is the static base; joint `j` (0-based) creates frame `j + 1`.
+pub type FrameIndex = usize;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Joint {
+    pub name: String,
+    pub label: String,
+    pub link: DhLink,
+    /// The frame this joint rotates about (its z axis is the joint axis); always < own frame.
+    pub parent: FrameIndex,
+    /// Anatomical range [rad], used to choose among kinematically equivalent solutions.
+    pub range: Option<(f64, f64)>,
+}
+
+impl Joint {
+    /// The angle equivalent to `q` modulo 2 pi inside the joint's range if there is one, else in
+    /// (-pi, pi]. Readings are 2 pi-periodic in every q, so this changes no prediction.
+    pub fn equivalent_angle(&self, q: f64) -> f64 {
+        use std::f64::consts::{PI, TAU};
+        let wrapped = PI - (PI - q).rem_euclid(TAU);
+        match self.range {
+            Some((lo, hi)) => {
+                [wrapped, wrapped - TAU, wrapped + TAU].into_iter().find(|v| *v >= lo && *v <= hi).unwrap_or(wrapped)
+            }
+            None => wrapped,
+        }
+    }
+}
+
+/// IMU modality. The order here is the order of channels in every measurement vector and CSV.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Channel {
+    Gyr,
+    Acc,
+    Mag,
+}
+
+impl Channel {
+    pub const ALL: [Channel; 3] = [Channel::Gyr, Channel::Acc, Channel::Mag];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Channel::Gyr => "gyr",
+            Channel::Acc => "acc",
+            Channel::Mag => "mag",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Channel> {
+        Channel::ALL.into_iter().find(|c| c.name() == s)
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sensor {
+    pub name: String,
+    pub frame: FrameIndex,
+    /// Sensor origin in its frame [m].
+    pub position: Vector3<f64>,
+    pub frame_from_sensor: Matrix3<f64>,
+    /// Channels the sensor delivers, in `Channel::ALL` order.
+    pub channels: Vec<Channel>,
+}
+
+impl Sensor {
+    pub fn dim(&self) -> usize {
+        3 * self.channels.len()
+    }
+}
+
+/// Joint angle, rate and acceleration of one joint: the per-joint state x_i of seed eq. 4.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct JointState {
+    pub q: f64,
+    pub dq: f64,
+    pub ddq: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Chain {
+    pub joints: Vec<Joint>,
+    pub sensors: Vec<Sensor>,
+    /// Gravity acceleration in the base frame [m/s^2] (points down).
+    pub gravity_base: Vector3<f64>,
+    /// Earth magnetic field in the base frame (any unit; sensors report the same unit).
+    pub field_base: Vector3<f64>,
+    /// For each frame, the joints on the path from the base, root first.
+    ancestors: Vec<Vec<usize>>,
+}
+
+/// Motion of one frame expressed in the base frame.
+#[derive(Debug, Clone, Copy)]
+pub struct FrameMotion {
+    pub base_from_frame: Matrix3<f64>,
+    pub origin_base: Vector3<f64>,
+    pub omega_base: Vector3<f64>,
+    pub omega_dot_base: Vector3<f64>,
+    /// Linear acceleration of the frame origin (gravity not included).
+    pub accel_base: Vector3<f64>,
+}
+
+impl FrameMotion {
+    pub fn base() -> Self {
+        FrameMotion {
+            base_from_frame: Matrix3::identity(),
+            origin_base: Vector3::zeros(),
+            omega_base: Vector3::zeros(),
+            omega_dot_base: Vector3::zeros(),
+            accel_base: Vector3::zeros(),
+        }
+    }
+
+    /// Child frame motion across one revolute joint: seed eq. 2, the recursive Newton-Euler
+    /// forward pass, written in the base frame so no rotation back is needed per step.
+    #[inline]
+    pub fn through(&self, link: &DhLink, x: JointState) -> Self {
+        let axis = self.base_from_frame.column(2).into_owned();
+        let omega = self.omega_base + axis * x.dq;
+        let omega_dot = self.omega_dot_base + axis * x.ddq + self.omega_base.cross(&axis) * x.dq;
+        let (rotation, translation) = link.parent_from_child(x.q);
+        // The child origin is rigid with the child link, which turns with `omega` about an
+        // axis through the parent origin, hence the rigid-body terms use the child's rates.
+        let r = self.base_from_frame * translation;
+        let accel = self.accel_base + omega_dot.cross(&r) + omega.cross(&omega.cross(&r));
+        FrameMotion {
+            base_from_frame: self.base_from_frame * rotation,
+            origin_base: self.origin_base + r,
+            omega_base: omega,
+            omega_dot_base: omega_dot,
+            accel_base: accel,
+        }
+    }
+}
+
+impl Chain {
+    /// Builds a chain; joints must be listed parents first.
+    pub fn new(
+        joints: Vec<Joint>,
+        sensors: Vec<Sensor>,
+        gravity_base: Vector3<f64>,
+        field_base: Vector3<f64>,
+    ) -> Result<Self, String> {
+        let mut ancestors: Vec<Vec<usize>> = vec![Vec::new()];
+        for (j, joint) in joints.iter().enumerate() {
+            if joint.parent > j {
+                return Err(format!(
+                    "joint '{}' hangs off a frame that is defined later; list parent joints first",
+                    joint.name
+                ));
+            }
+            let mut path = ancestors[joint.parent].clone();
+            path.push(j);
+            ancestors.push(path);
+        }
+        for sensor in &sensors {
+            if sensor.frame > joints.len() {
+                return Err(format!("sensor '{}' is attached to an unknown frame", sensor.name));
+            }
+            if sensor.channels.is_empty() {
+                return Err(format!("sensor '{}' has no channels", sensor.name));
+            }
+        }
+        Ok(Chain { joints, sensors, gravity_base, field_base, ancestors })
+    }
+
+    pub fn n_joints(&self) -> usize {
+        self.joints.len()
+    }
+
+    /// Joints whose state affects sensor `s`: those on the path from the base to its frame.
+    /// This is the sensor's neighbourhood in the graphical model (seed eq. 9-10).
+    pub fn depends_on(&self, s: usize) -> &[usize] {
+        &self.ancestors[self.sensors[s].frame]
+    }
+
+    pub fn frame_ancestors(&self, frame: FrameIndex) -> &[usize] {
+        &self.ancestors[frame]
+    }
+
+    /// Motion of `frame`; `joint(k)` gives the state of the k-th joint on the path to it.
+    pub fn frame_motion(&self, frame: FrameIndex, joint: impl Fn(usize) -> JointState) -> FrameMotion {
+        let mut motion = FrameMotion::base();
+        for (k, &j) in self.ancestors[frame].iter().enumerate() {
+            motion = motion.through(&self.joints[j].link, joint(k));
+        }
+        motion
+    }
+
+    /// Forward kinematics of every frame (index 0 is the base).
+    pub fn frame_poses(&self, q: &[f64]) -> Vec<Isometry3<f64>> {
+        let mut poses = vec![Isometry3::identity()];
+        for (j, joint) in self.joints.iter().enumerate() {
+            let pose = poses[joint.parent] * joint.link.isometry(q[j]);
+            poses.push(pose);
+        }
+        poses
+    }
+
+    /// Pose of sensor `s` in the base frame.
+    pub fn sensor_pose(&self, s: usize, q: &[f64]) -> Isometry3<f64> {
+        let sensor = &self.sensors[s];
+        let frame = self.frame_poses(q)[sensor.frame];
+        frame
+            * Isometry3::from_parts(
+                Translation3::from(sensor.position),
+                UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(sensor.frame_from_sensor)),
+            )
+    }
+}

@@ -1,0 +1,33 @@
+//! The structure the estimators see: joints as state blocks `[q, dq, ddq]` (seed eq. 4) and
+//! sensors as observed nodes, each a function of the blocks it depends on (seed eq. 9-10).
+//! Keeping this a trait lets the estimators run on the IMU chain and on test models alike.
+
+pub trait MeasurementModel {
+    fn n_joints(&self) -> usize;
+    fn n_sensors(&self) -> usize;
+    fn sensor_name(&self, s: usize) -> &str;
+    fn sensor_dim(&self, s: usize) -> usize;
+    /// Joint indices (ascending) that sensor `s` depends on.
+    fn depends_on(&self, s: usize) -> &[usize];
+    /// Predicted reading of sensor `s`. `sub_state` holds `[q, dq, ddq]` of each joint of
+    /// `depends_on(s)` in that order; `out` has length `sensor_dim(s)`.
+    fn predict(&self, s: usize, sub_state: &[f64], out: &mut [f64]);
+
+    /// Offset of sensor `s` in the stacked measurement vector (sensors in model order).
+    fn measurement_offset(&self, s: usize) -> usize {
+        (0..s).map(|k| self.sensor_dim(k)).sum()
+    }
+
+    fn measurement_dim(&self) -> usize {
+        (0..self.n_sensors()).map(|s| self.sensor_dim(s)).sum()
+    }
+
+    fn sensor_index(&self, name: &str) -> Option<usize> {
+        (0..self.n_sensors()).find(|&s| self.sensor_name(s) == name)
+    }
+}
+
+/// State indices of the blocks of `joints` in a full per-joint-block state vector.
+pub fn block_indices(joints: &[usize]) -> Vec<usize> {
+    joints.iter().flat_map(|&j| 3 * j..3 * j + 3).collect()
+}

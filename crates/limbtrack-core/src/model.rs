@@ -1,0 +1,311 @@
+//! Models are data: a TOML document describes joints, sensors, gravity, field and default
+//! noise. `ModelSpec` is that document; `Model` is the validated chain built from it.
+
+use crate::error::{Error, Result};
+use crate::kinematics::{Chain, Channel, DhLink, Joint, Sensor};
+use crate::measurement::MeasurementModel;
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+const ARM5_TOML: &str = include_str!("../models/arm5.toml");
+
+/// Names of the models that ship with the library.
+pub const BUILTIN_MODELS: [&str; 1] = ["arm5"];
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseSpec {
+    /// Gyroscope noise standard deviation [rad/s].
+    pub gyr: Option<f64>,
+    /// Accelerometer noise standard deviation [m/s^2].
+    pub acc: Option<f64>,
+    /// Magnetometer noise standard deviation [field unit].
+    pub mag: Option<f64>,
+    /// White-jerk spectral density of a joint [rad^2/s^5].
+    pub jerk: Option<f64>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct JointSpec {
+    pub name: String,
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub label: String,
+    /// Frame the joint turns about: "base" or the name of an earlier joint. Default: the
+    /// previous joint's frame (a serial chain).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub parent: Option<String>,
+    #[serde(default)]
+    pub a: f64,
+    #[serde(default)]
+    pub d: f64,
+    #[serde(default)]
+    pub alpha_deg: f64,
+    #[serde(default)]
+    pub offset_deg: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub range_deg: Option<[f64; 2]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub jerk: Option<f64>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SensorSpec {
+    pub name: String,
+    /// Frame the sensor is rigid with: "base" or a joint name.
+    pub frame: String,
+    #[serde(default)]
+    pub position: [f64; 3],
+    /// Mounting rotation frame_from_sensor as a quaternion [w, x, y, z]; identity by default.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rotation: Option<[f64; 4]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub channels: Option<Vec<String>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise: Option<NoiseSpec>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ModelSpec {
+    pub name: String,
+    pub gravity: [f64; 3],
+    pub field: [f64; 3],
+    pub noise: NoiseSpec,
+    #[serde(rename = "joint")]
+    pub joints: Vec<JointSpec>,
+    #[serde(rename = "sensor")]
+    pub sensors: Vec<SensorSpec>,
+}
+
+/// Per-channel noise standard deviations of one sensor, in the sensor's channel order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SensorNoise {
+    pub std: Vec<(Channel, f64)>,
+}
+
+impl SensorNoise {
+    pub fn get(&self, channel: Channel) -> Option<f64> {
+        self.std.iter().find(|(c, _)| *c == channel).map(|(_, s)| *s)
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Model {
+    pub spec: ModelSpec,
+    pub chain: Chain,
+    /// Default measurement noise per sensor.
+    pub sensor_noise: Vec<SensorNoise>,
+    /// Default white-jerk spectral density per joint [rad^2/s^5].
+    pub jerk: Vec<f64>,
+}
+
+fn positive(value: Option<f64>, what: &str) -> Result<Option<f64>> {
+    match value {
+        Some(v) if !(v.is_finite() && v > 0.0) => {
+            Err(Error::Model(format!("{what} must be a positive number, got {v}")))
+        }
+        other => Ok(other),
+    }
+}
+
+fn finite(values: &[f64], what: &str) -> Result<()> {
+    if values.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(Error::Model(format!("{what} must be finite, got {values:?}")))
+    }
+}
+
+impl Model {
+    pub fn builtin(name: &str) -> Result<Model> {
+        match name {
+            "arm5" => Model::from_toml(ARM5_TOML),
+            _ => Err(Error::Input(format!(
+                "unknown model '{name}'; built-in models: {}; or give the path of a .toml model file",
+                BUILTIN_MODELS.join(", ")
+            ))),
+        }
+    }
+
+    /// Parses a TOML model. Syntax errors carry the line and column of the offending text.
+    pub fn from_toml(text: &str) -> Result<Model> {
+        let spec: ModelSpec = toml::from_str(text).map_err(|e| {
+            let location = e
+                .span()
+                .map(|span| {
+                    let (line, column) = line_column(text, span.start);
+                    format!("line {line}, column {column}: ")
+                })
+                .unwrap_or_default();
+            Error::Model(format!("{location}{}", e.message()))
+        })?;
+        Model::from_spec(spec)
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string(&self.spec).expect("a validated model spec serializes")
+    }
+
+    pub fn from_spec(spec: ModelSpec) -> Result<Model> {
+        finite(&spec.gravity, "gravity")?;
+        finite(&spec.field, "field")?;
+        let default_noise = &spec.noise;
+        for (v, what) in [
+            (default_noise.gyr, "noise.gyr"),
+            (default_noise.acc, "noise.acc"),
+            (default_noise.mag, "noise.mag"),
+            (default_noise.jerk, "noise.jerk"),
+        ] {
+            positive(v, what)?;
+        }
+        let frame_of = |name: &str, known: &[JointSpec], whose: &str| -> Result<usize> {
+            if name == "base" {
+                return Ok(0);
+            }
+            known.iter().position(|j| j.name == name).map(|j| j + 1).ok_or_else(|| {
+                Error::Model(format!(
+                    "{whose}: frame '{name}' is not 'base' nor an earlier joint ({})",
+                    known.iter().map(|j| j.name.as_str()).collect::<Vec<_>>().join(", ")
+                ))
+            })
+        };
+
+        let mut joints = Vec::with_capacity(spec.joints.len());
+        let mut jerk = Vec::with_capacity(spec.joints.len());
+        if spec.joints.is_empty() {
+            return Err(Error::Model("the model has no [[joint]]".into()));
+        }
+        for (j, js) in spec.joints.iter().enumerate() {
+            let whose = format!("joint '{}'", js.name);
+            if spec.joints[..j].iter().any(|other| other.name == js.name) || js.name == "base" {
+                return Err(Error::Model(format!("{whose}: the name is used twice or reserved")));
+            }
+            finite(&[js.a, js.d, js.alpha_deg, js.offset_deg], &format!("{whose}: a, d, alpha_deg, offset_deg"))?;
+            let parent = match &js.parent {
+                Some(p) => frame_of(p, &spec.joints[..j], &whose)?,
+                None => j,
+            };
+            let range = match js.range_deg {
+                Some([lo, hi]) if !(lo < hi) => {
+                    return Err(Error::Model(format!("{whose}: range_deg must be [low, high] with low < high")))
+                }
+                Some([lo, hi]) => Some((lo.to_radians(), hi.to_radians())),
+                None => None,
+            };
+            jerk.push(
+                positive(js.jerk, &format!("{whose}: jerk"))?
+                    .or(default_noise.jerk)
+                    .ok_or_else(|| Error::Model(format!("{whose}: no jerk noise and no noise.jerk default")))?,
+            );
+            joints.push(Joint {
+                name: js.name.clone(),
+                label: js.label.clone(),
+                link: DhLink { a: js.a, alpha: js.alpha_deg.to_radians(), d: js.d, offset: js.offset_deg.to_radians() },
+                parent,
+                range,
+            });
+        }
+
+        let mut sensors = Vec::with_capacity(spec.sensors.len());
+        let mut sensor_noise = Vec::with_capacity(spec.sensors.len());
+        if spec.sensors.is_empty() {
+            return Err(Error::Model("the model has no [[sensor]]".into()));
+        }
+        for (s, ss) in spec.sensors.iter().enumerate() {
+            let whose = format!("sensor '{}'", ss.name);
+            if spec.sensors[..s].iter().any(|other| other.name == ss.name) {
+                return Err(Error::Model(format!("{whose}: the name is used twice")));
+            }
+            if ss.name.is_empty() || ss.name.contains(['_', ',']) {
+                return Err(Error::Model(format!(
+                    "{whose}: a sensor name must be non-empty without '_' or ',' (it prefixes CSV columns)"
+                )));
+            }
+            finite(&ss.position, &format!("{whose}: position"))?;
+            let frame = frame_of(&ss.frame, &spec.joints, &whose)?;
+            let rotation = match ss.rotation {
+                None => Matrix3::identity(),
+                Some(wxyz) => {
+                    finite(&wxyz, &format!("{whose}: rotation"))?;
+                    let q = nalgebra::Quaternion::new(wxyz[0], wxyz[1], wxyz[2], wxyz[3]);
+                    if q.norm() < 1e-9 {
+                        return Err(Error::Model(format!("{whose}: rotation quaternion is zero")));
+                    }
+                    UnitQuaternion::from_quaternion(q).to_rotation_matrix().into_inner()
+                }
+            };
+            let mut channels = Vec::new();
+            match &ss.channels {
+                None => channels.extend(Channel::ALL),
+                Some(names) => {
+                    for name in names {
+                        let c = Channel::parse(name).ok_or_else(|| {
+                            Error::Model(format!("{whose}: unknown channel '{name}'; channels are gyr, acc, mag"))
+                        })?;
+                        if channels.contains(&c) {
+                            return Err(Error::Model(format!("{whose}: channel '{name}' listed twice")));
+                        }
+                        channels.push(c);
+                    }
+                    channels.sort_by_key(|c| Channel::ALL.iter().position(|a| a == c));
+                }
+            }
+            let own = ss.noise.as_ref();
+            let mut std = Vec::new();
+            for &c in &channels {
+                let (own_v, default_v) = match c {
+                    Channel::Gyr => (own.and_then(|n| n.gyr), default_noise.gyr),
+                    Channel::Acc => (own.and_then(|n| n.acc), default_noise.acc),
+                    Channel::Mag => (own.and_then(|n| n.mag), default_noise.mag),
+                };
+                let v = positive(own_v, &format!("{whose}: noise.{}", c.name()))?.or(default_v).ok_or_else(|| {
+                    Error::Model(format!("{whose}: no {} noise and no noise.{} default", c.name(), c.name()))
+                })?;
+                std.push((c, v));
+            }
+            sensor_noise.push(SensorNoise { std });
+            sensors.push(Sensor {
+                name: ss.name.clone(),
+                frame,
+                position: Vector3::from(ss.position),
+                frame_from_sensor: rotation,
+                channels,
+            });
+        }
+        let chain = Chain::new(joints, sensors, Vector3::from(spec.gravity), Vector3::from(spec.field))
+            .map_err(Error::Model)?;
+        Ok(Model { spec, chain, sensor_noise, jerk })
+    }
+
+    pub fn name(&self) -> &str {
+        &self.spec.name
+    }
+
+    /// CSV column names of the stacked measurement: `<sensor>_<channel>_<axis>`.
+    pub fn measurement_columns(&self) -> Vec<String> {
+        let mut columns = Vec::with_capacity(self.chain.measurement_dim());
+        for sensor in &self.chain.sensors {
+            for c in &sensor.channels {
+                for axis in ["x", "y", "z"] {
+                    columns.push(format!("{}_{}_{}", sensor.name, c.name(), axis));
+                }
+            }
+        }
+        columns
+    }
+
+    /// CSV column names of a state: all q, then all dq, then all ddq.
+    pub fn state_columns(&self) -> Vec<String> {
+        let names: Vec<&str> = self.chain.joints.iter().map(|j| j.name.as_str()).collect();
+        ["", "d", "dd"].iter().flat_map(|prefix| names.iter().map(move |n| format!("{prefix}{n}"))).collect()
+    }
+}
+
+fn line_column(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+    (line, column)
+}

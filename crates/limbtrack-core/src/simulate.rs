@@ -1,0 +1,295 @@
+//! Simulator: joint trajectories with analytic derivatives, pushed through the same
+//! measurement model the estimators use, plus Gaussian noise and gyroscope bias.
+
+use crate::error::{Error, Result};
+use crate::imu::sensor_reading;
+use crate::kinematics::{Channel, JointState};
+use crate::measurement::MeasurementModel;
+use crate::model::Model;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal, StandardNormal};
+use std::f64::consts::{PI, TAU};
+
+/// One joint's trajectory: q(t) = offset + sum of sinusoids + sum of bumps, all analytic.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct JointTrajectory {
+    pub offset: f64,
+    /// (amplitude, angular frequency [rad/s], phase): amplitude * cos(omega t + phase).
+    pub sinusoids: Vec<(f64, f64, f64)>,
+    /// (start [s], duration [s], amplitude): a sin^4 excursion out and back, smooth up to jerk.
+    pub bumps: Vec<(f64, f64, f64)>,
+}
+
+impl JointTrajectory {
+    pub fn at(&self, t: f64) -> JointState {
+        let mut x = JointState { q: self.offset, dq: 0.0, ddq: 0.0 };
+        for &(a, w, phase) in &self.sinusoids {
+            let (s, c) = (w * t + phase).sin_cos();
+            x.q += a * c;
+            x.dq -= a * w * s;
+            x.ddq -= a * w * w * c;
+        }
+        for &(start, duration, a) in &self.bumps {
+            let tau = (t - start) / duration;
+            if (0.0..=1.0).contains(&tau) {
+                let rate = PI / duration;
+                let (s, c) = (PI * tau).sin_cos();
+                x.q += a * s.powi(4);
+                x.dq += a * 4.0 * s.powi(3) * c * rate;
+                x.ddq += a * (12.0 * s * s * c * c - 4.0 * s.powi(4)) * rate * rate;
+            }
+        }
+        x
+    }
+}
+
+/// What the simulated subject does.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Scenario {
+    /// Seed eq. 30 with the given gamma [rad/s] (5-joint chains only).
+    Paper { gamma: f64 },
+    /// A fixed posture.
+    Static { pose: Vec<f64> },
+    /// Single-joint movements, one joint after the other: out to 80 degrees (or 80 % of the
+    /// range if smaller) and back in 4 s, 1 s pause, from a relaxed posture.
+    Functional,
+    /// Band-limited random motion: per joint, a sum of sinusoids below `bandwidth` [Hz].
+    Random { bandwidth: f64 },
+}
+
+pub const SCENARIOS: [&str; 4] = ["paper", "static", "functional", "random"];
+
+/// Relaxed posture of the scenarios: zero (the arm hanging, away from the shoulder's gimbal
+/// lock at q2 = +-90 degrees), moved into each joint's range.
+fn relaxed(model: &Model) -> Vec<f64> {
+    model
+        .chain
+        .joints
+        .iter()
+        .map(|joint| match joint.range {
+            Some((lo, hi)) => 0f64.clamp(lo, hi),
+            None => 0.0,
+        })
+        .collect()
+}
+
+impl Scenario {
+    pub fn trajectories(&self, model: &Model, duration: f64, seed: u64) -> Result<Vec<JointTrajectory>> {
+        let n = model.chain.n_joints();
+        match self {
+            Scenario::Paper { gamma } => {
+                if n != 5 {
+                    return Err(Error::Input(format!("scenario 'paper' needs a 5-joint chain, the model has {n}")));
+                }
+                let g = *gamma;
+                let cos = |a: f64, w: f64| (a, w, 0.0);
+                // Eq. 30 rewritten as sums of cosines:
+                // cos^2(gt) + sin^2(2gt) = 1 + cos(2gt)/2 - cos(4gt)/2, etc.
+                Ok(vec![
+                    JointTrajectory {
+                        offset: 1.0,
+                        sinusoids: vec![cos(0.5, 2.0 * g), cos(-0.5, 4.0 * g)],
+                        ..Default::default()
+                    },
+                    JointTrajectory { offset: 0.0, sinusoids: vec![cos(1.0, g)], ..Default::default() },
+                    JointTrajectory::default(),
+                    JointTrajectory {
+                        offset: 1.0,
+                        sinusoids: vec![cos(0.5, 2.0 * g), cos(0.5, 4.0 * g)],
+                        ..Default::default()
+                    },
+                    JointTrajectory { offset: 0.0, sinusoids: vec![(1.0, g, PI / 2.0)], ..Default::default() },
+                ])
+            }
+            Scenario::Static { pose } => {
+                if pose.len() != n {
+                    return Err(Error::Input(format!("static pose: expected {n} joint angles, got {}", pose.len())));
+                }
+                Ok(pose.iter().map(|&q| JointTrajectory { offset: q, ..Default::default() }).collect())
+            }
+            Scenario::Functional => {
+                let base = relaxed(model);
+                let mut trajectories: Vec<JointTrajectory> =
+                    base.iter().map(|&q| JointTrajectory { offset: q, ..Default::default() }).collect();
+                let (move_s, pause_s) = (4.0, 1.0);
+                let mut start = 1.0;
+                let mut j = 0;
+                while start + move_s <= duration {
+                    let joint = &model.chain.joints[j];
+                    let limit = 80f64.to_radians();
+                    let amplitude = match joint.range {
+                        Some((_, hi)) => limit.min(0.8 * (hi - base[j])),
+                        None => limit,
+                    };
+                    trajectories[j].bumps.push((start, move_s, amplitude));
+                    start += move_s + pause_s;
+                    j = (j + 1) % n;
+                }
+                Ok(trajectories)
+            }
+            Scenario::Random { bandwidth } => {
+                if !(bandwidth.is_finite() && *bandwidth > 0.0) {
+                    return Err(Error::Input(format!("random bandwidth must be > 0 Hz, got {bandwidth}")));
+                }
+                let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x7261_6e64);
+                let base = relaxed(model);
+                Ok(base
+                    .iter()
+                    .map(|&q| {
+                        // The sum of |amplitudes| bounds the excursion (0.5 rad), keeping the
+                        // shoulder clear of gimbal lock.
+                        let weights: Vec<f64> = (0..6).map(|_| rng.random_range(0.2..1.0)).collect();
+                        let total: f64 = weights.iter().sum();
+                        let sinusoids = weights
+                            .iter()
+                            .map(|w| {
+                                let f = rng.random_range(0.05 * bandwidth..*bandwidth);
+                                (0.5 * w / total, TAU * f, rng.random_range(0.0..TAU))
+                            })
+                            .collect();
+                        JointTrajectory { offset: q, sinusoids, bumps: Vec::new() }
+                    })
+                    .collect())
+            }
+        }
+    }
+}
+
+/// Gyroscope bias of the simulated sensors, constant over the recording.
+#[derive(Debug, Clone, PartialEq)]
+pub enum GyroBias {
+    None,
+    /// The same bias vector [rad/s] on every sensor.
+    Fixed([f64; 3]),
+    /// Each axis of each sensor drawn from N(0, std^2) [rad/s].
+    Random {
+        std: f64,
+    },
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimulationParams {
+    pub duration: f64,
+    pub rate_hz: f64,
+    pub seed: u64,
+    /// Noise standard deviation per channel (gyr, acc, mag); `None` takes the model's.
+    pub noise: [Option<f64>; 3],
+    pub gyr_bias: GyroBias,
+    /// Random offset of each time stamp, as a fraction of the nominal step (< 0.5), so that
+    /// estimators meet irregular sampling.
+    pub time_jitter: f64,
+}
+
+impl Default for SimulationParams {
+    fn default() -> Self {
+        SimulationParams {
+            duration: 60.0,
+            rate_hz: 100.0,
+            seed: 0,
+            noise: [None; 3],
+            gyr_bias: GyroBias::None,
+            time_jitter: 0.0,
+        }
+    }
+}
+
+/// A simulated recording: time (N), readings (N x m, row-major, model order) and truth
+/// (N x 3n, CSV layout: all q, all dq, all ddq).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Simulation {
+    pub t: Vec<f64>,
+    pub z: Vec<f64>,
+    pub truth: Vec<f64>,
+    /// Gyroscope bias applied to each sensor (zeros for sensors without a gyroscope).
+    pub gyr_bias: Vec<[f64; 3]>,
+}
+
+pub fn simulate(model: &Model, scenario: &Scenario, params: &SimulationParams) -> Result<Simulation> {
+    if !(params.duration.is_finite() && params.duration > 0.0) {
+        return Err(Error::Input(format!("duration must be > 0 s, got {}", params.duration)));
+    }
+    if !(params.rate_hz.is_finite() && params.rate_hz > 0.0) {
+        return Err(Error::Input(format!("rate must be > 0 Hz, got {}", params.rate_hz)));
+    }
+    if !(0.0..0.5).contains(&params.time_jitter) {
+        return Err(Error::Input(format!("time jitter must be in [0, 0.5), got {}", params.time_jitter)));
+    }
+    if let Some(v) = params.noise.iter().flatten().find(|v| !(v.is_finite() && **v >= 0.0)) {
+        return Err(Error::Input(format!("noise must be >= 0, got {v}")));
+    }
+    let chain = &model.chain;
+    let n = chain.n_joints();
+    let m = chain.measurement_dim();
+    let trajectories = scenario.trajectories(model, params.duration, params.seed)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
+    let gyr_bias: Vec<[f64; 3]> = chain
+        .sensors
+        .iter()
+        .map(|sensor| {
+            if !sensor.channels.contains(&Channel::Gyr) {
+                return Ok([0.0; 3]);
+            }
+            match &params.gyr_bias {
+                GyroBias::None => Ok([0.0; 3]),
+                GyroBias::Fixed(b) => Ok(*b),
+                GyroBias::Random { std } => {
+                    let normal = Normal::new(0.0, *std)
+                        .map_err(|_| Error::Input(format!("gyroscope bias std must be >= 0, got {std}")))?;
+                    Ok([normal.sample(&mut rng), normal.sample(&mut rng), normal.sample(&mut rng)])
+                }
+            }
+        })
+        .collect::<Result<_>>()?;
+    let noise_std: Vec<Vec<f64>> = chain
+        .sensors
+        .iter()
+        .zip(&model.sensor_noise)
+        .map(|(sensor, defaults)| {
+            sensor
+                .channels
+                .iter()
+                .map(|&c| {
+                    let k = Channel::ALL.iter().position(|a| *a == c).expect("known channel");
+                    params.noise[k].unwrap_or_else(|| defaults.get(c).expect("noise for every channel"))
+                })
+                .collect()
+        })
+        .collect();
+
+    let count = (params.duration * params.rate_hz).floor() as usize;
+    let mut t = Vec::with_capacity(count);
+    let mut z = vec![0.0; count * m];
+    let mut truth = vec![0.0; count * 3 * n];
+    let mut states = vec![JointState::default(); n];
+    for k in 0..count {
+        let jitter =
+            if params.time_jitter > 0.0 { rng.random_range(-params.time_jitter..params.time_jitter) } else { 0.0 };
+        let tk = (k as f64 + jitter) / params.rate_hz;
+        t.push(tk);
+        for (j, trajectory) in trajectories.iter().enumerate() {
+            states[j] = trajectory.at(tk);
+            let row = &mut truth[k * 3 * n..(k + 1) * 3 * n];
+            row[j] = states[j].q;
+            row[n + j] = states[j].dq;
+            row[2 * n + j] = states[j].ddq;
+        }
+        let row = &mut z[k * m..(k + 1) * m];
+        for (s, sensor) in chain.sensors.iter().enumerate() {
+            let offset = chain.measurement_offset(s);
+            let joints = chain.depends_on(s);
+            let out = &mut row[offset..offset + sensor.dim()];
+            sensor_reading(chain, s, |i| states[joints[i]], out);
+            for (c, channel) in sensor.channels.iter().enumerate() {
+                for axis in 0..3 {
+                    let e: f64 = StandardNormal.sample(&mut rng);
+                    out[3 * c + axis] += noise_std[s][c] * e;
+                    if *channel == Channel::Gyr {
+                        out[3 * c + axis] += gyr_bias[s][axis];
+                    }
+                }
+            }
+        }
+    }
+    Ok(Simulation { t, z, truth, gyr_bias })
+}

@@ -1,0 +1,237 @@
+//! The user-facing tracker: a model, an estimator and an initialization policy, driven one
+//! sample at a time or over a whole recording. Estimates leave in the CSV layout of the
+//! project (all q, then all dq, then all ddq) rather than the filters' per-joint blocks.
+
+use crate::error::{Error, Result};
+use crate::estimators::init::{rest_directions, static_posture};
+use crate::estimators::{Algorithm, Filter, FilterParams};
+use crate::gaussian::Moment;
+use crate::kinematics::Chain;
+use crate::measurement::MeasurementModel;
+use crate::model::Model;
+use crate::unscented::UtParams;
+use nalgebra::{DMatrix, DVector};
+use std::sync::Arc;
+
+/// Where the state starts.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Init {
+    /// Joint angles fitted to the mean accelerometer and magnetometer directions over the first
+    /// `window` seconds of the first batch (a single sample when streaming); dq, ddq zero.
+    FromSamples { window: f64 },
+    /// q = dq = ddq = 0, the seed's choice.
+    Zero,
+    /// A given state, per-joint blocks [q, dq, ddq].
+    State(DVector<f64>),
+}
+
+/// Initial standard deviations of q [rad], dq [rad/s] and ddq [rad/s^2].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InitStd {
+    pub q: f64,
+    pub dq: f64,
+    pub ddq: f64,
+}
+
+impl Init {
+    /// Defaults: a fitted posture is trusted to a few degrees, a zero or given one much less.
+    pub fn default_std(&self) -> InitStd {
+        match self {
+            Init::FromSamples { .. } => InitStd { q: 0.1, dq: 1.0, ddq: 5.0 },
+            Init::Zero | Init::State(_) => InitStd { q: 0.5, dq: 1.0, ddq: 5.0 },
+        }
+    }
+}
+
+/// Default initialization window [s].
+pub const DEFAULT_INIT_WINDOW: f64 = 0.1;
+
+impl FilterParams {
+    /// The model's default noise and the default sigma-point scaling.
+    pub fn from_model(model: &Model) -> Self {
+        FilterParams {
+            jerk_psd: model.jerk.clone(),
+            measurement_std: model
+                .sensor_noise
+                .iter()
+                .map(|noise| DVector::from_iterator(3 * noise.std.len(), noise.std.iter().flat_map(|(_, s)| [*s; 3])))
+                .collect(),
+            ut: UtParams::default(),
+            linearization_error: true,
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct Tracker {
+    model: Arc<Model>,
+    chain: Arc<Chain>,
+    algorithm: Algorithm,
+    params: FilterParams,
+    init: Init,
+    init_std: InitStd,
+    filter: Option<Filter<Chain>>,
+    samples_seen: usize,
+    columns: Vec<String>,
+}
+
+impl Tracker {
+    pub fn new(
+        model: Arc<Model>,
+        algorithm: Algorithm,
+        params: FilterParams,
+        init: Init,
+        init_std: Option<InitStd>,
+    ) -> Result<Self> {
+        let chain = Arc::new(model.chain.clone());
+        params.validate(chain.as_ref())?;
+        let init_std = init_std.unwrap_or_else(|| init.default_std());
+        if ![init_std.q, init_std.dq, init_std.ddq].iter().all(|v| v.is_finite() && *v > 0.0) {
+            return Err(Error::Input(format!("initial standard deviations must be positive, got {init_std:?}")));
+        }
+        match &init {
+            Init::FromSamples { window } if !(window.is_finite() && *window >= 0.0) => {
+                return Err(Error::Input(format!("init window must be >= 0 s, got {window}")))
+            }
+            Init::State(x) if x.len() != 3 * chain.n_joints() => {
+                return Err(Error::Input(format!(
+                    "initial state: expected {} values, got {}",
+                    3 * chain.n_joints(),
+                    x.len()
+                )))
+            }
+            _ => {}
+        }
+        let columns = model.measurement_columns();
+        Ok(Tracker { model, chain, algorithm, params, init, init_std, filter: None, samples_seen: 0, columns })
+    }
+
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// Current estimate (per-joint blocks), once the first sample has been processed.
+    pub fn state(&self) -> Option<&Moment> {
+        self.filter.as_ref().map(|f| f.state())
+    }
+
+    pub fn time(&self) -> Option<f64> {
+        self.filter.as_ref().and_then(|f| f.time())
+    }
+
+    pub fn samples_seen(&self) -> usize {
+        self.samples_seen
+    }
+
+    fn initial_state(&self, t: &[f64], z: &[f64]) -> Result<Moment> {
+        let n = self.chain.n_joints();
+        let mut mean = DVector::zeros(3 * n);
+        match &self.init {
+            Init::Zero => {}
+            Init::State(x) => mean.copy_from(x),
+            Init::FromSamples { window } => {
+                let count = t.iter().take_while(|&&ti| ti - t[0] <= *window).count().max(1);
+                let q = static_posture(&self.chain, &rest_directions(&self.chain, z, count))?;
+                for (j, v) in q.iter().enumerate() {
+                    mean[3 * j] = *v;
+                }
+            }
+        }
+        let var = [self.init_std.q.powi(2), self.init_std.dq.powi(2), self.init_std.ddq.powi(2)];
+        let cov = DMatrix::from_diagonal(&DVector::from_fn(3 * n, |i, _| var[i % 3]));
+        Ok(Moment::new(mean, cov))
+    }
+
+    fn check_finite(&self, index: usize, t: f64, z: &[f64]) -> Result<()> {
+        if !t.is_finite() {
+            return Err(Error::NotFinite { index, what: "t".into(), value: t });
+        }
+        if let Some(k) = z.iter().position(|v| !v.is_finite()) {
+            return Err(Error::NotFinite { index, what: self.columns[k].clone(), value: z[k] });
+        }
+        Ok(())
+    }
+}
+
+/// Puts the absolute sample index into errors raised by a filter step.
+fn with_index(e: Error, index: usize) -> Error {
+    match e {
+        Error::NonIncreasingTime { previous, t, .. } => Error::NonIncreasingTime { index, previous, t },
+        Error::NotPositiveDefinite { what, .. } => {
+            Error::NotPositiveDefinite { what, context: format!(" at sample {index}") }
+        }
+        other => other,
+    }
+}
+
+impl Tracker {
+    /// Processes samples `t` (length N) with readings `z` (N x m, row-major). When `out` is
+    /// given, writes each sample's mean and standard deviation (N x 3n each, CSV layout).
+    /// Stops at the first bad sample; the samples before it stay processed.
+    pub fn run(&mut self, t: &[f64], z: &[f64], mut out: Option<(&mut [f64], &mut [f64])>) -> Result<()> {
+        let m = self.chain.measurement_dim();
+        let n3 = 3 * self.chain.n_joints();
+        if z.len() != t.len() * m {
+            return Err(Error::Input(format!(
+                "readings: expected {} rows of {m} values ({} values), got {} values",
+                t.len(),
+                t.len() * m,
+                z.len()
+            )));
+        }
+        if let Some((mean, std)) = &out {
+            if mean.len() != t.len() * n3 || std.len() != t.len() * n3 {
+                return Err(Error::Input("output buffers do not match the number of samples".into()));
+            }
+        }
+        for (k, &tk) in t.iter().enumerate() {
+            let index = self.samples_seen;
+            let zk = &z[k * m..(k + 1) * m];
+            self.check_finite(index, tk, zk)?;
+            if self.filter.is_none() {
+                let rows = t.len() - k;
+                let mut usable = 0;
+                while usable < rows
+                    && t[k + usable].is_finite()
+                    && z[(k + usable) * m..(k + usable + 1) * m].iter().all(|v| v.is_finite())
+                {
+                    usable += 1;
+                }
+                let initial = self.initial_state(&t[k..k + usable], &z[k * m..(k + usable) * m])?;
+                self.filter =
+                    Some(Filter::new(self.chain.clone(), self.algorithm.clone(), self.params.clone(), initial)?);
+            }
+            let filter = self.filter.as_mut().expect("initialized above");
+            filter.step(tk, zk).map_err(|e| with_index(e, index))?;
+            let state = filter.state_mut();
+            for (j, joint) in self.chain.joints.iter().enumerate() {
+                state.mean[3 * j] = joint.equivalent_angle(state.mean[3 * j]);
+            }
+            self.samples_seen += 1;
+            if let Some((mean, std)) = &mut out {
+                let state = self.filter.as_ref().expect("initialized").state();
+                write_csv_layout(state, &mut mean[k * n3..(k + 1) * n3], &mut std[k * n3..(k + 1) * n3]);
+            }
+        }
+        Ok(())
+    }
+
+    /// One sample; returns mean and standard deviation in CSV layout.
+    pub fn step(&mut self, t: f64, z: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
+        let n3 = 3 * self.chain.n_joints();
+        let (mut mean, mut std) = (vec![0.0; n3], vec![0.0; n3]);
+        self.run(&[t], z, Some((&mut mean, &mut std)))?;
+        Ok((mean, std))
+    }
+}
+
+/// Per-joint blocks [q1, dq1, ddq1, q2, ...] to CSV layout [q1..qn, dq1..dqn, ddq1..ddqn].
+pub fn write_csv_layout(state: &Moment, mean: &mut [f64], std: &mut [f64]) {
+    let n = state.dim() / 3;
+    for j in 0..n {
+        for d in 0..3 {
+            mean[d * n + j] = state.mean[3 * j + d];
+            std[d * n + j] = state.cov[(3 * j + d, 3 * j + d)].max(0.0).sqrt();
+        }
+    }
+}
