@@ -225,13 +225,20 @@ impl Tracker {
     }
 }
 
-/// Per-joint blocks [q1, dq1, ddq1, q2, ...] to CSV layout [q1..qn, dq1..dqn, ddq1..ddqn].
+/// For each position of the CSV layout [q1..qn, dq1..dqn, ddq1..ddqn], the index of the same
+/// element in the per-joint-block layout [q1, dq1, ddq1, q2, ...] of the filters.
+pub fn csv_order(n_joints: usize) -> Vec<usize> {
+    (0..3).flat_map(|d| (0..n_joints).map(move |j| 3 * j + d)).collect()
+}
+
+/// Mean and standard deviation of `state` in CSV layout.
 pub fn write_csv_layout(state: &Moment, mean: &mut [f64], std: &mut [f64]) {
     let n = state.dim() / 3;
-    for j in 0..n {
-        for d in 0..3 {
-            mean[d * n + j] = state.mean[3 * j + d];
-            std[d * n + j] = state.cov[(3 * j + d, 3 * j + d)].max(0.0).sqrt();
+    for d in 0..3 {
+        for j in 0..n {
+            let i = 3 * j + d;
+            mean[d * n + j] = state.mean[i];
+            std[d * n + j] = state.cov[(i, i)].max(0.0).sqrt();
         }
     }
 }

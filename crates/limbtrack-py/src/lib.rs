@@ -1,0 +1,439 @@
+//! Thin Python bindings of limbtrack-core: convert arrays, map errors, nothing else.
+
+use limbtrack_core::estimators::{Algorithm, Reapply};
+use limbtrack_core::kinematics::JointState;
+use limbtrack_core::measurement::MeasurementModel;
+use limbtrack_core::model::BUILTIN_MODELS;
+use limbtrack_core::simulate::{simulate as simulate_core, GyroBias, Scenario, SimulationParams};
+use limbtrack_core::tracker::{csv_order, Init, InitStd, Tracker, DEFAULT_INIT_WINDOW};
+use limbtrack_core::{imu, Error, FilterParams, Model};
+use nalgebra::DVector;
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use std::sync::Arc;
+
+fn value_error(e: Error) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+fn input_error(message: String) -> PyErr {
+    PyValueError::new_err(message)
+}
+
+/// A kinematic chain with its sensors, gravity, field and default noise.
+#[pyclass(name = "Model", module = "limbtrack._core", frozen)]
+struct PyModel {
+    inner: Arc<Model>,
+}
+
+impl PyModel {
+    fn sensor(&self, name: &str) -> PyResult<usize> {
+        self.inner.chain.sensor_index(name).ok_or_else(|| {
+            input_error(format!(
+                "model '{}' has no sensor '{name}' (sensors: {})",
+                self.inner.name(),
+                self.sensor_names().join(", ")
+            ))
+        })
+    }
+
+    fn sensor_names(&self) -> Vec<String> {
+        self.inner.chain.sensors.iter().map(|s| s.name.clone()).collect()
+    }
+}
+
+#[pymethods]
+impl PyModel {
+    #[staticmethod]
+    fn builtin(name: &str) -> PyResult<Self> {
+        Ok(PyModel { inner: Arc::new(Model::builtin(name).map_err(value_error)?) })
+    }
+
+    #[staticmethod]
+    fn builtin_names() -> Vec<&'static str> {
+        BUILTIN_MODELS.to_vec()
+    }
+
+    #[staticmethod]
+    fn from_toml(text: &str) -> PyResult<Self> {
+        Ok(PyModel { inner: Arc::new(Model::from_toml(text).map_err(value_error)?) })
+    }
+
+    fn to_toml(&self) -> String {
+        self.inner.to_toml()
+    }
+
+    #[getter]
+    fn name(&self) -> String {
+        self.inner.name().to_string()
+    }
+
+    #[getter]
+    fn n_joints(&self) -> usize {
+        self.inner.chain.n_joints()
+    }
+
+    #[getter]
+    fn joint_names(&self) -> Vec<String> {
+        self.inner.chain.joints.iter().map(|j| j.name.clone()).collect()
+    }
+
+    #[getter]
+    fn joint_labels(&self) -> Vec<String> {
+        self.inner.chain.joints.iter().map(|j| j.label.clone()).collect()
+    }
+
+    #[getter(sensor_names)]
+    fn py_sensor_names(&self) -> Vec<String> {
+        self.sensor_names()
+    }
+
+    fn channels(&self, sensor: &str) -> PyResult<Vec<&'static str>> {
+        let s = self.sensor(sensor)?;
+        Ok(self.inner.chain.sensors[s].channels.iter().map(|c| c.name()).collect())
+    }
+
+    fn measurement_columns(&self) -> Vec<String> {
+        self.inner.measurement_columns()
+    }
+
+    fn state_columns(&self) -> Vec<String> {
+        self.inner.state_columns()
+    }
+
+    fn depends_on(&self, sensor: &str) -> PyResult<Vec<usize>> {
+        let s = self.sensor(sensor)?;
+        Ok(self.inner.chain.depends_on(s).to_vec())
+    }
+
+    /// Noise-free readings for joint states given as (N, n_joints) arrays of q, dq, ddq.
+    fn measure<'py>(
+        &self,
+        py: Python<'py>,
+        q: PyReadonlyArray2<'py, f64>,
+        dq: PyReadonlyArray2<'py, f64>,
+        ddq: PyReadonlyArray2<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let chain = &self.inner.chain;
+        let n = chain.n_joints();
+        let (q, dq, ddq) = (q.as_array(), dq.as_array(), ddq.as_array());
+        for (name, a) in [("q", &q), ("dq", &dq), ("ddq", &ddq)] {
+            if a.ncols() != n || a.nrows() != q.nrows() {
+                return Err(input_error(format!("{name}: expected shape ({}, {n}), got {:?}", q.nrows(), a.shape())));
+            }
+        }
+        let m = chain.measurement_dim();
+        let mut out = vec![0.0; q.nrows() * m];
+        for k in 0..q.nrows() {
+            for s in 0..chain.n_sensors() {
+                let joints = chain.depends_on(s);
+                let offset = chain.measurement_offset(s);
+                imu::sensor_reading(
+                    chain,
+                    s,
+                    |i| JointState { q: q[(k, joints[i])], dq: dq[(k, joints[i])], ddq: ddq[(k, joints[i])] },
+                    &mut out[k * m + offset..k * m + offset + chain.sensor_dim(s)],
+                );
+            }
+        }
+        rows(py, out, m)
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Model(name={:?}, joints={:?}, sensors={:?})",
+            self.inner.name(),
+            self.joint_names(),
+            self.sensor_names()
+        )
+    }
+}
+
+fn rows<'py>(py: Python<'py>, data: Vec<f64>, width: usize) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let count = if width == 0 { 0 } else { data.len() / width };
+    data.into_pyarray(py).reshape([count, width])
+}
+
+fn reject_unknown(options: Option<&Bound<'_, PyDict>>, known: &[&str], what: &str) -> PyResult<()> {
+    if let Some(options) = options {
+        for key in options.keys() {
+            let key: String = key.extract()?;
+            if !known.contains(&key.as_str()) {
+                return Err(input_error(format!("unknown {what} '{key}'; known: {}", known.join(", "))));
+            }
+        }
+    }
+    Ok(())
+}
+
+fn get<'py, T: for<'a> FromPyObject<'a, 'py>>(options: Option<&Bound<'py, PyDict>>, key: &str) -> PyResult<Option<T>> {
+    let Some(options) = options else { return Ok(None) };
+    match options.get_item(key)? {
+        None => Ok(None),
+        Some(v) if v.is_none() => Ok(None),
+        Some(v) => v.extract::<T>().map(Some).map_err(|e| {
+            let e: PyErr = e.into();
+            input_error(format!("parameter '{key}': {e}"))
+        }),
+    }
+}
+
+const TRACKER_PARAMS: [&str; 15] = [
+    "x0",
+    "process_noise",
+    "gyr_noise",
+    "acc_noise",
+    "mag_noise",
+    "sensor_noise",
+    "alpha",
+    "beta",
+    "kappa",
+    "linearization_error",
+    "schedule",
+    "reapply",
+    "init",
+    "init_window",
+    "init_std",
+];
+
+fn tracker_params(model: &Model, params: Option<&Bound<'_, PyDict>>) -> PyResult<FilterParams> {
+    let mut filter = FilterParams::from_model(model);
+    let n = model.chain.n_joints();
+    if let Some(v) = params.and_then(|p| p.get_item("process_noise").ok().flatten()).filter(|v| !v.is_none()) {
+        filter.jerk_psd = match v.extract::<f64>() {
+            Ok(x) => vec![x; n],
+            Err(_) => v.extract::<Vec<f64>>().map_err(|_| {
+                input_error(format!("parameter 'process_noise': expected a number or a list of {n} numbers"))
+            })?,
+        };
+    }
+    let channel_override =
+        [get::<f64>(params, "gyr_noise")?, get::<f64>(params, "acc_noise")?, get::<f64>(params, "mag_noise")?];
+    let per_sensor: Option<Bound<'_, PyDict>> = get(params, "sensor_noise")?;
+    for (s, sensor) in model.chain.sensors.iter().enumerate() {
+        let own: Option<Bound<'_, PyDict>> = match &per_sensor {
+            Some(d) => d.get_item(&sensor.name)?.map(|v| v.cast_into::<PyDict>()).transpose().map_err(|_| {
+                input_error(format!("parameter 'sensor_noise': entry '{}' must be a dict", sensor.name))
+            })?,
+            None => None,
+        };
+        for (c, channel) in sensor.channels.iter().enumerate() {
+            let k = limbtrack_core::kinematics::Channel::ALL.iter().position(|a| a == channel).unwrap_or(0);
+            let value = match get::<f64>(own.as_ref(), channel.name())? {
+                Some(v) => Some(v),
+                None => channel_override[k],
+            };
+            if let Some(v) = value {
+                for axis in 0..3 {
+                    filter.measurement_std[s][3 * c + axis] = v;
+                }
+            }
+        }
+    }
+    if let Some(d) = &per_sensor {
+        for key in d.keys() {
+            let key: String = key.extract()?;
+            if model.chain.sensor_index(&key).is_none() {
+                return Err(input_error(format!("parameter 'sensor_noise': the model has no sensor '{key}'")));
+            }
+        }
+    }
+    if let Some(v) = get(params, "alpha")? {
+        filter.ut.alpha = v;
+    }
+    if let Some(v) = get(params, "beta")? {
+        filter.ut.beta = v;
+    }
+    if let Some(v) = get(params, "kappa")? {
+        filter.ut.kappa = v;
+    }
+    if let Some(v) = get(params, "linearization_error")? {
+        filter.linearization_error = v;
+    }
+    Ok(filter)
+}
+
+/// A streaming estimator over a model; `run` processes a batch and continues the state.
+#[pyclass(name = "Tracker", module = "limbtrack._core")]
+struct PyTracker {
+    inner: Tracker,
+}
+
+#[pymethods]
+impl PyTracker {
+    #[new]
+    #[pyo3(signature = (model, algorithm = "s2s1s2", params = None))]
+    fn new(model: &PyModel, algorithm: &str, params: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        reject_unknown(params, &TRACKER_PARAMS, "parameter")?;
+        let inner_model = model.inner.clone();
+        let filter = tracker_params(&inner_model, params)?;
+        let schedule: Option<Vec<String>> = get(params, "schedule")?;
+        let reapply = match get::<String>(params, "reapply")?.as_deref() {
+            None => None,
+            Some("add") => Some(Reapply::Add),
+            Some("replace") => Some(Reapply::Replace),
+            Some(other) => {
+                return Err(input_error(format!("parameter 'reapply': '{other}' is not 'add' or 'replace'")))
+            }
+        };
+        let algorithm =
+            Algorithm::named(algorithm, &inner_model.chain, schedule.as_deref(), reapply).map_err(value_error)?;
+        let n = inner_model.chain.n_joints();
+        let window = get::<f64>(params, "init_window")?.unwrap_or(DEFAULT_INIT_WINDOW);
+        let init = match get::<String>(params, "init")?.as_deref() {
+            None | Some("samples") => Init::FromSamples { window },
+            Some("zero") => Init::Zero,
+            Some("state") => {
+                let x0: Vec<f64> = get(params, "x0")?
+                    .ok_or_else(|| input_error("parameter 'init' is 'state' but no 'x0' is given".to_string()))?;
+                if x0.len() != 3 * n {
+                    return Err(input_error(format!("parameter 'x0': expected {} values, got {}", 3 * n, x0.len())));
+                }
+                let mut blocks = DVector::zeros(3 * n);
+                for (k, i) in csv_order(n).into_iter().enumerate() {
+                    blocks[i] = x0[k];
+                }
+                Init::State(blocks)
+            }
+            Some(other) => {
+                return Err(input_error(format!("parameter 'init': '{other}' is not 'samples', 'zero' or 'state'")))
+            }
+        };
+        let init_std = get::<[f64; 3]>(params, "init_std")?.map(|[q, dq, ddq]| InitStd { q, dq, ddq });
+        let inner = Tracker::new(inner_model, algorithm, filter, init, init_std).map_err(value_error)?;
+        Ok(PyTracker { inner })
+    }
+
+    /// Processes t (N,) and z (N, m); returns mean and std, each (N, 3 n_joints), CSV layout.
+    fn run<'py>(
+        &mut self,
+        py: Python<'py>,
+        t: PyReadonlyArray1<'py, f64>,
+        z: PyReadonlyArray2<'py, f64>,
+    ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
+        let m = self.inner.model().chain.measurement_dim();
+        let n3 = 3 * self.inner.model().chain.n_joints();
+        let t = t.as_slice().map_err(|_| input_error("t must be a contiguous array".into()))?.to_vec();
+        let z_view = z.as_array();
+        if z_view.ncols() != m || z_view.nrows() != t.len() {
+            return Err(input_error(format!(
+                "z: expected shape ({}, {m}), got ({}, {})",
+                t.len(),
+                z_view.nrows(),
+                z_view.ncols()
+            )));
+        }
+        let z: Vec<f64> = z_view.iter().copied().collect();
+        let mut mean = vec![0.0; t.len() * n3];
+        let mut std = vec![0.0; t.len() * n3];
+        let inner = &mut self.inner;
+        py.detach(|| inner.run(&t, &z, Some((&mut mean, &mut std)))).map_err(value_error)?;
+        Ok((rows(py, mean, n3)?, rows(py, std, n3)?))
+    }
+
+    /// Processes one sample; returns mean and std, each (3 n_joints,), CSV layout.
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        t: f64,
+        z: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+        let z = z.as_slice().map_err(|_| input_error("z must be a contiguous array".into()))?;
+        let (mean, std) = self.inner.step(t, z).map_err(value_error)?;
+        Ok((mean.into_pyarray(py), std.into_pyarray(py)))
+    }
+
+    /// Current mean (3 n_joints,), CSV layout; None before the first sample.
+    #[getter]
+    fn mean<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray1<f64>>> {
+        let state = self.inner.state()?;
+        let order = csv_order(state.dim() / 3);
+        Some(order.iter().map(|&i| state.mean[i]).collect::<Vec<_>>().into_pyarray(py))
+    }
+
+    /// Current covariance (3n, 3n), CSV layout; None before the first sample.
+    #[getter]
+    fn covariance<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray2<f64>>>> {
+        let Some(state) = self.inner.state() else { return Ok(None) };
+        let order = csv_order(state.dim() / 3);
+        let data = order.iter().flat_map(|&i| order.iter().map(move |&j| state.cov[(i, j)])).collect();
+        rows(py, data, order.len()).map(Some)
+    }
+
+    #[getter]
+    fn time(&self) -> Option<f64> {
+        self.inner.time()
+    }
+
+    #[getter]
+    fn samples_seen(&self) -> usize {
+        self.inner.samples_seen()
+    }
+}
+
+const SIMULATION_OPTIONS: [&str; 7] = ["gamma", "gyr_noise", "acc_noise", "mag_noise", "gyr_bias", "pose", "bandwidth"];
+
+/// Simulates a recording; returns t (N,), z (N, m) and truth (N, 3 n_joints).
+#[pyfunction]
+#[pyo3(signature = (model, scenario = "paper", duration = 60.0, rate_hz = 100.0, seed = 0, options = None, time_jitter = 0.0))]
+#[allow(clippy::too_many_arguments)]
+fn simulate<'py>(
+    py: Python<'py>,
+    model: &PyModel,
+    scenario: &str,
+    duration: f64,
+    rate_hz: f64,
+    seed: u64,
+    options: Option<&Bound<'py, PyDict>>,
+    time_jitter: f64,
+) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
+    reject_unknown(options, &SIMULATION_OPTIONS, "simulation option")?;
+    let scenario = match scenario {
+        "paper" => Scenario::Paper { gamma: get(options, "gamma")?.unwrap_or(0.5) },
+        "static" => {
+            Scenario::Static { pose: get(options, "pose")?.unwrap_or_else(|| vec![0.0; model.inner.chain.n_joints()]) }
+        }
+        "functional" => Scenario::Functional,
+        "random" => Scenario::Random { bandwidth: get(options, "bandwidth")?.unwrap_or(0.5) },
+        other => {
+            return Err(input_error(format!(
+                "unknown scenario '{other}'; choose one of {}",
+                limbtrack_core::simulate::SCENARIOS.join(", ")
+            )))
+        }
+    };
+    let gyr_bias = match options.and_then(|o| o.get_item("gyr_bias").ok().flatten()).filter(|v| !v.is_none()) {
+        None => GyroBias::None,
+        Some(v) => match v.extract::<f64>() {
+            Ok(std) => GyroBias::Random { std },
+            Err(_) => GyroBias::Fixed(v.extract::<[f64; 3]>().map_err(|_| {
+                input_error("simulation option 'gyr_bias': expected a standard deviation or 3 values [rad/s]".into())
+            })?),
+        },
+    };
+    let params = SimulationParams {
+        duration,
+        rate_hz,
+        seed,
+        noise: [get(options, "gyr_noise")?, get(options, "acc_noise")?, get(options, "mag_noise")?],
+        gyr_bias,
+        time_jitter,
+    };
+    let inner = model.inner.clone();
+    let sim = py.detach(|| simulate_core(&inner, &scenario, &params)).map_err(value_error)?;
+    let m = inner.chain.measurement_dim();
+    let n3 = 3 * inner.chain.n_joints();
+    Ok((sim.t.into_pyarray(py), rows(py, sim.z, m)?, rows(py, sim.truth, n3)?))
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyModel>()?;
+    m.add_class::<PyTracker>()?;
+    m.add_function(wrap_pyfunction!(simulate, m)?)?;
+    m.add("ALGORITHMS", limbtrack_core::estimators::ALGORITHMS.to_vec())?;
+    m.add("SCENARIOS", limbtrack_core::simulate::SCENARIOS.to_vec())?;
+    Ok(())
+}
