@@ -14,6 +14,9 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::sync::Arc;
 
+type Rows<'py> = Bound<'py, PyArray2<f64>>;
+type Row<'py> = Bound<'py, PyArray1<f64>>;
+
 fn value_error(e: Error) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
@@ -152,7 +155,7 @@ impl PyModel {
 }
 
 fn rows<'py>(py: Python<'py>, data: Vec<f64>, width: usize) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let count = if width == 0 { 0 } else { data.len() / width };
+    let count = data.len().checked_div(width).unwrap_or(0);
     data.into_pyarray(py).reshape([count, width])
 }
 
@@ -312,7 +315,7 @@ impl PyTracker {
         py: Python<'py>,
         t: PyReadonlyArray1<'py, f64>,
         z: PyReadonlyArray2<'py, f64>,
-    ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
+    ) -> PyResult<(Rows<'py>, Rows<'py>)> {
         let m = self.inner.model().chain.measurement_dim();
         let n3 = 3 * self.inner.model().chain.n_joints();
         let t = t.as_slice().map_err(|_| input_error("t must be a contiguous array".into()))?.to_vec();
@@ -339,7 +342,7 @@ impl PyTracker {
         py: Python<'py>,
         t: f64,
         z: PyReadonlyArray1<'py, f64>,
-    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+    ) -> PyResult<(Row<'py>, Row<'py>)> {
         let z = z.as_slice().map_err(|_| input_error("z must be a contiguous array".into()))?;
         let (mean, std) = self.inner.step(t, z).map_err(value_error)?;
         Ok((mean.into_pyarray(py), std.into_pyarray(py)))
@@ -388,7 +391,7 @@ fn simulate<'py>(
     seed: u64,
     options: Option<&Bound<'py, PyDict>>,
     time_jitter: f64,
-) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
+) -> PyResult<(Row<'py>, Rows<'py>, Rows<'py>)> {
     reject_unknown(options, &SIMULATION_OPTIONS, "simulation option")?;
     let scenario = match scenario {
         "paper" => Scenario::Paper { gamma: get(options, "gamma")?.unwrap_or(0.5) },

@@ -1,0 +1,61 @@
+"""Human arm motion tracking from wearable IMUs on a Denavit-Hartenberg kinematic chain.
+
+Typical use::
+
+    import limbtrack
+
+    model = limbtrack.load_model("arm5")
+    recording = limbtrack.load_recording("rec.csv", model)
+    estimate = limbtrack.track(model, recording, "s2s1s2")
+    estimate.q  # joint angles, rad, one row per sample
+"""
+
+from importlib.metadata import PackageNotFoundError as _PackageNotFoundError
+from importlib.metadata import version as _version
+
+from limbtrack._core import Model, Tracker
+from limbtrack.evaluation import Evaluation, correlation, evaluate, rmse
+from limbtrack.io import (
+    Estimate,
+    Recording,
+    RecordingError,
+    load_estimate,
+    load_recording,
+    load_truth,
+    save_estimate,
+    save_recording,
+    save_truth,
+)
+from limbtrack.model import load_model
+from limbtrack.params import ALGORITHMS, TrackerParams
+from limbtrack.simulation import SCENARIOS, simulate
+from limbtrack.tracking import track
+
+try:
+    __version__ = _version("limbtrack")
+except _PackageNotFoundError:
+    __version__ = "unknown"
+
+__all__ = [
+    "ALGORITHMS",
+    "SCENARIOS",
+    "Estimate",
+    "Evaluation",
+    "Model",
+    "Recording",
+    "RecordingError",
+    "Tracker",
+    "TrackerParams",
+    "correlation",
+    "evaluate",
+    "load_estimate",
+    "load_model",
+    "load_recording",
+    "load_truth",
+    "rmse",
+    "save_estimate",
+    "save_recording",
+    "save_truth",
+    "simulate",
+    "track",
+]

@@ -1,0 +1,5 @@
+import sys
+
+from limbtrack.cli import main
+
+sys.exit(main())

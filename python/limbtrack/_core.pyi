@@ -1,0 +1,145 @@
+"""The compiled core: kinematic models, measurement model, trackers and simulator.
+
+Every function raises ``ValueError`` with a message on bad input. Arrays are float64; the
+state of an n-joint model is ``q1..qn, dq1..dqn, ddq1..ddqn`` (rad, rad/s, rad/s^2), in the
+order of :meth:`Model.state_columns`.
+"""
+
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+_Array = npt.NDArray[np.float64]
+_ArrayLike = npt.ArrayLike
+
+class Model:
+    """A kinematic chain (standard Denavit-Hartenberg) with IMUs rigidly attached to links."""
+
+    @staticmethod
+    def builtin(name: str) -> Model:
+        """A builtin model such as ``"arm5"``; ``ValueError`` naming the known ones otherwise."""
+
+    @staticmethod
+    def builtin_names() -> list[str]:
+        """Names of the builtin models."""
+
+    @staticmethod
+    def from_toml(text: str) -> Model:
+        """A model from TOML text.
+
+        A malformed model is a ``ValueError`` whose message starts with its position,
+        ``"line 3, column 5: ..."``.
+        """
+
+    def to_toml(self) -> str:
+        """The model as TOML text that :meth:`from_toml` reads back."""
+
+    @property
+    def name(self) -> str:
+        """The model's name, e.g. ``"arm5"``."""
+
+    @property
+    def n_joints(self) -> int:
+        """Number of joints n; the state has 3n entries."""
+
+    @property
+    def joint_names(self) -> list[str]:
+        """Joint names in chain order, e.g. ``["q1", ..., "q5"]``."""
+
+    @property
+    def joint_labels(self) -> list[str]:
+        """Human-readable joint descriptions, in chain order."""
+
+    @property
+    def sensor_names(self) -> list[str]:
+        """Sensor names in model order, e.g. ``["upperarm", "forearm"]``."""
+
+    def channels(self, sensor: str) -> list[str]:
+        """Channels of a sensor: a subset of ``["gyr", "acc", "mag"]``, in that order."""
+
+    def measurement_columns(self) -> list[str]:
+        """Names of the measurement vector's entries, ``"<sensor>_<channel>_<axis>"``, ordered
+        by sensor, then channel, then axis x, y, z."""
+
+    def state_columns(self) -> list[str]:
+        """Names of the state vector's entries: ``q1..qn, dq1..dqn, ddq1..ddqn``."""
+
+    def depends_on(self, sensor: str) -> list[int]:
+        """0-based indices of the joints whose motion moves the sensor."""
+
+    def measure(self, q: _ArrayLike, dq: _ArrayLike, ddq: _ArrayLike) -> _Array:
+        """Noise-free sensor readings: q, dq, ddq of shape (N, n) give (N, m) readings in
+        :meth:`measurement_columns` order (gyr rad/s, acc m/s^2 specific force, mag unit-free
+        field direction, each in the sensor's frame)."""
+
+class Tracker:
+    """A recursive estimator of the joint state from sensor readings.
+
+    Args:
+        model: the kinematic model.
+        algorithm: ``"ukf"``, ``"s2s1"``, ``"s2s1s2"``, ``"s2s1s2-replace"``, or
+            ``"schedule"`` (then ``params["schedule"]`` lists the sensors in update order).
+        params: optional settings, each defaulting in the core: ``process_noise``
+            (white-jerk spectral density, rad^2/s^5, one float or one per joint),
+            ``gyr_noise``, ``acc_noise``, ``mag_noise`` (noise std), ``sensor_noise``
+            (``{sensor: {channel: std}}``), ``alpha``, ``beta``, ``kappa`` (unscented
+            transform), ``linearization_error`` (bool), ``schedule`` (list of sensor names),
+            ``reapply`` (``"add"`` or ``"replace"``), ``init`` (``"samples"``, ``"zero"`` or
+            ``"state"``), ``init_window`` (s), ``x0`` (state in :meth:`Model.state_columns`
+            order), ``init_std`` (``[q, dq, ddq]`` std). An unknown key is a ``ValueError``
+            naming it. :class:`limbtrack.TrackerParams` documents each.
+    """
+
+    def __init__(
+        self, model: Model, algorithm: str = "s2s1s2", params: dict[str, Any] | None = None
+    ) -> None: ...
+    def run(self, t: _ArrayLike, z: _ArrayLike) -> tuple[_Array, _Array]:
+        """Process samples t (N,) with readings z (N, m), continuing from the current state.
+
+        Returns the state mean and marginal standard deviation after each sample, each
+        (N, 3n). Running consecutive chunks gives the same result as one call on all.
+        """
+
+    def step(self, t: float, z: _ArrayLike) -> tuple[_Array, _Array]:
+        """Process one sample (readings of shape (m,)); returns mean and std, each (3n,)."""
+
+    @property
+    def mean(self) -> _Array | None:
+        """Current state mean, (3n,); None before the first sample."""
+
+    @property
+    def covariance(self) -> _Array | None:
+        """Current state covariance, (3n, 3n); None before the first sample."""
+
+    @property
+    def time(self) -> float | None:
+        """Time of the last sample processed; None before the first."""
+
+    @property
+    def samples_seen(self) -> int:
+        """Number of samples processed so far."""
+
+def simulate(
+    model: Model,
+    scenario: str = "paper",
+    duration: float = 60.0,
+    rate_hz: float = 100.0,
+    seed: int = 0,
+    options: dict[str, Any] | None = None,
+    time_jitter: float = 0.0,
+) -> tuple[_Array, _Array, _Array]:
+    """Simulate a session; returns times t (N,), readings z (N, m) and the true state (N, 3n).
+
+    ``scenario`` is ``"paper"``, ``"static"``, ``"functional"`` or ``"random"``. Options:
+    ``gamma`` (paper motion speed, rad/s), ``bandwidth`` (random motion, Hz), ``pose``
+    (joint angles of the static scenario, rad), ``gyr_noise``, ``acc_noise``, ``mag_noise``
+    (noise std), ``gyr_bias`` (std of a random constant bias, or the bias itself as three
+    values, rad/s). ``time_jitter`` shifts each time stamp at random by up to that fraction
+    of the step (< 0.5). The same arguments give the same result.
+    """
+
+#: Names accepted as ``Tracker(model, algorithm)``.
+ALGORITHMS: list[str]
+#: Names accepted as ``simulate(model, scenario)``.
+SCENARIOS: list[str]

@@ -1,0 +1,677 @@
+"""Reading and writing recordings, estimates and ground-truth trajectories as CSV.
+
+A recording has one header line and one row per sample::
+
+    t,upperarm_gyr_x,upperarm_gyr_y,...,forearm_mag_z
+
+with measurement columns named ``<sensor>_<gyr|acc|mag>_<x|y|z>``. An estimate or a ground
+truth has ``t`` followed by the model's state columns (``q1..qn, dq1..dqn, ddq1..ddqn``); an
+estimate adds one ``<col>_std`` column per state column.
+
+Every path argument also accepts ``"-"`` (standard input or output) or an open text file.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io as _io
+import operator
+import os
+import stat
+import sys
+import tempfile
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from typing import IO, TYPE_CHECKING, Union
+
+import numpy as np
+
+if TYPE_CHECKING:
+    import pandas
+
+    from limbtrack._core import Model
+
+__all__ = [
+    "PathOrFile",
+    "RecordingError",
+    "Recording",
+    "Estimate",
+    "load_recording",
+    "save_recording",
+    "load_estimate",
+    "save_estimate",
+    "load_truth",
+    "save_truth",
+    "open_output",
+]
+
+PathOrFile = Union[str, "os.PathLike[str]", IO[str]]
+
+CHANNELS = ("gyr", "acc", "mag")
+AXES = ("x", "y", "z")
+STD_SUFFIX = "_std"
+
+
+class RecordingError(ValueError):
+    """A CSV file that cannot be read as a recording, estimate or truth.
+
+    The message names the file and, where they are known, the line and the column, and says
+    how to fix the file. The same facts are kept as attributes for programs.
+    """
+
+    def __init__(
+        self,
+        source: str,
+        problem: str,
+        *,
+        line: int | None = None,
+        column: str | None = None,
+        column_number: int | None = None,
+        fix: str | None = None,
+    ) -> None:
+        self.source = source
+        self.problem = problem
+        self.line = line
+        self.column = column
+        self.column_number = column_number
+        self.fix = fix
+        where = [source]
+        if line is not None:
+            where.append(f"line {line}")
+        if column is not None:
+            where.append(
+                f"column {column_number} {column!r}" if column_number else f"column {column!r}"
+            )
+        message = ", ".join(where[1:])
+        message = f"{source}: {message + ': ' if message else ''}{problem}"
+        if fix:
+            message += f"; {fix}"
+        super().__init__(message)
+
+
+@dataclass
+class Recording:
+    """Sensor readings of one session.
+
+    Attributes:
+        t: sample times [s], shape (N,), strictly increasing.
+        z: readings, shape (N, m), one column per entry of ``columns``.
+        columns: measurement column names, ``<sensor>_<gyr|acc|mag>_<x|y|z>``; after
+            :func:`load_recording` they follow ``model.measurement_columns()``.
+        source: where the recording came from (a file name, ``"<stdin>"``, ``"simulate"``).
+    """
+
+    t: np.ndarray
+    z: np.ndarray
+    columns: list[str]
+    source: str | None = None
+
+    def __post_init__(self) -> None:
+        self.t = np.ascontiguousarray(self.t, dtype=np.float64)
+        self.z = np.ascontiguousarray(self.z, dtype=np.float64)
+        self.columns = list(self.columns)
+        if self.t.ndim != 1:
+            raise ValueError(f"Recording.t must be one-dimensional, got shape {self.t.shape}")
+        if self.z.ndim != 2 or self.z.shape != (len(self.t), len(self.columns)):
+            raise ValueError(
+                f"Recording.z must have shape (len(t), len(columns)) = "
+                f"({len(self.t)}, {len(self.columns)}), got {self.z.shape}"
+            )
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def column(self, name: str) -> np.ndarray:
+        """The readings of one column, e.g. ``rec.column("forearm_gyr_z")``."""
+        try:
+            return self.z[:, self.columns.index(name)]
+        except ValueError:
+            raise KeyError(f"no column {name!r}; columns are {', '.join(self.columns)}") from None
+
+    def select(self, columns: Sequence[str]) -> Recording:
+        """The same recording with its columns in the given order (e.g. a model's)."""
+        missing = [c for c in columns if c not in self.columns]
+        if missing:
+            raise ValueError(
+                f"recording{_from(self.source)} lacks the columns {', '.join(missing)}"
+            )
+        index = [self.columns.index(c) for c in columns]
+        return Recording(self.t, self.z[:, index], list(columns), self.source)
+
+    def to_pandas(self) -> pandas.DataFrame:
+        """A DataFrame indexed by ``t`` with one column per measurement (needs pandas)."""
+        pd = _import_pandas()
+        return pd.DataFrame(self.z, index=pd.Index(self.t, name="t"), columns=self.columns)
+
+
+@dataclass
+class Estimate:
+    """A joint-state trajectory: a tracker's estimate, or a ground truth when ``std`` is None.
+
+    Attributes:
+        t: sample times [s], shape (N,).
+        mean: state, shape (N, 3n), columns ``q1..qn, dq1..dqn, ddq1..ddqn`` in rad, rad/s,
+            rad/s^2.
+        std: marginal standard deviation of each state column, same shape and units as
+            ``mean``, or None for a ground truth.
+        columns: state column names, in the order of ``mean``'s columns.
+        source: where the trajectory came from.
+    """
+
+    t: np.ndarray
+    mean: np.ndarray
+    std: np.ndarray | None
+    columns: list[str]
+    source: str | None = None
+
+    def __post_init__(self) -> None:
+        self.t = np.ascontiguousarray(self.t, dtype=np.float64)
+        self.mean = np.ascontiguousarray(self.mean, dtype=np.float64)
+        if self.std is not None:
+            self.std = np.ascontiguousarray(self.std, dtype=np.float64)
+        self.columns = list(self.columns)
+        if len(self.columns) % 3:
+            raise ValueError(
+                f"an estimate needs 3 state columns per joint (q, dq, ddq), "
+                f"got {len(self.columns)}"
+            )
+        shape = (len(self.t), len(self.columns))
+        if self.mean.shape != shape:
+            raise ValueError(f"Estimate.mean must have shape {shape}, got {self.mean.shape}")
+        if self.std is not None and self.std.shape != shape:
+            raise ValueError(f"Estimate.std must have shape {shape}, got {self.std.shape}")
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.columns) // 3
+
+    @property
+    def joint_names(self) -> list[str]:
+        return self.columns[: self.n_joints]
+
+    @property
+    def q(self) -> np.ndarray:
+        """Joint angles [rad], shape (N, n); a view of ``mean``."""
+        return self.mean[:, : self.n_joints]
+
+    @property
+    def dq(self) -> np.ndarray:
+        """Joint velocities [rad/s], shape (N, n); a view of ``mean``."""
+        n = self.n_joints
+        return self.mean[:, n : 2 * n]
+
+    @property
+    def ddq(self) -> np.ndarray:
+        """Joint accelerations [rad/s^2], shape (N, n); a view of ``mean``."""
+        return self.mean[:, 2 * self.n_joints :]
+
+    def column(self, name: str) -> np.ndarray:
+        """One state column by name, e.g. ``est.column("dq2")``."""
+        try:
+            return self.mean[:, self.columns.index(name)]
+        except ValueError:
+            raise KeyError(f"no column {name!r}; columns are {', '.join(self.columns)}") from None
+
+    def to_pandas(self) -> pandas.DataFrame:
+        """A DataFrame indexed by ``t``: the state columns, then ``<col>_std`` (needs pandas)."""
+        pd = _import_pandas()
+        data, columns = self.mean, list(self.columns)
+        if self.std is not None:
+            data = np.hstack([self.mean, self.std])
+            columns += [c + STD_SUFFIX for c in self.columns]
+        return pd.DataFrame(data, index=pd.Index(self.t, name="t"), columns=columns)
+
+
+def _import_pandas():  # type: ignore[no-untyped-def]
+    try:
+        import pandas
+    except ImportError:
+        raise ImportError(
+            "to_pandas() needs pandas: pip install 'limbtrack[pandas]'"
+        ) from None
+    return pandas
+
+
+def _from(source: str | None) -> str:
+    return f" from {source}" if source else ""
+
+
+# ---------------------------------------------------------------------------------------------
+# Reading
+
+
+@contextlib.contextmanager
+def _open_input(path_or_file: PathOrFile) -> Iterator[tuple[IO[str], str]]:
+    if isinstance(path_or_file, str) and path_or_file == "-":
+        yield sys.stdin, "<stdin>"
+    elif isinstance(path_or_file, (str, os.PathLike)):
+        path = os.fspath(path_or_file)
+        # utf-8-sig drops the byte-order mark that spreadsheet programs put in front of the header.
+        with open(path, newline="", encoding="utf-8-sig") as f:
+            yield f, path
+    else:
+        stream = path_or_file
+        name = getattr(stream, "name", None)
+        source = name if isinstance(name, str) else "<stream>"
+        if isinstance(stream, (_io.RawIOBase, _io.BufferedIOBase)):
+            text = _io.TextIOWrapper(stream, encoding="utf-8-sig", newline="")
+            try:
+                yield text, source
+            finally:
+                # Hand the caller's binary stream back open.
+                text.detach()
+        else:
+            yield stream, source
+
+
+@dataclass
+class _Header:
+    source: str
+    names: list[str]
+    line: int
+
+    def error(self, problem: str, *, line: int | None = None, col: int | None = None,
+              fix: str | None = None) -> RecordingError:
+        return RecordingError(
+            self.source,
+            problem,
+            line=self.line if line is None else line,
+            column=self.names[col] if col is not None else None,
+            column_number=col + 1 if col is not None else None,
+            fix=fix,
+        )
+
+
+_BLOCK_ROWS = 8192
+
+
+def _read_table(
+    path_or_file: PathOrFile,
+    example_header: str,
+    select: Callable[[_Header], list[int]],
+) -> tuple[_Header, np.ndarray, np.ndarray]:
+    """Read a CSV file whose header ``select`` validates and maps to the columns to keep.
+
+    Returns the header, the kept columns of every row as floats (validated to be finite)
+    and the line number of every row. Rows are converted in blocks so that a long recording
+    never sits in memory as text.
+    """
+    with _open_input(path_or_file) as (f, source):
+        reader = csv.reader(f)
+        header: _Header | None = None
+        columns: list[int] = []
+        width = 0
+        pick: Callable[[list[str]], Sequence[str]] = list
+        block: list[Sequence[str]] = []
+        block_lines: list[int] = []
+        values: list[np.ndarray] = []
+        lines: list[int] = []
+
+        def convert() -> None:
+            assert header is not None
+            values.append(_convert_block(header, columns, block, block_lines))
+            lines.extend(block_lines)
+            block.clear()
+            block_lines.clear()
+
+        try:
+            for row in reader:
+                if not row or all(not cell.strip() for cell in row):
+                    continue
+                if header is None:
+                    names = [cell.strip().lstrip("\ufeff") for cell in row]
+                    header = _Header(source, names, reader.line_num)
+                    _check_header(header, example_header)
+                    columns = select(header)
+                    pick = _picker(columns)
+                    width = len(names)
+                    continue
+                if len(row) != width:
+                    raise header.error(
+                        f"{len(row)} field{'s' if len(row) != 1 else ''}, but the header "
+                        f"has {width} columns",
+                        line=reader.line_num,
+                        fix="every row needs one value per header column (look for a "
+                        "missing or extra comma)",
+                    )
+                block.append(pick(row))
+                block_lines.append(reader.line_num)
+                if len(block) == _BLOCK_ROWS:
+                    convert()
+        except csv.Error as e:
+            raise RecordingError(
+                source, f"not a valid CSV file ({e})", line=reader.line_num or None
+            ) from None
+        except UnicodeDecodeError as e:
+            raise RecordingError(
+                source,
+                f"not a UTF-8 text file (undecodable byte at offset {e.start})",
+                fix="a recording must be a comma-separated text file",
+            ) from None
+        if header is None:
+            raise RecordingError(
+                source,
+                "the file is empty",
+                fix=f"expected a header line such as '{example_header}' and one row per sample",
+            )
+        if block:
+            convert()
+    if not lines:
+        raise header.error(
+            "the file has a header but no data rows",
+            fix="add one row per sample below the header",
+        )
+    return header, np.concatenate(values), np.asarray(lines)
+
+
+def _picker(columns: list[int]) -> Callable[[list[str]], Sequence[str]]:
+    if len(columns) == 1:
+        only = columns[0]
+        return lambda row: (row[only],)
+    return operator.itemgetter(*columns)  # type: ignore[return-value]
+
+
+def _convert_block(
+    header: _Header, columns: list[int], block: list[Sequence[str]], lines: list[int]
+) -> np.ndarray:
+    try:
+        values = np.array(block, dtype=np.float64)
+    except ValueError:
+        # numpy does not say where the bad cell is; find it for the message.
+        for row, line in zip(block, lines, strict=True):
+            for k, text in enumerate(row):
+                if not _is_number(text):
+                    problem = "empty cell" if not text.strip() else f"{text!r} is not a number"
+                    raise header.error(
+                        problem, line=line, col=columns[k],
+                        fix="every cell must be a decimal number such as 0.25 or -1.5e-3",
+                    ) from None
+        raise
+    values = values.reshape(len(block), len(columns))
+    bad = ~np.isfinite(values)
+    if bad.any():
+        r, k = (int(i) for i in np.argwhere(bad)[0])
+        raise header.error(
+            f"value {block[r][k].strip()!r} is not finite",
+            line=lines[r], col=columns[k],
+            fix="fill in or drop the samples with missing readings",
+        )
+    return values
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _check_header(header: _Header, example_header: str) -> None:
+    names = header.names
+    if all(_is_number(cell) for cell in names):
+        raise header.error(
+            "the first line holds numbers, not column names",
+            fix=f"the file needs a header line naming its columns, such as '{example_header}'",
+        )
+    for i, name in enumerate(names):
+        if not name:
+            raise header.error(
+                "empty column name", col=i, fix="every column needs a name in the header"
+            )
+    first: dict[str, int] = {}
+    for i, name in enumerate(names):
+        if name in first:
+            raise header.error(
+                f"column {name!r} appears twice (columns {first[name] + 1} and {i + 1})",
+                fix="each column must appear once; remove or rename one of them",
+            )
+        first[name] = i
+
+
+def _check_required(header: _Header, required: Sequence[str], what: str) -> list[int]:
+    missing = [c for c in required if c not in header.names]
+    if missing:
+        raise header.error(
+            f"missing {'column' if len(missing) == 1 else f'{len(missing)} columns'}: "
+            f"{', '.join(missing)}",
+            fix=f"{what} needs the columns {_abbreviate(required)}",
+        )
+    return [header.names.index(c) for c in required]
+
+
+def _abbreviate(names: Sequence[str], limit: int = 8) -> str:
+    if len(names) <= limit:
+        return ", ".join(names)
+    return ", ".join(names[: limit - 2]) + ", ..., " + names[-1]
+
+
+def _check_time(header: _Header, t: np.ndarray, lines: np.ndarray, t_col: int) -> None:
+    step = np.diff(t)
+    bad = np.flatnonzero(step <= 0)
+    if bad.size:
+        r = int(bad[0]) + 1
+        relation = "repeats" if step[r - 1] == 0 else "comes before"
+        now, before = float(t[r]), float(t[r - 1])
+        raise header.error(
+            f"time t = {now!r} {relation} the previous sample's t = {before!r} "
+            f"(line {lines[r - 1]})",
+            line=int(lines[r]), col=t_col,
+            fix="samples must be in strictly increasing time order (sort the rows or drop "
+            "repeated samples)",
+        )
+
+
+def load_recording(path_or_file: PathOrFile, model: Model) -> Recording:
+    """Read a recording CSV for ``model``.
+
+    The columns may come in any order; the returned recording's columns follow
+    ``model.measurement_columns()``. Raises :class:`RecordingError` for a file that is not a
+    valid recording of this model (the message says where and how to fix it), and
+    ``OSError`` for a file that cannot be opened.
+    """
+    wanted = list(model.measurement_columns())
+    example = ",".join(["t", *wanted[:2], "..."])
+    header, values, lines = _read_table(
+        path_or_file, example, lambda h: _check_measurement_header(h, model, wanted)
+    )
+    t = values[:, 0]
+    _check_time(header, t, lines, header.names.index("t"))
+    return Recording(t, values[:, 1:], wanted, header.source)
+
+
+def _check_measurement_header(header: _Header, model: Model, wanted: list[str]) -> list[int]:
+    sensors = list(model.sensor_names)
+    unknown_form: list[int] = []
+    unknown_sensor: dict[str, list[int]] = {}
+    unknown_channel: dict[tuple[str, str], list[int]] = {}
+    for i, name in enumerate(header.names):
+        if name == "t" or name in wanted:
+            continue
+        parts = name.rsplit("_", 2)
+        if len(parts) != 3 or parts[1] not in CHANNELS or parts[2] not in AXES:
+            unknown_form.append(i)
+        elif parts[0] not in sensors:
+            unknown_sensor.setdefault(parts[0], []).append(i)
+        else:
+            unknown_channel.setdefault((parts[0], parts[1]), []).append(i)
+    if unknown_form:
+        i = unknown_form[0]
+        others = [repr(header.names[j]) for j in unknown_form[1:]]
+        more = f" (nor are {', '.join(others)})" if others else ""
+        raise header.error(
+            f"{header.names[i]!r} is not a measurement column{more}",
+            col=i,
+            fix="columns are 't' and '<sensor>_<gyr|acc|mag>_<x|y|z>'; remove or rename it",
+        )
+    if unknown_sensor:
+        sensor, cols = next(iter(unknown_sensor.items()))
+        others = [repr(s) for s in unknown_sensor if s != sensor]
+        also = f" (nor {', '.join(others)})" if others else ""
+        raise header.error(
+            f"model {model.name!r} has no sensor {sensor!r}{also}; its sensors are "
+            f"{', '.join(sensors)}",
+            col=cols[0],
+            fix="remove the columns of that sensor or use a model that has it",
+        )
+    if unknown_channel:
+        (sensor, channel), cols = next(iter(unknown_channel.items()))
+        raise header.error(
+            f"sensor {sensor!r} of model {model.name!r} has no {channel!r} channel; it has "
+            f"{', '.join(model.channels(sensor))}",
+            col=cols[0],
+            fix="remove those columns or use a model whose sensor has that channel",
+        )
+    return _check_required(header, ["t", *wanted], f"model {model.name!r}")
+
+
+def _state_columns_from_header(header: _Header) -> list[str]:
+    names = set(header.names)
+    joints = [
+        c
+        for c in header.names
+        if c != "t" and not c.endswith(STD_SUFFIX) and "d" + c in names and "dd" + c in names
+    ]
+    if not joints:
+        raise header.error(
+            "no joint state columns found",
+            fix="expected 't' followed by q1,...,qn, dq1,...,dqn, ddq1,...,ddqn",
+        )
+    return joints + ["d" + j for j in joints] + ["dd" + j for j in joints]
+
+
+def _load_states(path_or_file: PathOrFile, model: Model | None, with_std: bool) -> Estimate:
+    what = "an estimate" if with_std else "a state trajectory"
+    state: list[str] = []
+
+    def select(header: _Header) -> list[int]:
+        _check_required(header, ["t"], what)
+        state.extend(
+            model.state_columns() if model is not None else _state_columns_from_header(header)
+        )
+        required = ["t", *state]
+        if with_std:
+            _check_required(header, required, what)
+            required += [c + STD_SUFFIX for c in state]
+            if not any(c + STD_SUFFIX in header.names for c in state):
+                raise header.error(
+                    f"no standard deviation columns (such as {state[0] + STD_SUFFIX!r})",
+                    fix="an estimate has one '<column>_std' per state column; read a ground "
+                    "truth with load_truth instead",
+                )
+        return _check_required(header, required, what)
+
+    if model is not None:
+        example = ",".join(["t", *model.state_columns()[:2], "..."])
+    else:
+        example = "t,q1,q2,...,dq1,...,ddq1,..."
+    header, values, lines = _read_table(path_or_file, example, select)
+    t = values[:, 0]
+    _check_time(header, t, lines, header.names.index("t"))
+    n = len(state)
+    std = values[:, 1 + n :] if with_std else None
+    return Estimate(t, values[:, 1 : 1 + n], std, state, header.source)
+
+
+def load_estimate(path_or_file: PathOrFile, model: Model | None = None) -> Estimate:
+    """Read an estimate CSV: ``t``, the state columns, then one ``<col>_std`` per state column.
+
+    With a model, the state columns are ``model.state_columns()``; without one they are
+    taken from the header (``X``, ``dX``, ``ddX`` for each joint ``X``). Other columns are
+    ignored.
+    """
+    return _load_states(path_or_file, model, with_std=True)
+
+
+def load_truth(path_or_file: PathOrFile, model: Model | None = None) -> Estimate:
+    """Read a ground-truth CSV: ``t`` and the state columns; the result's ``std`` is None.
+
+    Extra columns are ignored, so an estimate file can serve as the reference too.
+    """
+    return _load_states(path_or_file, model, with_std=False)
+
+
+# ---------------------------------------------------------------------------------------------
+# Writing
+
+
+def _default_mode() -> int:
+    # mkstemp creates files readable by the owner only; give the output the mode a plain
+    # open() would have.
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
+@contextlib.contextmanager
+def open_output(path_or_file: PathOrFile) -> Iterator[IO[str]]:
+    """A text stream for writing a CSV file.
+
+    ``"-"`` writes to standard output and an open file is written as is. A path is written
+    to a temporary file in the same directory that replaces the path only once everything
+    has been written, so a failure leaves any existing file untouched and no partial file.
+    """
+    if isinstance(path_or_file, str) and path_or_file == "-":
+        yield sys.stdout
+        sys.stdout.flush()
+        return
+    if not isinstance(path_or_file, (str, os.PathLike)):
+        yield path_or_file
+        return
+    path = os.fspath(path_or_file)
+    directory = os.path.dirname(os.path.abspath(path))
+    try:
+        mode = stat.S_IMODE(os.stat(path).st_mode)
+    except FileNotFoundError:
+        mode = _default_mode()
+    if os.path.isdir(path):
+        raise IsADirectoryError(21, "Is a directory", path)
+    try:
+        fd, tmp = tempfile.mkstemp(
+            dir=directory, prefix=f".{os.path.basename(path)}.", suffix=".tmp"
+        )
+    except OSError as e:
+        raise type(e)(e.errno, e.strerror, path) from None
+    try:
+        with os.fdopen(fd, "w", newline="", encoding="utf-8") as f:
+            yield f
+        os.chmod(tmp, mode)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def _write_table(
+    path_or_file: PathOrFile, header: Sequence[str], t: np.ndarray, *blocks: np.ndarray
+) -> None:
+    data = np.column_stack([np.asarray(t, dtype=np.float64), *blocks])
+    with open_output(path_or_file) as f:
+        # csv.writer formats floats with repr(), the shortest text that reads back to the
+        # identical double.
+        writer = csv.writer(f, lineterminator="\n")
+        writer.writerow(header)
+        writer.writerows(data.tolist())
+
+
+def save_recording(path_or_file: PathOrFile, recording: Recording) -> None:
+    """Write a recording CSV; the values read back bit for bit."""
+    _write_table(path_or_file, ["t", *recording.columns], recording.t, recording.z)
+
+
+def save_estimate(path_or_file: PathOrFile, estimate: Estimate) -> None:
+    """Write an estimate CSV: ``t``, the state columns, then one ``<col>_std`` each."""
+    if estimate.std is None:
+        raise ValueError("this trajectory has no standard deviations; write it with save_truth")
+    header = ["t", *estimate.columns, *(c + STD_SUFFIX for c in estimate.columns)]
+    _write_table(path_or_file, header, estimate.t, estimate.mean, estimate.std)
+
+
+def save_truth(path_or_file: PathOrFile, truth: Estimate) -> None:
+    """Write a state trajectory CSV: ``t`` and the state columns (any std is left out)."""
+    _write_table(path_or_file, ["t", *truth.columns], truth.t, truth.mean)

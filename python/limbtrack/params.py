@@ -1,0 +1,137 @@
+"""Typed tracker settings, converted to the keyword dictionary that :class:`Tracker` takes."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields
+from typing import Any, Literal
+
+import numpy as np
+
+__all__ = ["TrackerParams", "ALGORITHMS"]
+
+#: Tracker algorithms: an unscented Kalman filter on the whole chain (``"ukf"``), and
+#: Gaussian message passing that updates the chain with one sensor at a time: the forearm
+#: then the upper arm (``"s2s1"``), the same followed by the forearm again, adding its
+#: information once more (``"s2s1s2"``) or replacing its first update
+#: (``"s2s1s2-replace"``), or any order of sensors given as ``schedule`` (``"schedule"``).
+ALGORITHMS = ("ukf", "s2s1", "s2s1s2", "s2s1s2-replace", "schedule")
+
+_REAPPLY = ("add", "replace")
+_INIT = ("samples", "zero", "state")
+
+
+@dataclass
+class TrackerParams:
+    """Settings of a :class:`Tracker`; every field left at None takes the core's default.
+
+    Angles are in rad, time in s. Noise levels are standard deviations, not variances.
+    """
+
+    #: Process noise: spectral density of the white jerk (third derivative of the joint
+    #: angle) driving each joint, rad^2/s^5; one number for all joints or one per joint in
+    #: model order. Larger values let the estimate follow faster motion, and noisier readings.
+    process_noise: float | Sequence[float] | None = None
+    #: Gyroscope noise, rad/s (std), for every sensor unless ``sensor_noise`` says otherwise.
+    gyr_noise: float | None = None
+    #: Accelerometer noise, m/s^2 (std).
+    acc_noise: float | None = None
+    #: Magnetometer noise, unit-free (std of each component of the unit field direction).
+    mag_noise: float | None = None
+    #: Per-sensor, per-channel noise overriding the three above, e.g.
+    #: ``{"forearm": {"acc": 0.5}}``; same units.
+    sensor_noise: Mapping[str, Mapping[str, float]] | None = None
+    #: Unscented transform spread of the sigma points (dimensionless, 0 < alpha <= 1;
+    #: default 1).
+    alpha: float | None = None
+    #: Unscented transform prior-distribution parameter (default 2, optimal for Gaussians).
+    beta: float | None = None
+    #: Unscented transform secondary scaling parameter (default 0).
+    kappa: float | None = None
+    #: Add each unscented update's linearization error to the measurement noise, which makes
+    #: one message-passing update equal to the UKF update for that sensor.
+    linearization_error: bool | None = None
+    #: Sensor names updated in turn at each sample (with algorithm ``"schedule"``), e.g.
+    #: ``["forearm", "upperarm", "forearm"]``.
+    schedule: Sequence[str] | None = None
+    #: How a sensor that appears again in the schedule is used: ``"add"`` its information
+    #: once more, or ``"replace"`` its earlier update.
+    reapply: Literal["add", "replace"] | None = None
+    #: Initial state: joint angles fitted to the gravity and field directions over the first
+    #: ``init_window`` seconds with zero velocity and acceleration (``"samples"``, the
+    #: default), all zero (``"zero"``), or ``x0`` (``"state"``).
+    init: Literal["samples", "zero", "state"] | None = None
+    #: Length of the start of the recording used by ``init="samples"``, s (default 0.1).
+    init_window: float | None = None
+    #: Initial state in ``model.state_columns()`` order (rad, rad/s, rad/s^2).
+    x0: Sequence[float] | np.ndarray | None = None
+    #: Initial standard deviations of joint angle, velocity and acceleration
+    #: (rad, rad/s, rad/s^2).
+    init_std: Sequence[float] | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("gyr_noise", "acc_noise", "mag_noise"):
+            _check_positive(name, getattr(self, name))
+        if self.init_window is not None and not (
+            math.isfinite(self.init_window) and self.init_window >= 0
+        ):
+            raise ValueError(f"init_window must be >= 0 s, not {self.init_window!r}")
+        if self.process_noise is not None:
+            values = (
+                [self.process_noise]
+                if isinstance(self.process_noise, (int, float))
+                else list(self.process_noise)
+            )
+            for v in values:
+                _check_positive("process_noise", v)
+        if self.sensor_noise is not None:
+            for sensor, channels in self.sensor_noise.items():
+                for channel, std in channels.items():
+                    _check_positive(f"sensor_noise[{sensor!r}][{channel!r}]", std)
+        if self.reapply is not None and self.reapply not in _REAPPLY:
+            raise ValueError(f"reapply must be one of {', '.join(_REAPPLY)}, not {self.reapply!r}")
+        if self.init is not None and self.init not in _INIT:
+            raise ValueError(f"init must be one of {', '.join(_INIT)}, not {self.init!r}")
+        if self.init == "state" and self.x0 is None:
+            raise ValueError("init='state' needs x0, the initial state")
+        if self.init_std is not None and len(self.init_std) != 3:
+            raise ValueError(
+                "init_std holds three standard deviations: joint angle, velocity, acceleration"
+            )
+        if isinstance(self.schedule, str):
+            raise ValueError("schedule is a list of sensor names, e.g. ['forearm', 'upperarm']")
+
+    @classmethod
+    def from_dict(cls, params: Mapping[str, Any]) -> TrackerParams:
+        """The settings of a params dictionary; an unknown key is a ``ValueError`` naming it."""
+        known = {f.name for f in fields(cls)}
+        unknown = [k for k in params if k not in known]
+        if unknown:
+            raise ValueError(
+                f"unknown tracker parameter {', '.join(map(repr, unknown))}; known: "
+                f"{', '.join(sorted(known))}"
+            )
+        return cls(**params)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The params dictionary for :class:`Tracker`, without the fields left at None."""
+        out: dict[str, Any] = {}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if value is None:
+                continue
+            # Plain lists: the core reads sequences of numbers, not arrays.
+            if f.name in ("x0", "process_noise") and not isinstance(value, (int, float)):
+                value = [float(v) for v in np.asarray(value, dtype=np.float64).ravel()]
+            elif f.name in ("schedule", "init_std"):
+                value = list(value)
+            elif f.name == "sensor_noise":
+                value = {s: dict(c) for s, c in value.items()}
+            out[f.name] = value
+        return out
+
+
+def _check_positive(name: str, value: float | None) -> None:
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise ValueError(f"{name} must be a positive standard deviation, not {value!r}")

@@ -1,0 +1,11 @@
+#!/usr/bin/env bash
+# The whole test suite from a fresh checkout: builds and installs the package into .venv
+# (Rust extension included), then runs the Rust tests and the Python tests.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+python3 -m venv .venv
+. .venv/bin/activate
+python -m pip install --quiet --upgrade pip
+python -m pip install --quiet '.[test]'
+cargo test -p limbtrack-core --release
+python -m pytest -q tests

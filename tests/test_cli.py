@@ -1,0 +1,262 @@
+import csv
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from limbtrack import Model, load_estimate, load_recording, load_truth
+from limbtrack.cli import main
+
+LIMBTRACK = [sys.executable, "-m", "limbtrack"]
+
+
+def run(*args, stdin=None, cwd=None):
+    return subprocess.run(
+        [*LIMBTRACK, *map(str, args)], input=stdin, capture_output=True, text=True, cwd=cwd,
+        timeout=300,
+    )
+
+
+def assert_clean_error(result, *fragments):
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr
+    assert result.stderr.startswith("limbtrack: error: ") or "error:" in result.stderr
+    for fragment in fragments:
+        assert fragment in result.stderr, result.stderr
+
+
+@pytest.fixture(scope="module")
+def simulated(tmp_path_factory):
+    """A short simulated recording and its truth, written by the command line."""
+    folder = tmp_path_factory.mktemp("sim")
+    result = run("simulate", "--duration", 8, "--seed", 4, "-o", folder / "rec.csv",
+                 "--truth", folder / "truth.csv")
+    assert result.returncode == 0, result.stderr
+    assert result.stdout == ""
+    return folder
+
+
+def test_help_explains_itself_with_examples():
+    result = run("--help")
+    assert result.returncode == 0
+    for word in ("simulate", "track", "evaluate", "models", "examples:", "limbtrack track -"):
+        assert word in result.stdout
+    for command in ("simulate", "track", "evaluate", "models"):
+        sub = run(command, "--help")
+        assert sub.returncode == 0, sub.stderr
+        assert "example" in sub.stdout
+
+
+def test_no_command_prints_help_and_fails():
+    result = run()
+    assert result.returncode == 2
+    assert "COMMAND" in result.stderr
+
+
+def test_simulate_writes_recording_and_truth(simulated):
+    arm5 = Model.builtin("arm5")
+    recording = load_recording(simulated / "rec.csv", arm5)
+    truth = load_truth(simulated / "truth.csv", arm5)
+    assert len(recording) == len(truth) == 800
+    np.testing.assert_array_equal(recording.t, truth.t)
+    np.testing.assert_allclose(np.diff(recording.t), 0.01, rtol=1e-9)
+
+
+def test_simulate_is_reproducible_and_seeded(simulated):
+    again = run("simulate", "--duration", 8, "--seed", 4)
+    assert again.returncode == 0, again.stderr
+    assert again.stdout == (simulated / "rec.csv").read_text()
+    other = run("simulate", "--duration", 8, "--seed", 5)
+    assert other.stdout != again.stdout
+
+
+def test_simulate_piped_into_track_then_evaluate(simulated, tmp_path):
+    simulate = subprocess.Popen(
+        [*LIMBTRACK, "simulate", "--duration", "8", "--seed", "4"], stdout=subprocess.PIPE
+    )
+    track = subprocess.run(
+        [*LIMBTRACK, "track", "-"], stdin=simulate.stdout, capture_output=True, text=True,
+        timeout=300,
+    )
+    simulate.stdout.close()
+    assert simulate.wait(timeout=60) == 0
+    assert track.returncode == 0, track.stderr
+    # No terminal: no progress bar either.
+    assert track.stderr == ""
+
+    rows = list(csv.reader(track.stdout.splitlines()))
+    state = list(Model.builtin("arm5").state_columns())
+    assert rows[0] == ["t", *state, *(c + "_std" for c in state)]
+    assert len(rows) == 1 + 800
+
+    estimate_path = tmp_path / "est.csv"
+    estimate_path.write_text(track.stdout)
+    estimate = load_estimate(estimate_path)
+    assert (estimate.std > 0).all()
+
+    from_file = run("track", simulated / "rec.csv", "-o", tmp_path / "est2.csv")
+    assert from_file.returncode == 0, from_file.stderr
+    assert (tmp_path / "est2.csv").read_text() == track.stdout
+
+    evaluated = run("evaluate", estimate_path, "--truth", simulated / "truth.csv", "--skip", 2)
+    assert evaluated.returncode == 0, evaluated.stderr
+    lines = evaluated.stdout.splitlines()
+    assert lines[0].split() == ["joint", "RMSE", "[deg]", "correlation"]
+    joints = {line.split()[0]: line.split()[1:] for line in lines[2:8]}
+    assert list(joints) == ["q1", "q2", "q3", "q4", "q5", "mean"]
+    for joint, (rmse_deg, corr) in joints.items():
+        assert 0 <= float(rmse_deg) < 90
+        # The paper motion holds q3 still: its correlation is undefined.
+        if joint == "q3":
+            assert corr == "n/a"
+        else:
+            assert -1 <= float(corr) <= 1
+    assert "600 samples, first 2 s skipped" in evaluated.stdout
+
+
+def test_track_options_reach_the_tracker(simulated, tmp_path):
+    default = run("track", simulated / "rec.csv")
+    tuned = run("track", simulated / "rec.csv", "--acc-noise", "2.5", "--process-noise",
+                "0.3,0.3,0.3,0.5,0.5")
+    schedule = run("track", simulated / "rec.csv", "--schedule", "forearm,upperarm,forearm",
+                   "--reapply", "add")
+    for result in (default, tuned, schedule):
+        assert result.returncode == 0, result.stderr
+    assert tuned.stdout != default.stdout
+    # s2s1s2 is the forearm, upper-arm, forearm schedule adding the forearm's evidence twice.
+    assert schedule.stdout == default.stdout
+
+
+def test_progress_bar_on_a_terminal(simulated, tmp_path):
+    pty = pytest.importorskip("pty")
+    import fcntl
+    import struct
+    import termios
+    import threading
+
+    controller, terminal = pty.openpty()
+    # A new pseudo-terminal is 0 columns wide, which leaves no room for a bar.
+    fcntl.ioctl(terminal, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))
+    shown = []
+
+    def read_terminal():
+        while True:
+            try:
+                chunk = os.read(controller, 4096)
+            except OSError:  # the other side is closed
+                return
+            if not chunk:
+                return
+            shown.append(chunk)
+
+    reader = threading.Thread(target=read_terminal)
+    reader.start()
+    try:
+        result = subprocess.run(
+            [*LIMBTRACK, "track", str(simulated / "rec.csv"), "-o", str(tmp_path / "est.csv")],
+            stderr=terminal, stdout=subprocess.PIPE, timeout=300,
+        )
+    finally:
+        os.close(terminal)
+        reader.join(timeout=10)
+        os.close(controller)
+    assert result.returncode == 0
+    output = b"".join(shown)
+    assert b"tracking" in output and b"sample" in output, output
+    assert result.stdout == b""
+    assert (tmp_path / "est.csv").exists()
+
+
+def test_bad_recording_exits_2_with_file_line_and_column(simulated, tmp_path):
+    lines = (simulated / "rec.csv").read_text().splitlines()
+    fields = lines[5].split(",")
+    fields[3] = "nan"
+    lines[5] = ",".join(fields)
+    bad = tmp_path / "bad.csv"
+    bad.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "est.csv"
+    result = run("track", bad, "-o", out)
+    assert_clean_error(result, f"{bad}: line 6, column 4 'upperarm_gyr_z'", "not finite")
+    assert result.stderr.startswith("limbtrack: error: ")
+    assert not out.exists()
+    assert os.listdir(tmp_path) == ["bad.csv"]
+
+
+def test_failed_track_leaves_an_existing_output_alone(tmp_path):
+    out = tmp_path / "est.csv"
+    out.write_text("previous\n")
+    (tmp_path / "empty.csv").write_text("")
+    result = run("track", tmp_path / "empty.csv", "-o", out)
+    assert_clean_error(result, "empty.csv: the file is empty")
+    assert out.read_text() == "previous\n"
+
+
+def test_bad_stdin_is_named(tmp_path):
+    result = run("track", "-", stdin="t,upperarm_gyr_x\n0,1\n")
+    assert_clean_error(result, "<stdin>: line 1: missing 17 columns")
+
+
+def test_missing_file():
+    result = run("track", "no/such/rec.csv")
+    assert_clean_error(result, "no/such/rec.csv: No such file or directory")
+
+
+def test_unknown_model_and_bad_toml(tmp_path):
+    assert_clean_error(run("track", "rec.csv", "--model", "leg9"), "unknown model 'leg9'", "arm5")
+    broken = tmp_path / "broken.toml"
+    broken.write_text("name = \n")
+    assert_clean_error(run("models", "show", broken), f"{broken}: line 1")
+
+
+def test_core_errors_are_reported_cleanly(simulated):
+    assert_clean_error(
+        run("track", simulated / "rec.csv", "--schedule", "forearm,hand"),
+        "no sensor hand", "upperarm, forearm",
+    )
+    assert_clean_error(run("simulate", "--scenario", "static", "--pose", "0.1,0.2"))
+
+
+def test_usage_errors_exit_2():
+    result = run("track", "rec.csv", "--algorithm", "ukf", "--schedule", "forearm")
+    assert_clean_error(result, "--schedule needs --algorithm schedule")
+    result = run("simulate", "--duration", "-3")
+    assert_clean_error(result, "'-3' is not positive")
+
+
+def test_models_list_and_show(tmp_path):
+    listed = run("models")
+    assert listed.returncode == 0, listed.stderr
+    assert listed.stdout.startswith("arm5\t5 joints")
+    shown = run("models", "show", "arm5")
+    assert shown.returncode == 0, shown.stderr
+    model = Model.from_toml(shown.stdout)
+    assert model.to_toml() == shown.stdout
+    assert list(model.measurement_columns()) == list(Model.builtin("arm5").measurement_columns())
+
+    # The printed TOML serves as a model file.
+    path = tmp_path / "mine.toml"
+    path.write_text(shown.stdout)
+    assert run("models", "show", path).stdout == shown.stdout
+
+
+def test_main_returns_status_in_process(tmp_path, capsys):
+    assert main(["models"]) == 0
+    assert "arm5" in capsys.readouterr().out
+    assert main(["evaluate", str(tmp_path / "missing.csv"), "--truth", "x.csv"]) == 2
+    assert "missing.csv: No such file or directory" in capsys.readouterr().err
+    assert main(["--version"]) == 0
+
+
+def test_installed_script():
+    script = Path(sys.executable).with_name("limbtrack")
+    if not script.exists():
+        script = shutil.which("limbtrack")
+    if script is None:
+        pytest.skip("the limbtrack script is not installed in this environment")
+    result = subprocess.run([str(script), "models"], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert "arm5" in result.stdout

@@ -1,0 +1,388 @@
+import io
+import os
+import stat
+import sys
+
+import numpy as np
+import pytest
+
+from limbtrack import Model
+from limbtrack.io import (
+    Estimate,
+    Recording,
+    RecordingError,
+    load_estimate,
+    load_recording,
+    load_truth,
+    open_output,
+    save_estimate,
+    save_recording,
+    save_truth,
+)
+
+
+@pytest.fixture(scope="module")
+def arm5():
+    return Model.builtin("arm5")
+
+
+@pytest.fixture
+def columns(arm5):
+    return list(arm5.measurement_columns())
+
+
+def csv_text(header, rows):
+    lines = [",".join(header)]
+    lines += [",".join(str(v) for v in row) for row in rows]
+    return "\n".join(lines) + "\n"
+
+
+def valid_rows(n_rows, n_cols, rate=100.0):
+    rng = np.random.default_rng(0)
+    return [
+        [repr(i / rate)] + [repr(float(v)) for v in rng.normal(size=n_cols)]
+        for i in range(n_rows)
+    ]
+
+
+def write(tmp_path, text, name="rec.csv"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def load_error(path, model):
+    with pytest.raises(RecordingError) as info:
+        load_recording(path, model)
+    message = str(info.value)
+    assert message.startswith(str(path) + ": "), message
+    return info.value, message
+
+
+# --- valid input ---------------------------------------------------------------------------
+
+
+def test_round_trip_is_exact(tmp_path, arm5, columns):
+    rng = np.random.default_rng(7)
+    n = 50
+    # Epoch-like times and awkward values: shortest repr must still read back bit for bit.
+    t = 1.7e9 + np.cumsum(rng.uniform(0.001, 0.02, n))
+    z = rng.normal(scale=10.0, size=(n, len(columns)))
+    z[0, 0] = 1 / 3
+    z[1, 1] = -0.0
+    z[2, 2] = 5e-324
+    z[3, 3] = 1.7976931348623157e308
+    z[4, 4] = 0.1 + 0.2
+    recording = Recording(t, z, columns, "x")
+    path = tmp_path / "rec.csv"
+    save_recording(path, recording)
+    loaded = load_recording(path, arm5)
+    assert loaded.columns == columns
+    assert loaded.source == str(path)
+    assert loaded.t.tobytes() == t.tobytes()
+    assert loaded.z.tobytes() == z.tobytes()
+    assert path.read_text().splitlines()[0] == ",".join(["t", *columns])
+
+
+def test_columns_in_any_order_are_put_in_model_order(tmp_path, arm5, columns):
+    rows = valid_rows(5, len(columns))
+    header = ["t", *columns]
+    order = [0, *range(len(header) - 1, 0, -1)]
+    shuffled_header = [header[i] for i in order]
+    shuffled_rows = [[row[i] for i in order] for row in rows]
+    loaded = load_recording(write(tmp_path, csv_text(shuffled_header, shuffled_rows)), arm5)
+    expected = np.array(rows, dtype=float)
+    assert loaded.columns == columns
+    np.testing.assert_array_equal(loaded.t, expected[:, 0])
+    np.testing.assert_array_equal(loaded.z, expected[:, 1:])
+
+
+def test_t_need_not_be_first(tmp_path, arm5, columns):
+    rows = valid_rows(3, len(columns))
+    header = [*columns, "t"]
+    rows = [[*row[1:], row[0]] for row in rows]
+    loaded = load_recording(write(tmp_path, csv_text(header, rows)), arm5)
+    np.testing.assert_array_equal(loaded.t, [0.0, 0.01, 0.02])
+
+
+def test_reads_stdin_file_objects_bom_crlf_and_blank_lines(tmp_path, arm5, columns, monkeypatch):
+    rows = valid_rows(4, len(columns))
+    text = csv_text(["t", *columns], rows)
+    expected = np.array(rows, dtype=float)
+
+    monkeypatch.setattr(sys, "stdin", io.StringIO(text))
+    from_stdin = load_recording("-", arm5)
+    assert from_stdin.source == "<stdin>"
+    np.testing.assert_array_equal(from_stdin.z, expected[:, 1:])
+
+    from_text = load_recording(io.StringIO(text), arm5)
+    np.testing.assert_array_equal(from_text.z, expected[:, 1:])
+
+    awkward = ("\ufeff" + text.replace("\n", "\r\n") + "\r\n\r\n").encode()
+    from_bytes = load_recording(io.BytesIO(awkward), arm5)
+    np.testing.assert_array_equal(from_bytes.z, expected[:, 1:])
+
+    path = tmp_path / "excel.csv"
+    path.write_bytes(awkward)
+    np.testing.assert_array_equal(load_recording(path, arm5).z, expected[:, 1:])
+
+
+def test_large_recording_spans_several_blocks(tmp_path, arm5, columns):
+    n = 20000
+    rng = np.random.default_rng(3)
+    recording = Recording(np.arange(n) / 100.0, rng.normal(size=(n, len(columns))), columns)
+    path = tmp_path / "long.csv"
+    save_recording(path, recording)
+    loaded = load_recording(path, arm5)
+    assert loaded.z.tobytes() == recording.z.tobytes()
+
+
+def test_estimate_and_truth_round_trip(tmp_path, arm5):
+    rng = np.random.default_rng(1)
+    state = list(arm5.state_columns())
+    n = 30
+    t = np.arange(n) * 0.01
+    estimate = Estimate(t, rng.normal(size=(n, 15)), rng.uniform(0, 1, (n, 15)), state)
+    path = tmp_path / "est.csv"
+    save_estimate(path, estimate)
+    header = path.read_text().splitlines()[0].split(",")
+    assert header == ["t", *state, *(c + "_std" for c in state)]
+
+    for model in (arm5, None):
+        loaded = load_estimate(path, model)
+        assert loaded.columns == state
+        assert loaded.mean.tobytes() == estimate.mean.tobytes()
+        assert loaded.std.tobytes() == estimate.std.tobytes()
+        np.testing.assert_array_equal(loaded.q, estimate.mean[:, :5])
+        np.testing.assert_array_equal(loaded.dq, estimate.mean[:, 5:10])
+        np.testing.assert_array_equal(loaded.ddq, estimate.mean[:, 10:])
+
+    # An estimate serves as a reference: the std columns are then ignored.
+    as_truth = load_truth(path)
+    assert as_truth.std is None
+    assert as_truth.mean.tobytes() == estimate.mean.tobytes()
+
+    truth_path = tmp_path / "truth.csv"
+    save_truth(truth_path, estimate)
+    assert truth_path.read_text().splitlines()[0] == ",".join(["t", *state])
+    truth = load_truth(truth_path, arm5)
+    assert truth.mean.tobytes() == estimate.mean.tobytes()
+    assert truth.joint_names == ["q1", "q2", "q3", "q4", "q5"]
+
+
+def test_truth_columns_inferred_from_header_in_any_order(tmp_path):
+    header = ["t", "ddelbow", "shoulder", "dshoulder", "elbow", "delbow", "ddshoulder"]
+    rows = [[0.0, 6, 1, 3, 2, 4, 5], [0.5, 6, 1, 3, 2, 4, 5]]
+    truth = load_truth(write(tmp_path, csv_text(header, rows), "truth.csv"))
+    assert truth.columns == ["shoulder", "elbow", "dshoulder", "delbow", "ddshoulder", "ddelbow"]
+    np.testing.assert_array_equal(truth.mean[0], [1, 2, 3, 4, 5, 6])
+
+
+def test_to_pandas(arm5):
+    pandas = pytest.importorskip("pandas")
+    state = list(arm5.state_columns())
+    estimate = Estimate([0.0, 0.1], np.ones((2, 15)), np.full((2, 15), 0.5), state)
+    frame = estimate.to_pandas()
+    assert isinstance(frame, pandas.DataFrame)
+    assert list(frame.columns) == state + [c + "_std" for c in state]
+    assert frame.index.name == "t"
+    assert frame["q3_std"].tolist() == [0.5, 0.5]
+
+
+# --- invalid input: every message names the file, the place and the fix ---------------------
+
+
+def test_empty_file(tmp_path, arm5):
+    _, message = load_error(write(tmp_path, ""), arm5)
+    assert "empty" in message
+    assert "header" in message
+
+
+def test_header_only(tmp_path, arm5, columns):
+    error, message = load_error(write(tmp_path, csv_text(["t", *columns], [])), arm5)
+    assert "no data rows" in message
+    assert error.line == 1
+
+
+def test_missing_header(tmp_path, arm5, columns):
+    text = csv_text(*[valid_rows(1, len(columns))[0], valid_rows(3, len(columns))])
+    error, message = load_error(write(tmp_path, text), arm5)
+    assert "line 1" in message
+    assert "header" in message
+    assert "t,upperarm_gyr_x" in message
+
+
+def test_missing_columns_are_all_listed(tmp_path, arm5, columns):
+    kept = [c for c in columns if not c.startswith("forearm_mag")]
+    text = csv_text(["t", *kept], valid_rows(2, len(kept)))
+    error, message = load_error(write(tmp_path, text), arm5)
+    assert "line 1" in message
+    assert "forearm_mag_x, forearm_mag_y, forearm_mag_z" in message
+    assert "3 columns" in message
+
+
+def test_missing_time_column(tmp_path, arm5, columns):
+    text = csv_text(columns, [row[1:] for row in valid_rows(2, len(columns))])
+    _, message = load_error(write(tmp_path, text), arm5)
+    assert "missing column: t" in message
+
+
+def test_unknown_sensor_is_named_with_the_models_sensors(tmp_path, arm5, columns):
+    header = ["t", *columns, "hand_gyr_x"]
+    text = csv_text(header, valid_rows(2, len(header) - 1))
+    error, message = load_error(write(tmp_path, text), arm5)
+    assert "'hand'" in message
+    assert "upperarm, forearm" in message
+    assert error.column == "hand_gyr_x"
+    assert error.column_number == len(header)
+    assert "line 1" in message
+
+
+def test_column_that_is_no_measurement(tmp_path, arm5, columns):
+    header = ["t", "temperature", *columns]
+    text = csv_text(header, valid_rows(2, len(header) - 1))
+    error, message = load_error(write(tmp_path, text), arm5)
+    assert "'temperature' is not a measurement column" in message
+    assert "column 2" in message
+    assert "<sensor>_<gyr|acc|mag>_<x|y|z>" in message
+
+
+def test_duplicate_column(tmp_path, arm5, columns):
+    header = ["t", *columns, columns[4]]
+    text = csv_text(header, valid_rows(2, len(header) - 1))
+    _, message = load_error(write(tmp_path, text), arm5)
+    assert f"column {columns[4]!r} appears twice (columns 6 and {len(header)})" in message
+    assert "line 1" in message
+
+
+def test_non_numeric_cell(tmp_path, arm5, columns):
+    rows = valid_rows(5, len(columns))
+    rows[3][4] = "abc"
+    error, message = load_error(write(tmp_path, csv_text(["t", *columns], rows)), arm5)
+    assert error.line == 5
+    assert error.column == columns[3]
+    assert f"line 5, column 5 {columns[3]!r}: 'abc' is not a number" in message
+
+
+def test_empty_cell(tmp_path, arm5, columns):
+    rows = valid_rows(5, len(columns))
+    rows[1][2] = ""
+    error, message = load_error(write(tmp_path, csv_text(["t", *columns], rows)), arm5)
+    assert f"line 3, column 3 {columns[1]!r}: empty cell" in message
+
+
+def test_first_bad_cell_in_file_order_is_reported(tmp_path, arm5, columns, monkeypatch):
+    import limbtrack.io
+
+    monkeypatch.setattr(limbtrack.io, "_BLOCK_ROWS", 4)
+    rows = valid_rows(12, len(columns))
+    rows[9][18] = "x"
+    rows[10][1] = "y"
+    error, _ = load_error(write(tmp_path, csv_text(["t", *columns], rows)), arm5)
+    assert (error.line, error.column) == (11, columns[17])
+
+
+@pytest.mark.parametrize("bad", ["nan", "NaN", "inf", "-Infinity"])
+def test_non_finite_value(tmp_path, arm5, columns, bad):
+    rows = valid_rows(6, len(columns))
+    rows[4][10] = bad
+    error, message = load_error(write(tmp_path, csv_text(["t", *columns], rows)), arm5)
+    assert f"line 6, column 11 {columns[9]!r}: value {bad!r} is not finite" in message
+
+
+def test_time_going_backwards(tmp_path, arm5, columns):
+    rows = valid_rows(6, len(columns))
+    rows[3][0] = "0.015"
+    error, message = load_error(write(tmp_path, csv_text(["t", *columns], rows)), arm5)
+    assert "line 5" in message
+    assert "t = 0.015 comes before the previous sample's t = 0.02 (line 4)" in message
+    assert "strictly increasing" in message
+
+
+def test_repeated_time(tmp_path, arm5, columns):
+    rows = valid_rows(6, len(columns))
+    rows[2][0] = rows[1][0]
+    _, message = load_error(write(tmp_path, csv_text(["t", *columns], rows)), arm5)
+    assert "line 4" in message
+    assert "t = 0.01 repeats the previous sample's t = 0.01 (line 3)" in message
+
+
+@pytest.mark.parametrize("change", ["drop", "add"])
+def test_wrong_number_of_fields(tmp_path, arm5, columns, change):
+    rows = valid_rows(4, len(columns))
+    if change == "drop":
+        rows[2] = rows[2][:-1]
+    else:
+        rows[2] = [*rows[2], "1.0"]
+    error, message = load_error(write(tmp_path, csv_text(["t", *columns], rows)), arm5)
+    n = len(columns) + (0 if change == "drop" else 2)
+    assert f"line 4: {n} fields, but the header has {len(columns) + 1} columns" in message
+
+
+def test_binary_file(tmp_path, arm5):
+    path = tmp_path / "rec.csv"
+    path.write_bytes(b"t,\xff\xfe\x00\x81\n")
+    _, message = load_error(path, arm5)
+    assert "UTF-8" in message
+
+
+def test_estimate_without_std_columns(tmp_path, arm5):
+    state = list(arm5.state_columns())
+    path = write(tmp_path, csv_text(["t", *state], [[0.0] * 16]), "est.csv")
+    with pytest.raises(RecordingError, match=r"est\.csv: line 1: no standard deviation") as info:
+        load_estimate(path, arm5)
+    assert "load_truth" in str(info.value)
+
+
+def test_truth_missing_state_columns(tmp_path, arm5):
+    state = [c for c in arm5.state_columns() if c not in ("dq2", "ddq5")]
+    path = write(tmp_path, csv_text(["t", *state], [[0.0] * 14]), "truth.csv")
+    with pytest.raises(RecordingError, match=r"truth\.csv: line 1: missing 2 columns: dq2, ddq5"):
+        load_truth(path, arm5)
+
+
+def test_truth_without_state_columns(tmp_path):
+    path = write(tmp_path, csv_text(["t", "a", "b"], [[0, 1, 2]]), "truth.csv")
+    with pytest.raises(RecordingError, match=r"truth\.csv: line 1: no joint state columns"):
+        load_truth(path)
+
+
+# --- writing --------------------------------------------------------------------------------
+
+
+def test_failed_write_leaves_existing_file_and_no_temporary(tmp_path):
+    path = tmp_path / "out.csv"
+    path.write_text("old\n")
+    with pytest.raises(RuntimeError), open_output(path) as f:
+        f.write("partial")
+        raise RuntimeError("boom")
+    assert path.read_text() == "old\n"
+    assert os.listdir(tmp_path) == ["out.csv"]
+
+
+def test_failed_write_creates_nothing(tmp_path):
+    path = tmp_path / "new.csv"
+    with pytest.raises(RuntimeError), open_output(path) as f:
+        f.write("partial")
+        raise RuntimeError("boom")
+    assert os.listdir(tmp_path) == []
+
+
+def test_output_gets_ordinary_permissions(tmp_path, columns):
+    path = tmp_path / "rec.csv"
+    save_recording(path, Recording([0.0], np.zeros((1, len(columns))), columns))
+    umask = os.umask(0)
+    os.umask(umask)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~umask
+
+
+def test_write_into_missing_directory_names_the_path(tmp_path, columns):
+    path = tmp_path / "nowhere" / "rec.csv"
+    with pytest.raises(FileNotFoundError) as info:
+        save_recording(path, Recording([0.0], np.zeros((1, len(columns))), columns))
+    assert info.value.filename == str(path)
+
+
+def test_recording_shape_is_checked(columns):
+    with pytest.raises(ValueError, match="shape"):
+        Recording(np.zeros(3), np.zeros((3, 2)), columns)

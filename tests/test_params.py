@@ -1,0 +1,47 @@
+import pytest
+
+from limbtrack import TrackerParams
+
+
+def test_to_dict_leaves_out_defaults():
+    assert TrackerParams().to_dict() == {}
+    params = TrackerParams(
+        process_noise=(0.1, 0.2, 0.3, 0.4, 0.5), acc_noise=0.5, linearization_error=False,
+        schedule=("forearm", "upperarm"), reapply="replace", init="state", x0=[0.0] * 15,
+        init_std=(0.1, 0.2, 0.3), sensor_noise={"forearm": {"acc": 1.0}},
+    )
+    out = params.to_dict()
+    assert out["process_noise"] == [0.1, 0.2, 0.3, 0.4, 0.5]
+    assert out["acc_noise"] == 0.5
+    assert out["linearization_error"] is False
+    assert out["schedule"] == ["forearm", "upperarm"]
+    assert out["init_std"] == [0.1, 0.2, 0.3]
+    assert out["sensor_noise"] == {"forearm": {"acc": 1.0}}
+    assert out["x0"] == [0.0] * 15
+    assert set(out) == {
+        "process_noise", "acc_noise", "linearization_error", "schedule", "reapply", "init",
+        "x0", "init_std", "sensor_noise",
+    }
+
+
+def test_from_dict_names_unknown_keys():
+    assert TrackerParams.from_dict({"gyr_noise": 0.01}).gyr_noise == 0.01
+    with pytest.raises(ValueError, match="'gyro_noise'"):
+        TrackerParams.from_dict({"gyro_noise": 0.01})
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"gyr_noise": 0.0}, "gyr_noise must be a positive"),
+        ({"process_noise": [0.1, -1.0]}, "process_noise"),
+        ({"reapply": "twice"}, "reapply must be one of add, replace"),
+        ({"init": "state"}, "needs x0"),
+        ({"init_std": [0.1, 0.2]}, "three standard deviations"),
+        ({"schedule": "forearm"}, "list of sensor names"),
+        ({"sensor_noise": {"forearm": {"mag": float("nan")}}}, r"sensor_noise\['forearm'\]"),
+    ],
+)
+def test_invalid_values(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        TrackerParams(**kwargs)
