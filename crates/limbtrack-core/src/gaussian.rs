@@ -53,11 +53,13 @@ pub fn cholesky(m: &DMatrix<f64>, what: &'static str) -> Result<Cholesky<f64, Dy
     Err(Error::NotPositiveDefinite { what, context: String::new() })
 }
 
-/// Inverse of a symmetric positive definite matrix via its Cholesky factor, symmetrized.
-pub fn spd_inverse(m: &DMatrix<f64>, what: &'static str) -> Result<DMatrix<f64>> {
-    let mut inv = cholesky(m, what)?.inverse();
-    symmetrize(&mut inv);
-    Ok(inv)
+/// (A^-1, A^-1 b) for a symmetric positive definite A: the one factorization both form
+/// conversions need.
+fn inverse_and_solve(a: &DMatrix<f64>, b: &DVector<f64>, what: &'static str) -> Result<(DMatrix<f64>, DVector<f64>)> {
+    let chol = cholesky(a, what)?;
+    let mut inverse = chol.inverse();
+    symmetrize(&mut inverse);
+    Ok((inverse, chol.solve(b)))
 }
 
 impl Moment {
@@ -71,10 +73,7 @@ impl Moment {
 
     /// Seed eq. 11-12.
     pub fn to_canonical(&self) -> Result<Canonical> {
-        let chol = cholesky(&self.cov, "covariance")?;
-        let mut info_matrix = chol.inverse();
-        symmetrize(&mut info_matrix);
-        let info_vector = chol.solve(&self.mean);
+        let (info_matrix, info_vector) = inverse_and_solve(&self.cov, &self.mean, "covariance")?;
         Ok(Canonical { info_vector, info_matrix })
     }
 
@@ -94,10 +93,7 @@ impl Canonical {
     }
 
     pub fn to_moment(&self) -> Result<Moment> {
-        let chol = cholesky(&self.info_matrix, "information matrix")?;
-        let mut cov = chol.inverse();
-        symmetrize(&mut cov);
-        let mean = chol.solve(&self.info_vector);
+        let (cov, mean) = inverse_and_solve(&self.info_matrix, &self.info_vector, "information matrix")?;
         Ok(Moment { mean, cov })
     }
 

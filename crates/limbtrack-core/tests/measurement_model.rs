@@ -54,7 +54,13 @@ fn random_trajectories(rng: &mut ChaCha8Rng, n: usize) -> Vec<JointTrajectory> {
         .map(|_| JointTrajectory {
             offset: rng.random_range(-1.0..1.0),
             sinusoids: (0..3)
-                .map(|_| (rng.random_range(0.1..0.6), rng.random_range(0.5..4.0), rng.random_range(0.0..std::f64::consts::TAU)))
+                .map(|_| {
+                    (
+                        rng.random_range(0.1..0.6),
+                        rng.random_range(0.5..4.0),
+                        rng.random_range(0.0..std::f64::consts::TAU),
+                    )
+                })
                 .collect(),
             bumps: Vec::new(),
         })

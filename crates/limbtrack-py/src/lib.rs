@@ -337,12 +337,7 @@ impl PyTracker {
     }
 
     /// Processes one sample; returns mean and std, each (3 n_joints,), CSV layout.
-    fn step<'py>(
-        &mut self,
-        py: Python<'py>,
-        t: f64,
-        z: PyReadonlyArray1<'py, f64>,
-    ) -> PyResult<(Row<'py>, Row<'py>)> {
+    fn step<'py>(&mut self, py: Python<'py>, t: f64, z: PyReadonlyArray1<'py, f64>) -> PyResult<(Row<'py>, Row<'py>)> {
         let z = z.as_slice().map_err(|_| input_error("z must be a contiguous array".into()))?;
         let (mean, std) = self.inner.step(t, z).map_err(value_error)?;
         Ok((mean.into_pyarray(py), std.into_pyarray(py)))
