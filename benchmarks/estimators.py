@@ -4,7 +4,7 @@ Runs every estimator on the `paper` scenario (seed eq. 30, gamma 0.5 rad/s, 100 
 MPU9150-like noise (gyr 0.01 rad/s, acc 0.05 m/s^2, mag 0.01), over several seeds, and prints
 Markdown tables: RMSE of q, dq, ddq averaged over the joints and runs (whole recording, the
 state initialized from the first 0.1 s), per-joint q RMSE, and microseconds per sample of the
-batch call from Python.
+batch call and of the streaming call (one `Tracker.step` per sample) from Python.
 
     python benchmarks/estimators.py [--runs 10] [--duration 60]
 """
@@ -21,6 +21,16 @@ import limbtrack
 from limbtrack import _core
 
 ESTIMATORS = ("ukf", "s2s1", "s2s1s2", "s2s1s2-replace")
+
+
+def streaming_us(model: _core.Model, name: str, t: np.ndarray, z: np.ndarray) -> float:
+    """Microseconds per sample of `Tracker.step`, one Python call per sample."""
+    tracker = _core.Tracker(model, name)
+    rows = list(z)
+    start = time.perf_counter()
+    for tk, zk in zip(t.tolist(), rows):
+        tracker.step(tk, zk)
+    return 1e6 * (time.perf_counter() - start) / len(t)
 
 
 def main() -> None:
@@ -56,7 +66,8 @@ def main() -> None:
             spread = per_run.std(ddof=1) if len(per_run) > 1 else 0.0
             cells.append(f"{per_run.mean():.5f} +- {spread:.5f}")
         print(f"| {label} | " + " | ".join(cells) + " |")
-    print("| us/sample | " + " | ".join(f"{1e6 * seconds[n_] / samples:.1f}" for n_ in ESTIMATORS) + " |")
+    print("| us/sample, batch | " + " | ".join(f"{1e6 * seconds[n_] / samples:.1f}" for n_ in ESTIMATORS) + " |")
+    print("| us/sample, streaming | " + " | ".join(f"{streaming_us(model, n_, t, z):.1f}" for n_ in ESTIMATORS) + " |")
     print("\nPer-joint q RMSE [deg], mean over runs:\n")
     print("| joint | " + " | ".join(ESTIMATORS) + " |")
     print("|---|" + "---|" * len(ESTIMATORS))
