@@ -56,10 +56,14 @@ pub fn update(
     messages.iter_mut().for_each(|m| *m = None);
     let mut belief = prior.to_canonical()?;
     let full = belief.dim();
+    // Until the first message arrives the belief is the prior, whose moment form is at hand:
+    // its marginal needs no conversion back from canonical form.
+    let mut belief_is_prior = true;
     for &s in &schedule.sensors {
         let idx = block_indices(model.depends_on(s));
         let local_info = belief.marginalize(&idx)?;
-        let local = local_info.to_moment()?;
+        let local = if belief_is_prior { prior.marginal(&idx) } else { local_info.to_moment()? };
+        belief_is_prior = false;
         let offset = model.measurement_offset(s);
         let z_s = &z[offset..offset + model.sensor_dim(s)];
         let message = sensor_message(model, params, s, &local, &local_info.info_matrix, z_s)?;
