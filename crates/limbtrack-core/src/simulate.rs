@@ -179,6 +179,15 @@ pub struct SimulationParams {
     /// Random offset of each time stamp, as a fraction of the nominal step (< 0.5), so that
     /// estimators meet irregular sampling.
     pub time_jitter: f64,
+    /// Magnetometer distortion of every sensor, reading = soft_iron * field + hard_iron.
+    pub mag_distortion: Option<MagDistortion>,
+}
+
+/// Hard and soft iron: what nearby ferromagnetic material and offsets do to a magnetometer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MagDistortion {
+    pub soft_iron: nalgebra::Matrix3<f64>,
+    pub hard_iron: nalgebra::Vector3<f64>,
 }
 
 impl Default for SimulationParams {
@@ -190,6 +199,7 @@ impl Default for SimulationParams {
             noise: [None; 3],
             gyr_bias: GyroBias::None,
             time_jitter: 0.0,
+            mag_distortion: None,
         }
     }
 }
@@ -281,6 +291,11 @@ pub fn simulate(model: &Model, scenario: &Scenario, params: &SimulationParams) -
             let out = &mut row[offset..offset + sensor.dim()];
             sensor_reading(chain, s, |i| states[joints[i]], out);
             for (c, channel) in sensor.channels.iter().enumerate() {
+                if let (Channel::Mag, Some(d)) = (channel, &params.mag_distortion) {
+                    let v =
+                        d.soft_iron * nalgebra::Vector3::new(out[3 * c], out[3 * c + 1], out[3 * c + 2]) + d.hard_iron;
+                    out[3 * c..3 * c + 3].copy_from_slice(v.as_slice());
+                }
                 for axis in 0..3 {
                     let e: f64 = StandardNormal.sample(&mut rng);
                     out[3 * c + axis] += noise_std[s][c] * e;

@@ -62,6 +62,17 @@ impl FilterParams {
     }
 }
 
+/// Where [`Tracker::run`] writes its estimates, row-major, one row per sample, CSV layout.
+#[derive(Debug)]
+pub struct Outputs<'a> {
+    /// N x 3n means.
+    pub mean: &'a mut [f64],
+    /// N x 3n marginal standard deviations.
+    pub std: &'a mut [f64],
+    /// N x 3n x 3n full covariances, when wanted (consistency checks such as NEES need them).
+    pub cov: Option<&'a mut [f64]>,
+}
+
 #[derive(Debug, Clone)]
 pub struct Tracker {
     model: Arc<Model>,
@@ -165,10 +176,10 @@ fn with_index(e: Error, index: usize) -> Error {
 }
 
 impl Tracker {
-    /// Processes samples `t` (length N) with readings `z` (N x m, row-major). When `out` is
-    /// given, writes each sample's mean and standard deviation (N x 3n each, CSV layout).
-    /// Stops at the first bad sample; the samples before it stay processed.
-    pub fn run(&mut self, t: &[f64], z: &[f64], mut out: Option<(&mut [f64], &mut [f64])>) -> Result<()> {
+    /// Processes samples `t` (length N) with readings `z` (N x m, row-major), writing each
+    /// sample's estimate into `out` when given. Stops at the first bad sample; the samples
+    /// before it stay processed.
+    pub fn run(&mut self, t: &[f64], z: &[f64], mut out: Option<Outputs<'_>>) -> Result<()> {
         let m = self.chain.measurement_dim();
         let n3 = 3 * self.chain.n_joints();
         if z.len() != t.len() * m {
@@ -179,8 +190,9 @@ impl Tracker {
                 z.len()
             )));
         }
-        if let Some((mean, std)) = &out {
-            if mean.len() != t.len() * n3 || std.len() != t.len() * n3 {
+        if let Some(out) = &out {
+            let cov_ok = out.cov.as_ref().is_none_or(|c| c.len() == t.len() * n3 * n3);
+            if out.mean.len() != t.len() * n3 || out.std.len() != t.len() * n3 || !cov_ok {
                 return Err(Error::Input("output buffers do not match the number of samples".into()));
             }
         }
@@ -208,9 +220,12 @@ impl Tracker {
                 state.mean[3 * j] = joint.equivalent_angle(state.mean[3 * j]);
             }
             self.samples_seen += 1;
-            if let Some((mean, std)) = &mut out {
+            if let Some(out) = &mut out {
                 let state = self.filter.as_ref().expect("initialized").state();
-                write_csv_layout(state, &mut mean[k * n3..(k + 1) * n3], &mut std[k * n3..(k + 1) * n3]);
+                write_csv_layout(state, &mut out.mean[k * n3..(k + 1) * n3], &mut out.std[k * n3..(k + 1) * n3]);
+                if let Some(cov) = out.cov.as_deref_mut() {
+                    write_csv_covariance(state, &mut cov[k * n3 * n3..(k + 1) * n3 * n3]);
+                }
             }
         }
         Ok(())
@@ -220,7 +235,7 @@ impl Tracker {
     pub fn step(&mut self, t: f64, z: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
         let n3 = 3 * self.chain.n_joints();
         let (mut mean, mut std) = (vec![0.0; n3], vec![0.0; n3]);
-        self.run(&[t], z, Some((&mut mean, &mut std)))?;
+        self.run(&[t], z, Some(Outputs { mean: &mut mean, std: &mut std, cov: None }))?;
         Ok((mean, std))
     }
 }
@@ -239,6 +254,17 @@ pub fn write_csv_layout(state: &Moment, mean: &mut [f64], std: &mut [f64]) {
             let i = 3 * j + d;
             mean[d * n + j] = state.mean[i];
             std[d * n + j] = state.cov[(i, i)].max(0.0).sqrt();
+        }
+    }
+}
+
+/// Covariance of `state` in CSV layout, row-major 3n x 3n.
+pub fn write_csv_covariance(state: &Moment, cov: &mut [f64]) {
+    let n = state.dim() / 3;
+    let order = |k: usize| 3 * (k % n) + k / n;
+    for r in 0..3 * n {
+        for c in 0..3 * n {
+            cov[r * 3 * n + c] = state.cov[(order(r), order(c))];
         }
     }
 }

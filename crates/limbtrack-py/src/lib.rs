@@ -4,14 +4,14 @@ use limbtrack_core::estimators::{Algorithm, Reapply};
 use limbtrack_core::kinematics::JointState;
 use limbtrack_core::measurement::MeasurementModel;
 use limbtrack_core::model::BUILTIN_MODELS;
-use limbtrack_core::simulate::{simulate as simulate_core, GyroBias, Scenario, SimulationParams};
-use limbtrack_core::tracker::{csv_order, Init, InitStd, Tracker, DEFAULT_INIT_WINDOW};
+use limbtrack_core::simulate::{simulate as simulate_core, GyroBias, MagDistortion, Scenario, SimulationParams};
+use limbtrack_core::tracker::{csv_order, Init, InitStd, Outputs, Tracker, DEFAULT_INIT_WINDOW};
 use limbtrack_core::{imu, Error, FilterParams, Model};
-use nalgebra::DVector;
+use nalgebra::{DVector, Matrix3, Vector3};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyDict, PyTuple};
 use std::sync::Arc;
 
 type Rows<'py> = Bound<'py, PyArray2<f64>>;
@@ -309,13 +309,16 @@ impl PyTracker {
         Ok(PyTracker { inner })
     }
 
-    /// Processes t (N,) and z (N, m); returns mean and std, each (N, 3 n_joints), CSV layout.
+    /// Processes t (N,) and z (N, m); returns mean and std, each (N, 3 n_joints), CSV layout,
+    /// and with `covariance=True` also the full covariances (N, 3 n_joints, 3 n_joints).
+    #[pyo3(signature = (t, z, covariance = false))]
     fn run<'py>(
         &mut self,
         py: Python<'py>,
         t: PyReadonlyArray1<'py, f64>,
         z: PyReadonlyArray2<'py, f64>,
-    ) -> PyResult<(Rows<'py>, Rows<'py>)> {
+        covariance: bool,
+    ) -> PyResult<Bound<'py, PyTuple>> {
         let m = self.inner.model().chain.measurement_dim();
         let n3 = 3 * self.inner.model().chain.n_joints();
         let t = t.as_slice().map_err(|_| input_error("t must be a contiguous array".into()))?.to_vec();
@@ -331,9 +334,21 @@ impl PyTracker {
         let z: Vec<f64> = z_view.iter().copied().collect();
         let mut mean = vec![0.0; t.len() * n3];
         let mut std = vec![0.0; t.len() * n3];
+        let mut cov = if covariance { vec![0.0; t.len() * n3 * n3] } else { Vec::new() };
         let inner = &mut self.inner;
-        py.detach(|| inner.run(&t, &z, Some((&mut mean, &mut std)))).map_err(value_error)?;
-        Ok((rows(py, mean, n3)?, rows(py, std, n3)?))
+        py.detach(|| {
+            let cov = if covariance { Some(cov.as_mut_slice()) } else { None };
+            inner.run(&t, &z, Some(Outputs { mean: &mut mean, std: &mut std, cov }))
+        })
+        .map_err(value_error)?;
+        let (mean, std) = (rows(py, mean, n3)?, rows(py, std, n3)?);
+        if covariance {
+            let count = t.len();
+            let cov = cov.into_pyarray(py).reshape([count, n3, n3])?;
+            PyTuple::new(py, [mean.into_any(), std.into_any(), cov.into_any()])
+        } else {
+            PyTuple::new(py, [mean.into_any(), std.into_any()])
+        }
     }
 
     /// Processes one sample; returns mean and std, each (3 n_joints,), CSV layout.
@@ -371,7 +386,8 @@ impl PyTracker {
     }
 }
 
-const SIMULATION_OPTIONS: [&str; 7] = ["gamma", "gyr_noise", "acc_noise", "mag_noise", "gyr_bias", "pose", "bandwidth"];
+const SIMULATION_OPTIONS: [&str; 9] =
+    ["gamma", "gyr_noise", "acc_noise", "mag_noise", "gyr_bias", "pose", "bandwidth", "mag_soft_iron", "mag_hard_iron"];
 
 /// Simulates a recording; returns t (N,), z (N, m) and truth (N, 3 n_joints).
 #[pyfunction]
@@ -411,6 +427,12 @@ fn simulate<'py>(
             })?),
         },
     };
+    let soft: Option<[[f64; 3]; 3]> = get(options, "mag_soft_iron")?;
+    let hard: Option<[f64; 3]> = get(options, "mag_hard_iron")?;
+    let mag_distortion = (soft.is_some() || hard.is_some()).then(|| MagDistortion {
+        soft_iron: soft.map_or_else(Matrix3::identity, |m| Matrix3::from_fn(|r, c| m[r][c])),
+        hard_iron: Vector3::from(hard.unwrap_or([0.0; 3])),
+    });
     let params = SimulationParams {
         duration,
         rate_hz,
@@ -418,6 +440,7 @@ fn simulate<'py>(
         noise: [get(options, "gyr_noise")?, get(options, "acc_noise")?, get(options, "mag_noise")?],
         gyr_bias,
         time_jitter,
+        mag_distortion,
     };
     let inner = model.inner.clone();
     let sim = py.detach(|| simulate_core(&inner, &scenario, &params)).map_err(value_error)?;
