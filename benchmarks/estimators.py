@@ -23,9 +23,10 @@ from limbtrack import _core
 ESTIMATORS = ("ukf", "s2s1", "s2s1s2", "s2s1s2-replace")
 
 
-def streaming_us(model: _core.Model, name: str, t: np.ndarray, z: np.ndarray) -> float:
+def streaming_us(model: _core.Model, name: str, t: np.ndarray, z: np.ndarray,
+                 params: dict | None = None) -> float:
     """Microseconds per sample of `Tracker.step`, one Python call per sample."""
-    tracker = _core.Tracker(model, name)
+    tracker = _core.Tracker(model, name, params)
     rows = list(z)
     start = time.perf_counter()
     for tk, zk in zip(t.tolist(), rows):

@@ -131,7 +131,9 @@ def test_track_options_reach_the_tracker(simulated, tmp_path):
     assert schedule.stdout == default.stdout
 
 
-def test_progress_bar_on_a_terminal(simulated, tmp_path):
+def run_on_a_terminal(*args):
+    """Run limbtrack with standard error on a pseudo-terminal; returns the process and
+    everything the terminal showed."""
     pty = pytest.importorskip("pty")
     import fcntl
     import struct
@@ -157,18 +159,34 @@ def test_progress_bar_on_a_terminal(simulated, tmp_path):
     reader.start()
     try:
         result = subprocess.run(
-            [*LIMBTRACK, "track", str(simulated / "rec.csv"), "-o", str(tmp_path / "est.csv")],
-            stderr=terminal, stdout=subprocess.PIPE, timeout=300,
+            [*LIMBTRACK, *map(str, args)], stderr=terminal, stdout=subprocess.PIPE, timeout=300,
         )
     finally:
         os.close(terminal)
         reader.join(timeout=10)
         os.close(controller)
+    return result, b"".join(shown)
+
+
+def test_progress_bar_on_a_terminal(simulated, tmp_path):
+    result, output = run_on_a_terminal("track", simulated / "rec.csv", "-o", tmp_path / "est.csv")
     assert result.returncode == 0
-    output = b"".join(shown)
     assert b"tracking" in output and b"sample" in output, output
     assert result.stdout == b""
     assert (tmp_path / "est.csv").exists()
+
+
+def test_progress_bar_over_files_on_a_terminal(simulated, tmp_path):
+    result, output = run_on_a_terminal("track", simulated / "rec.csv", simulated / "truth.csv",
+                                       "-o", tmp_path)
+    # truth.csv is no recording: reported, and the bar still counts it.
+    assert result.returncode == 2
+    assert b"tracking" in output and b"/2 " in output and b"file/s" in output, output
+    assert b"truth.csv: line 1" in output
+    assert result.stdout.decode().endswith(
+        f"1 of 2 recordings tracked; failed: {simulated / 'truth.csv'}\n"
+    )
+    assert (tmp_path / "rec.est.csv").exists()
 
 
 def test_bad_recording_exits_2_with_file_line_and_column(simulated, tmp_path):

@@ -5,7 +5,7 @@ state of an n-joint model is ``q1..qn, dq1..dqn, ddq1..ddqn`` (rad, rad/s, rad/s
 order of :meth:`Model.state_columns`.
 """
 
-from typing import Any
+from typing import Any, Literal, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -94,12 +94,22 @@ class Tracker:
     def __init__(
         self, model: Model, algorithm: str = "s2s1s2", params: dict[str, Any] | None = None
     ) -> None: ...
-    def run(self, t: _ArrayLike, z: _ArrayLike) -> tuple[_Array, _Array]:
+    @overload
+    def run(
+        self, t: _ArrayLike, z: _ArrayLike, covariance: Literal[False] = False
+    ) -> tuple[_Array, _Array]:
         """Process samples t (N,) with readings z (N, m), continuing from the current state.
 
         Returns the state mean and marginal standard deviation after each sample, each
-        (N, 3n). Running consecutive chunks gives the same result as one call on all.
+        (N, 3n); with ``covariance=True`` also the full covariance after each sample,
+        (N, 3n, 3n), rows and columns in the same order. Running consecutive chunks gives
+        the same result as one call on all. The GIL is released while it runs.
         """
+
+    @overload
+    def run(
+        self, t: _ArrayLike, z: _ArrayLike, covariance: Literal[True]
+    ) -> tuple[_Array, _Array, _Array]: ...
 
     def step(self, t: float, z: _ArrayLike) -> tuple[_Array, _Array]:
         """Process one sample (readings of shape (m,)); returns mean and std, each (3n,)."""
@@ -135,8 +145,11 @@ def simulate(
     ``gamma`` (paper motion speed, rad/s), ``bandwidth`` (random motion, Hz), ``pose``
     (joint angles of the static scenario, rad), ``gyr_noise``, ``acc_noise``, ``mag_noise``
     (noise std), ``gyr_bias`` (std of a random constant bias, or the bias itself as three
-    values, rad/s). ``time_jitter`` shifts each time stamp at random by up to that fraction
-    of the step (< 0.5). The same arguments give the same result.
+    values, rad/s), ``mag_soft_iron`` (3 x 3 matrix, rows first) and ``mag_hard_iron`` (3
+    values, field unit): every magnetometer reads ``soft_iron @ m + hard_iron`` before noise,
+    m the true field in its frame (identity and zero when left out). ``time_jitter`` shifts
+    each time stamp at random by up to that fraction of the step (< 0.5). The same arguments
+    give the same result. The GIL is released while it runs.
     """
 
 #: Names accepted as ``Tracker(model, algorithm)``.

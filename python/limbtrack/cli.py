@@ -8,6 +8,11 @@ import os
 import sys
 import textwrap
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from limbtrack._core import Model
+    from limbtrack.params import TrackerParams
 
 __all__ = ["main"]
 
@@ -20,12 +25,17 @@ examples:
   limbtrack track rec.csv --schedule forearm,upperarm,forearm --reapply replace
   limbtrack models show arm5 > my_arm.toml
   limbtrack track rec.csv --model my_arm.toml -o est.csv
+  limbtrack experiment synthetic --figures figures
 
 Recordings are CSV files with a header 't,<sensor>_<gyr|acc|mag>_<x|y|z>,...' and one row
 per sample; estimates have 't', the joint states q, dq, ddq (rad, rad/s, rad/s^2) and their
 standard deviations '<column>_std'. '-' reads standard input or writes standard output.
 Run 'limbtrack COMMAND --help' for the options of a command.
 """
+
+
+#: What `track` puts in place of a recording's .csv to name its estimate.
+_ESTIMATE_SUFFIX = ".est.csv"
 
 
 class _Formatter(argparse.RawDescriptionHelpFormatter):
@@ -163,14 +173,20 @@ def build_parser() -> argparse.ArgumentParser:
         description=_wrap("Estimate the joint state (angle, velocity, acceleration and their "
         "standard deviations) at every sample of a recording. Noise levels left out take "
         "the tracker's defaults. A progress bar is shown on standard error when it is a "
-        "terminal."),
+        "terminal. Several recordings, or a folder of them (its *.csv files), are tracked "
+        "in parallel, each into a file <name><suffix> of its own in the folder -o or beside "
+        "the recording, with a line per file; a file that fails is reported and the others "
+        "go on, and the exit status is then 2."),
         epilog="examples:\n  limbtrack track rec.csv -o est.csv\n"
         "  limbtrack track rec.csv --algorithm ukf --acc-noise 0.5 -o est.csv\n"
         "  limbtrack track rec.csv --schedule forearm,upperarm,forearm --reapply add\n"
-        "  cat rec.csv | limbtrack track - > est.csv",
+        "  cat rec.csv | limbtrack track - > est.csv\n"
+        "  limbtrack track recordings/ -o estimates/\n"
+        "  limbtrack track day1/*.csv day2/*.csv --suffix .ukf.csv --algorithm ukf",
         formatter_class=_Formatter,
     )
-    trk.add_argument("recording", metavar="REC.csv", help="recording to track ('-' for stdin)")
+    trk.add_argument("recordings", nargs="+", metavar="REC.csv",
+                     help="recording to track ('-' for stdin), or several, or folders of them")
     _add_model(trk)
     trk.add_argument(
         "--algorithm", choices=["ukf", "s2s1", "s2s1s2", "s2s1s2-replace", "schedule"],
@@ -195,8 +211,15 @@ def build_parser() -> argparse.ArgumentParser:
                      help="accelerometer noise std, m/s^2")
     trk.add_argument("--mag-noise", type=_positive, metavar="STD",
                      help="magnetometer noise std (unit-free)")
-    trk.add_argument("-o", "--output", default="-", metavar="EST.csv",
-                     help="where to write the estimate (default: standard output)")
+    trk.add_argument("-o", "--output", metavar="EST.csv|DIR",
+                     help="where to write the estimate (default: standard output); for "
+                     "several recordings, the folder for their estimates (created if needed; "
+                     "default: beside each recording)")
+    trk.add_argument("--suffix", metavar="SUFFIX",
+                     help="name of each estimate: the recording's name with .csv replaced by "
+                     f"SUFFIX (default: {_ESTIMATE_SUFFIX}); also for a single recording")
+    trk.add_argument("--jobs", type=_count, metavar="N",
+                     help="recordings tracked at once (default: one per core)")
     trk.set_defaults(run=_track)
 
     ev = commands.add_parser(
@@ -204,16 +227,20 @@ def build_parser() -> argparse.ArgumentParser:
         help="compare an estimate with the ground truth",
         description=_wrap("Print the RMSE (in degrees) and the Pearson correlation of each joint "
         "angle of an estimate against a reference sampled at the same times."),
-        epilog="example:\n  limbtrack evaluate est.csv --truth truth.csv --skip 10",
+        epilog="examples:\n  limbtrack evaluate est.csv --truth truth.csv --skip 10\n"
+        "  limbtrack evaluate est.csv --reference trial.hdf5 --model segment3",
         formatter_class=_Formatter,
     )
     ev.add_argument("estimate", metavar="EST.csv", help="estimate ('-' for stdin)")
-    ev.add_argument("--truth", required=True, metavar="TRUTH.csv", help="reference trajectory")
+    ev.add_argument("--truth", metavar="TRUTH.csv", help="reference trajectory")
     ev.add_argument("--skip", type=_non_negative, default=5.0, metavar="S",
                     help="leave out the first S seconds while the tracker settles (default: 5)")
     ev.add_argument("--model", metavar="NAME|FILE.toml",
                     help="model whose state columns to read (default: as the files' headers "
                     "say)")
+    from limbtrack.cli_real import add_commands, add_reference_options
+
+    add_reference_options(ev)
     ev.set_defaults(run=_evaluate)
 
     mod = commands.add_parser(
@@ -230,7 +257,102 @@ def build_parser() -> argparse.ArgumentParser:
                                    description=_wrap("Print a model as TOML."))
     show.add_argument("model", metavar="NAME|FILE.toml", help="builtin name or TOML file")
     show.set_defaults(run=_models_show)
+    _add_experiment(commands)
+    add_commands(commands)
     return parser
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not at least 1")
+    return value
+
+
+def _add_experiment(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    from limbtrack.experiment import ESTIMATORS, SWEEPS, TWICE
+    from limbtrack.simulation import SCENARIOS
+
+    exp = commands.add_parser(
+        "experiment",
+        help="Monte Carlo experiments on simulated recordings",
+        description=_wrap("Monte Carlo experiments on simulated recordings. 'synthetic' is the "
+        "seed paper's test: accuracy (Table I), consistency (NEES) and sweeps."),
+        epilog="example:\n  limbtrack experiment synthetic --runs 10 --sweep-noise",
+        formatter_class=_Formatter,
+    )
+    exp.set_defaults(run=_experiment_missing)
+    exp_commands = exp.add_subparsers(dest="experiment_command", metavar="synthetic")
+    syn = exp_commands.add_parser(
+        "synthetic",
+        help="the seed's synthetic test: Table I, NEES, sweeps",
+        description=_wrap("Simulate --runs recordings (run i with seed --seed + i), track each "
+        "with every estimator, and print as Markdown: the RMSE of q, dq and ddq averaged over "
+        "the joints (the seed's Table I) with its spread across runs, the RMSE per joint, and "
+        "the consistency of the reported uncertainty (NEES against its chi-square band). "
+        "Each --sweep-NAME repeats the experiment over a list of values of one setting (its "
+        "default list when none is given), the same seeds at every value. A progress bar is "
+        "shown on standard error when it is a terminal."),
+        epilog="examples:\n"
+        "  limbtrack experiment synthetic\n"
+        "  limbtrack experiment synthetic --output-dir out --figures out\n"
+        "  limbtrack experiment synthetic --sweep-noise --sweep-rate 50,100,200\n"
+        "  limbtrack experiment synthetic --scenario static --sweep-jerk --seed 100",
+        formatter_class=_Formatter,
+    )
+    _add_model(syn)
+    syn.add_argument("--runs", type=_count, default=10, metavar="N",
+                     help="simulated recordings per condition (default: 10)")
+    syn.add_argument("--seed", type=int, default=0,
+                     help="seed of the first run; run i uses seed + i (default: 0)")
+    syn.add_argument("--scenario", default="paper", choices=list(SCENARIOS),
+                     help="motion to simulate (default: paper, seed eq. 30)")
+    syn.add_argument("--duration", type=_positive, default=60.0, metavar="S",
+                     help="length of each recording, s (default: 60)")
+    syn.add_argument("--rate", type=_positive, default=100.0, metavar="HZ",
+                     help="sampling rate, Hz (default: 100)")
+    syn.add_argument("--gamma", type=_positive, default=0.5, metavar="RAD_S",
+                     help="speed of the paper motion, rad/s (default: 0.5)")
+    syn.add_argument("--noise-scale", type=_positive, default=1.0, metavar="X",
+                     help="sensor noise as a multiple of the model's, in the recordings and "
+                     "as told to the trackers (default: 1)")
+    syn.add_argument("--assumed-noise-scale", type=_positive, default=1.0, metavar="X",
+                     help="the trackers' sensor noise as a multiple of the true noise "
+                     "(default: 1)")
+    syn.add_argument("--gyr-bias", type=_non_negative, default=0.0, metavar="STD",
+                     help="std of a constant gyroscope bias per sensor, rad/s, not modelled by "
+                     "the trackers (default: 0)")
+    syn.add_argument("--init-error", type=_non_negative, metavar="RAD",
+                     help="start the trackers this far from the true joint angles instead of "
+                     "fitting the first samples")
+    syn.add_argument("--process-noise", type=_positive, metavar="PSD",
+                     help="the trackers' white-jerk spectral density, rad^2/s^5 (default: the "
+                     "model's)")
+    syn.add_argument("--estimators", type=_names, default=list(ESTIMATORS), metavar="NAME,...",
+                     help=f"estimators to compare (default: {','.join(ESTIMATORS)}); "
+                     f"{TWICE} adds the UKF given the readings s2s1s2 uses twice")
+    syn.add_argument("--skip", type=_non_negative, default=0.0, metavar="S",
+                     help="leave out the first S seconds of each run from every statistic "
+                     "(default: 0, the whole recording as in the seed)")
+    syn.add_argument("--jobs", type=_count, metavar="N",
+                     help="tracker runs at once (default: one per core)")
+    for sweep in SWEEPS.values():
+        values = ",".join(f"{v:g}" for v in sweep.values)
+        syn.add_argument(
+            f"--sweep-{sweep.name}", type=_numbers, nargs="?", const=list(sweep.values),
+            metavar="V,...", help=f"sweep {sweep.label} (default values: {values})",
+        )
+    syn.add_argument("--output-dir", metavar="DIR",
+                     help="write NAME.md (the tables) and NAME_<table>.csv (the numbers, "
+                     "including every run's) into DIR")
+    syn.add_argument("--figures", metavar="DIR",
+                     help="write the figures as NAME_<figure>.png into DIR (needs matplotlib)")
+    syn.add_argument("--name", default="synthetic",
+                     help="start of the output file names (default: synthetic)")
+    syn.set_defaults(run=_experiment_synthetic)
 
 
 def _add_model(parser: argparse.ArgumentParser) -> None:
@@ -272,7 +394,11 @@ def _track(args: argparse.Namespace) -> int:
     from limbtrack.params import TrackerParams
     from limbtrack.tracking import track
 
-    _check_output(args.output)
+    many = (
+        len(args.recordings) > 1 or os.path.isdir(args.recordings[0]) or args.suffix is not None
+    )
+    if not many:
+        _check_output(args.output)
     algorithm = args.algorithm
     if args.schedule is not None:
         if algorithm not in (None, "schedule"):
@@ -293,10 +419,51 @@ def _track(args: argparse.Namespace) -> int:
                 f"--schedule: model {model.name!r} has no sensor {', '.join(unknown)}; its "
                 f"sensors are {', '.join(model.sensor_names)}"
             )
-    recording = load_recording(args.recording, model)
+    if many:
+        return _track_many(args, model, algorithm or "s2s1s2", params)
+    recording = load_recording(args.recordings[0], model)
     estimate = track(model, recording, algorithm or "s2s1s2", params, progress=True)
-    save_estimate(args.output, estimate)
+    save_estimate(args.output or "-", estimate)
     return 0
+
+
+def _track_many(
+    args: argparse.Namespace, model: Model, algorithm: str, params: TrackerParams
+) -> int:
+    from tqdm import tqdm
+
+    from limbtrack.batch import expand_inputs, output_paths, track_files
+
+    if "-" in args.recordings:
+        raise _UsageError("standard input ('-') is tracked only on its own, without --suffix")
+    suffix = _ESTIMATE_SUFFIX if args.suffix is None else args.suffix
+    if not suffix or os.sep in suffix or (os.altsep and os.altsep in suffix):
+        raise _UsageError(f"--suffix {suffix!r} is not a file name ending")
+    if args.output == "-":
+        raise _UsageError("several estimates cannot go to standard output; give -o DIR")
+    sources = expand_inputs(args.recordings, suffix)
+    outputs = output_paths(sources, args.output, suffix)
+    if args.output is not None:
+        if os.path.exists(args.output) and not os.path.isdir(args.output):
+            raise NotADirectoryError(20, "Not a directory (several estimates need a folder)",
+                                     args.output)
+        os.makedirs(args.output, exist_ok=True)
+    failed = []
+    # disable=None: the bar shows only when standard error is a terminal.
+    with tqdm(total=len(sources), unit="file", desc="tracking", disable=None,
+              file=sys.stderr, leave=False) as bar:
+        for result in track_files(sources, outputs, model, algorithm, params, args.jobs):
+            if result.ok:
+                bar.write(f"{result.source} -> {result.output}: {result.samples} samples "
+                          f"({result.duration:.1f} s) in {result.seconds:.2f} s", sys.stdout)
+            else:
+                failed.append(result.source)
+                bar.write(f"limbtrack: error: {result.error}", sys.stderr)
+            bar.update()
+    tracked = len(sources) - len(failed)
+    print(f"{tracked} of {len(sources)} recordings tracked"
+          + (f"; failed: {', '.join(failed)}" if failed else ""))
+    return 2 if failed else 0
 
 
 def _evaluate(args: argparse.Namespace) -> int:
@@ -304,6 +471,12 @@ def _evaluate(args: argparse.Namespace) -> int:
     from limbtrack.io import load_truth
     from limbtrack.model import load_model
 
+    if (args.truth is None) == (args.reference is None):
+        raise _UsageError("give the reference as --truth TRUTH.csv or --reference REF")
+    if args.reference is not None:
+        from limbtrack.cli_real import evaluate_reference
+
+        return evaluate_reference(args)
     model = load_model(args.model) if args.model else None
     if args.estimate == "-" and args.truth == "-":
         raise _UsageError("the estimate and --truth cannot both be read from standard input")
@@ -315,10 +488,10 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def _models_list(args: argparse.Namespace) -> int:
-    from limbtrack._core import Model
+    from limbtrack.model import load_model, model_names
 
-    for name in Model.builtin_names():
-        model = Model.builtin(name)
+    for name in model_names():
+        model = load_model(name)
         sensors = ", ".join(
             f"{s} ({'+'.join(model.channels(s))})" for s in model.sensor_names
         )
@@ -330,6 +503,67 @@ def _models_show(args: argparse.Namespace) -> int:
     from limbtrack.model import load_model
 
     sys.stdout.write(load_model(args.model).to_toml())
+    return 0
+
+
+def _experiment_missing(args: argparse.Namespace) -> int:
+    raise _UsageError("experiment: choose one: synthetic")
+
+
+def _experiment_synthetic(args: argparse.Namespace) -> int:
+    import time
+
+    from limbtrack import experiment
+
+    if args.figures:
+        from limbtrack.plots import require_matplotlib
+
+        require_matplotlib()
+    for directory in (args.output_dir, args.figures):
+        if directory:
+            os.makedirs(directory, exist_ok=True)
+    condition = experiment.Condition(
+        scenario=args.scenario, duration=args.duration, rate_hz=args.rate, gamma=args.gamma,
+        noise_scale=args.noise_scale, assumed_noise_scale=args.assumed_noise_scale,
+        gyr_bias=args.gyr_bias, init_error=args.init_error, process_noise=args.process_noise,
+    )
+    requested = [
+        (sweep, values)
+        for sweep, values in (
+            (sweep, getattr(args, "sweep_" + sweep.name.replace("-", "_")))
+            for sweep in experiment.SWEEPS.values()
+        )
+        if values is not None
+    ]
+    # Settings that cannot be run are reported before minutes of work, not after.
+    for sweep, values in requested:
+        sweep.conditions(condition, values)
+    common = dict(
+        runs=args.runs, seed=args.seed, estimators=args.estimators, model=args.model,
+        skip=args.skip, jobs=args.jobs, progress=True,
+    )
+    start = time.perf_counter()
+    result = experiment.run_synthetic(condition, keep_example=bool(args.figures), **common)
+    sweeps = [
+        experiment.run_sweep(sweep, values, base=condition, **common)
+        for sweep, values in requested
+    ]
+    elapsed = time.perf_counter() - start
+    tables = experiment.report(result, sweeps)
+    sys.stdout.write(experiment.to_markdown(tables))
+    if args.output_dir:
+        experiment.write_outputs(args.output_dir, tables, args.name)
+    if args.figures:
+        from limbtrack import plots
+
+        figure = os.path.join(args.figures, args.name)
+        plots.plot_tracking(result, f"{figure}_tracking.png")
+        plots.plot_errors_over_time(result, f"{figure}_errors.png")
+        for s in sweeps:
+            plots.plot_sweep(s, f"{figure}_sweep_{s.sweep.name}.png")
+    runs = sum(len(r.seeds) * len(r.estimators) for r in [result, *(
+        res for s in sweeps for res in s.results)])
+    print(f"limbtrack: {runs} tracker runs in {elapsed:.1f} s", file=sys.stderr)
     return 0
 
 

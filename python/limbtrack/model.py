@@ -1,19 +1,39 @@
-"""Finding a kinematic model by builtin name or TOML file."""
+"""Finding a kinematic model by name (builtin or shipped with the package) or TOML file."""
 
 from __future__ import annotations
 
 import os
+from importlib import resources
 
 from limbtrack._core import Model
 
-__all__ = ["Model", "load_model"]
+__all__ = ["Model", "load_model", "model_names"]
+
+
+def _packaged() -> dict[str, str]:
+    """Models shipped as TOML files in ``limbtrack/models``: name -> file text."""
+    folder = resources.files("limbtrack") / "models"
+    if not folder.is_dir():
+        return {}
+    return {
+        entry.name[: -len(".toml")]: entry.read_text(encoding="utf-8")
+        for entry in folder.iterdir()
+        if entry.name.endswith(".toml")
+    }
+
+
+def model_names() -> list[str]:
+    """Names :func:`load_model` knows: the core's builtin models, then the packaged ones."""
+    builtin = list(Model.builtin_names())
+    return builtin + sorted(n for n in _packaged() if n not in builtin)
 
 
 def load_model(name_or_path: str | os.PathLike[str] | Model) -> Model:
-    """A builtin model by name (``"arm5"``) or a model read from a ``.toml`` file.
+    """A model by name (``"arm5"``, ``"segment3"``; see :func:`model_names`) or a model read
+    from a ``.toml`` file.
 
-    A name that is not a builtin but names an existing file, or that looks like a path (ends
-    in ``.toml`` or contains a directory separator), is read as a TOML model. Errors are
+    A name that is not a known model but names an existing file, or that looks like a path
+    (ends in ``.toml`` or contains a directory separator), is read as a TOML model. Errors are
     ``ValueError`` (a malformed model, with the file name in front of the position the core
     reports, e.g. ``"model.toml: line 3, column 5: ..."``) or ``OSError`` (an unreadable file).
     """
@@ -21,19 +41,25 @@ def load_model(name_or_path: str | os.PathLike[str] | Model) -> Model:
         return name_or_path
     text = os.fspath(name_or_path)
     builtin = list(Model.builtin_names())
-    looks_like_path = (
-        text.endswith(".toml") or os.sep in text or (os.altsep or os.sep) in text
-    )
-    if text in builtin and not looks_like_path:
-        return Model.builtin(text)
-    if not looks_like_path and not os.path.exists(text):
-        raise ValueError(
-            f"unknown model {text!r}: not a builtin model ({', '.join(builtin)}) nor an "
-            "existing .toml file"
-        )
+    looks_like_path = text.endswith(".toml") or os.sep in text or (os.altsep or os.sep) in text
+    if not looks_like_path:
+        if text in builtin:
+            return Model.builtin(text)
+        packaged = _packaged()
+        if text in packaged:
+            return _parse(packaged[text], f"<model {text}>")
+        if not os.path.exists(text):
+            raise ValueError(
+                f"unknown model {text!r}: not a known model ({', '.join(model_names())}) nor "
+                "an existing .toml file"
+            )
     with open(text, encoding="utf-8") as f:
         source = f.read()
+    return _parse(source, text)
+
+
+def _parse(source: str, where: str) -> Model:
     try:
         return Model.from_toml(source)
     except ValueError as e:
-        raise ValueError(f"{text}: {e}") from None
+        raise ValueError(f"{where}: {e}") from None

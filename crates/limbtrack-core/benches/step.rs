@@ -2,7 +2,6 @@
 //! `cargo bench -p limbtrack-core`
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use limbtrack_core::estimators::ukf::predict_all;
 use limbtrack_core::estimators::Algorithm;
 use limbtrack_core::gaussian::Moment;
 use limbtrack_core::simulate::{simulate, Scenario, SimulationParams};
@@ -44,12 +43,12 @@ fn benches(c: &mut Criterion) {
     let mut out = vec![0.0; m];
     let mut scratch = Vec::new();
     c.bench_function("measurement/arm5 both sensors", |b| {
-        b.iter(|| predict_all(&model.chain, black_box(&state), &mut out, &mut scratch))
+        b.iter(|| model.chain.predict_all(black_box(&state), &mut out, &mut scratch))
     });
     let x = Moment::new(DVector::from_column_slice(&state), DMatrix::identity(15, 15) * 0.01);
     c.bench_function("unscented/arm5 15-d, both sensors", |b| {
         b.iter(|| {
-            transform(black_box(&x), &UtParams::default(), m, |xs, z| predict_all(&model.chain, xs, z, &mut Vec::new()))
+            transform(black_box(&x), &UtParams::default(), m, |xs, z| model.chain.predict_all(xs, z, &mut Vec::new()))
                 .unwrap()
         })
     });

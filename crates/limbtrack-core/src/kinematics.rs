@@ -8,18 +8,41 @@ use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vect
 /// `T = Rz(q + offset) Tz(d) Tx(a) Rx(alpha)`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DhLink {
-    pub a: f64,
-    pub alpha: f64,
-    pub d: f64,
-    pub offset: f64,
+    a: f64,
+    alpha: f64,
+    d: f64,
+    offset: f64,
+    /// sin and cos of alpha, kept because the measurement model evaluates every link at every
+    /// sigma point and trigonometry dominates its cost.
+    alpha_sin_cos: (f64, f64),
 }
 
 impl DhLink {
+    pub fn new(a: f64, alpha: f64, d: f64, offset: f64) -> Self {
+        DhLink { a, alpha, d, offset, alpha_sin_cos: alpha.sin_cos() }
+    }
+
+    pub fn a(&self) -> f64 {
+        self.a
+    }
+
+    pub fn alpha(&self) -> f64 {
+        self.alpha
+    }
+
+    pub fn d(&self) -> f64 {
+        self.d
+    }
+
+    pub fn offset(&self) -> f64 {
+        self.offset
+    }
+
     /// Rotation and translation of the child frame in the parent frame, at joint angle `q`.
     #[inline]
     pub fn parent_from_child(&self, q: f64) -> (Matrix3<f64>, Vector3<f64>) {
         let (st, ct) = (q + self.offset).sin_cos();
-        let (sa, ca) = self.alpha.sin_cos();
+        let (sa, ca) = self.alpha_sin_cos;
         let rotation = Matrix3::new(ct, -st * ca, st * sa, st, ct * ca, -ct * sa, 0.0, sa, ca);
         (rotation, Vector3::new(self.a * ct, self.a * st, self.d))
     }

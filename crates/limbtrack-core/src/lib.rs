@@ -12,6 +12,7 @@ pub mod estimators;
 pub mod gaussian;
 pub mod imu;
 pub mod kinematics;
+pub mod linalg;
 pub mod measurement;
 pub mod model;
 pub mod simulate;

@@ -3,6 +3,9 @@
 //! Keeping this a trait lets the estimators run on the IMU chain and on test models alike.
 
 pub trait MeasurementModel {
+    /// Reusable storage for [`MeasurementModel::predict_all`], so it need not allocate.
+    type Scratch: Default + Clone + std::fmt::Debug + Send;
+
     fn n_joints(&self) -> usize;
     fn n_sensors(&self) -> usize;
     fn sensor_name(&self, s: usize) -> &str;
@@ -12,6 +15,10 @@ pub trait MeasurementModel {
     /// Predicted reading of sensor `s`. `sub_state` holds `[q, dq, ddq]` of each joint of
     /// `depends_on(s)` in that order; `out` has length `sensor_dim(s)`.
     fn predict(&self, s: usize, sub_state: &[f64], out: &mut [f64]);
+
+    /// Predicted readings of all sensors, stacked in model order, from the full state
+    /// (per-joint blocks). Implementations share the work common to several sensors.
+    fn predict_all(&self, state: &[f64], out: &mut [f64], scratch: &mut Self::Scratch);
 
     /// Offset of sensor `s` in the stacked measurement vector (sensors in model order).
     fn measurement_offset(&self, s: usize) -> usize {

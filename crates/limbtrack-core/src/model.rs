@@ -202,7 +202,7 @@ impl Model {
             joints.push(Joint {
                 name: js.name.clone(),
                 label: js.label.clone(),
-                link: DhLink { a: js.a, alpha: js.alpha_deg.to_radians(), d: js.d, offset: js.offset_deg.to_radians() },
+                link: DhLink::new(js.a, js.alpha_deg.to_radians(), js.d, js.offset_deg.to_radians()),
                 parent,
                 range,
             });

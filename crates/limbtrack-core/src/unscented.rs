@@ -3,7 +3,8 @@
 //! state-measurement cross-covariance P_xz (the `Y_xz` of seed eq. 14-23).
 
 use crate::error::{Error, Result};
-use crate::gaussian::{cholesky, symmetrize, Moment};
+use crate::gaussian::Moment;
+use crate::linalg::{factor, tr_mul, tr_mul_symmetric};
 use nalgebra::{DMatrix, DVector};
 
 /// Sigma-point scaling: spread `alpha`, prior-shape `beta`, secondary scaling `kappa`.
@@ -70,48 +71,104 @@ pub struct Transformed {
     pub cross: DMatrix<f64>,
 }
 
-/// Sigma points as the columns of an n x (2n + 1) matrix: mean, mean + spread L_i, mean - spread L_i.
-pub fn sigma_points(x: &Moment, weights: &SigmaWeights) -> Result<DMatrix<f64>> {
-    let n = x.dim();
-    let l = cholesky(&x.cov, "covariance of the sigma-point distribution")?.unpack();
-    let mut points = DMatrix::zeros(n, 2 * n + 1);
-    points.column_mut(0).copy_from(&x.mean);
-    for i in 0..n {
-        let d = l.column(i) * weights.spread;
-        points.column_mut(1 + i).copy_from(&(&x.mean + &d));
-        points.column_mut(1 + n + i).copy_from(&(&x.mean - &d));
-    }
-    Ok(points)
+/// Preallocated storage of the unscented transform for one input dimension n and one output
+/// dimension m, so a transform per sample costs no allocation.
+#[derive(Debug, Clone)]
+pub struct Unscented {
+    weights: SigmaWeights,
+    sqrt: DMatrix<f64>,
+    point: Vec<f64>,
+    reading: Vec<f64>,
+    /// Sigma-point deviations from the mean, one row per point (row 0 is the mean itself).
+    dx: DMatrix<f64>,
+    /// Predicted readings, then their deviations from the predicted mean, one row per point.
+    dz: DMatrix<f64>,
+    weighted_dz: DMatrix<f64>,
+    pub out: Transformed,
 }
 
-pub fn transform(
-    x: &Moment,
-    params: &UtParams,
-    m: usize,
-    mut f: impl FnMut(&[f64], &mut [f64]),
-) -> Result<Transformed> {
-    let n = x.dim();
-    let w = params.weights(n)?;
-    let points = sigma_points(x, &w)?;
-    let count = 2 * n + 1;
-    let mut z = DMatrix::zeros(m, count);
-    for k in 0..count {
-        f(points.column(k).as_slice(), z.column_mut(k).as_mut_slice());
+impl Unscented {
+    pub fn new(n: usize, m: usize, params: &UtParams) -> Result<Self> {
+        let weights = params.weights(n)?;
+        let count = 2 * n + 1;
+        Ok(Unscented {
+            weights,
+            sqrt: DMatrix::zeros(n, n),
+            point: vec![0.0; n],
+            reading: vec![0.0; m],
+            dx: DMatrix::zeros(count, n),
+            dz: DMatrix::zeros(count, m),
+            weighted_dz: DMatrix::zeros(count, m),
+            out: Transformed { mean: DVector::zeros(m), cov: DMatrix::zeros(m, m), cross: DMatrix::zeros(n, m) },
+        })
     }
-    let weight_mean = |k: usize| if k == 0 { w.mean_center } else { w.other };
-    let weight_cov = |k: usize| if k == 0 { w.cov_center } else { w.other };
-    let mut mean = DVector::zeros(m);
-    for k in 0..count {
-        mean.axpy(weight_mean(k), &z.column(k), 1.0);
+
+    fn weight_mean(&self, k: usize) -> f64 {
+        if k == 0 {
+            self.weights.mean_center
+        } else {
+            self.weights.other
+        }
     }
-    let mut cov = DMatrix::zeros(m, m);
-    let mut cross = DMatrix::zeros(n, m);
-    for k in 0..count {
-        let dz = z.column(k) - &mean;
-        let dx = points.column(k) - &x.mean;
-        cov.ger(weight_cov(k), &dz, &dz, 1.0);
-        cross.ger(weight_cov(k), &dx, &dz, 1.0);
+
+    fn weight_cov(&self, k: usize) -> f64 {
+        if k == 0 {
+            self.weights.cov_center
+        } else {
+            self.weights.other
+        }
     }
-    symmetrize(&mut cov);
-    Ok(Transformed { mean, cov, cross })
+
+    /// Transforms N(mean, cov) through `f`, leaving the result in `self.out`.
+    pub fn transform(
+        &mut self,
+        mean: &DVector<f64>,
+        cov: &DMatrix<f64>,
+        mut f: impl FnMut(&[f64], &mut [f64]),
+    ) -> Result<()> {
+        let n = mean.len();
+        let m = self.reading.len();
+        factor(cov, &mut self.sqrt, "covariance of the sigma-point distribution")?;
+        let spread = self.weights.spread;
+        for i in 0..n {
+            self.dx[(0, i)] = 0.0;
+        }
+        for j in 0..n {
+            for i in 0..n {
+                let d = spread * self.sqrt[(i, j)];
+                self.dx[(1 + j, i)] = d;
+                self.dx[(1 + n + j, i)] = -d;
+            }
+        }
+        self.out.mean.fill(0.0);
+        for k in 0..2 * n + 1 {
+            for i in 0..n {
+                self.point[i] = mean[i] + self.dx[(k, i)];
+            }
+            f(&self.point, &mut self.reading);
+            let w = self.weight_mean(k);
+            for r in 0..m {
+                self.dz[(k, r)] = self.reading[r];
+                self.out.mean[r] += w * self.reading[r];
+            }
+        }
+        for k in 0..2 * n + 1 {
+            let w = self.weight_cov(k);
+            for r in 0..m {
+                let d = self.dz[(k, r)] - self.out.mean[r];
+                self.dz[(k, r)] = d;
+                self.weighted_dz[(k, r)] = w * d;
+            }
+        }
+        tr_mul_symmetric(&mut self.out.cov, &self.weighted_dz, &self.dz);
+        tr_mul(&mut self.out.cross, &self.dx, &self.weighted_dz);
+        Ok(())
+    }
+}
+
+/// One-off unscented transform of `x` through `f` with `m` outputs.
+pub fn transform(x: &Moment, params: &UtParams, m: usize, f: impl FnMut(&[f64], &mut [f64])) -> Result<Transformed> {
+    let mut ut = Unscented::new(x.dim(), m, params)?;
+    ut.transform(&x.mean, &x.cov, f)?;
+    Ok(ut.out)
 }

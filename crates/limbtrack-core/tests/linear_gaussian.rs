@@ -20,6 +20,8 @@ struct LinearModel {
 }
 
 impl MeasurementModel for LinearModel {
+    type Scratch = Vec<f64>;
+
     fn n_joints(&self) -> usize {
         3
     }
@@ -38,6 +40,15 @@ impl MeasurementModel for LinearModel {
     fn predict(&self, s: usize, sub_state: &[f64], out: &mut [f64]) {
         let z = &self.h[s] * DVector::from_column_slice(sub_state) + &self.c[s];
         out.copy_from_slice(z.as_slice());
+    }
+    fn predict_all(&self, state: &[f64], out: &mut [f64], sub_state: &mut Vec<f64>) {
+        let mut offset = 0;
+        for s in 0..2 {
+            sub_state.clear();
+            sub_state.extend(self.deps[s].iter().flat_map(|&j| state[3 * j..3 * j + 3].iter().copied()));
+            self.predict(s, sub_state, &mut out[offset..offset + self.h[s].nrows()]);
+            offset += self.h[s].nrows();
+        }
     }
 }
 

@@ -1,7 +1,6 @@
 //! The IMU measurement model against independent facts: the reference positions of arm5.md and
 //! finite differences of forward-kinematic positions and orientations.
 
-use limbtrack_core::estimators::ukf::predict_all;
 use limbtrack_core::imu::sensor_reading;
 use limbtrack_core::kinematics::{Chain, Channel, DhLink, Joint, JointState, Sensor};
 use limbtrack_core::simulate::JointTrajectory;
@@ -129,12 +128,12 @@ fn random_chain(rng: &mut ChaCha8Rng) -> Chain {
         .map(|(j, &parent)| Joint {
             name: format!("j{j}"),
             label: String::new(),
-            link: DhLink {
-                a: rng.random_range(-0.3..0.3),
-                alpha: rng.random_range(-3.0..3.0),
-                d: rng.random_range(-0.3..0.3),
-                offset: rng.random_range(-3.0..3.0),
-            },
+            link: DhLink::new(
+                rng.random_range(-0.3..0.3),
+                rng.random_range(-3.0..3.0),
+                rng.random_range(-0.3..0.3),
+                rng.random_range(-3.0..3.0),
+            ),
             parent,
             range: None,
         })
@@ -181,13 +180,13 @@ fn sensors_depend_exactly_on_their_ancestors() {
     let m = chain.measurement_dim();
     let state: Vec<f64> = (0..18).map(|i| 0.1 * i as f64 - 0.7).collect();
     let mut base = vec![0.0; m];
-    predict_all(&chain, &state, &mut base, &mut Vec::new());
+    chain.predict_all(&state, &mut base, &mut Vec::new());
     for j in 0..6 {
         let mut moved = state.clone();
         moved[3 * j] += 0.5;
         moved[3 * j + 1] += 0.5;
         let mut out = vec![0.0; m];
-        predict_all(&chain, &moved, &mut out, &mut Vec::new());
+        chain.predict_all(&moved, &mut out, &mut Vec::new());
         for s in 0..chain.sensors.len() {
             let offset = chain.measurement_offset(s);
             let changed = out[offset..offset + 9] != base[offset..offset + 9];

@@ -5,76 +5,134 @@
 
 use super::{FilterParams, Reapply, Schedule};
 use crate::error::Result;
-use crate::gaussian::{cholesky, symmetrize, Canonical, Moment};
+use crate::gaussian::{symmetrize, Canonical, Marginalizer, Moment};
+use crate::linalg::{factor, mul_add, solve, tr_mul, tr_mul_symmetric};
 use crate::measurement::{block_indices, MeasurementModel};
-use crate::unscented::transform;
-use nalgebra::DVector;
+use crate::unscented::Unscented;
+use nalgebra::{DMatrix, DVector};
 
-/// Message from sensor `s` to its joints, linearized at the current belief `local` (moment form)
-/// whose information matrix is `local_info`: the UT update of seed eq. 26-27 as corrected in
-/// seed-notes. With H = P_xz^T Y the pseudo measurement matrix, the message is
+/// Storage for the messages of one sensor: everything sized by its block and its reading.
+#[derive(Debug, Clone)]
+struct SensorWorkspace {
+    marginalizer: Marginalizer,
+    local_info: Canonical,
+    local: Moment,
+    local_factor: DMatrix<f64>,
+    ut: Unscented,
+    /// Pseudo measurement matrix H = P_xz^T Y~ (m x a).
+    h: DMatrix<f64>,
+    noise: DMatrix<f64>,
+    noise_factor: DMatrix<f64>,
+    /// R^-1 H
+    weighted: DMatrix<f64>,
+    residual: DVector<f64>,
+    message: Canonical,
+    /// Whether `message` is already part of the belief in the current step.
+    sent: bool,
+}
+
+/// Preallocated storage of one message-passing update.
+#[derive(Debug, Clone)]
+pub struct MessageWorkspace {
+    belief: Canonical,
+    factor: DMatrix<f64>,
+    sensors: Vec<SensorWorkspace>,
+}
+
+impl MessageWorkspace {
+    pub fn new(model: &impl MeasurementModel, params: &FilterParams) -> Result<Self> {
+        let n = 3 * model.n_joints();
+        let sensors = (0..model.n_sensors())
+            .map(|s| {
+                let idx = block_indices(model.depends_on(s));
+                let (a, m) = (idx.len(), model.sensor_dim(s));
+                Ok(SensorWorkspace {
+                    marginalizer: Marginalizer::new(n, &idx),
+                    local_info: Canonical::zeros(a),
+                    local: Moment::zeros(a),
+                    local_factor: DMatrix::zeros(a, a),
+                    ut: Unscented::new(a, m, &params.ut)?,
+                    h: DMatrix::zeros(m, a),
+                    noise: DMatrix::zeros(m, m),
+                    noise_factor: DMatrix::zeros(m, m),
+                    weighted: DMatrix::zeros(m, a),
+                    residual: DVector::zeros(m),
+                    message: Canonical::zeros(a),
+                    sent: false,
+                })
+            })
+            .collect::<Result<_>>()?;
+        Ok(MessageWorkspace { belief: Canonical::zeros(n), factor: DMatrix::zeros(n, n), sensors })
+    }
+}
+
+/// Message from sensor `s` to its joints, linearized at the local belief `ws.local` (moment
+/// form) whose information matrix is `ws.local_info`: the UT update of seed eq. 26-27 as
+/// corrected in seed-notes. With H = P_xz^T Y the pseudo measurement matrix, the message is
 /// I = H^T R^-1 H,  i = H^T R^-1 (z - z^- + H mu).
-pub fn sensor_message(
+fn sensor_message(
     model: &impl MeasurementModel,
     params: &FilterParams,
     s: usize,
-    local: &Moment,
-    local_info: &nalgebra::DMatrix<f64>,
+    ws: &mut SensorWorkspace,
     z: &[f64],
-) -> Result<Canonical> {
-    let dim = model.sensor_dim(s);
-    let predicted = transform(local, &params.ut, dim, |x, out| model.predict(s, x, out))?;
-    let h = predicted.cross.transpose() * local_info;
-    let mut noise = if params.linearization_error {
-        // P_zz - H P H^T = P_zz - P_zx Y P_xz: what the affine fit does not explain.
-        let mut omega = &predicted.cov - &h * &predicted.cross;
-        symmetrize(&mut omega);
-        omega
+) -> Result<()> {
+    ws.ut.transform(&ws.local.mean, &ws.local.cov, |x, out| model.predict(s, x, out))?;
+    let predicted = &ws.ut.out;
+    tr_mul(&mut ws.h, &predicted.cross, &ws.local_info.info_matrix);
+    ws.noise.copy_from(&predicted.cov);
+    if params.linearization_error {
+        // P_zz - H P H^T = P_zz - H P_xz: what the affine fit does not explain.
+        mul_add(&mut ws.noise, -1.0, &ws.h, &predicted.cross, 1.0);
+        symmetrize(&mut ws.noise);
     } else {
-        nalgebra::DMatrix::zeros(dim, dim)
-    };
-    for (k, v) in params.measurement_std[s].iter().enumerate() {
-        noise[(k, k)] += v * v;
+        ws.noise.fill(0.0);
     }
-    let chol = cholesky(&noise, "measurement noise plus linearization error")?;
-    let weighted = chol.solve(&h); // R^-1 H
-    let mut info_matrix = h.transpose() * &weighted;
-    symmetrize(&mut info_matrix);
-    let residual = DVector::from_column_slice(z) - &predicted.mean + &h * &local.mean;
-    let info_vector = weighted.transpose() * residual;
-    Ok(Canonical { info_vector, info_matrix })
+    for (k, v) in params.measurement_std[s].iter().enumerate() {
+        ws.noise[(k, k)] += v * v;
+    }
+    factor(&ws.noise, &mut ws.noise_factor, "measurement noise plus linearization error")?;
+    ws.weighted.copy_from(&ws.h);
+    solve(&ws.noise_factor, &mut ws.weighted);
+    tr_mul_symmetric(&mut ws.message.info_matrix, &ws.h, &ws.weighted);
+    for (k, r) in ws.residual.iter_mut().enumerate() {
+        *r = z[k] - predicted.mean[k];
+    }
+    ws.residual.gemv(1.0, &ws.h, &ws.local.mean, 1.0);
+    ws.message.info_vector.gemv_tr(1.0, &ws.weighted, &ws.residual, 0.0);
+    Ok(())
 }
 
+/// Updates `state` in place with the reading `z` by passing the messages of `schedule`.
 pub fn update(
     model: &impl MeasurementModel,
     params: &FilterParams,
     schedule: &Schedule,
-    prior: &Moment,
+    ws: &mut MessageWorkspace,
+    state: &mut Moment,
     z: &[f64],
-    messages: &mut [Option<Canonical>],
-) -> Result<Moment> {
-    messages.iter_mut().for_each(|m| *m = None);
-    let mut belief = prior.to_canonical()?;
-    let full = belief.dim();
+) -> Result<()> {
+    ws.sensors.iter_mut().for_each(|w| w.sent = false);
+    state.to_canonical_into(&mut ws.belief, &mut ws.factor)?;
     // Until the first message arrives the belief is the prior, whose moment form is at hand:
     // its marginal needs no conversion back from canonical form.
     let mut belief_is_prior = true;
     for &s in &schedule.sensors {
-        let idx = block_indices(model.depends_on(s));
-        let local_info = belief.marginalize(&idx)?;
-        let local = if belief_is_prior { prior.marginal(&idx) } else { local_info.to_moment()? };
-        belief_is_prior = false;
-        let offset = model.measurement_offset(s);
-        let z_s = &z[offset..offset + model.sensor_dim(s)];
-        let message = sensor_message(model, params, s, &local, &local_info.info_matrix, z_s)?;
-        if schedule.reapply == Reapply::Replace {
-            if let Some(old) = &messages[s] {
-                belief.remove(&idx, old);
-            }
+        let sw = &mut ws.sensors[s];
+        sw.marginalizer.marginalize(&ws.belief, &mut sw.local_info)?;
+        if belief_is_prior {
+            state.marginal_into(sw.marginalizer.keep(), &mut sw.local);
+        } else {
+            sw.local_info.to_moment_into(&mut sw.local, &mut sw.local_factor)?;
         }
-        belief.absorb(&idx, &message);
-        messages[s] = Some(message);
-        debug_assert_eq!(belief.dim(), full);
+        belief_is_prior = false;
+        if schedule.reapply == Reapply::Replace && sw.sent {
+            ws.belief.remove(sw.marginalizer.keep(), &sw.message);
+        }
+        let offset = model.measurement_offset(s);
+        sensor_message(model, params, s, sw, &z[offset..offset + model.sensor_dim(s)])?;
+        ws.belief.absorb(sw.marginalizer.keep(), &sw.message);
+        sw.sent = true;
     }
-    belief.to_moment()
+    ws.belief.to_moment_into(state, &mut ws.factor)
 }

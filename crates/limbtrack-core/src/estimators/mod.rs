@@ -8,7 +8,7 @@ pub mod process;
 pub mod ukf;
 
 use crate::error::{Error, Result};
-use crate::gaussian::{Canonical, Moment};
+use crate::gaussian::Moment;
 use crate::measurement::MeasurementModel;
 use crate::unscented::UtParams;
 use nalgebra::DVector;
@@ -173,8 +173,16 @@ pub struct Filter<M: MeasurementModel> {
     params: FilterParams,
     state: Moment,
     time: Option<f64>,
-    /// Messages sent in the current step, per sensor, kept so `Reapply::Replace` can undo them.
-    messages: Vec<Option<Canonical>>,
+    workspace: Workspace<M::Scratch>,
+    /// The state before the current sample, restored if the sample fails.
+    saved: Moment,
+}
+
+/// Storage the update of each algorithm needs, allocated once so a step never allocates.
+#[derive(Debug, Clone)]
+enum Workspace<S> {
+    Ukf(Box<ukf::UkfWorkspace<S>>),
+    MessagePassing(Schedule, message_passing::MessageWorkspace),
 }
 
 impl<M: MeasurementModel> Filter<M> {
@@ -188,9 +196,16 @@ impl<M: MeasurementModel> Filter<M> {
         if initial.mean.iter().chain(initial.cov.iter()).any(|v| !v.is_finite()) {
             return Err(Error::Input("initial state has non-finite values".into()));
         }
-        crate::gaussian::cholesky(&initial.cov, "initial covariance")?;
-        let messages = vec![None; model.n_sensors()];
-        Ok(Filter { model, algorithm, params, state: initial, time: None, messages })
+        crate::gaussian::cholesky_factor(&initial.cov, "initial covariance")?;
+        let workspace = match &algorithm {
+            Algorithm::Ukf => Workspace::Ukf(Box::new(ukf::UkfWorkspace::new(model.as_ref(), &params)?)),
+            Algorithm::MessagePassing(schedule) => Workspace::MessagePassing(
+                schedule.clone(),
+                message_passing::MessageWorkspace::new(model.as_ref(), &params)?,
+            ),
+        };
+        let saved = initial.clone();
+        Ok(Filter { model, algorithm, params, state: initial, time: None, workspace, saved })
     }
 
     pub fn model(&self) -> &M {
@@ -238,7 +253,8 @@ impl<M: MeasurementModel> Filter<M> {
                 z.len()
             )));
         }
-        let saved = self.state.clone();
+        self.saved.mean.copy_from(&self.state.mean);
+        self.saved.cov.copy_from(&self.state.cov);
         if let Some(previous) = self.time {
             let dt = t - previous;
             if !(dt > 0.0) {
@@ -246,29 +262,22 @@ impl<M: MeasurementModel> Filter<M> {
             }
             self.predict(dt);
         }
-        let outcome = match &self.algorithm {
-            Algorithm::Ukf => ukf::update(self.model.as_ref(), &self.params, &self.state, z),
-            Algorithm::MessagePassing(schedule) => {
-                message_passing::update(self.model.as_ref(), &self.params, schedule, &self.state, z, &mut self.messages)
+        let outcome = match &mut self.workspace {
+            Workspace::Ukf(ws) => ukf::update(self.model.as_ref(), &self.params, ws, &mut self.state, z),
+            Workspace::MessagePassing(schedule, ws) => {
+                message_passing::update(self.model.as_ref(), &self.params, schedule, ws, &mut self.state, z)
             }
         };
         match outcome {
-            Ok(posterior) => {
-                self.state = posterior;
+            Ok(()) => {
                 self.time = Some(t);
                 Ok(())
             }
             Err(e) => {
-                self.state = saved;
+                self.state.mean.copy_from(&self.saved.mean);
+                self.state.cov.copy_from(&self.saved.cov);
                 Err(e)
             }
         }
-    }
-}
-
-/// Copies the blocks `[q, dq, ddq]` of `joints` out of a full state into `out`.
-pub fn gather(state: &[f64], joints: &[usize], out: &mut [f64]) {
-    for (k, &j) in joints.iter().enumerate() {
-        out[3 * k..3 * k + 3].copy_from_slice(&state[3 * j..3 * j + 3]);
     }
 }

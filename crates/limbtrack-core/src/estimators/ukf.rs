@@ -1,42 +1,68 @@
 //! The baseline: a standard full-state UKF, all sensors' readings stacked into one update.
 
-use super::{gather, FilterParams};
+use super::FilterParams;
 use crate::error::Result;
-use crate::gaussian::{cholesky, symmetrize, Moment};
+use crate::gaussian::{symmetrize, Moment};
+use crate::linalg::{factor, mul_add, solve};
 use crate::measurement::MeasurementModel;
-use crate::unscented::transform;
+use crate::unscented::Unscented;
+use nalgebra::{DMatrix, DVector};
 
-/// Stacked prediction of every sensor from the full state.
-pub fn predict_all(model: &impl MeasurementModel, x: &[f64], out: &mut [f64], scratch: &mut Vec<f64>) {
-    let mut offset = 0;
-    for s in 0..model.n_sensors() {
-        let joints = model.depends_on(s);
-        scratch.resize(3 * joints.len(), 0.0);
-        gather(x, joints, scratch);
-        let dim = model.sensor_dim(s);
-        model.predict(s, scratch, &mut out[offset..offset + dim]);
-        offset += dim;
+/// Preallocated storage of one UKF update.
+#[derive(Debug, Clone)]
+pub struct UkfWorkspace<S> {
+    ut: Unscented,
+    scratch: S,
+    innovation_cov: DMatrix<f64>,
+    innovation_factor: DMatrix<f64>,
+    /// K^T = S^-1 P_xz^T (m x n).
+    gain_t: DMatrix<f64>,
+    innovation: DVector<f64>,
+}
+
+impl<S: Default> UkfWorkspace<S> {
+    pub fn new(model: &impl MeasurementModel, params: &FilterParams) -> Result<Self> {
+        let (n, m) = (3 * model.n_joints(), model.measurement_dim());
+        Ok(UkfWorkspace {
+            ut: Unscented::new(n, m, &params.ut)?,
+            scratch: S::default(),
+            innovation_cov: DMatrix::zeros(m, m),
+            innovation_factor: DMatrix::zeros(m, m),
+            gain_t: DMatrix::zeros(m, n),
+            innovation: DVector::zeros(m),
+        })
     }
 }
 
-pub fn update(model: &impl MeasurementModel, params: &FilterParams, prior: &Moment, z: &[f64]) -> Result<Moment> {
-    let m = model.measurement_dim();
-    let mut scratch = Vec::new();
-    let predicted = transform(prior, &params.ut, m, |x, out| predict_all(model, x, out, &mut scratch))?;
-    let mut innovation_cov = predicted.cov;
+/// Updates `state` in place with the stacked reading `z`.
+pub fn update<M: MeasurementModel>(
+    model: &M,
+    params: &FilterParams,
+    ws: &mut UkfWorkspace<M::Scratch>,
+    state: &mut Moment,
+    z: &[f64],
+) -> Result<()> {
+    let scratch = &mut ws.scratch;
+    ws.ut.transform(&state.mean, &state.cov, |x, out| model.predict_all(x, out, scratch))?;
+    let predicted = &ws.ut.out;
+    ws.innovation_cov.copy_from(&predicted.cov);
     let mut k = 0;
     for std in &params.measurement_std {
         for v in std.iter() {
-            innovation_cov[(k, k)] += v * v;
+            ws.innovation_cov[(k, k)] += v * v;
             k += 1;
         }
     }
-    let chol = cholesky(&innovation_cov, "innovation covariance")?;
-    // K = P_xz S^-1, obtained as the solve S K^T = P_xz^T.
-    let gain = chol.solve(&predicted.cross.transpose()).transpose();
-    let innovation = nalgebra::DVector::from_column_slice(z) - predicted.mean;
-    let mean = &prior.mean + &gain * innovation;
-    let mut cov = &prior.cov - &gain * predicted.cross.transpose();
-    symmetrize(&mut cov);
-    Ok(Moment { mean, cov })
+    factor(&ws.innovation_cov, &mut ws.innovation_factor, "innovation covariance")?;
+    // K^T from the solve S K^T = P_xz^T, never S^-1 itself.
+    ws.gain_t.tr_copy_from(&predicted.cross);
+    solve(&ws.innovation_factor, &mut ws.gain_t);
+    for (i, v) in ws.innovation.iter_mut().enumerate() {
+        *v = z[i] - predicted.mean[i];
+    }
+    state.mean.gemv_tr(1.0, &ws.gain_t, &ws.innovation, 1.0);
+    // P <- P - K S K^T = P - P_xz K^T.
+    mul_add(&mut state.cov, -1.0, &predicted.cross, &ws.gain_t, 1.0);
+    symmetrize(&mut state.cov);
+    Ok(())
 }

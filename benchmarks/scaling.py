@@ -1,0 +1,138 @@
+"""Cost per sample against chain size: the full UKF against message passing (s2s1).
+
+For n = 1..15 joints, a random serial chain (`limbtrack.chains.serial_chain`, fixed seed) with a
+sensor on every k-th segment and on the last is simulated (`random` scenario, 100 Hz) and
+tracked by `Tracker.run` from the true initial state, so that only the filter step is timed,
+not the initial posture fit. Prints a Markdown table of microseconds per sample (best of
+several repeats) and q RMSE, fits the growth exponent p of us/sample ~ n^p by least squares on
+log-log axes, and plots both to a PNG.
+
+    python benchmarks/scaling.py [--max-joints 15] [--every 3] [--plot docs/figures/scaling.png]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from machine import describe, load
+
+from limbtrack import _core
+from limbtrack.chains import serial_chain
+
+ESTIMATORS = ("ukf", "s2s1")
+INIT_STD = [0.1, 1.0, 5.0]
+
+
+def us_per_sample(model: _core.Model, algorithm: str, t: np.ndarray, z: np.ndarray,
+                  x0: np.ndarray, repeats: int) -> tuple[float, np.ndarray]:
+    """Best time of `repeats` batch runs, and the estimate of the last."""
+    params = {"init": "state", "x0": x0.tolist(), "init_std": INIT_STD}
+    best = np.inf
+    for _ in range(repeats):
+        tracker = _core.Tracker(model, algorithm, params)
+        start = time.perf_counter()
+        mean, _ = tracker.run(t, z)
+        best = min(best, time.perf_counter() - start)
+    return 1e6 * best / len(t), mean
+
+
+def sensor_evaluations(model: _core.Model) -> tuple[int, int]:
+    """Sensor models evaluated per sample by the UKF (every sensor at each of the 6n + 1 sigma
+    points) and by s2s1 (each sensor at the 6a + 1 points of its own a ancestor joints)."""
+    ancestors = [len(model.depends_on(s)) for s in model.sensor_names]
+    return (6 * model.n_joints + 1) * len(ancestors), sum(6 * a + 1 for a in ancestors)
+
+
+def growth_exponent(n: np.ndarray, cost: np.ndarray) -> float:
+    """p of cost ~ c n^p, least squares on log-log axes."""
+    return float(np.polyfit(np.log(n), np.log(cost), 1)[0])
+
+
+def plot(path: str, n: np.ndarray, cost: dict[str, np.ndarray], every: int,
+         fit_from: int, machine: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7.5, 5.0), dpi=150)
+    tail = n >= fit_from
+    for (name, values), marker in zip(cost.items(), ("o", "s"), strict=False):
+        p_all = growth_exponent(n, values)
+        p_tail = growth_exponent(n[tail], values[tail])
+        (line,) = ax.plot(n, values, marker=marker, linestyle=":", linewidth=0.8,
+                          label=f"{name}: p = {p_all:.2f} (all n), {p_tail:.2f} (n >= {fit_from})")
+        slope, intercept = np.polyfit(np.log(n[tail]), np.log(values[tail]), 1)
+        grid = np.linspace(fit_from, n.max(), 50)
+        ax.plot(grid, np.exp(intercept) * grid**slope, color=line.get_color(), linewidth=1.2)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ticks = [v for v in (1, 2, 3, 4, 5, 6, 8, 10, 12, 15) if v <= n.max()]
+    ax.set_xticks(ticks, [str(v) for v in ticks])
+    ax.minorticks_off()
+    ax.set_xlabel("joints n (state dimension 3n)")
+    ax.set_ylabel("microseconds per sample (batch call from Python)")
+    ax.set_title(f"Cost per sample against chain size: a sensor on every {every}"
+                 f"{'st' if every == 1 else 'rd' if every == 3 else 'th'} segment and the last")
+    ax.grid(True, which="major", alpha=0.3)
+    ax.legend(title=f"us/sample ~ n^p; lines: fit over n >= {fit_from}", loc="upper left")
+    fig.text(0.99, 0.01, machine, ha="right", va="bottom", fontsize=7, color="0.4")
+    fig.tight_layout()
+    fig.savefig(path)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--max-joints", type=int, default=15)
+    parser.add_argument("--every", type=int, default=3, help="a sensor on every k-th segment")
+    parser.add_argument("--duration", type=float, default=10.0, help="s per recording")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--seed", type=int, default=0, help="seed of the chains' geometry")
+    parser.add_argument("--fit-from", type=int, default=5,
+                        help="smallest n of the second exponent fit, where the per-call "
+                        "overheads no longer dominate (default: 5)")
+    parser.add_argument("--plot", metavar="PNG", help="write the figure here")
+    args = parser.parse_args()
+    if not 1 <= args.fit_from < args.max_joints:
+        parser.error("the exponent fits need --fit-from >= 1 and at least two sizes from it "
+                     "to --max-joints")
+
+    machine = describe()
+    print(f"{machine}; {load()}; {args.duration:g} s per chain at 100 Hz, "
+          f"best of {args.repeats}\n")
+    print("| n | sensors | readings | sensor evaluations ukf, s2s1 | "
+          + " | ".join(f"{e} us/sample" for e in ESTIMATORS) + " | ukf / s2s1 | "
+          + " | ".join(f"{e} q RMSE [deg]" for e in ESTIMATORS) + " |")
+    print("|---|---|---|---|" + "---|" * (2 * len(ESTIMATORS) + 1))
+    sizes = np.arange(1, args.max_joints + 1)
+    cost = {name: np.empty(len(sizes)) for name in ESTIMATORS}
+    for i, n in enumerate(sizes):
+        model = _core.Model.from_toml(serial_chain(int(n), args.every, args.seed))
+        t, z, truth = _core.simulate(model, "random", args.duration, 100.0, args.seed)
+        errors = []
+        for name in ESTIMATORS:
+            cost[name][i], mean = us_per_sample(model, name, t, z, truth[0], args.repeats)
+            error = np.angle(np.exp(1j * (mean[:, :n] - truth[:, :n])))
+            errors.append(np.degrees(np.sqrt(np.mean(error**2))))
+        print(f"| {n} | {len(model.sensor_names)} | {z.shape[1]} | "
+              + ", ".join(map(str, sensor_evaluations(model))) + " | "
+              + " | ".join(f"{cost[e][i]:.1f}" for e in ESTIMATORS)
+              + f" | {cost['ukf'][i] / cost['s2s1'][i]:.2f} | "
+              + " | ".join(f"{v:.3f}" for v in errors) + " |", flush=True)
+
+    tail = sizes >= args.fit_from
+    print("\nGrowth exponent p of us/sample ~ n^p (log-log least squares):")
+    for name in ESTIMATORS:
+        print(f"  {name}: {growth_exponent(sizes, cost[name]):.2f} over n = 1..{sizes[-1]}, "
+              f"{growth_exponent(sizes[tail], cost[name][tail]):.2f} over "
+              f"n = {args.fit_from}..{sizes[-1]}")
+    print(f"At the end: {load()}")
+    if args.plot:
+        plot(args.plot, sizes, cost, args.every, args.fit_from, machine)
+        print(f"\nfigure: {args.plot}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,549 @@
+"""Orientation accuracy as BROAD (Laidig et al. 2021) defines it, and the BROAD benchmark.
+
+The error of an estimate ``earth_from_sensor`` against a reference is, per sample, the
+rotation ``estimate * reference^-1`` expressed in the earth frame (ENU, z up); its angle is the
+total error, its part about the vertical the heading error and the rest the inclination error
+(the angle between the true and the estimated vertical). A trial's score is the RMSE of each
+over the samples in movement with a valid reference; a benchmark's, the mean over trials.
+
+The optical frame of BROAD is tied to magnetic north, so magnetometer-aided estimates are scored
+as they are. A magnetometer-free estimate has no heading of its own: it is scored after
+:func:`~limbtrack.calibration.heading_offset` aligns it, and only its inclination is meaningful.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from limbtrack._core import Model
+from limbtrack.calibration import (
+    align_heading,
+    detect_rest,
+    estimate_dip,
+    gyro_bias,
+    heading_offset,
+    with_dip,
+)
+from limbtrack.io import Recording
+from limbtrack.orientation import (
+    earth_from_base,
+    quat_mul,
+    quat_normalize,
+    quat_to_matrix,
+    sensor_orientation,
+)
+from limbtrack.params import TrackerParams
+from limbtrack.preprocess import field_trust, stabilized_lowpass
+from limbtrack.readers import BroadTrial, Reference, load_broad
+
+__all__ = [
+    "BENCHMARK_COLUMNS",
+    "BroadResult",
+    "BroadSettings",
+    "OrientationErrors",
+    "OrientationScore",
+    "gimbal_lock_fraction",
+    "orientation_errors",
+    "run_benchmark",
+    "score_orientation",
+    "track_trial",
+    "vqf_orientation",
+]
+
+
+@dataclass(frozen=True)
+class OrientationErrors:
+    """Per-sample error angles [rad], each (N,): total, heading and inclination."""
+
+    total: np.ndarray
+    heading: np.ndarray
+    inclination: np.ndarray
+
+
+def orientation_errors(estimate: np.ndarray, reference: np.ndarray) -> OrientationErrors:
+    """Error angles of ``earth_from_sensor`` quaternions (N, 4) against a reference (N, 4).
+
+    With the error quaternion e = estimate * reference^-1 (earth frame): total = 2 acos |e_w|,
+    heading = 2 atan |e_z / e_w|, inclination = 2 acos sqrt(e_w^2 + e_z^2). Rows with a NaN
+    give NaN.
+    """
+    estimate = np.asarray(estimate, dtype=np.float64)
+    reference = np.asarray(reference, dtype=np.float64)
+    if estimate.shape != reference.shape or estimate.ndim != 2 or estimate.shape[1] != 4:
+        raise ValueError(
+            f"expected estimate and reference of shape (N, 4), got {estimate.shape} and "
+            f"{reference.shape}"
+        )
+    conj = reference * np.array([1.0, -1.0, -1.0, -1.0])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        e = quat_normalize(quat_mul(quat_normalize(estimate), quat_normalize(conj)))
+        w, z = np.abs(e[:, 0]), e[:, 3]
+        total = 2.0 * np.arccos(np.clip(w, 0.0, 1.0))
+        heading = 2.0 * np.arctan2(np.abs(z), w)
+        inclination = 2.0 * np.arccos(np.clip(np.sqrt(e[:, 0] ** 2 + z**2), 0.0, 1.0))
+    return OrientationErrors(total, heading, inclination)
+
+
+@dataclass(frozen=True)
+class OrientationScore:
+    """RMSE [deg] of the total, heading and inclination error over ``n_samples`` samples."""
+
+    total_deg: float
+    heading_deg: float
+    inclination_deg: float
+    n_samples: int
+    #: Rotation about the vertical applied to the estimate before scoring [deg], or None.
+    heading_offset_deg: float | None = None
+
+    def __str__(self) -> str:
+        aligned = (
+            f", heading aligned by {self.heading_offset_deg:.2f} deg"
+            if self.heading_offset_deg is not None
+            else ""
+        )
+        return (
+            f"total {self.total_deg:.3f} deg, heading {self.heading_deg:.3f} deg, inclination "
+            f"{self.inclination_deg:.3f} deg ({self.n_samples} samples{aligned})"
+        )
+
+
+def _rms_deg(x: np.ndarray) -> float:
+    return float(np.degrees(np.sqrt(np.mean(x**2))))
+
+
+def score_orientation(
+    estimate: np.ndarray, reference: Reference, align_heading_first: bool = False
+) -> OrientationScore:
+    """BROAD's score of ``earth_from_sensor`` quaternions (N, 4) sampled at the reference's
+    times: the RMSE over samples in movement (all samples when the reference has no
+    ``movement``) with a valid reference. ``align_heading_first`` scores a magnetometer-free
+    estimate after turning it about the vertical onto the reference.
+    """
+    estimate = np.asarray(estimate, dtype=np.float64)
+    if estimate.shape != (len(reference), 4):
+        raise ValueError(
+            f"the estimate has shape {estimate.shape}, the reference{_from(reference)} "
+            f"{len(reference)} samples; both must be sampled at the same times"
+        )
+    use = reference.valid & np.isfinite(estimate).all(axis=1)
+    if reference.movement is not None:
+        use &= reference.movement
+    if not use.any():
+        raise ValueError(
+            f"no sample to score: the reference{_from(reference)} has no valid orientation "
+            "during movement"
+        )
+    offset = None
+    if align_heading_first:
+        psi = heading_offset(estimate, reference.quat, use)
+        estimate = align_heading(estimate, psi)
+        offset = math.degrees(psi)
+    errors = orientation_errors(estimate[use], reference.quat[use])
+    return OrientationScore(
+        _rms_deg(errors.total),
+        _rms_deg(errors.heading),
+        _rms_deg(errors.inclination),
+        int(use.sum()),
+        offset,
+    )
+
+
+def _from(reference: Reference) -> str:
+    return f" ({reference.source})" if reference.source else ""
+
+
+def gimbal_lock_fraction(model: Model, reference: Reference, within_deg: float = 10.0) -> float:
+    """Fraction of the reference's valid samples within ``within_deg`` of the gimbal lock of a
+    3-joint spherical chain with one sensor on its last frame: where the axes of the first
+    joint (the base z axis) and the last joint (z of frame 2, rigid with the sensor) align."""
+    from limbtrack.spec import model_spec
+
+    spec = model_spec(model)
+    joints, sensors = spec["joint"], spec["sensor"]
+    if len(joints) != 3 or len(sensors) != 1 or sensors[0]["frame"] != joints[2]["name"]:
+        raise ValueError(
+            f"model {model.name!r} is not a 3-joint chain with one sensor on its last joint"
+        )
+    alpha = math.radians(joints[2].get("alpha_deg", 0.0))
+    # z of frame 2 in frame 3 coordinates is Rx(alpha)^T e_z.
+    axis_frame = np.array([0.0, math.sin(alpha), math.cos(alpha)])
+    frame_from_sensor = quat_to_matrix(np.asarray(sensors[0].get("rotation", [1.0, 0, 0, 0])))
+    axis_sensor = frame_from_sensor.T @ axis_frame
+    first_axis = quat_to_matrix(earth_from_base(model)) @ np.array([0.0, 0.0, 1.0])
+    seen = np.einsum("nij,j->ni", quat_to_matrix(reference.quat[reference.valid]), axis_sensor)
+    return float(np.mean(np.abs(seen @ first_axis) > math.cos(math.radians(within_deg))))
+
+
+@dataclass(frozen=True)
+class BroadSettings:
+    """How limbtrack is run on a BROAD trial; one setting for every trial.
+
+    The noise levels are not the sensor's datasheet values but what the single-segment model
+    leaves unexplained: the accelerometer's includes the unmodelled linear acceleration that
+    remains after the low-pass, the gyroscope's the residual bias.
+    """
+
+    #: Model name or file: ``segment3`` (with magnetometer) or ``segment3-nomag``.
+    model: str = "segment3"
+    algorithm: str = "ukf"
+    params: TrackerParams = field(
+        default_factory=lambda: TrackerParams(
+            gyr_noise=0.005, acc_noise=0.2, mag_noise=0.05, process_noise=1e6
+        )
+    )
+    #: Time constant of the gyroscope-stabilized low-pass of the accelerometer [s] (0: off).
+    acc_tau: float = 3.0
+    #: Time constant of the same low-pass of the magnetometer [s] (0: pass through).
+    mag_tau: float = 0.0
+    #: Magnetometer samples whose norm or dip differ from the rest phase's by more than this
+    #: are not trusted: the tracker sees the last trusted field, turned by the gyroscope.
+    mag_norm_tolerance: float = 0.15
+    mag_dip_tolerance_deg: float = 8.0
+    #: ... and for at least this long [s] before a sample is trusted again.
+    mag_min_trusted: float = 0.5
+    #: Through untrusted samples the tracker sees the field as it was this long [s] before
+    #: they began, carried on by the gyroscope.
+    mag_lookback: float = 2.0
+
+
+def _initial_rest(recording: Recording, sensor: str) -> np.ndarray:
+    gyr = recording.z[:, _block(recording, sensor, "gyr")]
+    acc = recording.z[:, _block(recording, sensor, "acc")]
+    rest = detect_rest(recording.t, gyr, acc)
+    moving = np.flatnonzero(~rest)
+    end = int(moving[0]) if moving.size else len(rest)
+    initial = np.zeros_like(rest)
+    initial[:end] = True
+    if end < 20:
+        raise ValueError(
+            f"{recording.source or 'the recording'}: it does not start at rest (first movement "
+            f"at t = {recording.t[end]:.2f} s); the gyroscope bias and the field need a still "
+            "start"
+        )
+    return initial
+
+
+def _block(recording: Recording, sensor: str, channel: str) -> slice:
+    i = recording.columns.index(f"{sensor}_{channel}_x")
+    return slice(i, i + 3)
+
+
+@dataclass(frozen=True)
+class TrialRun:
+    """limbtrack's orientation estimate of one trial with what it did on the way."""
+
+    #: ``earth_from_sensor`` (N, 4).
+    quat: np.ndarray
+    gyr_bias: np.ndarray
+    dip_deg: float
+    #: Fraction of magnetometer samples not trusted (0 without magnetometer).
+    mag_rejected: float
+    seconds: float
+
+
+def track_trial(trial: BroadTrial, settings: BroadSettings | None = None) -> TrialRun:
+    """Calibrate on the trial's still start, condition the readings and track one BROAD trial.
+
+    Calibration uses the samples before the first movement only (as a user would, with no
+    look at the rest of the recording): gyroscope bias, field norm and dip.
+    """
+    from limbtrack.model import load_model
+    from limbtrack.tracking import track
+
+    settings = settings or BroadSettings()
+    model = load_model(settings.model)
+    (sensor,) = model.sensor_names
+    rec = trial.recording
+    rest = _initial_rest(rec, "imu")
+    z = rec.z.copy()
+    g, a, m = _block(rec, "imu", "gyr"), _block(rec, "imu", "acc"), _block(rec, "imu", "mag")
+    bias = gyro_bias(z[:, g], rest)
+    z[:, g] -= bias
+    if settings.acc_tau > 0:
+        z[:, a] = stabilized_lowpass(rec.t, z[:, g], z[:, a], settings.acc_tau)
+    channels = list(model.channels(sensor))
+    dip = estimate_dip(z[:, a], z[:, m], rest)
+    rejected = 0.0
+    columns = [f"{sensor}_gyr_{x}" for x in "xyz"] + [f"{sensor}_acc_{x}" for x in "xyz"]
+    if "mag" in channels:
+        norm = float(np.mean(np.linalg.norm(z[rest, m], axis=1)))
+        trust = field_trust(
+            rec.t,
+            z[:, a],
+            z[:, m],
+            norm,
+            dip,
+            settings.mag_norm_tolerance,
+            math.radians(settings.mag_dip_tolerance_deg),
+            settings.mag_min_trusted,
+        )
+        z[:, m] = stabilized_lowpass(
+            rec.t,
+            z[:, g],
+            z[:, m],
+            settings.mag_tau,
+            trust,
+            settings.mag_lookback,
+        )
+        z[:, m] /= np.linalg.norm(z[:, m], axis=1, keepdims=True)
+        rejected = float(1.0 - trust.mean())
+        model = with_dip(model, dip)
+        columns += [f"{sensor}_mag_{x}" for x in "xyz"]
+        keep = np.r_[g, a, m]
+    else:
+        keep = np.r_[g, a]
+    recording = Recording(rec.t, z[:, keep], columns, rec.source)
+    params = replace(settings.params, init_window=float(rec.t[np.flatnonzero(rest)[-1]] - rec.t[0]))
+    started = time.perf_counter()
+    estimate = track(model, recording, settings.algorithm, params)
+    seconds = time.perf_counter() - started
+    quat = quat_mul(earth_from_base(model), sensor_orientation(model, estimate.q, sensor))
+    return TrialRun(quat, bias, math.degrees(dip), rejected, seconds)
+
+
+def vqf_orientation(trial: BroadTrial, magnetometer: bool = True) -> np.ndarray:
+    """VQF's orientation estimate (``earth_from_sensor``, ENU) with its default parameters at
+    the trial's rate. Needs the ``vqf`` package (``pip install 'limbtrack[benchmark]'``)."""
+    try:
+        from vqf import VQF
+    except ImportError:
+        raise ImportError(
+            "the BROAD benchmark runs VQF beside limbtrack: pip install 'limbtrack[benchmark]'"
+        ) from None
+    rec = trial.recording
+    gyr = np.ascontiguousarray(rec.z[:, _block(rec, "imu", "gyr")])
+    acc = np.ascontiguousarray(rec.z[:, _block(rec, "imu", "acc")])
+    filt = VQF(1.0 / trial.rate_hz)
+    if magnetometer:
+        mag = np.ascontiguousarray(rec.z[:, _block(rec, "imu", "mag")])
+        return np.asarray(filt.updateBatch(gyr, acc, mag)["quat9D"])
+    return np.asarray(filt.updateBatch(gyr, acc)["quat6D"])
+
+
+#: Columns of the benchmark's CSV output.
+BENCHMARK_COLUMNS = (
+    "trial",
+    "disturbed",
+    "limbtrack_total_deg",
+    "limbtrack_heading_deg",
+    "limbtrack_inclination_deg",
+    "vqf_total_deg",
+    "vqf_heading_deg",
+    "vqf_inclination_deg",
+    "mag_rejected",
+    "gimbal_lock_fraction",
+    "limbtrack_seconds",
+)
+
+
+@dataclass(frozen=True)
+class BroadResult:
+    """Scores of limbtrack and VQF on one trial, plus the per-sample errors for plots."""
+
+    trial: str
+    disturbed: bool
+    limbtrack: OrientationScore
+    vqf: OrientationScore
+    mag_rejected: float
+    gimbal_lock_fraction: float
+    seconds: float
+    t: np.ndarray
+    scored: np.ndarray
+    limbtrack_errors: OrientationErrors
+    vqf_errors: OrientationErrors
+
+    def row(self) -> dict[str, object]:
+        return {
+            "trial": self.trial,
+            "disturbed": int(self.disturbed),
+            "limbtrack_total_deg": self.limbtrack.total_deg,
+            "limbtrack_heading_deg": self.limbtrack.heading_deg,
+            "limbtrack_inclination_deg": self.limbtrack.inclination_deg,
+            "vqf_total_deg": self.vqf.total_deg,
+            "vqf_heading_deg": self.vqf.heading_deg,
+            "vqf_inclination_deg": self.vqf.inclination_deg,
+            "mag_rejected": self.mag_rejected,
+            "gimbal_lock_fraction": self.gimbal_lock_fraction,
+            "limbtrack_seconds": self.seconds,
+        }
+
+
+def trial_files(path: str | os.PathLike[str]) -> list[str]:
+    """The BROAD trial files (``*.hdf5``) in a folder, sorted by name."""
+    folder = os.fspath(path)
+    if not os.path.isdir(folder):
+        raise FileNotFoundError(2, "No such directory", folder)
+    files = sorted(
+        os.path.join(folder, f) for f in os.listdir(folder) if f.lower().endswith((".hdf5", ".h5"))
+    )
+    if not files:
+        raise ValueError(f"{folder}: no BROAD trial (*.hdf5) in this folder")
+    return files
+
+
+def run_benchmark(
+    files: Iterable[str | os.PathLike[str]],
+    settings: BroadSettings | None = None,
+    progress: Callable[[BroadResult], None] | None = None,
+) -> list[BroadResult]:
+    """Run limbtrack and VQF on each trial and score both; ``progress`` sees each result."""
+    from limbtrack.model import load_model
+
+    settings = settings or BroadSettings()
+    model = load_model(settings.model)
+    magnetometer = "mag" in model.channels(model.sensor_names[0])
+    results = []
+    for path in files:
+        trial = load_broad(path)
+        run = track_trial(trial, settings)
+        vqf = vqf_orientation(trial, magnetometer)
+        ref = trial.reference
+        scored = ref.valid & (ref.movement if ref.movement is not None else True)
+        lt_score = score_orientation(run.quat, ref, align_heading_first=not magnetometer)
+        vqf_score = score_orientation(vqf, ref, align_heading_first=not magnetometer)
+        lt_quat = (
+            run.quat
+            if magnetometer
+            else align_heading(run.quat, math.radians(lt_score.heading_offset_deg or 0.0))
+        )
+        vqf_quat = (
+            vqf
+            if magnetometer
+            else align_heading(vqf, math.radians(vqf_score.heading_offset_deg or 0.0))
+        )
+        result = BroadResult(
+            trial=trial.name,
+            disturbed=trial.disturbed,
+            limbtrack=lt_score,
+            vqf=vqf_score,
+            mag_rejected=run.mag_rejected,
+            gimbal_lock_fraction=gimbal_lock_fraction(model, ref),
+            seconds=run.seconds,
+            t=trial.recording.t,
+            scored=scored,
+            limbtrack_errors=orientation_errors(
+                lt_quat, np.where(ref.valid[:, None], ref.quat, np.nan)
+            ),
+            vqf_errors=orientation_errors(vqf_quat, np.where(ref.valid[:, None], ref.quat, np.nan)),
+        )
+        if progress is not None:
+            progress(result)
+        results.append(result)
+    return results
+
+
+def format_table(results: list[BroadResult]) -> str:
+    """The per-trial table (RMSE in degrees) with the means over undisturbed, disturbed and all
+    trials."""
+    head = ("trial", "limbtrack total", "heading", "incl.", "VQF total", "heading", "incl.")
+    rows = [
+        (
+            r.trial,
+            *(
+                f"{v:.2f}"
+                for v in (
+                    r.limbtrack.total_deg,
+                    r.limbtrack.heading_deg,
+                    r.limbtrack.inclination_deg,
+                    r.vqf.total_deg,
+                    r.vqf.heading_deg,
+                    r.vqf.inclination_deg,
+                )
+            ),
+        )
+        for r in results
+    ]
+    groups = [
+        ("mean, undisturbed", [r for r in results if not r.disturbed]),
+        ("mean, disturbed", [r for r in results if r.disturbed]),
+        ("mean, all", results),
+    ]
+    for label, members in groups:
+        if not members:
+            continue
+        values = np.mean(
+            [
+                [
+                    m.limbtrack.total_deg,
+                    m.limbtrack.heading_deg,
+                    m.limbtrack.inclination_deg,
+                    m.vqf.total_deg,
+                    m.vqf.heading_deg,
+                    m.vqf.inclination_deg,
+                ]
+                for m in members
+            ],
+            axis=0,
+        )
+        rows.append((f"{label} ({len(members)})", *(f"{v:.2f}" for v in values)))
+    widths = [max(len(row[i]) for row in [head, *rows]) for i in range(len(head))]
+    lines = [
+        "  ".join(
+            c.ljust(w) if i == 0 else c.rjust(w)
+            for i, (c, w) in enumerate(zip(row, widths, strict=True))
+        )
+        for row in [head, *rows]
+    ]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def save_results(path: str | os.PathLike[str], results: list[BroadResult]) -> None:
+    """One CSV row per trial with :data:`BENCHMARK_COLUMNS`."""
+    import csv
+
+    from limbtrack.io import open_output
+
+    with open_output(path) as f:
+        writer = csv.DictWriter(f, fieldnames=BENCHMARK_COLUMNS, lineterminator="\n")
+        writer.writeheader()
+        for r in results:
+            writer.writerow(r.row())
+
+
+def plot_errors(result: BroadResult, path: str | os.PathLike[str]) -> None:
+    """Total, heading and inclination error over time of limbtrack and VQF on one trial, with
+    the scored samples shaded (needs matplotlib: ``pip install 'limbtrack[plot]'``)."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        raise ImportError("plots need matplotlib: pip install 'limbtrack[plot]'") from None
+    fig, axes = plt.subplots(3, 1, figsize=(10, 7), sharex=True)
+    parts = [("total", "total"), ("heading", "heading"), ("inclination", "inclination")]
+    for ax, (name, attr) in zip(axes, parts, strict=True):
+        for label, errors, score in [
+            ("limbtrack", result.limbtrack_errors, result.limbtrack),
+            ("VQF", result.vqf_errors, result.vqf),
+        ]:
+            rmse = getattr(score, f"{attr}_deg")
+            ax.plot(
+                result.t,
+                np.degrees(getattr(errors, attr)),
+                lw=0.6,
+                label=f"{label} (RMSE {rmse:.2f} deg)",
+            )
+        ax.fill_between(
+            result.t,
+            0,
+            1,
+            where=result.scored,
+            color="0.9",
+            zorder=0,
+            transform=ax.get_xaxis_transform(),
+        )
+        ax.set_ylabel(f"{name} [deg]")
+        ax.legend(loc="upper right", fontsize=8)
+    axes[-1].set_xlabel("t [s] (shaded: scored samples)")
+    fig.suptitle(result.trial)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

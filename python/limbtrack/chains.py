@@ -1,0 +1,92 @@
+"""Random serial chains as model files, for testing and timing estimators beyond ``arm5``.
+
+A chain of n revolute joints gets a sensor on every k-th segment and on the last one::
+
+    from limbtrack import Model
+    from limbtrack.chains import serial_chain
+
+    model = Model.from_toml(serial_chain(9, sensor_every=3, seed=1))
+    model.sensor_names  # ['s3', 's6', 's9']
+
+The text is an ordinary model file (docs/conventions.md), so it can be saved and edited, and
+``limbtrack track --model chain.toml`` reads it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["serial_chain"]
+
+#: Gravity and field of ``arm5``: base x down, field at 58 degrees dip.
+_GRAVITY = (9.81, 0.0, 0.0)
+_FIELD = (0.848048096156426, 0.529919264233205, 0.0)
+#: Link lengths (DH a and d) are drawn from this range, m: the size of human segments.
+_LENGTH_M = (0.05, 0.30)
+#: Sensors sit within this distance of their frame's origin along each axis, m.
+_MOUNT_M = 0.05
+
+
+def serial_chain(n_joints: int, sensor_every: int = 1, seed: int = 0) -> str:
+    """TOML text of a serial chain with ``n_joints`` revolute joints ``q1..qn``.
+
+    Sensors ``s<j>`` (gyr, acc, mag) are rigid with the frames of joints ``sensor_every``,
+    ``2 * sensor_every``, ... and always with the last joint's, each at a random point near
+    the frame's origin with a random mounting rotation. Each joint has random DH lengths
+    ``a`` and ``d`` in 0.05-0.30 m and a random twist ``alpha``; noise levels are those of
+    ``arm5``. The same arguments give the same text.
+    """
+    if isinstance(n_joints, bool) or not isinstance(n_joints, (int, np.integer)) or n_joints < 1:
+        raise ValueError(f"n_joints must be a positive integer, not {n_joints!r}")
+    if (
+        isinstance(sensor_every, bool)
+        or not isinstance(sensor_every, (int, np.integer))
+        or sensor_every < 1
+    ):
+        raise ValueError(f"sensor_every must be a positive integer, not {sensor_every!r}")
+    rng = np.random.default_rng(seed)
+    lines = [
+        f'name = "chain{n_joints}"',
+        f"gravity = {_vector(_GRAVITY)}",
+        f"field = {_vector(_FIELD, digits=15)}",
+        "",
+        "[noise]",
+        "gyr = 0.01",
+        "acc = 0.05",
+        "mag = 0.01",
+        "jerk = 20.0",
+    ]
+    for j in range(1, n_joints + 1):
+        a, d = rng.uniform(*_LENGTH_M, size=2)
+        alpha_deg = rng.uniform(-180.0, 180.0)
+        lines += [
+            "",
+            "[[joint]]",
+            f'name = "q{j}"',
+            f"a = {_number(a)}",
+            f"d = {_number(d)}",
+            f"alpha_deg = {_number(alpha_deg)}",
+        ]
+    frames = sorted({*range(sensor_every, n_joints + 1, sensor_every), n_joints})
+    for j in frames:
+        position = rng.uniform(-_MOUNT_M, _MOUNT_M, size=3)
+        rotation = rng.normal(size=4)
+        rotation *= np.sign(rotation[0]) / np.linalg.norm(rotation)
+        lines += [
+            "",
+            "[[sensor]]",
+            f'name = "s{j}"',
+            f'frame = "q{j}"',
+            f"position = {_vector(position)}",
+            f"rotation = {_vector(rotation, digits=12)}",
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def _number(value: float, digits: int = 4) -> str:
+    # repr of a rounded float is short and always valid TOML (it keeps a '.' or an 'e').
+    return repr(round(float(value), digits))
+
+
+def _vector(values, digits: int = 4) -> str:  # type: ignore[no-untyped-def]
+    return "[" + ", ".join(_number(v, digits) for v in values) + "]"

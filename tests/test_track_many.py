@@ -1,0 +1,139 @@
+"""`limbtrack track` over several recordings or a folder of them."""
+
+import subprocess
+import sys
+
+import pytest
+
+from limbtrack import Model, load_estimate, simulate
+from limbtrack.batch import expand_inputs, output_paths
+from limbtrack.io import save_recording
+
+LIMBTRACK = [sys.executable, "-m", "limbtrack"]
+SEEDS = (1, 2, 3)
+
+
+def run(*args):
+    return subprocess.run([*LIMBTRACK, *map(str, args)], capture_output=True, text=True,
+                          timeout=300)
+
+
+@pytest.fixture(scope="module")
+def recordings(tmp_path_factory):
+    """A folder of short recordings, one with a cell that is not a number on line 6."""
+    folder = tmp_path_factory.mktemp("recordings")
+    arm5 = Model.builtin("arm5")
+    for seed in SEEDS:
+        recording, _ = simulate(arm5, "paper", duration=2.0, seed=seed)
+        save_recording(folder / f"walk{seed}.csv", recording)
+    lines = (folder / "walk2.csv").read_text().splitlines()
+    fields = lines[5].split(",")
+    fields[3] = "oops"
+    lines[5] = ",".join(fields)
+    (folder / "broken.csv").write_text("\n".join(lines) + "\n")
+    (folder / "notes.txt").write_text("not a recording\n")
+    return folder
+
+
+@pytest.fixture(scope="module")
+def single(recordings, tmp_path_factory):
+    """The estimate of each good recording tracked on its own, the reference."""
+    folder = tmp_path_factory.mktemp("single")
+    for seed in SEEDS:
+        result = run("track", recordings / f"walk{seed}.csv", "-o", folder / f"walk{seed}.csv")
+        assert result.returncode == 0, result.stderr
+    return folder
+
+
+def test_a_folder_goes_on_past_a_bad_file_and_reports_it(recordings, single, tmp_path):
+    out = tmp_path / "estimates"
+    result = run("track", recordings, "-o", out, "--jobs", 2)
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    # One line per file: the bad one on stderr with file, line, column and reason.
+    assert result.stderr.strip() == (
+        f"limbtrack: error: {recordings / 'broken.csv'}: line 6, column 4 'upperarm_gyr_z': "
+        "'oops' is not a number; every cell must be a decimal number such as 0.25 or -1.5e-3"
+    )
+    lines = result.stdout.splitlines()
+    assert lines[-1] == f"3 of 4 recordings tracked; failed: {recordings / 'broken.csv'}"
+    for seed in SEEDS:
+        source, output = recordings / f"walk{seed}.csv", out / f"walk{seed}.est.csv"
+        line = next(line for line in lines if line.startswith(f"{source} -> "))
+        assert line.startswith(f"{source} -> {output}: 200 samples (2.0 s) in ")
+        # Tracked in a worker, the estimate is the one a single-file run writes.
+        assert output.read_text() == (single / f"walk{seed}.csv").read_text()
+    assert sorted(p.name for p in out.iterdir()) == [f"walk{s}.est.csv" for s in SEEDS]
+
+
+def test_estimates_beside_the_recordings_are_not_read_back_as_recordings(recordings, tmp_path):
+    folder = tmp_path / "day"
+    folder.mkdir()
+    for seed in SEEDS[:2]:
+        (folder / f"walk{seed}.csv").write_text((recordings / f"walk{seed}.csv").read_text())
+    for _ in range(2):
+        result = run("track", folder, "--algorithm", "ukf")
+        assert result.returncode == 0, result.stderr
+        assert result.stdout.splitlines()[-1] == "2 of 2 recordings tracked"
+    assert sorted(p.name for p in folder.iterdir()) == [
+        "walk1.csv", "walk1.est.csv", "walk2.csv", "walk2.est.csv"
+    ]
+    estimate = load_estimate(folder / "walk1.est.csv")
+    assert len(estimate) == 200 and (estimate.std > 0).all()
+
+
+def test_files_and_a_missing_one(recordings, tmp_path):
+    missing = tmp_path / "absent.csv"
+    result = run("track", recordings / "walk1.csv", missing, "-o", tmp_path / "out",
+                 "--suffix", ".ukf.csv", "--algorithm", "ukf")
+    assert result.returncode == 2
+    assert result.stderr == f"limbtrack: error: {missing}: No such file or directory\n"
+    assert (tmp_path / "out" / "walk1.ukf.csv").exists()
+    assert result.stdout.splitlines()[-1] == f"1 of 2 recordings tracked; failed: {missing}"
+
+
+def test_a_single_recording_with_a_suffix_is_written_beside_it(recordings, tmp_path):
+    source = tmp_path / "walk3.csv"
+    source.write_text((recordings / "walk3.csv").read_text())
+    result = run("track", source, "--suffix", "_est.csv")
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "walk3_est.csv").exists()
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["-", "{rec}/walk1.csv"], "standard input ('-') is tracked only on its own"),
+    (["{rec}/walk1.csv", "{rec}/walk2.csv", "-o", "-"], "give -o DIR"),
+    (["{rec}/walk1.csv", "--suffix", "sub/x.csv"], "is not a file name ending"),
+    (["{rec}/walk1.csv", "--suffix", ""], "is not a file name ending"),
+    (["{rec}/walk1.csv", "{rec}/walk2.csv", "-o", "{rec}/walk1.csv"], "Not a directory"),
+    (["{rec}/walk1.csv", "--suffix", ".csv"], "would overwrite a recording"),
+    (["{rec}", "--jobs", "0"], "'0' is not at least 1"),
+])
+def test_refused_before_any_work(recordings, args, message):
+    before = sorted(p.name for p in recordings.iterdir())
+    result = run("track", *(a.format(rec=recordings) for a in args))
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    assert message in result.stderr, result.stderr
+    assert sorted(p.name for p in recordings.iterdir()) == before
+
+
+def test_folder_expansion(tmp_path):
+    for name in ("b.csv", "a.CSV", "a.est.csv", "c.txt"):
+        (tmp_path / name).write_text("")
+    (tmp_path / "sub.csv").mkdir()
+    assert expand_inputs([str(tmp_path), "x.csv"], ".est.csv") == [
+        str(tmp_path / "a.CSV"), str(tmp_path / "b.csv"), "x.csv"
+    ]
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(ValueError, match="the folder has no .csv recordings"):
+        expand_inputs([str(empty)], ".est.csv")
+
+
+def test_two_recordings_of_the_same_name_do_not_share_an_estimate(tmp_path):
+    assert output_paths(["d1/rec.csv", "d2/rec.csv"], None, ".est.csv") == [
+        "d1/rec.est.csv", "d2/rec.est.csv"
+    ]
+    with pytest.raises(ValueError, match="d1/rec.csv and d2/rec.csv would both be written"):
+        output_paths(["d1/rec.csv", "d2/rec.csv"], str(tmp_path), ".est.csv")
