@@ -38,11 +38,12 @@ def us_per_sample(model: _core.Model, algorithm: str, t: np.ndarray, z: np.ndarr
     return 1e6 * best / len(t), mean
 
 
-def sensor_evaluations(model: _core.Model) -> tuple[int, int]:
-    """Sensor models evaluated per sample by the UKF (every sensor at each of the 6n + 1 sigma
-    points) and by s2s1 (each sensor at the 6a + 1 points of its own a ancestor joints)."""
+def sigma_points(model: _core.Model) -> tuple[int, int]:
+    """Sigma points per sample: the UKF's 6n + 1 over the whole state, each pushed through
+    every sensor in one pass along the chain; s2s1's 6a + 1 per sensor over its a ancestor
+    joints, each through that sensor alone."""
     ancestors = [len(model.depends_on(s)) for s in model.sensor_names]
-    return (6 * model.n_joints + 1) * len(ancestors), sum(6 * a + 1 for a in ancestors)
+    return 6 * model.n_joints + 1, sum(6 * a + 1 for a in ancestors)
 
 
 def growth_exponent(n: np.ndarray, cost: np.ndarray) -> float:
@@ -99,10 +100,10 @@ def main() -> None:
         parser.error("the exponent fits need --fit-from >= 1 and at least two sizes from it "
                      "to --max-joints")
 
-    machine = describe()
-    print(f"{machine}; {load()}; {args.duration:g} s per chain at 100 Hz, "
+    machine = f"{describe()}; {load()}"
+    print(f"{machine}; {args.duration:g} s per chain at 100 Hz, "
           f"best of {args.repeats}\n")
-    print("| n | sensors | readings | sensor evaluations ukf, s2s1 | "
+    print("| n | sensors | readings | sigma points ukf, s2s1 | "
           + " | ".join(f"{e} us/sample" for e in ESTIMATORS) + " | ukf / s2s1 | "
           + " | ".join(f"{e} q RMSE [deg]" for e in ESTIMATORS) + " |")
     print("|---|---|---|---|" + "---|" * (2 * len(ESTIMATORS) + 1))
@@ -117,7 +118,7 @@ def main() -> None:
             error = np.angle(np.exp(1j * (mean[:, :n] - truth[:, :n])))
             errors.append(np.degrees(np.sqrt(np.mean(error**2))))
         print(f"| {n} | {len(model.sensor_names)} | {z.shape[1]} | "
-              + ", ".join(map(str, sensor_evaluations(model))) + " | "
+              + ", ".join(map(str, sigma_points(model))) + " | "
               + " | ".join(f"{cost[e][i]:.1f}" for e in ESTIMATORS)
               + f" | {cost['ukf'][i] / cost['s2s1'][i]:.2f} | "
               + " | ".join(f"{v:.3f}" for v in errors) + " |", flush=True)

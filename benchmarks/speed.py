@@ -33,12 +33,12 @@ import tempfile
 import time
 
 import numpy as np
-import tomllib
 from estimators import ESTIMATORS, streaming_us
 from machine import describe, load
 
 import limbtrack
 from limbtrack import _core
+from limbtrack.spec import model_spec
 from limbtrack.tracking import CHUNK_SIZE
 
 RATE_HZ = 100.0
@@ -67,7 +67,7 @@ def q_rmse(mean: np.ndarray, truth: np.ndarray, n: int) -> float:
 
 def model_noise(model: _core.Model) -> tuple[np.ndarray, np.ndarray]:
     """Per-joint white-jerk density and per-reading noise std, as the model file states them."""
-    spec = tomllib.loads(model.to_toml())
+    spec = model_spec(model)
     default = spec["noise"]
     jerk = np.array([joint.get("jerk", default["jerk"]) for joint in spec["joint"]])
     std = [

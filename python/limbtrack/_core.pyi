@@ -87,7 +87,9 @@ class Tracker:
             transform), ``linearization_error`` (bool), ``schedule`` (list of sensor names),
             ``reapply`` (``"add"`` or ``"replace"``), ``init`` (``"samples"``, ``"zero"`` or
             ``"state"``), ``init_window`` (s), ``x0`` (state in :meth:`Model.state_columns`
-            order), ``init_std`` (``[q, dq, ddq]`` std). An unknown key is a ``ValueError``
+            order), ``init_std`` (``[q, dq, ddq]`` std), ``gate`` (chi-square pass
+            probability per channel), ``gate_warmup`` (s), ``missing`` (``"error"`` or
+            ``"skip"``). An unknown key is a ``ValueError``
             naming it. :class:`limbtrack.TrackerParams` documents each.
     """
 
@@ -96,20 +98,34 @@ class Tracker:
     ) -> None: ...
     @overload
     def run(
-        self, t: _ArrayLike, z: _ArrayLike, covariance: Literal[False] = False
+        self,
+        t: _ArrayLike,
+        z: _ArrayLike,
+        covariance: Literal[False] = False,
+        rejected: Literal[False] = False,
     ) -> tuple[_Array, _Array]:
         """Process samples t (N,) with readings z (N, m), continuing from the current state.
 
         Returns the state mean and marginal standard deviation after each sample, each
         (N, 3n); with ``covariance=True`` also the full covariance after each sample,
-        (N, 3n, 3n), rows and columns in the same order. Running consecutive chunks gives
-        the same result as one call on all. The GIL is released while it runs.
+        (N, 3n, 3n), rows and columns in the same order; with ``rejected=True`` last the
+        per-channel flags (N, m / 3), True where a channel's reading was left out (missing or
+        gated). Running consecutive chunks gives the same result as one call on all. The GIL
+        is released while it runs.
         """
 
     @overload
     def run(
-        self, t: _ArrayLike, z: _ArrayLike, covariance: Literal[True]
+        self, t: _ArrayLike, z: _ArrayLike, covariance: Literal[True], rejected: Literal[False] = False
     ) -> tuple[_Array, _Array, _Array]: ...
+    @overload
+    def run(
+        self, t: _ArrayLike, z: _ArrayLike, covariance: Literal[False], rejected: Literal[True]
+    ) -> tuple[_Array, _Array, _Array]: ...
+    @overload
+    def run(
+        self, t: _ArrayLike, z: _ArrayLike, covariance: Literal[True], rejected: Literal[True]
+    ) -> tuple[_Array, _Array, _Array, _Array]: ...
 
     def step(self, t: float, z: _ArrayLike) -> tuple[_Array, _Array]:
         """Process one sample (readings of shape (m,)); returns mean and std, each (3n,)."""

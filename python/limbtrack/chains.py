@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from limbtrack.spec import _to_toml
+
 __all__ = ["serial_chain"]
 
 #: Gravity and field of ``arm5``: base x down, field at 58 degrees dip.
@@ -45,48 +47,36 @@ def serial_chain(n_joints: int, sensor_every: int = 1, seed: int = 0) -> str:
     ):
         raise ValueError(f"sensor_every must be a positive integer, not {sensor_every!r}")
     rng = np.random.default_rng(seed)
-    lines = [
-        f'name = "chain{n_joints}"',
-        f"gravity = {_vector(_GRAVITY)}",
-        f"field = {_vector(_FIELD, digits=15)}",
-        "",
-        "[noise]",
-        "gyr = 0.01",
-        "acc = 0.05",
-        "mag = 0.01",
-        "jerk = 20.0",
-    ]
+    joints = []
     for j in range(1, n_joints + 1):
         a, d = rng.uniform(*_LENGTH_M, size=2)
-        alpha_deg = rng.uniform(-180.0, 180.0)
-        lines += [
-            "",
-            "[[joint]]",
-            f'name = "q{j}"',
-            f"a = {_number(a)}",
-            f"d = {_number(d)}",
-            f"alpha_deg = {_number(alpha_deg)}",
-        ]
-    frames = sorted({*range(sensor_every, n_joints + 1, sensor_every), n_joints})
-    for j in frames:
+        joints.append({
+            "name": f"q{j}",
+            "a": _rounded(a),
+            "d": _rounded(d),
+            "alpha_deg": _rounded(rng.uniform(-180.0, 180.0)),
+        })
+    sensors = []
+    for j in sorted({*range(sensor_every, n_joints + 1, sensor_every), n_joints}):
         position = rng.uniform(-_MOUNT_M, _MOUNT_M, size=3)
         rotation = rng.normal(size=4)
         rotation *= np.sign(rotation[0]) / np.linalg.norm(rotation)
-        lines += [
-            "",
-            "[[sensor]]",
-            f'name = "s{j}"',
-            f'frame = "q{j}"',
-            f"position = {_vector(position)}",
-            f"rotation = {_vector(rotation, digits=12)}",
-        ]
-    return "\n".join(lines) + "\n"
+        sensors.append({
+            "name": f"s{j}",
+            "frame": f"q{j}",
+            "position": [_rounded(v) for v in position],
+            "rotation": [_rounded(v, 12) for v in rotation],
+        })
+    return _to_toml({
+        "name": f"chain{n_joints}",
+        "gravity": list(_GRAVITY),
+        "field": list(_FIELD),
+        "noise": {"gyr": 0.01, "acc": 0.05, "mag": 0.01, "jerk": 20.0},
+        "joint": joints,
+        "sensor": sensors,
+    })
 
 
-def _number(value: float, digits: int = 4) -> str:
-    # repr of a rounded float is short and always valid TOML (it keeps a '.' or an 'e').
-    return repr(round(float(value), digits))
-
-
-def _vector(values, digits: int = 4) -> str:  # type: ignore[no-untyped-def]
-    return "[" + ", ".join(_number(v, digits) for v in values) + "]"
+def _rounded(value: float, digits: int = 4) -> float:
+    # Short numbers keep the file readable; millimetres and 1e-4 degrees are plenty.
+    return round(float(value), digits)

@@ -36,6 +36,7 @@ __all__ = [
     "ESTIMATORS",
     "SWEEPS",
     "Condition",
+    "ModelDefaults",
     "Result",
     "Run",
     "Spread",
@@ -43,6 +44,7 @@ __all__ = [
     "SweepResult",
     "TWICE",
     "Table",
+    "model_defaults",
     "nees",
     "nees_band",
     "nees_table",
@@ -73,6 +75,39 @@ QUANTITIES = (("q", "rad"), ("dq", "rad/s"), ("ddq", "rad/s^2"))
 
 #: Confidence level of every interval and band.
 LEVEL = 0.95
+
+
+#: Units of the noise of each channel, for descriptions.
+_UNITS = {"gyr": "rad/s", "acc": "m/s^2", "mag": ""}
+
+
+@dataclass(frozen=True)
+class ModelDefaults:
+    """The noise levels a model sets for all its sensors and joints (``[noise]`` of its TOML)."""
+
+    #: Noise standard deviation per channel (``gyr`` rad/s, ``acc`` m/s^2, ``mag``).
+    noise: dict[str, float]
+    #: White-jerk spectral density, rad^2/s^5; None when joints set their own.
+    jerk: float | None
+    #: Whether some sensor sets its own noise.
+    per_sensor: bool
+
+
+def model_defaults(model: Model) -> ModelDefaults:
+    """The :class:`ModelDefaults` of ``model``, read from its TOML."""
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python < 3.11
+        import tomli as tomllib
+
+    description = tomllib.loads(model.to_toml())
+    table = description.get("noise", {})
+    joints_own = any("jerk" in joint for joint in description.get("joint", []))
+    return ModelDefaults(
+        noise={c: float(v) for c, v in table.items() if c != "jerk"},
+        jerk=None if joints_own or "jerk" not in table else float(table["jerk"]),
+        per_sensor=any("noise" in sensor for sensor in description.get("sensor", [])),
+    )
 
 
 @dataclass(frozen=True)
@@ -121,16 +156,24 @@ class Condition:
         ):
             raise ValueError(f"process_noise must be positive, not {self.process_noise!r}")
 
-    def describe(self, omit: str | None = None) -> str:
+    def describe(self, omit: str | None = None, defaults: ModelDefaults | None = None) -> str:
         """One line saying how the recordings were made and tracked, leaving out what depends
-        on the field ``omit`` (the setting a sweep varies)."""
+        on the field ``omit`` (the setting a sweep varies); with the model's ``defaults``, their
+        values too."""
+        noise = jerk = ""
+        if defaults is not None:
+            noise = " (" + ", ".join(
+                f"{c} {v:g}{' ' + _UNITS[c] if _UNITS.get(c) else ''}"
+                for c, v in defaults.noise.items()
+            ) + ")"
+            jerk = f", {defaults.jerk:g} rad^2/s^5" if defaults.jerk is not None else ""
         parts = {
             "gamma": f"paper motion (eq. 30, gamma {self.gamma:g} rad/s)"
             if self.scenario == "paper"
             else f"{self.scenario} motion",
             "duration": f"{self.duration:g} s",
             "rate_hz": f"{self.rate_hz:g} Hz",
-            "noise_scale": f"sensor noise x{self.noise_scale:g} of the model's",
+            "noise_scale": f"sensor noise x{self.noise_scale:g} of the model's{noise}",
             "assumed_noise_scale": "trackers told the true noise"
             if self.assumed_noise_scale == 1
             else f"trackers told x{self.assumed_noise_scale:g} of the true noise",
@@ -140,7 +183,7 @@ class Condition:
             "init_error": "initial posture fitted to the first samples"
             if self.init_error is None
             else f"start {self.init_error:g} rad from the true joint angles",
-            "process_noise": "the model's process noise"
+            "process_noise": f"the model's process noise{jerk}"
             if self.process_noise is None
             else f"process noise {self.process_noise:g} rad^2/s^5",
         }
@@ -195,6 +238,7 @@ class Result:
     runs: dict[str, list[Run]]
     #: Start of each recording left out of every statistic, s.
     skip: float
+    defaults: ModelDefaults
     #: Times of the samples kept, from the first recording.
     t: np.ndarray
     #: The first recording, when plots were asked for.
@@ -215,18 +259,19 @@ class Result:
 
     def describe(self) -> str:
         return (
-            f"{self.model}, {self.condition.describe()}; {len(self.seeds)} runs, "
-            f"{_seed_range(self.seeds)}"
+            f"{self.model}, {self.condition.describe(defaults=self.defaults)}; "
+            f"{_runs(self.seeds)}"
             + (f"; first {self.skip:g} s of each run left out" if self.skip else "")
         )
 
 
-def _seed_range(seeds: Sequence[int]) -> str:
+def _runs(seeds: Sequence[int]) -> str:
+    """``"10 runs, seeds 0-9"``."""
     if len(seeds) == 1:
-        return f"seed {seeds[0]}"
+        return f"1 run, seed {seeds[0]}"
     if list(seeds) == list(range(seeds[0], seeds[0] + len(seeds))):
-        return f"seeds {seeds[0]}-{seeds[-1]}"
-    return "seeds " + ", ".join(map(str, seeds))
+        return f"{len(seeds)} runs, seeds {seeds[0]}-{seeds[-1]}"
+    return f"{len(seeds)} runs, seeds " + ", ".join(map(str, seeds))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -272,7 +317,10 @@ def spread(values: Iterable[float]) -> Spread:
 def nees(error: np.ndarray, covariance: np.ndarray) -> np.ndarray:
     """Normalized estimation error squared ``e^T P^-1 e`` of each row: ``error`` (N, d),
     ``covariance`` (N, d, d). Solved through the Cholesky factor of each P."""
-    factor = np.linalg.cholesky(covariance)
+    try:
+        factor = np.linalg.cholesky(covariance)
+    except np.linalg.LinAlgError:
+        raise ValueError("NEES: a reported covariance is not positive definite") from None
     whitened = np.linalg.solve(factor, error[..., None])[..., 0]
     return np.sum(whitened**2, axis=-1)
 
@@ -294,22 +342,6 @@ def wrap_angle(angle: np.ndarray) -> np.ndarray:
 
 # ---------------------------------------------------------------------------------------------
 # Running
-
-
-def _model_noise(model: Model) -> dict[str, float]:
-    """The model's default noise std per channel, from the ``[noise]`` table of its TOML."""
-    try:
-        import tomllib
-    except ModuleNotFoundError:  # Python < 3.11
-        import tomli as tomllib
-
-    description = tomllib.loads(model.to_toml())
-    if any("noise" in sensor for sensor in description.get("sensor", [])):
-        raise ValueError(
-            f"model {model.name!r} sets noise per sensor; scaling the noise needs one level per "
-            "channel for all sensors (the [noise] table)"
-        )
-    return {c: float(v) for c, v in description.get("noise", {}).items() if c != "jerk"}
 
 
 def _simulation_options(condition: Condition, noise: Mapping[str, float]) -> dict[str, Any]:
@@ -440,8 +472,14 @@ def _run_conditions(
         raise ValueError("an estimator is listed twice")
     if jobs is not None and jobs < 1:
         raise ValueError(f"jobs must be at least 1, not {jobs}")
+    defaults = model_defaults(model)
     scaled = any(c.noise_scale != 1 or c.assumed_noise_scale != 1 for c in conditions)
-    noise = _model_noise(model) if scaled or TWICE in estimators else {}
+    if defaults.per_sensor and (scaled or TWICE in estimators):
+        raise ValueError(
+            f"model {model.name!r} sets noise per sensor; scaling the noise needs one level per "
+            "channel for all sensors (the [noise] table)"
+        )
+    noise = defaults.noise
     seeds = [seed + i for i in range(runs)]
     tasks = [_Task(c, s, e) for c in range(len(conditions)) for s in seeds for e in estimators]
     done: dict[_Task, tuple[Run, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
@@ -487,6 +525,7 @@ def _run_conditions(
                 estimators=list(estimators),
                 runs={e: [done[_Task(c, s, e)][0] for s in seeds] for e in estimators},
                 skip=skip,
+                defaults=defaults,
                 t=t,
                 example=example,
             )
@@ -820,8 +859,8 @@ def sweep_tables(result: SweepResult, reference: str = "ukf") -> list[Table]:
     first = results[0]
     estimators = first.estimators
     paired = reference in estimators
-    held = f"{first.model}, {result.base.describe(omit=sweep.field)}"
-    seeds = f"{len(first.seeds)} runs, {_seed_range(first.seeds)} at every value"
+    held = f"{first.model}, {result.base.describe(sweep.field, first.defaults)}"
+    seeds = f"{_runs(first.seeds)} at every value"
     tables = []
     for k, (name, unit) in enumerate(QUANTITIES):
         rows, records = [], []

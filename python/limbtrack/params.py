@@ -69,6 +69,15 @@ class TrackerParams:
     #: Initial standard deviations of joint angle, velocity and acceleration
     #: (rad, rad/s, rad/s^2).
     init_std: Sequence[float] | None = None
+    #: Innovation gate: a channel (3 axes of one modality of one sensor) whose innovation
+    #: fails a chi-square test passed by a consistent reading with this probability (e.g.
+    #: 0.9999) is left out of that sample's update. None (default) lets every reading in.
+    gate: float | None = None
+    #: Time from the first sample before the gate closes, s (default 1).
+    gate_warmup: float | None = None
+    #: ``"error"`` (default): a NaN or infinite reading stops tracking with an error naming
+    #: it; ``"skip"``: its channel is left out of that sample's update and reported.
+    missing: Literal["error", "skip"] | None = None
 
     def __post_init__(self) -> None:
         for name in ("gyr_noise", "acc_noise", "mag_noise"):

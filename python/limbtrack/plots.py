@@ -12,7 +12,16 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from limbtrack.experiment import QUANTITIES, TWICE, Result, SweepResult, nees_band, wrap_angle
+from limbtrack.experiment import (
+    QUANTITIES,
+    TWICE,
+    Result,
+    SweepResult,
+    _runs,
+    nees_band,
+    spread,
+    wrap_angle,
+)
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -28,9 +37,9 @@ COLORS = {
     TWICE: "tab:purple",
 }
 
-#: Window of the moving averages over time, s: long enough to smooth sample noise, short
-#: against the motion's period.
-SMOOTHING = 1.0
+#: Window of the moving averages of errors over time, s: long enough to smooth sample noise,
+#: short against the motion's period and the initial transient.
+SMOOTHING = 0.25
 
 
 def require_matplotlib() -> None:
@@ -101,7 +110,7 @@ def plot_tracking(result: Result, path: str | os.PathLike[str]) -> None:
         for e in estimators:
             ax.plot(t, np.degrees(example.mean[e][:, j]), color=_color(e), linewidth=0.9,
                     label=e)
-        ax.set_ylabel(f"{joint}: {_two_lines(label)}\n[deg]")
+        ax.set_ylabel(f"{joint}: {_two_lines(label)} [deg]", fontsize="small")
         error_axes = axes[j, 1:]
         for ax, e in zip(error_axes, estimators, strict=True):
             error = np.degrees(wrap_angle(example.mean[e][:, j] - example.truth[:, j]))
@@ -126,7 +135,7 @@ def plot_tracking(result: Result, path: str | os.PathLike[str]) -> None:
     for ax in axes[-1]:
         ax.set_xlabel("time [s]")
     _suptitle(figure, f"Tracking one recording (seed {result.seeds[0]}) with every "
-              f"estimator: {result.model}, {result.condition.describe()}")
+              f"estimator: {result.model}, {result.condition.describe(defaults=result.defaults)}")
     _save(figure, path)
 
 
@@ -151,7 +160,7 @@ def plot_errors_over_time(result: Result, path: str | os.PathLike[str]) -> None:
             variance = np.mean([r.variance[:, k] for r in rs], axis=0)  # type: ignore[index]
             ax.plot(t, np.sqrt(_smooth(squared, t)), color=_color(e), linewidth=1.2,
                     label=f"{e}: RMS error")
-            ax.plot(t, np.sqrt(_smooth(variance, t)), color=_color(e), linewidth=1.2,
+            ax.plot(t, np.sqrt(variance), color=_color(e), linewidth=1.2,
                     linestyle="--", label=f"{e}: reported std")
         _log_y(ax)
         ax.set_ylabel(f"{name} [{unit}]")
@@ -159,7 +168,7 @@ def plot_errors_over_time(result: Result, path: str | os.PathLike[str]) -> None:
     axes[0].legend(loc="upper right", fontsize="small", ncols=len(runs))
     axes[0].set_title(
         f"Error over time, RMS over {len(result.seeds)} runs and the {len(result.joints)} "
-        f"joints, moving average over {SMOOTHING:g} s: solid the actual error, dashed the "
+        f"joints: solid the actual error (moving average over {SMOOTHING:g} s), dashed the "
         "reported std",
         fontsize="medium",
     )
@@ -186,8 +195,6 @@ def plot_errors_over_time(result: Result, path: str | os.PathLike[str]) -> None:
 def plot_sweep(result: SweepResult, path: str | os.PathLike[str], reference: str = "ukf") -> None:
     """RMSE of q, dq and ddq and the mean NEES against the swept value; below, each estimator's
     difference from ``reference`` in % (paired over the seeds) and the NEES of q alone."""
-    from limbtrack.experiment import spread
-
     sweep, values, results = result.sweep, np.asarray(result.values), result.results
     estimators = results[0].estimators
     n = len(results[0].joints)
@@ -235,9 +242,8 @@ def plot_sweep(result: SweepResult, path: str | os.PathLike[str], reference: str
     _suptitle(
         figure,
         f"Sweep of the {sweep.label}: {first.model}, "
-        f"{result.base.describe(omit=sweep.field)}; {runs} runs, seeds "
-        f"{first.seeds[0]}-{first.seeds[-1]} at every value; bars: 95 % confidence interval "
-        "of the mean over the runs",
+        f"{result.base.describe(sweep.field, first.defaults)}; {_runs(first.seeds)} at every "
+        "value; bars: 95 % confidence interval of the mean over the runs",
     )
     _save(figure, path)
 

@@ -2,6 +2,10 @@
 //! sensors as observed nodes, each a function of the blocks it depends on (seed eq. 9-10).
 //! Keeping this a trait lets the estimators run on the IMU chain and on test models alike.
 
+/// Rows of one channel: a 3-axis modality (gyr, acc or mag) of one sensor, the unit that
+/// gating keeps or leaves out.
+pub const CHANNEL_DIM: usize = 3;
+
 pub trait MeasurementModel {
     /// Reusable storage for [`MeasurementModel::predict_all`], so it need not allocate.
     type Scratch: Default + Clone + std::fmt::Debug + Send;
@@ -9,6 +13,7 @@ pub trait MeasurementModel {
     fn n_joints(&self) -> usize;
     fn n_sensors(&self) -> usize;
     fn sensor_name(&self, s: usize) -> &str;
+    /// Rows of sensor `s`'s reading: a multiple of [`CHANNEL_DIM`], one channel per modality.
     fn sensor_dim(&self, s: usize) -> usize;
     /// Joint indices (ascending) that sensor `s` depends on.
     fn depends_on(&self, s: usize) -> &[usize];

@@ -7,7 +7,7 @@ use crate::estimators::init::{rest_directions, static_posture};
 use crate::estimators::{Algorithm, Filter, FilterParams};
 use crate::gaussian::Moment;
 use crate::kinematics::Chain;
-use crate::measurement::MeasurementModel;
+use crate::measurement::{MeasurementModel, CHANNEL_DIM};
 use crate::model::Model;
 use crate::unscented::UtParams;
 use nalgebra::{DMatrix, DVector};
@@ -58,6 +58,7 @@ impl FilterParams {
                 .collect(),
             ut: UtParams::default(),
             linearization_error: true,
+            gating: None,
         }
     }
 }
@@ -71,6 +72,9 @@ pub struct Outputs<'a> {
     pub std: &'a mut [f64],
     /// N x 3n x 3n full covariances, when wanted (consistency checks such as NEES need them).
     pub cov: Option<&'a mut [f64]>,
+    /// N x channels flags, when wanted: whether a channel's reading was left out (missing, or
+    /// rejected by the gate). Channels in model order: sensors, then gyr, acc, mag.
+    pub rejected: Option<&'a mut [bool]>,
 }
 
 #[derive(Debug, Clone)]
@@ -84,6 +88,8 @@ pub struct Tracker {
     filter: Option<Filter<Chain>>,
     samples_seen: usize,
     columns: Vec<String>,
+    /// Treat non-finite readings as missing (left out of the update) instead of an error.
+    skip_missing: bool,
 }
 
 impl Tracker {
@@ -114,7 +120,24 @@ impl Tracker {
             _ => {}
         }
         let columns = model.measurement_columns();
-        Ok(Tracker { model, chain, algorithm, params, init, init_std, filter: None, samples_seen: 0, columns })
+        Ok(Tracker {
+            model,
+            chain,
+            algorithm,
+            params,
+            init,
+            init_std,
+            filter: None,
+            samples_seen: 0,
+            columns,
+            skip_missing: false,
+        })
+    }
+
+    /// With `true`, a NaN or infinite reading leaves its channel out of that sample's update
+    /// (reported as rejected) instead of stopping with an error.
+    pub fn set_skip_missing(&mut self, skip: bool) {
+        self.skip_missing = skip;
     }
 
     pub fn model(&self) -> &Model {
@@ -136,12 +159,20 @@ impl Tracker {
 
     fn initial_state(&self, t: &[f64], z: &[f64]) -> Result<Moment> {
         let n = self.chain.n_joints();
+        let m = self.chain.measurement_dim();
         let mut mean = DVector::zeros(3 * n);
         match &self.init {
             Init::Zero => {}
             Init::State(x) => mean.copy_from(x),
             Init::FromSamples { window } => {
                 let count = t.iter().take_while(|&&ti| ti - t[0] <= *window).count().max(1);
+                // Validated rows only: past the first invalid one the batch will stop anyway.
+                let count = (0..count)
+                    .take_while(|&r| {
+                        t[r].is_finite() && (self.skip_missing || z[r * m..(r + 1) * m].iter().all(|v| v.is_finite()))
+                    })
+                    .count()
+                    .max(1);
                 let q = static_posture(&self.chain, &rest_directions(&self.chain, z, count))?;
                 for (j, v) in q.iter().enumerate() {
                     mean[3 * j] = *v;
@@ -156,6 +187,9 @@ impl Tracker {
     fn check_finite(&self, index: usize, t: f64, z: &[f64]) -> Result<()> {
         if !t.is_finite() {
             return Err(Error::NotFinite { index, what: "t".into(), value: t });
+        }
+        if self.skip_missing {
+            return Ok(());
         }
         if let Some(k) = z.iter().position(|v| !v.is_finite()) {
             return Err(Error::NotFinite { index, what: self.columns[k].clone(), value: z[k] });
@@ -192,7 +226,8 @@ impl Tracker {
         }
         if let Some(out) = &out {
             let cov_ok = out.cov.as_ref().is_none_or(|c| c.len() == t.len() * n3 * n3);
-            if out.mean.len() != t.len() * n3 || out.std.len() != t.len() * n3 || !cov_ok {
+            let rejected_ok = out.rejected.as_ref().is_none_or(|r| r.len() == t.len() * m / CHANNEL_DIM);
+            if out.mean.len() != t.len() * n3 || out.std.len() != t.len() * n3 || !cov_ok || !rejected_ok {
                 return Err(Error::Input("output buffers do not match the number of samples".into()));
             }
         }
@@ -201,15 +236,7 @@ impl Tracker {
             let zk = &z[k * m..(k + 1) * m];
             self.check_finite(index, tk, zk)?;
             if self.filter.is_none() {
-                let rows = t.len() - k;
-                let mut usable = 0;
-                while usable < rows
-                    && t[k + usable].is_finite()
-                    && z[(k + usable) * m..(k + usable + 1) * m].iter().all(|v| v.is_finite())
-                {
-                    usable += 1;
-                }
-                let initial = self.initial_state(&t[k..k + usable], &z[k * m..(k + usable) * m])?;
+                let initial = self.initial_state(&t[k..], &z[k * m..])?;
                 self.filter =
                     Some(Filter::new(self.chain.clone(), self.algorithm.clone(), self.params.clone(), initial)?);
             }
@@ -221,7 +248,12 @@ impl Tracker {
             }
             self.samples_seen += 1;
             if let Some(out) = &mut out {
-                let state = self.filter.as_ref().expect("initialized").state();
+                let filter = self.filter.as_ref().expect("initialized");
+                let state = filter.state();
+                if let Some(rejected) = out.rejected.as_deref_mut() {
+                    let c = m / CHANNEL_DIM;
+                    rejected[k * c..(k + 1) * c].copy_from_slice(filter.rejected());
+                }
                 write_csv_layout(state, &mut out.mean[k * n3..(k + 1) * n3], &mut out.std[k * n3..(k + 1) * n3]);
                 if let Some(cov) = out.cov.as_deref_mut() {
                     write_csv_covariance(state, &mut cov[k * n3 * n3..(k + 1) * n3 * n3]);
@@ -235,7 +267,7 @@ impl Tracker {
     pub fn step(&mut self, t: f64, z: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
         let n3 = 3 * self.chain.n_joints();
         let (mut mean, mut std) = (vec![0.0; n3], vec![0.0; n3]);
-        self.run(&[t], z, Some(Outputs { mean: &mut mean, std: &mut std, cov: None }))?;
+        self.run(&[t], z, Some(Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: None }))?;
         Ok((mean, std))
     }
 }

@@ -55,8 +55,8 @@ impl MeasurementModel for LinearModel {
 impl LinearModel {
     fn random(rng: &mut ChaCha8Rng) -> Self {
         let mut random = |r: usize, c: usize| DMatrix::from_fn(r, c, |_, _| rng.random_range(-1.0..1.0));
-        let h = [random(4, 6), random(5, 9)];
-        let c = [random(4, 1).column(0).into_owned(), random(5, 1).column(0).into_owned()];
+        let h = [random(6, 6), random(9, 9)];
+        let c = [random(6, 1).column(0).into_owned(), random(9, 1).column(0).into_owned()];
         LinearModel { deps: [vec![0, 1], vec![0, 1, 2]], h, c }
     }
 
@@ -89,12 +89,13 @@ fn kalman_predict(x: &mut Moment, dt: f64, psd: &[f64]) {
 fn check(name: &str, kf_sensor_sequence: &[usize], linearization_error: bool) {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let model = Arc::new(LinearModel::random(&mut rng));
-    let std = [DVector::from_element(4, 0.3), DVector::from_element(5, 0.2)];
+    let std = [DVector::from_element(6, 0.3), DVector::from_element(9, 0.2)];
     let params = FilterParams {
         jerk_psd: vec![2.0, 3.0, 5.0],
         measurement_std: std.to_vec(),
         ut: UtParams::default(),
         linearization_error,
+        gating: None,
     };
     let initial = Moment::new(DVector::from_fn(9, |i, _| 0.1 * i as f64), DMatrix::identity(9, 9) * 0.5);
     let algorithm = Algorithm::named(name, model.as_ref(), None, None).unwrap();
@@ -108,8 +109,8 @@ fn check(name: &str, kf_sensor_sequence: &[usize], linearization_error: bool) {
             t += dt;
             kalman_predict(&mut kf, dt, &params.jerk_psd);
         }
-        let z: Vec<f64> = (0..9).map(|_| rng.random_range(-1.0..1.0)).collect();
-        let z_sensor = [DVector::from_column_slice(&z[..4]), DVector::from_column_slice(&z[4..])];
+        let z: Vec<f64> = (0..15).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let z_sensor = [DVector::from_column_slice(&z[..6]), DVector::from_column_slice(&z[6..])];
         for &s in kf_sensor_sequence {
             kalman_update(&mut kf, &model.full_h(s), &model.c[s], &r[s], &z_sensor[s]);
         }

@@ -2,6 +2,7 @@
 #![allow(unsafe_code)] // a global allocator cannot be written without it
 //! tallies every allocation made by this test binary.
 
+use limbtrack_core::estimators::gating::Gating;
 use limbtrack_core::estimators::Algorithm;
 use limbtrack_core::simulate::{simulate, Scenario, SimulationParams};
 use limbtrack_core::tracker::{Init, Outputs, Tracker};
@@ -40,6 +41,9 @@ fn tracking_steps_do_not_allocate() {
     let (m, width) = (18, 15);
     for name in ["ukf", "s2s1", "s2s1s2", "s2s1s2-replace"] {
         let algorithm = Algorithm::named(name, &model.chain, None, None).unwrap();
+        let mut params = FilterParams::from_model(&model);
+        // Gating on, so its checks are part of what is counted.
+        params.gating = Some(Gating::with_probability(0.9999, 0.0).unwrap());
         let mut tracker = Tracker::new(
             model.clone(),
             algorithm,
@@ -51,6 +55,7 @@ fn tracking_steps_do_not_allocate() {
         let count = sim.t.len();
         let (mut mean, mut std, mut cov) =
             (vec![0.0; count * width], vec![0.0; count * width], vec![0.0; count * width * width]);
+        let mut rejected = vec![false; count * 6];
         // The first samples initialize the state and size the scratch storage.
         tracker.run(&sim.t[..20], &sim.z[..20 * m], None).unwrap();
         let before = ALLOCATIONS.load(Ordering::SeqCst);
@@ -58,6 +63,7 @@ fn tracking_steps_do_not_allocate() {
             mean: &mut mean[20 * width..],
             std: &mut std[20 * width..],
             cov: Some(&mut cov[20 * width * width..]),
+            rejected: Some(&mut rejected[20 * 6..]),
         };
         tracker.run(&sim.t[20..], &sim.z[20 * m..], Some(out)).unwrap();
         let allocations = ALLOCATIONS.load(Ordering::SeqCst) - before;

@@ -1,5 +1,6 @@
 //! Thin Python bindings of limbtrack-core: convert arrays, map errors, nothing else.
 
+use limbtrack_core::estimators::gating::Gating;
 use limbtrack_core::estimators::{Algorithm, Reapply};
 use limbtrack_core::kinematics::JointState;
 use limbtrack_core::measurement::MeasurementModel;
@@ -16,6 +17,9 @@ use std::sync::Arc;
 
 type Rows<'py> = Bound<'py, PyArray2<f64>>;
 type Row<'py> = Bound<'py, PyArray1<f64>>;
+
+/// Default time before the gate closes [s]: enough for an initial posture error to settle.
+const DEFAULT_GATE_WARMUP: f64 = 1.0;
 
 fn value_error(e: Error) -> PyErr {
     PyValueError::new_err(e.to_string())
@@ -183,8 +187,11 @@ fn get<'py, T: for<'a> FromPyObject<'a, 'py>>(options: Option<&Bound<'py, PyDict
     }
 }
 
-const TRACKER_PARAMS: [&str; 15] = [
+const TRACKER_PARAMS: [&str; 18] = [
     "x0",
+    "gate",
+    "gate_warmup",
+    "missing",
     "process_noise",
     "gyr_noise",
     "acc_noise",
@@ -255,6 +262,10 @@ fn tracker_params(model: &Model, params: Option<&Bound<'_, PyDict>>) -> PyResult
     if let Some(v) = get(params, "linearization_error")? {
         filter.linearization_error = v;
     }
+    if let Some(probability) = get::<f64>(params, "gate")? {
+        let warmup = get::<f64>(params, "gate_warmup")?.unwrap_or(DEFAULT_GATE_WARMUP);
+        filter.gating = Some(Gating::with_probability(probability, warmup).map_err(value_error)?);
+    }
     Ok(filter)
 }
 
@@ -305,19 +316,26 @@ impl PyTracker {
             }
         };
         let init_std = get::<[f64; 3]>(params, "init_std")?.map(|[q, dq, ddq]| InitStd { q, dq, ddq });
-        let inner = Tracker::new(inner_model, algorithm, filter, init, init_std).map_err(value_error)?;
+        let mut inner = Tracker::new(inner_model, algorithm, filter, init, init_std).map_err(value_error)?;
+        match get::<String>(params, "missing")?.as_deref() {
+            None | Some("error") => {}
+            Some("skip") => inner.set_skip_missing(true),
+            Some(other) => return Err(input_error(format!("parameter 'missing': '{other}' is not 'error' or 'skip'"))),
+        }
         Ok(PyTracker { inner })
     }
 
     /// Processes t (N,) and z (N, m); returns mean and std, each (N, 3 n_joints), CSV layout,
-    /// and with `covariance=True` also the full covariances (N, 3 n_joints, 3 n_joints).
-    #[pyo3(signature = (t, z, covariance = false))]
+    /// then with `covariance=True` the full covariances (N, 3 n_joints, 3 n_joints), then with
+    /// `rejected=True` the per-channel rejection flags (N, m / 3) as booleans.
+    #[pyo3(signature = (t, z, covariance = false, rejected = false))]
     fn run<'py>(
         &mut self,
         py: Python<'py>,
         t: PyReadonlyArray1<'py, f64>,
         z: PyReadonlyArray2<'py, f64>,
         covariance: bool,
+        rejected: bool,
     ) -> PyResult<Bound<'py, PyTuple>> {
         let m = self.inner.model().chain.measurement_dim();
         let n3 = 3 * self.inner.model().chain.n_joints();
@@ -335,20 +353,24 @@ impl PyTracker {
         let mut mean = vec![0.0; t.len() * n3];
         let mut std = vec![0.0; t.len() * n3];
         let mut cov = if covariance { vec![0.0; t.len() * n3 * n3] } else { Vec::new() };
+        let channels = m / 3;
+        let mut flags = if rejected { vec![false; t.len() * channels] } else { Vec::new() };
         let inner = &mut self.inner;
         py.detach(|| {
-            let cov = if covariance { Some(cov.as_mut_slice()) } else { None };
-            inner.run(&t, &z, Some(Outputs { mean: &mut mean, std: &mut std, cov }))
+            let cov = covariance.then_some(cov.as_mut_slice());
+            let rejected = rejected.then_some(flags.as_mut_slice());
+            inner.run(&t, &z, Some(Outputs { mean: &mut mean, std: &mut std, cov, rejected }))
         })
         .map_err(value_error)?;
-        let (mean, std) = (rows(py, mean, n3)?, rows(py, std, n3)?);
+        let count = t.len();
+        let mut items = vec![rows(py, mean, n3)?.into_any(), rows(py, std, n3)?.into_any()];
         if covariance {
-            let count = t.len();
-            let cov = cov.into_pyarray(py).reshape([count, n3, n3])?;
-            PyTuple::new(py, [mean.into_any(), std.into_any(), cov.into_any()])
-        } else {
-            PyTuple::new(py, [mean.into_any(), std.into_any()])
+            items.push(cov.into_pyarray(py).reshape([count, n3, n3])?.into_any());
         }
+        if rejected {
+            items.push(flags.into_pyarray(py).reshape([count, channels])?.into_any());
+        }
+        PyTuple::new(py, items)
     }
 
     /// Processes one sample; returns mean and std, each (3 n_joints,), CSV layout.

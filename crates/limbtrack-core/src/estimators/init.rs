@@ -176,7 +176,11 @@ pub fn rest_directions(chain: &Chain, z: &[f64], count: usize) -> Vec<RestDirect
             let col = offset + 3 * c;
             let mut sum = Vector3::zeros();
             for row in 0..count {
-                sum += Vector3::new(z[row * m + col], z[row * m + col + 1], z[row * m + col + 2]);
+                let v = Vector3::new(z[row * m + col], z[row * m + col + 1], z[row * m + col + 2]);
+                // A missing reading says nothing about the rest direction.
+                if v.iter().all(|x| x.is_finite()) {
+                    sum += v;
+                }
             }
             let direction = sum.try_normalize(1e-12);
             match channel {

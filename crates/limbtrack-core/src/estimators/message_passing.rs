@@ -3,11 +3,11 @@
 //! those joints, and its message is added to that block of the joint canonical form, from
 //! which the joints below receive it through their correlation (seed-notes, S2S1 step 5-6).
 
-use super::{FilterParams, Reapply, Schedule};
+use super::{gating, FilterParams, Reapply, Schedule};
 use crate::error::Result;
 use crate::gaussian::{symmetrize, Canonical, Marginalizer, Moment};
 use crate::linalg::{factor, mul_add, solve, tr_mul, tr_mul_symmetric};
-use crate::measurement::{block_indices, MeasurementModel};
+use crate::measurement::{block_indices, MeasurementModel, CHANNEL_DIM};
 use crate::unscented::Unscented;
 use nalgebra::{DMatrix, DVector};
 
@@ -23,6 +23,8 @@ struct SensorWorkspace {
     h: DMatrix<f64>,
     noise: DMatrix<f64>,
     noise_factor: DMatrix<f64>,
+    innovation: DVector<f64>,
+    innovation_cov: DMatrix<f64>,
     /// R^-1 H
     weighted: DMatrix<f64>,
     residual: DVector<f64>,
@@ -55,6 +57,8 @@ impl MessageWorkspace {
                     h: DMatrix::zeros(m, a),
                     noise: DMatrix::zeros(m, m),
                     noise_factor: DMatrix::zeros(m, m),
+                    innovation: DVector::zeros(m),
+                    innovation_cov: DMatrix::zeros(m, m),
                     weighted: DMatrix::zeros(m, a),
                     residual: DVector::zeros(m),
                     message: Canonical::zeros(a),
@@ -70,12 +74,15 @@ impl MessageWorkspace {
 /// form) whose information matrix is `ws.local_info`: the UT update of seed eq. 26-27 as
 /// corrected in seed-notes. With H = P_xz^T Y the pseudo measurement matrix, the message is
 /// I = H^T R^-1 H,  i = H^T R^-1 (z - z^- + H mu).
+/// Channels that are missing or fail the gate are left out and flagged in `rejected`.
 fn sensor_message(
     model: &impl MeasurementModel,
     params: &FilterParams,
     s: usize,
     ws: &mut SensorWorkspace,
     z: &[f64],
+    warming_up: bool,
+    rejected: &mut [bool],
 ) -> Result<()> {
     ws.ut.transform(&ws.local.mean, &ws.local.cov, |x, out| model.predict(s, x, out))?;
     let predicted = &ws.ut.out;
@@ -88,16 +95,24 @@ fn sensor_message(
     } else {
         ws.noise.fill(0.0);
     }
+    ws.innovation_cov.copy_from(&predicted.cov);
     for (k, v) in params.measurement_std[s].iter().enumerate() {
         ws.noise[(k, k)] += v * v;
+        ws.innovation_cov[(k, k)] += v * v;
+        ws.innovation[k] = z[k] - predicted.mean[k];
+    }
+    for (channel, flag) in rejected.iter_mut().enumerate() {
+        let row = CHANNEL_DIM * channel;
+        if gating::reject(params.gating.as_ref(), warming_up, &ws.innovation, &ws.innovation_cov, row) {
+            *flag = true;
+            gating::exclude(&mut ws.innovation, &mut ws.noise, &mut ws.h, true, row);
+        }
     }
     factor(&ws.noise, &mut ws.noise_factor, "measurement noise plus linearization error")?;
     ws.weighted.copy_from(&ws.h);
     solve(&ws.noise_factor, &mut ws.weighted);
     tr_mul_symmetric(&mut ws.message.info_matrix, &ws.h, &ws.weighted);
-    for (k, r) in ws.residual.iter_mut().enumerate() {
-        *r = z[k] - predicted.mean[k];
-    }
+    ws.residual.copy_from(&ws.innovation);
     ws.residual.gemv(1.0, &ws.h, &ws.local.mean, 1.0);
     ws.message.info_vector.gemv_tr(1.0, &ws.weighted, &ws.residual, 0.0);
     Ok(())
@@ -111,8 +126,11 @@ pub fn update(
     ws: &mut MessageWorkspace,
     state: &mut Moment,
     z: &[f64],
+    warming_up: bool,
+    rejected: &mut [bool],
 ) -> Result<()> {
     ws.sensors.iter_mut().for_each(|w| w.sent = false);
+    rejected.fill(false);
     state.to_canonical_into(&mut ws.belief, &mut ws.factor)?;
     // Until the first message arrives the belief is the prior, whose moment form is at hand:
     // its marginal needs no conversion back from canonical form.
@@ -130,7 +148,9 @@ pub fn update(
             ws.belief.remove(sw.marginalizer.keep(), &sw.message);
         }
         let offset = model.measurement_offset(s);
-        sensor_message(model, params, s, sw, &z[offset..offset + model.sensor_dim(s)])?;
+        let dim = model.sensor_dim(s);
+        let channels = &mut rejected[offset / CHANNEL_DIM..(offset + dim) / CHANNEL_DIM];
+        sensor_message(model, params, s, sw, &z[offset..offset + dim], warming_up, channels)?;
         ws.belief.absorb(sw.marginalizer.keep(), &sw.message);
         sw.sent = true;
     }

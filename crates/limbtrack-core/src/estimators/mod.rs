@@ -2,6 +2,7 @@
 //! a temporal update (seed eq. 13, 24-25) followed by an evidence update that is either the
 //! full-state UKF or Gaussian message passing along a schedule of sensors (seed eq. 14-23).
 
+pub mod gating;
 pub mod init;
 pub mod message_passing;
 pub mod process;
@@ -127,6 +128,8 @@ pub struct FilterParams {
     /// noise of a message. With it, one message equals the UKF update for that sensor; without
     /// it, the update is the unscented information filter of seed eq. 26-27 (Lee 2008).
     pub linearization_error: bool,
+    /// Innovation gate per channel; `None` lets every reading in.
+    pub gating: Option<gating::Gating>,
 }
 
 impl FilterParams {
@@ -145,6 +148,13 @@ impl FilterParams {
             return Err(Error::Input("measurement noise: one vector per sensor is needed".into()));
         }
         for (s, std) in self.measurement_std.iter().enumerate() {
+            if model.sensor_dim(s) % crate::measurement::CHANNEL_DIM != 0 {
+                return Err(Error::Input(format!(
+                    "sensor '{}' gives {} values, not a whole number of 3-axis channels",
+                    model.sensor_name(s),
+                    model.sensor_dim(s)
+                )));
+            }
             if std.len() != model.sensor_dim(s) {
                 return Err(Error::Input(format!(
                     "measurement noise of sensor '{}': expected {} values, got {}",
@@ -176,6 +186,9 @@ pub struct Filter<M: MeasurementModel> {
     workspace: Workspace<M::Scratch>,
     /// The state before the current sample, restored if the sample fails.
     saved: Moment,
+    start_time: Option<f64>,
+    /// Per channel (3 rows of the stacked reading), whether the last sample's reading was left out.
+    rejected: Vec<bool>,
 }
 
 /// Storage the update of each algorithm needs, allocated once so a step never allocates.
@@ -205,7 +218,18 @@ impl<M: MeasurementModel> Filter<M> {
             ),
         };
         let saved = initial.clone();
-        Ok(Filter { model, algorithm, params, state: initial, time: None, workspace, saved })
+        let rejected = vec![false; model.measurement_dim() / crate::measurement::CHANNEL_DIM];
+        Ok(Filter {
+            model,
+            algorithm,
+            params,
+            state: initial,
+            time: None,
+            workspace,
+            saved,
+            start_time: None,
+            rejected,
+        })
     }
 
     pub fn model(&self) -> &M {
@@ -229,6 +253,12 @@ impl<M: MeasurementModel> Filter<M> {
     /// (e.g. that joint angles are periodic and may be wrapped).
     pub fn state_mut(&mut self) -> &mut Moment {
         &mut self.state
+    }
+
+    /// Per channel (model order: sensors, then gyr, acc, mag), whether the last sample's
+    /// reading was left out of the update, being missing or failing the gate.
+    pub fn rejected(&self) -> &[bool] {
+        &self.rejected
     }
 
     /// Time of the last processed sample.
@@ -262,10 +292,13 @@ impl<M: MeasurementModel> Filter<M> {
             }
             self.predict(dt);
         }
+        let start = *self.start_time.get_or_insert(t);
+        let warming_up = self.params.gating.is_some_and(|g| t - start < g.warmup);
+        let (model, params, state, rejected) = (self.model.as_ref(), &self.params, &mut self.state, &mut self.rejected);
         let outcome = match &mut self.workspace {
-            Workspace::Ukf(ws) => ukf::update(self.model.as_ref(), &self.params, ws, &mut self.state, z),
+            Workspace::Ukf(ws) => ukf::update(model, params, ws, state, z, warming_up, rejected),
             Workspace::MessagePassing(schedule, ws) => {
-                message_passing::update(self.model.as_ref(), &self.params, schedule, ws, &mut self.state, z)
+                message_passing::update(model, params, schedule, ws, state, z, warming_up, rejected)
             }
         };
         match outcome {

@@ -1,10 +1,10 @@
 //! The baseline: a standard full-state UKF, all sensors' readings stacked into one update.
 
-use super::FilterParams;
+use super::{gating, FilterParams};
 use crate::error::Result;
 use crate::gaussian::{symmetrize, Moment};
 use crate::linalg::{factor, mul_add, solve};
-use crate::measurement::MeasurementModel;
+use crate::measurement::{MeasurementModel, CHANNEL_DIM};
 use crate::unscented::Unscented;
 use nalgebra::{DMatrix, DVector};
 
@@ -35,16 +35,20 @@ impl<S: Default> UkfWorkspace<S> {
 }
 
 /// Updates `state` in place with the stacked reading `z`.
+/// Updates `state` in place with the stacked reading `z`; channels that are missing or fail
+/// the gate are left out and flagged in `rejected` (one flag per channel, model order).
 pub fn update<M: MeasurementModel>(
     model: &M,
     params: &FilterParams,
     ws: &mut UkfWorkspace<M::Scratch>,
     state: &mut Moment,
     z: &[f64],
+    warming_up: bool,
+    rejected: &mut [bool],
 ) -> Result<()> {
     let scratch = &mut ws.scratch;
     ws.ut.transform(&state.mean, &state.cov, |x, out| model.predict_all(x, out, scratch))?;
-    let predicted = &ws.ut.out;
+    let predicted = &mut ws.ut.out;
     ws.innovation_cov.copy_from(&predicted.cov);
     let mut k = 0;
     for std in &params.measurement_std {
@@ -53,13 +57,20 @@ pub fn update<M: MeasurementModel>(
             k += 1;
         }
     }
+    for (i, v) in ws.innovation.iter_mut().enumerate() {
+        *v = z[i] - predicted.mean[i];
+    }
+    for (channel, flag) in rejected.iter_mut().enumerate() {
+        let row = CHANNEL_DIM * channel;
+        *flag = gating::reject(params.gating.as_ref(), warming_up, &ws.innovation, &ws.innovation_cov, row);
+        if *flag {
+            gating::exclude(&mut ws.innovation, &mut ws.innovation_cov, &mut predicted.cross, false, row);
+        }
+    }
     factor(&ws.innovation_cov, &mut ws.innovation_factor, "innovation covariance")?;
     // K^T from the solve S K^T = P_xz^T, never S^-1 itself.
     ws.gain_t.tr_copy_from(&predicted.cross);
     solve(&ws.innovation_factor, &mut ws.gain_t);
-    for (i, v) in ws.innovation.iter_mut().enumerate() {
-        *v = z[i] - predicted.mean[i];
-    }
     state.mean.gemv_tr(1.0, &ws.gain_t, &ws.innovation, 1.0);
     // P <- P - K S K^T = P - P_xz K^T.
     mul_add(&mut state.cov, -1.0, &predicted.cross, &ws.gain_t, 1.0);

@@ -1,0 +1,135 @@
+//! Channel gating: a channel (the 3 axes of one modality of one sensor) whose reading is
+//! missing, or whose innovation is implausible under the predicted innovation covariance
+//! (a chi-square test with 3 degrees of freedom), sends no evidence in that update. Real
+//! magnetometers near iron and accelerometers on a segment that is being shaken produce such
+//! readings; letting them in drags the joints away from the truth.
+
+use crate::error::{Error, Result};
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+
+/// Innovation gate on every channel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gating {
+    /// Chi-square threshold of the squared Mahalanobis distance of a channel's innovation.
+    pub threshold: f64,
+    /// Time from the first sample before the gate closes [s]: while the state is still far off
+    /// (a wrong initial posture) every innovation is large and nothing must be rejected.
+    pub warmup: f64,
+}
+
+impl Gating {
+    /// A gate passing a consistent channel with probability `probability`.
+    pub fn with_probability(probability: f64, warmup: f64) -> Result<Self> {
+        if !(probability > 0.0 && probability < 1.0) {
+            return Err(Error::Input(format!("gate probability must be in (0, 1), got {probability}")));
+        }
+        if !(warmup.is_finite() && warmup >= 0.0) {
+            return Err(Error::Input(format!("gate warm-up must be >= 0 s, got {warmup}")));
+        }
+        Ok(Gating { threshold: chi_square_3_quantile(probability), warmup })
+    }
+}
+
+/// CDF of the chi-square distribution with 3 degrees of freedom (closed form).
+fn chi_square_3_cdf(x: f64) -> f64 {
+    if x <= 0.0 {
+        return 0.0;
+    }
+    erf((x / 2.0).sqrt()) - (2.0 * x / std::f64::consts::PI).sqrt() * (-x / 2.0).exp()
+}
+
+/// Error function (Abramowitz-Stegun 7.1.26 is too coarse for far tails; this series and
+/// continued fraction pair is accurate to ~1e-15 on the range a gate uses).
+fn erf(x: f64) -> f64 {
+    if x < 2.5 {
+        // Maclaurin series.
+        let (mut term, mut sum, x2) = (x, x, x * x);
+        for k in 1..60 {
+            term *= -x2 / k as f64;
+            sum += term / (2 * k + 1) as f64;
+        }
+        sum * 2.0 / std::f64::consts::PI.sqrt()
+    } else {
+        // Continued fraction of erfc, evaluated from the tail (Lentz is unnecessary here).
+        let mut f = 0.0;
+        for k in (1..60).rev() {
+            f = (k as f64 / 2.0) / (x + f);
+        }
+        1.0 - (-x * x).exp() / (std::f64::consts::PI.sqrt() * (x + f))
+    }
+}
+
+fn chi_square_3_quantile(p: f64) -> f64 {
+    let (mut lo, mut hi) = (0.0, 1000.0);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if chi_square_3_cdf(mid) < p {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// Whether the channel at rows `row..row + 3` is missing or fails the gate. `innovation` is
+/// z - z^- and `innovation_cov` the innovation covariance including measurement noise.
+pub fn reject(
+    gating: Option<&Gating>,
+    warming_up: bool,
+    innovation: &DVector<f64>,
+    innovation_cov: &DMatrix<f64>,
+    row: usize,
+) -> bool {
+    let nu = Vector3::new(innovation[row], innovation[row + 1], innovation[row + 2]);
+    if !nu.iter().all(|v| v.is_finite()) {
+        return true;
+    }
+    let Some(gating) = gating else { return false };
+    if warming_up {
+        return false;
+    }
+    let s = Matrix3::from_fn(|r, c| innovation_cov[(row + r, row + c)]);
+    match s.cholesky() {
+        Some(chol) => nu.dot(&chol.solve(&nu)) > gating.threshold,
+        None => true,
+    }
+}
+
+/// Removes the channel at rows `row..row + 3` from an update: its innovation and its columns of
+/// `coupling` (the cross-covariance, or H^T) become zero and its block of `innovation_cov` is
+/// decoupled, so it contributes nothing while the other channels' update is unchanged.
+pub fn exclude(
+    innovation: &mut DVector<f64>,
+    innovation_cov: &mut DMatrix<f64>,
+    coupling: &mut DMatrix<f64>,
+    coupling_is_rows: bool,
+    row: usize,
+) {
+    for r in row..row + 3 {
+        innovation[r] = 0.0;
+        for k in 0..innovation_cov.nrows() {
+            innovation_cov[(r, k)] = 0.0;
+            innovation_cov[(k, r)] = 0.0;
+        }
+        innovation_cov[(r, r)] = 1.0;
+        if coupling_is_rows {
+            coupling.row_mut(r).fill(0.0);
+        } else {
+            coupling.column_mut(r).fill(0.0);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn chi_square_quantiles_match_tables() {
+        // Standard table values for 3 degrees of freedom.
+        for (p, x) in [(0.95, 7.814727903251178), (0.99, 11.344866730144373), (0.9999, 21.107513157605)] {
+            assert!((chi_square_3_quantile(p) - x).abs() < 1e-6, "p = {p}: {}", chi_square_3_quantile(p));
+        }
+    }
+}
