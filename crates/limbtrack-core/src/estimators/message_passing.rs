@@ -36,13 +36,14 @@ struct SensorWorkspace {
 /// Preallocated storage of one message-passing update.
 #[derive(Debug, Clone)]
 pub struct MessageWorkspace {
+    schedule: Schedule,
     belief: Canonical,
     factor: DMatrix<f64>,
     sensors: Vec<SensorWorkspace>,
 }
 
 impl MessageWorkspace {
-    pub fn new(model: &impl MeasurementModel, params: &FilterParams) -> Result<Self> {
+    pub fn new(model: &impl MeasurementModel, params: &FilterParams, schedule: Schedule) -> Result<Self> {
         let n = 3 * model.n_joints();
         let sensors = (0..model.n_sensors())
             .map(|s| {
@@ -66,7 +67,7 @@ impl MessageWorkspace {
                 })
             })
             .collect::<Result<_>>()?;
-        Ok(MessageWorkspace { belief: Canonical::zeros(n), factor: DMatrix::zeros(n, n), sensors })
+        Ok(MessageWorkspace { schedule, belief: Canonical::zeros(n), factor: DMatrix::zeros(n, n), sensors })
     }
 }
 
@@ -118,11 +119,10 @@ fn sensor_message(
     Ok(())
 }
 
-/// Updates `state` in place with the reading `z` by passing the messages of `schedule`.
+/// Updates `state` in place with the reading `z` by passing the messages of the schedule.
 pub fn update(
     model: &impl MeasurementModel,
     params: &FilterParams,
-    schedule: &Schedule,
     ws: &mut MessageWorkspace,
     state: &mut Moment,
     z: &[f64],
@@ -135,7 +135,7 @@ pub fn update(
     // Until the first message arrives the belief is the prior, whose moment form is at hand:
     // its marginal needs no conversion back from canonical form.
     let mut belief_is_prior = true;
-    for &s in &schedule.sensors {
+    for &s in &ws.schedule.sensors {
         let sw = &mut ws.sensors[s];
         sw.marginalizer.marginalize(&ws.belief, &mut sw.local_info)?;
         if belief_is_prior {
@@ -144,7 +144,7 @@ pub fn update(
             sw.local_info.to_moment_into(&mut sw.local, &mut sw.local_factor)?;
         }
         belief_is_prior = false;
-        if schedule.reapply == Reapply::Replace && sw.sent {
+        if ws.schedule.reapply == Reapply::Replace && sw.sent {
             ws.belief.remove(sw.marginalizer.keep(), &sw.message);
         }
         let offset = model.measurement_offset(s);

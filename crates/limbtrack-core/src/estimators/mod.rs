@@ -195,7 +195,7 @@ pub struct Filter<M: MeasurementModel> {
 #[derive(Debug, Clone)]
 enum Workspace<S> {
     Ukf(Box<ukf::UkfWorkspace<S>>),
-    MessagePassing(Schedule, message_passing::MessageWorkspace),
+    MessagePassing(message_passing::MessageWorkspace),
 }
 
 impl<M: MeasurementModel> Filter<M> {
@@ -210,13 +210,13 @@ impl<M: MeasurementModel> Filter<M> {
             return Err(Error::Input("initial state has non-finite values".into()));
         }
         crate::gaussian::cholesky_factor(&initial.cov, "initial covariance")?;
-        let workspace = match &algorithm {
-            Algorithm::Ukf => Workspace::Ukf(Box::new(ukf::UkfWorkspace::new(model.as_ref(), &params)?)),
-            Algorithm::MessagePassing(schedule) => Workspace::MessagePassing(
-                schedule.clone(),
-                message_passing::MessageWorkspace::new(model.as_ref(), &params)?,
-            ),
-        };
+        let workspace =
+            match &algorithm {
+                Algorithm::Ukf => Workspace::Ukf(Box::new(ukf::UkfWorkspace::new(model.as_ref(), &params)?)),
+                Algorithm::MessagePassing(schedule) => Workspace::MessagePassing(
+                    message_passing::MessageWorkspace::new(model.as_ref(), &params, schedule.clone())?,
+                ),
+            };
         let saved = initial.clone();
         let rejected = vec![false; model.measurement_dim() / crate::measurement::CHANNEL_DIM];
         Ok(Filter {
@@ -297,9 +297,7 @@ impl<M: MeasurementModel> Filter<M> {
         let (model, params, state, rejected) = (self.model.as_ref(), &self.params, &mut self.state, &mut self.rejected);
         let outcome = match &mut self.workspace {
             Workspace::Ukf(ws) => ukf::update(model, params, ws, state, z, warming_up, rejected),
-            Workspace::MessagePassing(schedule, ws) => {
-                message_passing::update(model, params, schedule, ws, state, z, warming_up, rejected)
-            }
+            Workspace::MessagePassing(ws) => message_passing::update(model, params, ws, state, z, warming_up, rejected),
         };
         match outcome {
             Ok(()) => {
