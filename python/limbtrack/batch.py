@@ -3,8 +3,8 @@
 Each recording is read, tracked and written in a worker process of its own, so a bad file
 costs only its own result: :func:`track_files` yields one :class:`FileResult` per recording,
 with the error message (file, line, column and reason, as :class:`RecordingError` gives them)
-in place of the numbers when it failed. Processes rather than threads, because reading and
-writing CSV is Python work that holds the interpreter lock and takes as long as the tracking.
+in place of the numbers when it failed. Processes rather than threads: the core releases the
+interpreter lock while it tracks, but reading and writing CSV is Python work that holds it.
 """
 
 from __future__ import annotations

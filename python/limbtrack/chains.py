@@ -35,8 +35,8 @@ def serial_chain(n_joints: int, sensor_every: int = 1, seed: int = 0) -> str:
     Sensors ``s<j>`` (gyr, acc, mag) are rigid with the frames of joints ``sensor_every``,
     ``2 * sensor_every``, ... and always with the last joint's, each at a random point near
     the frame's origin with a random mounting rotation. Each joint has random DH lengths
-    ``a`` and ``d`` in 0.05-0.30 m and a random twist ``alpha``; noise levels are those of
-    ``arm5``. The same arguments give the same text.
+    ``a`` and ``d`` in 0.05-0.30 m and a random twist ``alpha``. Noise: gyr 0.01 rad/s, acc
+    0.05 m/s^2, mag 0.01 (std), white jerk 20 rad^2/s^5. The same arguments give the same text.
     """
     if isinstance(n_joints, bool) or not isinstance(n_joints, (int, np.integer)) or n_joints < 1:
         raise ValueError(f"n_joints must be a positive integer, not {n_joints!r}")

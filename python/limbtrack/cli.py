@@ -173,8 +173,9 @@ def build_parser() -> argparse.ArgumentParser:
         description=_wrap("Estimate the joint state (angle, velocity, acceleration and their "
         "standard deviations) at every sample of a recording. Noise levels left out take "
         "the tracker's defaults. A progress bar is shown on standard error when it is a "
-        "terminal. Several recordings, or a folder of them (its *.csv files), are tracked "
-        "in parallel, each into a file <name><suffix> of its own in the folder -o or beside "
+        "terminal. Several recordings, or a folder of them (its *.csv files, less those "
+        "ending in the suffix: earlier estimates), are tracked in parallel, each into a file "
+        "<name><suffix> of its own in the folder -o or beside "
         "the recording, with a line per file; a file that fails is reported and the others "
         "go on, and the exit status is then 2."),
         epilog="examples:\n  limbtrack track rec.csv -o est.csv\n"

@@ -87,3 +87,95 @@ impl MeasurementModel for Chain {
         }
     }
 }
+
+/// The chain as the estimators see it: its joints, plus, when asked for, one gyroscope-bias
+/// block per sensor with a gyroscope. A bias is local to its sensor in the graphical model:
+/// it is a neighbour of that sensor only, so message passing keeps the sensor's locality.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImuGraph {
+    chain: Chain,
+    /// Per sensor, its bias block, if it has one.
+    bias_block: Vec<Option<usize>>,
+    depends: Vec<Vec<usize>>,
+}
+
+impl ImuGraph {
+    pub fn new(chain: Chain, estimate_gyr_bias: bool) -> Self {
+        let n = chain.n_joints();
+        let mut next = n;
+        let mut bias_block = Vec::with_capacity(chain.sensors.len());
+        let mut depends = Vec::with_capacity(chain.sensors.len());
+        for (s, sensor) in chain.sensors.iter().enumerate() {
+            let mut blocks = chain.depends_on(s).to_vec();
+            let block = (estimate_gyr_bias && sensor.channels.contains(&Channel::Gyr)).then(|| {
+                next += 1;
+                next - 1
+            });
+            blocks.extend(block);
+            bias_block.push(block);
+            depends.push(blocks);
+        }
+        ImuGraph { chain, bias_block, depends }
+    }
+
+    pub fn chain(&self) -> &Chain {
+        &self.chain
+    }
+
+    /// Number of gyroscope-bias blocks (0 when biases are not estimated).
+    pub fn n_biases(&self) -> usize {
+        self.bias_block.iter().flatten().count()
+    }
+
+    /// Gyroscope rows within sensor `s`'s reading: gyr is the first channel when present.
+    fn add_bias(&self, s: usize, bias: &[f64], out: &mut [f64]) {
+        out[..3].iter_mut().zip(bias).for_each(|(v, b)| *v += b);
+        debug_assert_eq!(self.chain.sensors[s].channels[0], Channel::Gyr);
+    }
+}
+
+impl MeasurementModel for ImuGraph {
+    type Scratch = Vec<FrameMotion>;
+
+    fn n_joints(&self) -> usize {
+        self.chain.n_joints()
+    }
+
+    fn n_blocks(&self) -> usize {
+        self.chain.n_joints() + self.n_biases()
+    }
+
+    fn n_sensors(&self) -> usize {
+        self.chain.sensors.len()
+    }
+
+    fn sensor_name(&self, s: usize) -> &str {
+        &self.chain.sensors[s].name
+    }
+
+    fn sensor_dim(&self, s: usize) -> usize {
+        self.chain.sensors[s].dim()
+    }
+
+    fn depends_on(&self, s: usize) -> &[usize] {
+        &self.depends[s]
+    }
+
+    fn predict(&self, s: usize, sub_state: &[f64], out: &mut [f64]) {
+        let joints = 3 * self.chain.depends_on(s).len();
+        self.chain.predict(s, &sub_state[..joints], out);
+        if self.bias_block[s].is_some() {
+            self.add_bias(s, &sub_state[joints..joints + 3], out);
+        }
+    }
+
+    fn predict_all(&self, state: &[f64], out: &mut [f64], frames: &mut Vec<FrameMotion>) {
+        self.chain.predict_all(state, out, frames);
+        for (s, block) in self.bias_block.iter().enumerate() {
+            if let Some(b) = block {
+                let offset = self.chain.measurement_offset(s);
+                self.add_bias(s, &state[3 * b..3 * b + 3], &mut out[offset..]);
+            }
+        }
+    }
+}

@@ -11,13 +11,18 @@ pub trait MeasurementModel {
     type Scratch: Default + Clone + std::fmt::Debug + Send;
 
     fn n_joints(&self) -> usize;
+    /// State blocks of 3: the joints `0..n_joints`, then blocks that follow a random walk
+    /// (gyroscope biases). A sensor's `depends_on` may name either kind.
+    fn n_blocks(&self) -> usize {
+        self.n_joints()
+    }
     fn n_sensors(&self) -> usize;
     fn sensor_name(&self, s: usize) -> &str;
     /// Rows of sensor `s`'s reading: a multiple of [`CHANNEL_DIM`], one channel per modality.
     fn sensor_dim(&self, s: usize) -> usize;
-    /// Joint indices (ascending) that sensor `s` depends on.
+    /// Block indices (ascending) that sensor `s` depends on.
     fn depends_on(&self, s: usize) -> &[usize];
-    /// Predicted reading of sensor `s`. `sub_state` holds `[q, dq, ddq]` of each joint of
+    /// Predicted reading of sensor `s`. `sub_state` holds the 3 values of each block of
     /// `depends_on(s)` in that order; `out` has length `sensor_dim(s)`.
     fn predict(&self, s: usize, sub_state: &[f64], out: &mut [f64]);
 

@@ -6,7 +6,7 @@ use crate::error::{Error, Result};
 use crate::estimators::init::{rest_directions, static_posture};
 use crate::estimators::{Algorithm, Filter, FilterParams};
 use crate::gaussian::Moment;
-use crate::kinematics::Chain;
+use crate::imu::ImuGraph;
 use crate::measurement::{MeasurementModel, CHANNEL_DIM};
 use crate::model::Model;
 use crate::unscented::UtParams;
@@ -31,14 +31,20 @@ pub struct InitStd {
     pub q: f64,
     pub dq: f64,
     pub ddq: f64,
+    /// Of each gyroscope-bias component [rad/s], when biases are estimated.
+    pub bias: f64,
 }
+
+/// Default initial standard deviation of a gyroscope bias [rad/s]: a few times the bias of a
+/// typical MEMS gyroscope after power-up (about 0.02 rad/s).
+pub const DEFAULT_BIAS_STD: f64 = 0.05;
 
 impl Init {
     /// Defaults: a fitted posture is trusted to a few degrees, a zero or given one much less.
     pub fn default_std(&self) -> InitStd {
         match self {
-            Init::FromSamples { .. } => InitStd { q: 0.1, dq: 1.0, ddq: 5.0 },
-            Init::Zero | Init::State(_) => InitStd { q: 0.5, dq: 1.0, ddq: 5.0 },
+            Init::FromSamples { .. } => InitStd { q: 0.1, dq: 1.0, ddq: 5.0, bias: DEFAULT_BIAS_STD },
+            Init::Zero | Init::State(_) => InitStd { q: 0.5, dq: 1.0, ddq: 5.0, bias: DEFAULT_BIAS_STD },
         }
     }
 }
@@ -59,6 +65,7 @@ impl FilterParams {
             ut: UtParams::default(),
             linearization_error: true,
             gating: None,
+            walk_psd: Vec::new(),
         }
     }
 }
@@ -75,17 +82,20 @@ pub struct Outputs<'a> {
     /// N x channels flags, when wanted: whether a channel's reading was left out (missing, or
     /// rejected by the gate). Channels in model order: sensors, then gyr, acc, mag.
     pub rejected: Option<&'a mut [bool]>,
+    /// N x 3b estimated gyroscope biases [rad/s] of the b sensors with a bias state, in sensor
+    /// order, when biases are estimated and wanted.
+    pub bias: Option<&'a mut [f64]>,
 }
 
 #[derive(Debug, Clone)]
 pub struct Tracker {
     model: Arc<Model>,
-    chain: Arc<Chain>,
+    graph: Arc<ImuGraph>,
     algorithm: Algorithm,
     params: FilterParams,
     init: Init,
     init_std: InitStd,
-    filter: Option<Filter<Chain>>,
+    filter: Option<Filter<ImuGraph>>,
     samples_seen: usize,
     columns: Vec<String>,
     /// Treat non-finite readings as missing (left out of the update) instead of an error.
@@ -100,10 +110,12 @@ impl Tracker {
         init: Init,
         init_std: Option<InitStd>,
     ) -> Result<Self> {
-        let chain = Arc::new(model.chain.clone());
-        params.validate(chain.as_ref())?;
+        // Bias states exist exactly when a random-walk density is given for them.
+        let graph = Arc::new(ImuGraph::new(model.chain.clone(), !params.walk_psd.is_empty()));
+        params.validate(graph.as_ref())?;
+        let chain = graph.chain();
         let init_std = init_std.unwrap_or_else(|| init.default_std());
-        if ![init_std.q, init_std.dq, init_std.ddq].iter().all(|v| v.is_finite() && *v > 0.0) {
+        if ![init_std.q, init_std.dq, init_std.ddq, init_std.bias].iter().all(|v| v.is_finite() && *v > 0.0) {
             return Err(Error::Input(format!("initial standard deviations must be positive, got {init_std:?}")));
         }
         match &init {
@@ -122,7 +134,7 @@ impl Tracker {
         let columns = model.measurement_columns();
         Ok(Tracker {
             model,
-            chain,
+            graph,
             algorithm,
             params,
             init,
@@ -153,17 +165,24 @@ impl Tracker {
         self.filter.as_ref().and_then(|f| f.time())
     }
 
+    /// Number of gyroscope-bias states (0 when biases are not estimated).
+    pub fn n_biases(&self) -> usize {
+        self.graph.n_biases()
+    }
+
     pub fn samples_seen(&self) -> usize {
         self.samples_seen
     }
 
     fn initial_state(&self, t: &[f64], z: &[f64]) -> Result<Moment> {
-        let n = self.chain.n_joints();
-        let m = self.chain.measurement_dim();
-        let mut mean = DVector::zeros(3 * n);
+        let chain = self.graph.chain();
+        let n = chain.n_joints();
+        let m = chain.measurement_dim();
+        let dim = 3 * self.graph.n_blocks();
+        let mut mean = DVector::zeros(dim);
         match &self.init {
             Init::Zero => {}
-            Init::State(x) => mean.copy_from(x),
+            Init::State(x) => mean.rows_mut(0, 3 * n).copy_from(x),
             Init::FromSamples { window } => {
                 let count = t.iter().take_while(|&&ti| ti - t[0] <= *window).count().max(1);
                 // Validated rows only: past the first invalid one the batch will stop anyway.
@@ -173,14 +192,15 @@ impl Tracker {
                     })
                     .count()
                     .max(1);
-                let q = static_posture(&self.chain, &rest_directions(&self.chain, z, count))?;
+                let q = static_posture(chain, &rest_directions(chain, z, count))?;
                 for (j, v) in q.iter().enumerate() {
                     mean[3 * j] = *v;
                 }
             }
         }
         let var = [self.init_std.q.powi(2), self.init_std.dq.powi(2), self.init_std.ddq.powi(2)];
-        let cov = DMatrix::from_diagonal(&DVector::from_fn(3 * n, |i, _| var[i % 3]));
+        let bias_var = self.init_std.bias.powi(2);
+        let cov = DMatrix::from_diagonal(&DVector::from_fn(dim, |i, _| if i < 3 * n { var[i % 3] } else { bias_var }));
         Ok(Moment::new(mean, cov))
     }
 
@@ -214,8 +234,10 @@ impl Tracker {
     /// sample's estimate into `out` when given. Stops at the first bad sample; the samples
     /// before it stay processed.
     pub fn run(&mut self, t: &[f64], z: &[f64], mut out: Option<Outputs<'_>>) -> Result<()> {
-        let m = self.chain.measurement_dim();
-        let n3 = 3 * self.chain.n_joints();
+        let chain = self.graph.chain();
+        let (m, n) = (chain.measurement_dim(), chain.n_joints());
+        let n3 = 3 * n;
+        let b3 = 3 * self.graph.n_biases();
         if z.len() != t.len() * m {
             return Err(Error::Input(format!(
                 "readings: expected {} rows of {m} values ({} values), got {} values",
@@ -227,7 +249,8 @@ impl Tracker {
         if let Some(out) = &out {
             let cov_ok = out.cov.as_ref().is_none_or(|c| c.len() == t.len() * n3 * n3);
             let rejected_ok = out.rejected.as_ref().is_none_or(|r| r.len() == t.len() * m / CHANNEL_DIM);
-            if out.mean.len() != t.len() * n3 || out.std.len() != t.len() * n3 || !cov_ok || !rejected_ok {
+            let bias_ok = out.bias.as_ref().is_none_or(|b| b.len() == t.len() * b3);
+            if out.mean.len() != t.len() * n3 || out.std.len() != t.len() * n3 || !cov_ok || !rejected_ok || !bias_ok {
                 return Err(Error::Input("output buffers do not match the number of samples".into()));
             }
         }
@@ -238,12 +261,12 @@ impl Tracker {
             if self.filter.is_none() {
                 let initial = self.initial_state(&t[k..], &z[k * m..])?;
                 self.filter =
-                    Some(Filter::new(self.chain.clone(), self.algorithm.clone(), self.params.clone(), initial)?);
+                    Some(Filter::new(self.graph.clone(), self.algorithm.clone(), self.params.clone(), initial)?);
             }
             let filter = self.filter.as_mut().expect("initialized above");
             filter.step(tk, zk).map_err(|e| with_index(e, index))?;
             let state = filter.state_mut();
-            for (j, joint) in self.chain.joints.iter().enumerate() {
+            for (j, joint) in self.graph.chain().joints.iter().enumerate() {
                 state.mean[3 * j] = joint.equivalent_angle(state.mean[3 * j]);
             }
             self.samples_seen += 1;
@@ -254,9 +277,12 @@ impl Tracker {
                     let c = m / CHANNEL_DIM;
                     rejected[k * c..(k + 1) * c].copy_from_slice(filter.rejected());
                 }
-                write_csv_layout(state, &mut out.mean[k * n3..(k + 1) * n3], &mut out.std[k * n3..(k + 1) * n3]);
+                write_csv_layout(state, n, &mut out.mean[k * n3..(k + 1) * n3], &mut out.std[k * n3..(k + 1) * n3]);
                 if let Some(cov) = out.cov.as_deref_mut() {
-                    write_csv_covariance(state, &mut cov[k * n3 * n3..(k + 1) * n3 * n3]);
+                    write_csv_covariance(state, n, &mut cov[k * n3 * n3..(k + 1) * n3 * n3]);
+                }
+                if let Some(bias) = out.bias.as_deref_mut() {
+                    bias[k * b3..(k + 1) * b3].copy_from_slice(&state.mean.as_slice()[n3..n3 + b3]);
                 }
             }
         }
@@ -265,9 +291,9 @@ impl Tracker {
 
     /// One sample; returns mean and standard deviation in CSV layout.
     pub fn step(&mut self, t: f64, z: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
-        let n3 = 3 * self.chain.n_joints();
+        let n3 = 3 * self.graph.chain().n_joints();
         let (mut mean, mut std) = (vec![0.0; n3], vec![0.0; n3]);
-        self.run(&[t], z, Some(Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: None }))?;
+        self.run(&[t], z, Some(Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: None, bias: None }))?;
         Ok((mean, std))
     }
 }
@@ -278,9 +304,8 @@ pub fn csv_order(n_joints: usize) -> Vec<usize> {
     (0..3).flat_map(|d| (0..n_joints).map(move |j| 3 * j + d)).collect()
 }
 
-/// Mean and standard deviation of `state` in CSV layout.
-pub fn write_csv_layout(state: &Moment, mean: &mut [f64], std: &mut [f64]) {
-    let n = state.dim() / 3;
+/// Mean and standard deviation of the `n` joints of `state` in CSV layout.
+pub fn write_csv_layout(state: &Moment, n: usize, mean: &mut [f64], std: &mut [f64]) {
     for d in 0..3 {
         for j in 0..n {
             let i = 3 * j + d;
@@ -290,9 +315,8 @@ pub fn write_csv_layout(state: &Moment, mean: &mut [f64], std: &mut [f64]) {
     }
 }
 
-/// Covariance of `state` in CSV layout, row-major 3n x 3n.
-pub fn write_csv_covariance(state: &Moment, cov: &mut [f64]) {
-    let n = state.dim() / 3;
+/// Covariance of the `n` joints of `state` in CSV layout, row-major 3n x 3n.
+pub fn write_csv_covariance(state: &Moment, n: usize, cov: &mut [f64]) {
     let order = |k: usize| 3 * (k % n) + k / n;
     for r in 0..3 * n {
         for c in 0..3 * n {

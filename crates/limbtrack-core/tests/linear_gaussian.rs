@@ -96,6 +96,7 @@ fn check(name: &str, kf_sensor_sequence: &[usize], linearization_error: bool) {
         ut: UtParams::default(),
         linearization_error,
         gating: None,
+        walk_psd: Vec::new(),
     };
     let initial = Moment::new(DVector::from_fn(9, |i, _| 0.1 * i as f64), DMatrix::identity(9, 9) * 0.5);
     let algorithm = Algorithm::named(name, model.as_ref(), None, None).unwrap();

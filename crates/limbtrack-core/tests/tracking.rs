@@ -29,7 +29,9 @@ fn track(model: &Arc<Model>, sim: &Simulation, name: &str, init: Init) -> Vec<f6
     let mut tracker = Tracker::new(model.clone(), algorithm, FilterParams::from_model(model), init, None).unwrap();
     let width = 3 * model.chain.n_joints();
     let (mut mean, mut std) = (vec![0.0; sim.t.len() * width], vec![0.0; sim.t.len() * width]);
-    tracker.run(&sim.t, &sim.z, Some(Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: None })).unwrap();
+    tracker
+        .run(&sim.t, &sim.z, Some(Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: None, bias: None }))
+        .unwrap();
     assert!(mean.iter().chain(&std).all(|v| v.is_finite()));
     mean
 }

@@ -2,11 +2,11 @@
 
 use limbtrack_core::estimators::gating::Gating;
 use limbtrack_core::estimators::{Algorithm, Reapply};
-use limbtrack_core::kinematics::JointState;
+use limbtrack_core::kinematics::{Channel, JointState};
 use limbtrack_core::measurement::MeasurementModel;
 use limbtrack_core::model::BUILTIN_MODELS;
 use limbtrack_core::simulate::{simulate as simulate_core, GyroBias, MagDistortion, Scenario, SimulationParams};
-use limbtrack_core::tracker::{csv_order, Init, InitStd, Outputs, Tracker, DEFAULT_INIT_WINDOW};
+use limbtrack_core::tracker::{csv_order, Init, InitStd, Outputs, Tracker, DEFAULT_BIAS_STD, DEFAULT_INIT_WINDOW};
 use limbtrack_core::{imu, Error, FilterParams, Model};
 use nalgebra::{DVector, Matrix3, Vector3};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
@@ -187,8 +187,10 @@ fn get<'py, T: for<'a> FromPyObject<'a, 'py>>(options: Option<&Bound<'py, PyDict
     }
 }
 
-const TRACKER_PARAMS: [&str; 18] = [
+const TRACKER_PARAMS: [&str; 20] = [
     "x0",
+    "gyr_bias_walk",
+    "gyr_bias_std",
     "gate",
     "gate_warmup",
     "missing",
@@ -230,7 +232,7 @@ fn tracker_params(model: &Model, params: Option<&Bound<'_, PyDict>>) -> PyResult
             None => None,
         };
         for (c, channel) in sensor.channels.iter().enumerate() {
-            let k = limbtrack_core::kinematics::Channel::ALL.iter().position(|a| a == channel).unwrap_or(0);
+            let k = Channel::ALL.iter().position(|a| a == channel).unwrap_or(0);
             let value = match get::<f64>(own.as_ref(), channel.name())? {
                 Some(v) => Some(v),
                 None => channel_override[k],
@@ -261,6 +263,10 @@ fn tracker_params(model: &Model, params: Option<&Bound<'_, PyDict>>) -> PyResult
     }
     if let Some(v) = get(params, "linearization_error")? {
         filter.linearization_error = v;
+    }
+    if let Some(walk) = get::<f64>(params, "gyr_bias_walk")? {
+        let gyroscopes = model.chain.sensors.iter().filter(|s| s.channels.contains(&Channel::Gyr)).count();
+        filter.walk_psd = vec![walk * walk; gyroscopes];
     }
     if let Some(probability) = get::<f64>(params, "gate")? {
         let warmup = get::<f64>(params, "gate_warmup")?.unwrap_or(DEFAULT_GATE_WARMUP);
@@ -315,7 +321,13 @@ impl PyTracker {
                 return Err(input_error(format!("parameter 'init': '{other}' is not 'samples', 'zero' or 'state'")))
             }
         };
-        let init_std = get::<[f64; 3]>(params, "init_std")?.map(|[q, dq, ddq]| InitStd { q, dq, ddq });
+        let mut init_std = get::<[f64; 3]>(params, "init_std")?
+            .map(|[q, dq, ddq]| InitStd { q, dq, ddq, bias: DEFAULT_BIAS_STD })
+            .unwrap_or_else(|| init.default_std());
+        if let Some(bias) = get::<f64>(params, "gyr_bias_std")? {
+            init_std.bias = bias;
+        }
+        let init_std = Some(init_std);
         let mut inner = Tracker::new(inner_model, algorithm, filter, init, init_std).map_err(value_error)?;
         match get::<String>(params, "missing")?.as_deref() {
             None | Some("error") => {}
@@ -327,8 +339,10 @@ impl PyTracker {
 
     /// Processes t (N,) and z (N, m); returns mean and std, each (N, 3 n_joints), CSV layout,
     /// then with `covariance=True` the full covariances (N, 3 n_joints, 3 n_joints), then with
-    /// `rejected=True` the per-channel rejection flags (N, m / 3) as booleans.
-    #[pyo3(signature = (t, z, covariance = false, rejected = false))]
+    /// `rejected=True` the per-channel rejection flags (N, m / 3) as booleans, then with
+    /// `bias=True` the estimated gyroscope biases (N, 3 b) of the sensors with a bias state.
+    #[pyo3(signature = (t, z, covariance = false, rejected = false, bias = false))]
+    #[allow(clippy::too_many_arguments)]
     fn run<'py>(
         &mut self,
         py: Python<'py>,
@@ -336,6 +350,7 @@ impl PyTracker {
         z: PyReadonlyArray2<'py, f64>,
         covariance: bool,
         rejected: bool,
+        bias: bool,
     ) -> PyResult<Bound<'py, PyTuple>> {
         let m = self.inner.model().chain.measurement_dim();
         let n3 = 3 * self.inner.model().chain.n_joints();
@@ -355,11 +370,14 @@ impl PyTracker {
         let mut cov = if covariance { vec![0.0; t.len() * n3 * n3] } else { Vec::new() };
         let channels = m / 3;
         let mut flags = if rejected { vec![false; t.len() * channels] } else { Vec::new() };
+        let b3 = 3 * self.inner.n_biases();
+        let mut biases = if bias { vec![0.0; t.len() * b3] } else { Vec::new() };
         let inner = &mut self.inner;
         py.detach(|| {
             let cov = covariance.then_some(cov.as_mut_slice());
             let rejected = rejected.then_some(flags.as_mut_slice());
-            inner.run(&t, &z, Some(Outputs { mean: &mut mean, std: &mut std, cov, rejected }))
+            let bias = bias.then_some(biases.as_mut_slice());
+            inner.run(&t, &z, Some(Outputs { mean: &mut mean, std: &mut std, cov, rejected, bias }))
         })
         .map_err(value_error)?;
         let count = t.len();
@@ -369,6 +387,9 @@ impl PyTracker {
         }
         if rejected {
             items.push(flags.into_pyarray(py).reshape([count, channels])?.into_any());
+        }
+        if bias {
+            items.push(biases.into_pyarray(py).reshape([count, b3])?.into_any());
         }
         PyTuple::new(py, items)
     }
@@ -384,7 +405,7 @@ impl PyTracker {
     #[getter]
     fn mean<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray1<f64>>> {
         let state = self.inner.state()?;
-        let order = csv_order(state.dim() / 3);
+        let order = csv_order(self.inner.model().chain.n_joints());
         Some(order.iter().map(|&i| state.mean[i]).collect::<Vec<_>>().into_pyarray(py))
     }
 
@@ -392,7 +413,7 @@ impl PyTracker {
     #[getter]
     fn covariance<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray2<f64>>>> {
         let Some(state) = self.inner.state() else { return Ok(None) };
-        let order = csv_order(state.dim() / 3);
+        let order = csv_order(self.inner.model().chain.n_joints());
         let data = order.iter().flat_map(|&i| order.iter().map(move |&j| state.cov[(i, j)])).collect();
         rows(py, data, order.len()).map(Some)
     }

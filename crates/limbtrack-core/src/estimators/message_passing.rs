@@ -44,7 +44,7 @@ pub struct MessageWorkspace {
 
 impl MessageWorkspace {
     pub fn new(model: &impl MeasurementModel, params: &FilterParams, schedule: Schedule) -> Result<Self> {
-        let n = 3 * model.n_joints();
+        let n = 3 * model.n_blocks();
         let sensors = (0..model.n_sensors())
             .map(|s| {
                 let idx = block_indices(model.depends_on(s));

@@ -130,6 +130,9 @@ pub struct FilterParams {
     pub linearization_error: bool,
     /// Innovation gate per channel; `None` lets every reading in.
     pub gating: Option<gating::Gating>,
+    /// Random-walk spectral density of each block after the joints (gyroscope biases),
+    /// [(rad/s)^2/s]; empty when the model has no such blocks.
+    pub walk_psd: Vec<f64>,
 }
 
 impl FilterParams {
@@ -143,6 +146,16 @@ impl FilterParams {
         }
         if let Some(v) = self.jerk_psd.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
             return Err(Error::Input(format!("process noise must be positive, got {v}")));
+        }
+        if self.walk_psd.len() != model.n_blocks() - model.n_joints() {
+            return Err(Error::Input(format!(
+                "random-walk noise: expected {} values (one per bias state), got {}",
+                model.n_blocks() - model.n_joints(),
+                self.walk_psd.len()
+            )));
+        }
+        if let Some(v) = self.walk_psd.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
+            return Err(Error::Input(format!("bias random-walk noise must be positive, got {v}")));
         }
         if self.measurement_std.len() != model.n_sensors() {
             return Err(Error::Input("measurement noise: one vector per sensor is needed".into()));
@@ -202,7 +215,7 @@ impl<M: MeasurementModel> Filter<M> {
     /// A filter whose state at the first sample's time is `initial` (per-joint blocks).
     pub fn new(model: Arc<M>, algorithm: Algorithm, params: FilterParams, initial: Moment) -> Result<Self> {
         params.validate(model.as_ref())?;
-        let n = 3 * model.n_joints();
+        let n = 3 * model.n_blocks();
         if initial.dim() != n || initial.cov.nrows() != n || initial.cov.ncols() != n {
             return Err(Error::Input(format!("initial state: expected dimension {n}, got {}", initial.dim())));
         }
@@ -268,8 +281,8 @@ impl<M: MeasurementModel> Filter<M> {
 
     /// Temporal update to time `t` (seed eq. 13).
     pub fn predict(&mut self, dt: f64) {
-        process::predict_mean(&mut self.state.mean, dt);
-        process::predict_covariance(&mut self.state.cov, dt, &self.params.jerk_psd);
+        process::predict_mean(&mut self.state.mean, dt, self.params.jerk_psd.len());
+        process::predict_covariance(&mut self.state.cov, dt, &self.params.jerk_psd, &self.params.walk_psd);
     }
 
     /// Processes one sample: temporal update from the previous sample's time (none for the

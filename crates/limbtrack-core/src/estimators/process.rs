@@ -17,26 +17,38 @@ pub fn white_jerk_covariance(dt: f64, psd: f64) -> Matrix3<f64> {
 }
 
 /// Temporal update of the full covariance (seed eq. 25), P <- A P A^T + R, exploiting that
-/// A is block diagonal with one identical 3x3 block per joint.
-pub fn predict_covariance(cov: &mut DMatrix<f64>, dt: f64, jerk_psd: &[f64]) {
+/// A is block diagonal: one constant-acceleration block per joint (`jerk_psd`), then an
+/// identity block per random-walk state such as a gyroscope bias (`walk_psd`, [unit^2/s]).
+pub fn predict_covariance(cov: &mut DMatrix<f64>, dt: f64, jerk_psd: &[f64], walk_psd: &[f64]) {
     let a = transition(dt);
-    let n = jerk_psd.len();
-    for i in 0..n {
-        for j in 0..n {
-            let block = a * cov.fixed_view::<3, 3>(3 * i, 3 * j) * a.transpose();
+    let joints = jerk_psd.len();
+    let blocks = joints + walk_psd.len();
+    for i in 0..blocks {
+        for j in 0..blocks {
+            let mut block = cov.fixed_view::<3, 3>(3 * i, 3 * j).into_owned();
+            if i < joints {
+                block = a * block;
+            }
+            if j < joints {
+                block *= a.transpose();
+            }
             cov.fixed_view_mut::<3, 3>(3 * i, 3 * j).copy_from(&block);
         }
-        let q = white_jerk_covariance(dt, jerk_psd[i]);
+        let q = if i < joints {
+            white_jerk_covariance(dt, jerk_psd[i])
+        } else {
+            Matrix3::identity() * (walk_psd[i - joints] * dt)
+        };
         let mut d = cov.fixed_view_mut::<3, 3>(3 * i, 3 * i);
         d += q;
     }
     crate::gaussian::symmetrize(cov);
 }
 
-/// Temporal update of the mean (seed eq. 24).
-pub fn predict_mean(mean: &mut nalgebra::DVector<f64>, dt: f64) {
+/// Temporal update of the mean (seed eq. 24); random-walk blocks keep their value.
+pub fn predict_mean(mean: &mut nalgebra::DVector<f64>, dt: f64, joints: usize) {
     let a = transition(dt);
-    for i in 0..mean.len() / 3 {
+    for i in 0..joints {
         let x = a * mean.fixed_rows::<3>(3 * i);
         mean.fixed_rows_mut::<3>(3 * i).copy_from(&x);
     }

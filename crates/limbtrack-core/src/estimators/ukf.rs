@@ -22,7 +22,7 @@ pub struct UkfWorkspace<S> {
 
 impl<S: Default> UkfWorkspace<S> {
     pub fn new(model: &impl MeasurementModel, params: &FilterParams) -> Result<Self> {
-        let (n, m) = (3 * model.n_joints(), model.measurement_dim());
+        let (n, m) = (3 * model.n_blocks(), model.measurement_dim());
         Ok(UkfWorkspace {
             ut: Unscented::new(n, m, &params.ut)?,
             scratch: S::default(),
