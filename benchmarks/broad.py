@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from dataclasses import replace
 
 from limbtrack.broad import (
     BroadSettings,
@@ -30,21 +31,41 @@ def main() -> int:
     parser.add_argument(
         "--model", default="segment3", help="segment3 (with magnetometer) or segment3-nomag"
     )
+    parser.add_argument(
+        "--gate", type=float, help="turn on the tracker's innovation gate with this probability"
+    )
+    parser.add_argument(
+        "--gyr-bias-walk", type=float, help="turn on gyroscope-bias states (rad/s/sqrt(s))"
+    )
+    parser.add_argument(
+        "--gyr-bias-std", type=float, help="initial std of the bias states (rad/s)"
+    )
     args = parser.parse_args()
+    settings = BroadSettings(model=args.model)
+    settings = replace(
+        settings,
+        params=replace(
+            settings.params,
+            gate=args.gate,
+            gyr_bias_walk=args.gyr_bias_walk,
+            gyr_bias_std=args.gyr_bias_std,
+        ),
+    )
     if args.plots:
         os.makedirs(args.plots, exist_ok=True)
 
     def report(result) -> None:  # type: ignore[no-untyped-def]
         print(
             f"{result.trial}: limbtrack {result.limbtrack.total_deg:.2f} deg, "
-            f"VQF {result.vqf.total_deg:.2f} deg ({result.seconds:.1f} s)",
+            f"VQF {result.vqf.total_deg:.2f} deg, magnetometer left out in "
+            f"{100 * result.mag_rejected:.0f} % ({result.seconds:.1f} s)",
             file=sys.stderr,
             flush=True,
         )
         if args.plots:
             plot_errors(result, os.path.join(args.plots, f"{result.trial}.png"))
 
-    results = run_benchmark(trial_files(args.path), BroadSettings(model=args.model), report)
+    results = run_benchmark(trial_files(args.path), settings, report)
     print(format_table(results))
     if args.out:
         save_results(args.out, results)

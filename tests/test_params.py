@@ -45,3 +45,12 @@ def test_from_dict_names_unknown_keys():
 def test_invalid_values(kwargs, match):
     with pytest.raises(ValueError, match=match):
         TrackerParams(**kwargs)
+
+
+def test_gyro_bias_states_reach_the_core():
+    params = TrackerParams(gyr_bias_walk=1e-3, gyr_bias_std=0.02)
+    assert params.to_dict() == {"gyr_bias_walk": 1e-3, "gyr_bias_std": 0.02}
+    with pytest.raises(ValueError, match="gyr_bias_walk"):
+        TrackerParams(gyr_bias_walk=-1e-3)
+    with pytest.raises(ValueError, match="gyr_bias_std"):
+        TrackerParams(gyr_bias_std=0.0)

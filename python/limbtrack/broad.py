@@ -187,6 +187,14 @@ class BroadSettings:
     The noise levels are not the sensor's datasheet values but what the single-segment model
     leaves unexplained: the accelerometer's includes the unmodelled linear acceleration that
     remains after the low-pass, the gyroscope's the residual bias.
+
+    The core's innovation gate (``params.gate``) and gyroscope-bias states
+    (``params.gyr_bias_walk``) are off by default because on these trials they measured worse
+    (docs/results.md): the gate tests every channel, the gyroscope's included, and once a
+    disturbance has pushed the state off it keeps rejecting good readings; the bias states
+    take the unmodelled linear acceleration and field disturbances for bias. The magnetometer
+    is instead checked against the start's field norm and dip, which does not depend on the
+    state and so cannot lock out.
     """
 
     #: Model name or file: ``segment3`` (with magnetometer) or ``segment3-nomag``.
@@ -242,8 +250,14 @@ class TrialRun:
     quat: np.ndarray
     gyr_bias: np.ndarray
     dip_deg: float
-    #: Fraction of magnetometer samples not trusted (0 without magnetometer).
-    mag_rejected: float
+    #: Per sample (N,): True where the magnetometer was not used as measured, either not
+    #: trusted by the field check or rejected by the tracker's gate (all False without
+    #: magnetometer).
+    mag_rejected: np.ndarray
+    #: Per sample (N,): True where the tracker's gate left out the accelerometer, and the
+    #: gyroscope.
+    acc_rejected: np.ndarray
+    gyr_rejected: np.ndarray
     seconds: float
 
 
@@ -253,8 +267,8 @@ def track_trial(trial: BroadTrial, settings: BroadSettings | None = None) -> Tri
     Calibration uses the samples before the first movement only (as a user would, with no
     look at the rest of the recording): gyroscope bias, field norm and dip.
     """
+    from limbtrack._core import Tracker
     from limbtrack.model import load_model
-    from limbtrack.tracking import track
 
     settings = settings or BroadSettings()
     model = load_model(settings.model)
@@ -269,8 +283,7 @@ def track_trial(trial: BroadTrial, settings: BroadSettings | None = None) -> Tri
         z[:, a] = stabilized_lowpass(rec.t, z[:, g], z[:, a], settings.acc_tau)
     channels = list(model.channels(sensor))
     dip = estimate_dip(z[:, a], z[:, m], rest)
-    rejected = 0.0
-    columns = [f"{sensor}_gyr_{x}" for x in "xyz"] + [f"{sensor}_acc_{x}" for x in "xyz"]
+    untrusted = np.zeros(len(rec.t), dtype=bool)
     if "mag" in channels:
         norm = float(np.mean(np.linalg.norm(z[rest, m], axis=1)))
         trust = field_trust(
@@ -292,19 +305,23 @@ def track_trial(trial: BroadTrial, settings: BroadSettings | None = None) -> Tri
             settings.mag_lookback,
         )
         z[:, m] /= np.linalg.norm(z[:, m], axis=1, keepdims=True)
-        rejected = float(1.0 - trust.mean())
+        untrusted = ~trust
         model = with_dip(model, dip)
-        columns += [f"{sensor}_mag_{x}" for x in "xyz"]
         keep = np.r_[g, a, m]
     else:
         keep = np.r_[g, a]
-    recording = Recording(rec.t, z[:, keep], columns, rec.source)
     params = replace(settings.params, init_window=float(rec.t[np.flatnonzero(rest)[-1]] - rec.t[0]))
+    tracker = Tracker(model, settings.algorithm, params.to_dict())
     started = time.perf_counter()
-    estimate = track(model, recording, settings.algorithm, params)
+    mean, _, rejected = tracker.run(rec.t, np.ascontiguousarray(z[:, keep]), rejected=True)
     seconds = time.perf_counter() - started
-    quat = quat_mul(earth_from_base(model), sensor_orientation(model, estimate.q, sensor))
-    return TrialRun(quat, bias, math.degrees(dip), rejected, seconds)
+    # One sensor: its channels are gyr, acc[, mag] in that order.
+    mag_rejected = untrusted | rejected[:, 2] if "mag" in channels else untrusted
+    q = mean[:, : model.n_joints]
+    quat = quat_mul(earth_from_base(model), sensor_orientation(model, q, sensor))
+    return TrialRun(
+        quat, bias, math.degrees(dip), mag_rejected, rejected[:, 1], rejected[:, 0], seconds
+    )
 
 
 def vqf_orientation(trial: BroadTrial, magnetometer: bool = True) -> np.ndarray:
@@ -337,6 +354,8 @@ BENCHMARK_COLUMNS = (
     "vqf_heading_deg",
     "vqf_inclination_deg",
     "mag_rejected",
+    "acc_rejected",
+    "gyr_rejected",
     "gimbal_lock_fraction",
     "limbtrack_seconds",
 )
@@ -350,13 +369,19 @@ class BroadResult:
     disturbed: bool
     limbtrack: OrientationScore
     vqf: OrientationScore
+    #: Fractions of the samples in which the magnetometer (field check or gate), the
+    #: accelerometer and the gyroscope (gate) were left out.
     mag_rejected: float
+    acc_rejected: float
+    gyr_rejected: float
     gimbal_lock_fraction: float
     seconds: float
     t: np.ndarray
     scored: np.ndarray
     limbtrack_errors: OrientationErrors
     vqf_errors: OrientationErrors
+    #: Per sample: True where the magnetometer was left out.
+    mag_rejected_samples: np.ndarray
 
     def row(self) -> dict[str, object]:
         return {
@@ -369,6 +394,8 @@ class BroadResult:
             "vqf_heading_deg": self.vqf.heading_deg,
             "vqf_inclination_deg": self.vqf.inclination_deg,
             "mag_rejected": self.mag_rejected,
+            "acc_rejected": self.acc_rejected,
+            "gyr_rejected": self.gyr_rejected,
             "gimbal_lock_fraction": self.gimbal_lock_fraction,
             "limbtrack_seconds": self.seconds,
         }
@@ -422,7 +449,9 @@ def run_benchmark(
             disturbed=trial.disturbed,
             limbtrack=lt_score,
             vqf=vqf_score,
-            mag_rejected=run.mag_rejected,
+            mag_rejected=float(run.mag_rejected.mean()),
+            acc_rejected=float(run.acc_rejected.mean()),
+            gyr_rejected=float(run.gyr_rejected.mean()),
             gimbal_lock_fraction=gimbal_lock_fraction(model, ref),
             seconds=run.seconds,
             t=trial.recording.t,
@@ -431,6 +460,7 @@ def run_benchmark(
                 lt_quat, np.where(ref.valid[:, None], ref.quat, np.nan)
             ),
             vqf_errors=orientation_errors(vqf_quat, np.where(ref.valid[:, None], ref.quat, np.nan)),
+            mag_rejected_samples=run.mag_rejected,
         )
         if progress is not None:
             progress(result)
@@ -509,7 +539,8 @@ def save_results(path: str | os.PathLike[str], results: list[BroadResult]) -> No
 
 def plot_errors(result: BroadResult, path: str | os.PathLike[str]) -> None:
     """Total, heading and inclination error over time of limbtrack and VQF on one trial, with
-    the scored samples shaded (needs matplotlib: ``pip install 'limbtrack[plot]'``)."""
+    the scored samples shaded and the samples without magnetometer marked (needs matplotlib:
+    ``pip install 'limbtrack[plot]'``)."""
     try:
         import matplotlib
 
@@ -540,6 +571,19 @@ def plot_errors(result: BroadResult, path: str | os.PathLike[str]) -> None:
             zorder=0,
             transform=ax.get_xaxis_transform(),
         )
+        if name == "heading" and result.mag_rejected_samples.any():
+            # The heading is what the magnetometer informs, so its gaps show there.
+            ax.fill_between(
+                result.t,
+                0.95,
+                1,
+                where=result.mag_rejected_samples,
+                color="tab:red",
+                alpha=0.6,
+                lw=0,
+                transform=ax.get_xaxis_transform(),
+                label=f"magnetometer left out ({100 * result.mag_rejected:.0f} %)",
+            )
         ax.set_ylabel(f"{name} [deg]")
         ax.legend(loc="upper right", fontsize=8)
     axes[-1].set_xlabel("t [s] (shaded: scored samples)")

@@ -75,12 +75,22 @@ class TrackerParams:
     gate: float | None = None
     #: Time from the first sample before the gate closes, s (default 1).
     gate_warmup: float | None = None
+    #: Modalities the gate tests (default ``["acc", "mag"]``: the gyroscope carries the motion
+    #: itself and is never gated unless listed).
+    gate_modalities: Sequence[str] | None = None
     #: ``"error"`` (default): a NaN or infinite reading stops tracking with an error naming
     #: it; ``"skip"``: its channel is left out of that sample's update and reported.
     missing: Literal["error", "skip"] | None = None
+    #: Random walk of the gyroscope bias, rad/s/sqrt(s): a positive value adds a bias state
+    #: (3 axes) for each sensor with a gyroscope, estimated online alongside the joints; None
+    #: (default) leaves the bias out of the model, as the seed paper does.
+    gyr_bias_walk: float | None = None
+    #: Initial standard deviation of each bias state, rad/s (default 0.05, above a MEMS
+    #: gyroscope's typical offset of about 0.02 rad/s).
+    gyr_bias_std: float | None = None
 
     def __post_init__(self) -> None:
-        for name in ("gyr_noise", "acc_noise", "mag_noise"):
+        for name in ("gyr_noise", "acc_noise", "mag_noise", "gyr_bias_walk", "gyr_bias_std"):
             _check_positive(name, getattr(self, name))
         if self.init_window is not None and not (
             math.isfinite(self.init_window) and self.init_window >= 0
@@ -133,7 +143,7 @@ class TrackerParams:
             # Plain lists: the core reads sequences of numbers, not arrays.
             if f.name in ("x0", "process_noise") and not isinstance(value, (int, float)):
                 value = [float(v) for v in np.asarray(value, dtype=np.float64).ravel()]
-            elif f.name in ("schedule", "init_std"):
+            elif f.name in ("schedule", "init_std", "gate_modalities"):
                 value = list(value)
             elif f.name == "sensor_noise":
                 value = {s: dict(c) for s, c in value.items()}

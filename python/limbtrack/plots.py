@@ -69,12 +69,15 @@ def _suptitle(figure: Figure, text: str) -> None:
 
 
 def _log_y(ax: Any) -> None:
-    """A log y axis labelled with plain numbers at 1, 2 and 5 times the powers of ten, so that
-    a range of less than a decade still has labels."""
+    """A log y axis labelled with plain numbers, at 1, 2 and 5 times the powers of ten over a
+    range of a few decades (so that less than a decade still has labels), at the powers alone
+    over a wider one. Call it after plotting, when the range is known."""
     from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
     ax.set_yscale("log")
-    ax.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+    low, high = ax.get_ylim()
+    wide = high > 1000 * low
+    ax.yaxis.set_major_locator(LogLocator(subs=(1.0,) if wide else (1.0, 2.0, 5.0)))
     ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
     ax.yaxis.set_minor_formatter(NullFormatter())
 

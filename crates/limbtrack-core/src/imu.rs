@@ -60,6 +60,10 @@ impl MeasurementModel for Chain {
         Chain::depends_on(self, s)
     }
 
+    fn channel_kind(&self, s: usize, c: usize) -> Option<Channel> {
+        self.sensors[s].channels.get(c).copied()
+    }
+
     fn predict(&self, s: usize, sub_state: &[f64], out: &mut [f64]) {
         sensor_reading(
             self,
@@ -159,6 +163,10 @@ impl MeasurementModel for ImuGraph {
 
     fn depends_on(&self, s: usize) -> &[usize] {
         &self.depends[s]
+    }
+
+    fn channel_kind(&self, s: usize, c: usize) -> Option<Channel> {
+        self.chain.sensors[s].channels.get(c).copied()
     }
 
     fn predict(&self, s: usize, sub_state: &[f64], out: &mut [f64]) {

@@ -26,6 +26,11 @@ pub trait MeasurementModel {
     /// `depends_on(s)` in that order; `out` has length `sensor_dim(s)`.
     fn predict(&self, s: usize, sub_state: &[f64], out: &mut [f64]);
 
+    /// Modality of channel `c` of sensor `s`, for models whose channels have one.
+    fn channel_kind(&self, _s: usize, _c: usize) -> Option<crate::kinematics::Channel> {
+        None
+    }
+
     /// Predicted readings of all sensors, stacked in model order, from the full state
     /// (per-joint blocks). Implementations share the work common to several sensors.
     fn predict_all(&self, state: &[f64], out: &mut [f64], scratch: &mut Self::Scratch);

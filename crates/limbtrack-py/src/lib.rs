@@ -187,8 +187,9 @@ fn get<'py, T: for<'a> FromPyObject<'a, 'py>>(options: Option<&Bound<'py, PyDict
     }
 }
 
-const TRACKER_PARAMS: [&str; 20] = [
+const TRACKER_PARAMS: [&str; 21] = [
     "x0",
+    "gate_modalities",
     "gyr_bias_walk",
     "gyr_bias_std",
     "gate",
@@ -270,7 +271,17 @@ fn tracker_params(model: &Model, params: Option<&Bound<'_, PyDict>>) -> PyResult
     }
     if let Some(probability) = get::<f64>(params, "gate")? {
         let warmup = get::<f64>(params, "gate_warmup")?.unwrap_or(DEFAULT_GATE_WARMUP);
-        filter.gating = Some(Gating::with_probability(probability, warmup).map_err(value_error)?);
+        let mut gating = Gating::with_probability(probability, warmup).map_err(value_error)?;
+        if let Some(names) = get::<Vec<String>>(params, "gate_modalities")? {
+            gating.modalities = [false; 3];
+            for name in names {
+                let c = Channel::parse(&name).ok_or_else(|| {
+                    input_error(format!("parameter 'gate_modalities': '{name}' is not gyr, acc or mag"))
+                })?;
+                gating.modalities[Channel::ALL.iter().position(|a| *a == c).unwrap_or(0)] = true;
+            }
+        }
+        filter.gating = Some(gating);
     }
     Ok(filter)
 }

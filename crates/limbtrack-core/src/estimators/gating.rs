@@ -5,6 +5,7 @@
 //! readings; letting them in drags the joints away from the truth.
 
 use crate::error::{Error, Result};
+use crate::kinematics::Channel;
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
 /// Innovation gate on every channel.
@@ -15,6 +16,10 @@ pub struct Gating {
     /// Time from the first sample before the gate closes [s]: while the state is still far off
     /// (a wrong initial posture) every innovation is large and nothing must be rejected.
     pub warmup: f64,
+    /// Modalities the gate tests, in `Channel::ALL` order (gyr, acc, mag). The gyroscope is
+    /// not gated by default: it carries the motion itself, and once it is shut out while the
+    /// estimate drifts, every channel fails the test and the filter cannot recover.
+    pub modalities: [bool; 3],
 }
 
 impl Gating {
@@ -26,7 +31,14 @@ impl Gating {
         if !(warmup.is_finite() && warmup >= 0.0) {
             return Err(Error::Input(format!("gate warm-up must be >= 0 s, got {warmup}")));
         }
-        Ok(Gating { threshold: chi_square_3_quantile(probability), warmup })
+        Ok(Gating { threshold: chi_square_3_quantile(probability), warmup, modalities: [false, true, true] })
+    }
+
+    fn tests(&self, kind: Option<Channel>) -> bool {
+        match kind {
+            Some(c) => self.modalities[Channel::ALL.iter().position(|a| *a == c).unwrap_or(0)],
+            None => true,
+        }
     }
 }
 
@@ -72,11 +84,13 @@ fn chi_square_3_quantile(p: f64) -> f64 {
     0.5 * (lo + hi)
 }
 
-/// Whether the channel at rows `row..row + 3` is missing or fails the gate. `innovation` is
-/// z - z^- and `innovation_cov` the innovation covariance including measurement noise.
+/// Whether the channel at rows `row..row + 3`, of modality `kind`, is missing or fails the
+/// gate. `innovation` is z - z^- and `innovation_cov` the innovation covariance including
+/// measurement noise.
 pub fn reject(
     gating: Option<&Gating>,
     warming_up: bool,
+    kind: Option<Channel>,
     innovation: &DVector<f64>,
     innovation_cov: &DMatrix<f64>,
     row: usize,
@@ -86,7 +100,7 @@ pub fn reject(
         return true;
     }
     let Some(gating) = gating else { return false };
-    if warming_up {
+    if warming_up || !gating.tests(kind) {
         return false;
     }
     let s = Matrix3::from_fn(|r, c| innovation_cov[(row + r, row + c)]);

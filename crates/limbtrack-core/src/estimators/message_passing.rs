@@ -104,7 +104,8 @@ fn sensor_message(
     }
     for (channel, flag) in rejected.iter_mut().enumerate() {
         let row = CHANNEL_DIM * channel;
-        if gating::reject(params.gating.as_ref(), warming_up, &ws.innovation, &ws.innovation_cov, row) {
+        let kind = model.channel_kind(s, channel);
+        if gating::reject(params.gating.as_ref(), warming_up, kind, &ws.innovation, &ws.innovation_cov, row) {
             *flag = true;
             gating::exclude(&mut ws.innovation, &mut ws.noise, &mut ws.h, true, row);
         }

@@ -60,11 +60,17 @@ pub fn update<M: MeasurementModel>(
     for (i, v) in ws.innovation.iter_mut().enumerate() {
         *v = z[i] - predicted.mean[i];
     }
-    for (channel, flag) in rejected.iter_mut().enumerate() {
-        let row = CHANNEL_DIM * channel;
-        *flag = gating::reject(params.gating.as_ref(), warming_up, &ws.innovation, &ws.innovation_cov, row);
-        if *flag {
-            gating::exclude(&mut ws.innovation, &mut ws.innovation_cov, &mut predicted.cross, false, row);
+    let mut channel = 0;
+    for s in 0..model.n_sensors() {
+        for c in 0..model.sensor_dim(s) / CHANNEL_DIM {
+            let row = CHANNEL_DIM * channel;
+            let kind = model.channel_kind(s, c);
+            rejected[channel] =
+                gating::reject(params.gating.as_ref(), warming_up, kind, &ws.innovation, &ws.innovation_cov, row);
+            if rejected[channel] {
+                gating::exclude(&mut ws.innovation, &mut ws.innovation_cov, &mut predicted.cross, false, row);
+            }
+            channel += 1;
         }
     }
     factor(&ws.innovation_cov, &mut ws.innovation_factor, "innovation covariance")?;
