@@ -269,3 +269,6 @@ def _x_scale(ax: Any, values: np.ndarray) -> None:
     ax.set_xticks(values)
     ax.set_xticklabels([f"{v:g}" for v in values])
     ax.minorticks_off()
+    if len(values) > 7:
+        # Many values on a log axis: upright labels would run into each other.
+        ax.tick_params(axis="x", labelrotation=60)
