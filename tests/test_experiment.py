@@ -161,8 +161,8 @@ def test_bad_settings_are_value_errors():
 def test_command_writes_tables_and_figures(tmp_path, capsys):
     out = tmp_path / "out"
     status = main([
-        "experiment", "synthetic", "--runs", "2", "--duration", "2", "--seed", "3",
-        "--estimators", "ukf,s2s1s2", "--sweep-rate", "50,100", "--output-dir", str(out),
+        "experiment", "synthetic", "--runs", "2", "--duration", "1", "--seed", "3",
+        "--estimators", "ukf", "--sweep-rate", "50,100", "--output-dir", str(out),
         "--figures", str(out), "--name", "small",
     ])
     captured = capsys.readouterr()

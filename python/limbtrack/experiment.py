@@ -95,9 +95,9 @@ class ModelDefaults:
 
 def model_defaults(model: Model) -> ModelDefaults:
     """The :class:`ModelDefaults` of ``model``, read from its TOML."""
-    try:
+    if sys.version_info >= (3, 11):
         import tomllib
-    except ModuleNotFoundError:  # Python < 3.11
+    else:
         import tomli as tomllib
 
     description = tomllib.loads(model.to_toml())
@@ -411,7 +411,10 @@ def _run_one(
     estimator: str,
     skip: float,
     series: bool,
-) -> tuple[Run, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    example: bool,
+) -> tuple[Run, np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray] | None]:
+    """One estimator on one recording: its :class:`Run`, the times of the samples kept and,
+    with ``example``, the truth, mean and std at those samples."""
     recording, truth = simulate(
         model, condition.scenario, condition.duration, condition.rate_hz, seed,
         **_simulation_options(condition, noise),
@@ -440,7 +443,8 @@ def _run_one(
         squared_error=(error**2).reshape(by_quantity).mean(axis=2) if series else None,
         variance=variance.reshape(by_quantity).mean(axis=2) if series else None,
     )
-    return run, recording.t[keep], truth.mean, mean, std
+    trajectories = (truth.mean[keep], mean[keep], std[keep]) if example else None
+    return run, recording.t[keep], trajectories
 
 
 def _run_conditions(
@@ -482,7 +486,8 @@ def _run_conditions(
     noise = defaults.noise
     seeds = [seed + i for i in range(runs)]
     tasks = [_Task(c, s, e) for c in range(len(conditions)) for s in seeds for e in estimators]
-    done: dict[_Task, tuple[Run, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
+    done: dict[_Task, tuple[Run, np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray] | None]]
+    done = {}
     workers = jobs or os.cpu_count() or 1
     with _progress_bar(len(tasks), progress, description) as bar, ThreadPoolExecutor(
         workers
@@ -490,7 +495,7 @@ def _run_conditions(
         futures = {
             pool.submit(
                 _run_one, model, conditions[task.condition], noise, task.seed, task.estimator,
-                skip, keep_example,
+                skip, keep_example, keep_example and task.seed == seeds[0],
             ): task
             for task in tasks
         }
@@ -504,16 +509,16 @@ def _run_conditions(
             raise
     results = []
     for c, condition in enumerate(conditions):
-        first = {e: done[_Task(c, seeds[0], e)] for e in estimators}
-        _, t, truth, _, _ = first[estimators[0]]
+        first = {e: done[_Task(c, seeds[0], e)][2] for e in estimators}
+        t = done[_Task(c, seeds[0], estimators[0])][1]
         example = None
         if keep_example:
-            keep = len(truth) - len(t)
+            trajectories = {e: x for e, x in first.items() if x is not None}
             example = Example(
                 t=t,
-                truth=truth[keep:],
-                mean={e: first[e][3][keep:] for e in estimators},
-                std={e: first[e][4][keep:] for e in estimators},
+                truth=trajectories[estimators[0]][0],
+                mean={e: x[1] for e, x in trajectories.items()},
+                std={e: x[2] for e, x in trajectories.items()},
             )
         results.append(
             Result(
@@ -579,7 +584,8 @@ class Sweep:
         if not values:
             raise ValueError(f"sweep {self.name}: no values")
         try:
-            return [dataclasses.replace(base or Condition(), **{self.field: v}) for v in values]
+            changes: list[dict[str, Any]] = [{self.field: v} for v in values]
+            return [dataclasses.replace(base or Condition(), **c) for c in changes]
         except ValueError as e:
             raise ValueError(f"sweep {self.name}: {e}") from None
 

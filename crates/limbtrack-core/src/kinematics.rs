@@ -47,6 +47,22 @@ impl DhLink {
         (rotation, Vector3::new(self.a * ct, self.a * st, self.d))
     }
 
+    /// The child frame's axes and the parent-to-child origin offset, both in the base frame,
+    /// given the parent's axes `base_from_parent`: the product base_from_parent * T(q) of eq. 1
+    /// written column by column, which skips the multiplications by the zeros of T.
+    #[inline]
+    pub fn child_in_base(&self, base_from_parent: &Matrix3<f64>, q: f64) -> (Matrix3<f64>, Vector3<f64>) {
+        let (st, ct) = (q + self.offset).sin_cos();
+        let (sa, ca) = self.alpha_sin_cos;
+        let (r0, r1, r2) = (base_from_parent.column(0), base_from_parent.column(1), base_from_parent.column(2));
+        let x = r0 * ct + r1 * st;
+        let u = r1 * ct - r0 * st;
+        let y = u * ca + r2 * sa;
+        let z = r2 * ca - u * sa;
+        let offset = x * self.a + r2 * self.d;
+        (Matrix3::from_columns(&[x, y, z]), offset)
+    }
+
     pub fn isometry(&self, q: f64) -> Isometry3<f64> {
         let (r, p) = self.parent_from_child(q);
         Isometry3::from_parts(
@@ -175,13 +191,12 @@ impl FrameMotion {
         let axis = self.base_from_frame.column(2).into_owned();
         let omega = self.omega_base + axis * x.dq;
         let omega_dot = self.omega_dot_base + axis * x.ddq + self.omega_base.cross(&axis) * x.dq;
-        let (rotation, translation) = link.parent_from_child(x.q);
+        let (base_from_child, r) = link.child_in_base(&self.base_from_frame, x.q);
         // The child origin is rigid with the child link, which turns with `omega` about an
         // axis through the parent origin, hence the rigid-body terms use the child's rates.
-        let r = self.base_from_frame * translation;
         let accel = self.accel_base + omega_dot.cross(&r) + omega.cross(&omega.cross(&r));
         FrameMotion {
-            base_from_frame: self.base_from_frame * rotation,
+            base_from_frame: base_from_child,
             origin_base: self.origin_base + r,
             omega_base: omega,
             omega_dot_base: omega_dot,
