@@ -29,7 +29,7 @@ def streaming_us(model: _core.Model, name: str, t: np.ndarray, z: np.ndarray,
     tracker = _core.Tracker(model, name, params)
     rows = list(z)
     start = time.perf_counter()
-    for tk, zk in zip(t.tolist(), rows):
+    for tk, zk in zip(t.tolist(), rows, strict=True):
         tracker.step(tk, zk)
     return 1e6 * (time.perf_counter() - start) / len(t)
 
@@ -67,8 +67,10 @@ def main() -> None:
             spread = per_run.std(ddof=1) if len(per_run) > 1 else 0.0
             cells.append(f"{per_run.mean():.5f} +- {spread:.5f}")
         print(f"| {label} | " + " | ".join(cells) + " |")
-    print("| us/sample, batch | " + " | ".join(f"{1e6 * seconds[n_] / samples:.1f}" for n_ in ESTIMATORS) + " |")
-    print("| us/sample, streaming | " + " | ".join(f"{streaming_us(model, n_, t, z):.1f}" for n_ in ESTIMATORS) + " |")
+    batch = [f"{1e6 * seconds[name] / samples:.1f}" for name in ESTIMATORS]
+    streaming = [f"{streaming_us(model, name, t, z):.1f}" for name in ESTIMATORS]
+    print("| us/sample, batch | " + " | ".join(batch) + " |")
+    print("| us/sample, streaming | " + " | ".join(streaming) + " |")
     print("\nPer-joint q RMSE [deg], mean over runs:\n")
     print("| joint | " + " | ".join(ESTIMATORS) + " |")
     print("|---|" + "---|" * len(ESTIMATORS))

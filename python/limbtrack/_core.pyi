@@ -5,7 +5,7 @@ state of an n-joint model is ``q1..qn, dq1..dqn, ddq1..ddqn`` (rad, rad/s, rad/s
 order of :meth:`Model.state_columns`.
 """
 
-from typing import Any, Literal, overload
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -98,36 +98,25 @@ class Tracker:
     def __init__(
         self, model: Model, algorithm: str = "s2s1s2", params: dict[str, Any] | None = None
     ) -> None: ...
-    @overload
     def run(
         self,
         t: _ArrayLike,
         z: _ArrayLike,
-        covariance: Literal[False] = False,
-        rejected: Literal[False] = False,
-    ) -> tuple[_Array, _Array]:
+        covariance: bool = False,
+        rejected: bool = False,
+        bias: bool = False,
+    ) -> tuple[_Array, ...]:
         """Process samples t (N,) with readings z (N, m), continuing from the current state.
 
         Returns the state mean and marginal standard deviation after each sample, each
-        (N, 3n); with ``covariance=True`` also the full covariance after each sample,
-        (N, 3n, 3n), rows and columns in the same order; with ``rejected=True`` last the
-        per-channel flags (N, m / 3), True where a channel's reading was left out (missing or
-        gated). Running consecutive chunks gives the same result as one call on all. The GIL
-        is released while it runs.
+        (N, 3n); then, in this order and only when asked for: with ``covariance=True`` the
+        full covariance after each sample, (N, 3n, 3n), rows and columns in the same order;
+        with ``rejected=True`` the per-channel flags (N, m / 3), True where a channel's
+        reading was left out (missing or gated); with ``bias=True`` the estimated gyroscope
+        biases (N, 3b) of the b sensors with a bias state (``gyr_bias_walk``). Running
+        consecutive chunks gives the same result as one call on all. The GIL is released
+        while it runs.
         """
-
-    @overload
-    def run(
-        self, t: _ArrayLike, z: _ArrayLike, covariance: Literal[True], rejected: Literal[False] = False
-    ) -> tuple[_Array, _Array, _Array]: ...
-    @overload
-    def run(
-        self, t: _ArrayLike, z: _ArrayLike, covariance: Literal[False], rejected: Literal[True]
-    ) -> tuple[_Array, _Array, _Array]: ...
-    @overload
-    def run(
-        self, t: _ArrayLike, z: _ArrayLike, covariance: Literal[True], rejected: Literal[True]
-    ) -> tuple[_Array, _Array, _Array, _Array]: ...
 
     def step(self, t: float, z: _ArrayLike) -> tuple[_Array, _Array]:
         """Process one sample (readings of shape (m,)); returns mean and std, each (3n,)."""

@@ -31,11 +31,13 @@ from limbtrack.io import open_output
 from limbtrack.model import load_model
 from limbtrack.params import TrackerParams
 from limbtrack.simulation import simulate
+from limbtrack.tracking import _progress_bar
 
 __all__ = [
     "ESTIMATORS",
     "SWEEPS",
     "Condition",
+    "Example",
     "ModelDefaults",
     "Result",
     "Run",
@@ -238,6 +240,7 @@ class Result:
     runs: dict[str, list[Run]]
     #: Start of each recording left out of every statistic, s.
     skip: float
+    #: The model's noise defaults, for descriptions.
     defaults: ModelDefaults
     #: Times of the samples kept, from the first recording.
     t: np.ndarray
@@ -266,12 +269,10 @@ class Result:
 
 
 def _runs(seeds: Sequence[int]) -> str:
-    """``"10 runs, seeds 0-9"``."""
+    """``"10 runs, seeds 0-9"``, for consecutive seeds (as every experiment uses)."""
     if len(seeds) == 1:
         return f"1 run, seed {seeds[0]}"
-    if list(seeds) == list(range(seeds[0], seeds[0] + len(seeds))):
-        return f"{len(seeds)} runs, seeds {seeds[0]}-{seeds[-1]}"
-    return f"{len(seeds)} runs, seeds " + ", ".join(map(str, seeds))
+    return f"{len(seeds)} runs, seeds {seeds[0]}-{seeds[-1]}"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -489,9 +490,8 @@ def _run_conditions(
     done: dict[_Task, tuple[Run, np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray] | None]]
     done = {}
     workers = jobs or os.cpu_count() or 1
-    with _progress_bar(len(tasks), progress, description) as bar, ThreadPoolExecutor(
-        workers
-    ) as pool:
+    bar = _progress_bar(len(tasks), progress, description, "run", unit_scale=False)
+    with bar, ThreadPoolExecutor(workers) as pool:
         futures = {
             pool.submit(
                 _run_one, model, conditions[task.condition], noise, task.seed, task.estimator,
@@ -590,7 +590,9 @@ class Sweep:
             raise ValueError(f"sweep {self.name}: {e}") from None
 
 
-#: The sweeps the experiment knows, each answering where one estimator beats another.
+#: The sweeps the experiment knows: of the recordings (noise, gamma, rate, gyr-bias,
+#: init-error), to see where each estimator wins, and of the trackers' settings (jerk,
+#: assumed-noise), to choose their defaults.
 SWEEPS: dict[str, Sweep] = {
     s.name: s
     for s in (
@@ -613,6 +615,8 @@ SWEEPS: dict[str, Sweep] = {
 
 @dataclass
 class SweepResult:
+    """A :class:`Result` for every value of a sweep, in the order of the values."""
+
     sweep: Sweep
     #: The condition at every value but for the swept setting.
     base: Condition
@@ -645,20 +649,6 @@ def run_sweep(
         f"sweep {sweep.name}",
     )
     return SweepResult(sweep, base, [getattr(c, sweep.field) for c in conditions], results)
-
-
-def _progress_bar(total: int, enabled: bool, description: str):  # type: ignore[no-untyped-def]
-    from tqdm import tqdm
-
-    # disable=None lets tqdm switch itself off when stderr is not a terminal.
-    return tqdm(
-        total=total,
-        disable=None if enabled else True,
-        file=sys.stderr,
-        unit="run",
-        leave=False,
-        desc=description,
-    )
 
 
 # ---------------------------------------------------------------------------------------------

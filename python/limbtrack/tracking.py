@@ -78,7 +78,10 @@ def _chunks(
     return [(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b > a]
 
 
-def _progress_bar(total: int, enabled: bool):  # type: ignore[no-untyped-def]
+def _progress_bar(  # type: ignore[no-untyped-def]
+    total: int, enabled: bool, desc: str = "tracking", unit: str = "sample",
+    unit_scale: bool = True,
+):
     from tqdm import tqdm
 
     # disable=None lets tqdm switch itself off when stderr is not a terminal.
@@ -86,8 +89,8 @@ def _progress_bar(total: int, enabled: bool):  # type: ignore[no-untyped-def]
         total=total,
         disable=None if enabled else True,
         file=sys.stderr,
-        unit="sample",
-        unit_scale=True,
+        unit=unit,
+        unit_scale=unit_scale,
         leave=False,
-        desc="tracking",
+        desc=desc,
     )
