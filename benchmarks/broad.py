@@ -9,18 +9,10 @@ table that docs/results.md records; the same run is `limbtrack benchmark broad P
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from dataclasses import replace
 
-from limbtrack.broad import (
-    BroadSettings,
-    format_table,
-    plot_errors,
-    run_benchmark,
-    save_results,
-    trial_files,
-)
+from limbtrack.broad import BroadSettings, benchmark_and_report, trial_files
 
 
 def main() -> int:
@@ -51,24 +43,7 @@ def main() -> int:
             gyr_bias_std=args.gyr_bias_std,
         ),
     )
-    if args.plots:
-        os.makedirs(args.plots, exist_ok=True)
-
-    def report(result) -> None:  # type: ignore[no-untyped-def]
-        print(
-            f"{result.trial}: limbtrack {result.limbtrack.total_deg:.2f} deg, "
-            f"VQF {result.vqf.total_deg:.2f} deg, magnetometer left out in "
-            f"{100 * result.mag_rejected:.0f} % ({result.seconds:.1f} s)",
-            file=sys.stderr,
-            flush=True,
-        )
-        if args.plots:
-            plot_errors(result, os.path.join(args.plots, f"{result.trial}.png"))
-
-    results = run_benchmark(trial_files(args.path), settings, report)
-    print(format_table(results))
-    if args.out:
-        save_results(args.out, results)
+    benchmark_and_report(trial_files(args.path), settings, args.plots, args.out)
     return 0
 
 

@@ -468,6 +468,37 @@ def run_benchmark(
     return results
 
 
+def benchmark_and_report(
+    files: list[str],
+    settings: BroadSettings,
+    plots: str | os.PathLike[str] | None = None,
+    out: str | os.PathLike[str] | None = None,
+) -> list[BroadResult]:
+    """Run the benchmark with a line per trial on standard error, then print the table;
+    optionally a plot per trial into the folder ``plots`` and the CSV ``out``."""
+    import sys
+
+    if plots:
+        os.makedirs(plots, exist_ok=True)
+
+    def report(result: BroadResult) -> None:
+        print(
+            f"{result.trial}: limbtrack {result.limbtrack.total_deg:.2f} deg, "
+            f"VQF {result.vqf.total_deg:.2f} deg, magnetometer left out in "
+            f"{100 * result.mag_rejected:.0f} % ({result.seconds:.1f} s)",
+            file=sys.stderr,
+            flush=True,
+        )
+        if plots:
+            plot_errors(result, os.path.join(plots, f"{result.trial}.png"))
+
+    results = run_benchmark(files, settings, report)
+    print(format_table(results))
+    if out:
+        save_results(out, results)
+    return results
+
+
 def format_table(results: list[BroadResult]) -> str:
     """The per-trial table (RMSE in degrees) with the means over undisturbed, disturbed and all
     trials."""

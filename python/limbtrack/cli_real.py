@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import sys
 
 import numpy as np
 
@@ -298,34 +296,11 @@ def evaluate_reference(args: argparse.Namespace) -> int:
 
 
 def _benchmark_broad(args: argparse.Namespace) -> int:
-    from limbtrack.broad import (
-        BroadSettings,
-        format_table,
-        plot_errors,
-        run_benchmark,
-        save_results,
-        trial_files,
-    )
+    from limbtrack.broad import BroadSettings, benchmark_and_report, trial_files
 
     _check_output(args.out)
-    files = trial_files(args.path)
-    if args.plots:
-        os.makedirs(args.plots, exist_ok=True)
-
-    def report(result) -> None:  # type: ignore[no-untyped-def]
-        print(
-            f"{result.trial}: limbtrack {result.limbtrack.total_deg:.2f} deg, VQF "
-            f"{result.vqf.total_deg:.2f} deg",
-            file=sys.stderr,
-            flush=True,
-        )
-        if args.plots:
-            plot_errors(result, os.path.join(args.plots, f"{result.trial}.png"))
-
-    results = run_benchmark(files, BroadSettings(model=args.model), report)
-    print(format_table(results))
-    if args.out:
-        save_results(args.out, results)
+    settings = BroadSettings(model=args.model)
+    benchmark_and_report(trial_files(args.path), settings, args.plots, args.out)
     return 0
 
 
