@@ -278,3 +278,17 @@ def test_installed_script():
     result = subprocess.run([str(script), "models"], capture_output=True, text=True, timeout=60)
     assert result.returncode == 0, result.stderr
     assert "arm5" in result.stdout
+
+
+def test_track_with_gate_and_bias_states(tmp_path):
+    rec, est = tmp_path / "rec.csv", tmp_path / "est.csv"
+    assert main(["simulate", "--duration", "3", "--gyr-bias", "0.02", "-o", str(rec)]) == 0
+    assert main(["track", str(rec), "--gate", "0.9999", "--gyr-bias-walk", "1e-3",
+                 "-o", str(est)]) == 0
+    estimate = load_estimate(est)
+    assert len(estimate) == 300 and np.isfinite(estimate.mean).all()
+
+
+def test_a_gate_outside_zero_and_one_is_refused(capsys):
+    assert main(["track", "x.csv", "--gate", "1.5"]) == 2
+    assert "not a probability" in capsys.readouterr().err

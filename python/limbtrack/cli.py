@@ -65,6 +65,13 @@ def _positive(text: str) -> float:
     return value
 
 
+def _probability(text: str) -> float:
+    value = _number(text)
+    if not 0 < value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a probability between 0 and 1")
+    return value
+
+
 def _non_negative(text: str) -> float:
     value = _number(text)
     if value < 0:
@@ -212,6 +219,13 @@ def build_parser() -> argparse.ArgumentParser:
                      help="accelerometer noise std, m/s^2")
     trk.add_argument("--mag-noise", type=_positive, metavar="STD",
                      help="magnetometer noise std (unit-free)")
+    trk.add_argument("--gate", type=_probability, metavar="P",
+                     help="leave out an accelerometer or magnetometer reading whose innovation "
+                     "fails a chi-square test passed by a consistent reading with probability P "
+                     "(e.g. 0.9999); default: every reading is used")
+    trk.add_argument("--gyr-bias-walk", type=_positive, metavar="RATE",
+                     help="estimate a slowly varying gyroscope bias per sensor, random walk "
+                     "rad/s/sqrt(s) (e.g. 1e-3); default: no bias states, as in the paper")
     trk.add_argument("-o", "--output", metavar="EST.csv|DIR",
                      help="where to write the estimate (default: standard output); for "
                      "several recordings, the folder for their estimates (created if needed; "
@@ -411,6 +425,7 @@ def _track(args: argparse.Namespace) -> int:
         process_noise=args.process_noise, gyr_noise=args.gyr_noise,
         acc_noise=args.acc_noise, mag_noise=args.mag_noise, schedule=args.schedule,
         reapply=args.reapply, init=args.init, init_window=args.init_window,
+        gate=args.gate, gyr_bias_walk=args.gyr_bias_walk,
     )
     model = load_model(args.model)
     if args.schedule is not None:
