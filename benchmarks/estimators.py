@@ -23,6 +23,18 @@ from limbtrack import _core
 ESTIMATORS = ("ukf", "s2s1", "s2s1s2", "s2s1s2-replace")
 
 
+def batch_us(model: _core.Model, name: str, t: np.ndarray, z: np.ndarray, repeats: int,
+             params: dict | None = None) -> tuple[float, np.ndarray]:
+    """Best microseconds per sample of `Tracker.run` over `repeats` runs, and its estimate."""
+    best = np.inf
+    for _ in range(repeats):
+        tracker = _core.Tracker(model, name, params)
+        start = time.perf_counter()
+        mean, _ = tracker.run(t, z)
+        best = min(best, time.perf_counter() - start)
+    return 1e6 * best / len(t), mean
+
+
 def streaming_us(model: _core.Model, name: str, t: np.ndarray, z: np.ndarray,
                  params: dict | None = None) -> float:
     """Microseconds per sample of `Tracker.step`, one Python call per sample."""

@@ -13,9 +13,9 @@ log-log axes, and plots both to a PNG.
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
+from estimators import batch_us
 from machine import describe, load
 
 from limbtrack import _core
@@ -23,19 +23,6 @@ from limbtrack.chains import serial_chain
 
 ESTIMATORS = ("ukf", "s2s1")
 INIT_STD = [0.1, 1.0, 5.0]
-
-
-def us_per_sample(model: _core.Model, algorithm: str, t: np.ndarray, z: np.ndarray,
-                  x0: np.ndarray, repeats: int) -> tuple[float, np.ndarray]:
-    """Best time of `repeats` batch runs, and the estimate of the last."""
-    params = {"init": "state", "x0": x0.tolist(), "init_std": INIT_STD}
-    best = np.inf
-    for _ in range(repeats):
-        tracker = _core.Tracker(model, algorithm, params)
-        start = time.perf_counter()
-        mean, _ = tracker.run(t, z)
-        best = min(best, time.perf_counter() - start)
-    return 1e6 * best / len(t), mean
 
 
 def sigma_points(model: _core.Model) -> tuple[int, int]:
@@ -114,7 +101,8 @@ def main() -> None:
         t, z, truth = _core.simulate(model, "random", args.duration, 100.0, args.seed)
         errors = []
         for name in ESTIMATORS:
-            cost[name][i], mean = us_per_sample(model, name, t, z, truth[0], args.repeats)
+            params = {"init": "state", "x0": truth[0].tolist(), "init_std": INIT_STD}
+            cost[name][i], mean = batch_us(model, name, t, z, args.repeats, params)
             error = np.angle(np.exp(1j * (mean[:, :n] - truth[:, :n])))
             errors.append(np.degrees(np.sqrt(np.mean(error**2))))
         print(f"| {n} | {len(model.sensor_names)} | {z.shape[1]} | "

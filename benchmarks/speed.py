@@ -33,7 +33,7 @@ import tempfile
 import time
 
 import numpy as np
-from estimators import ESTIMATORS, streaming_us
+from estimators import ESTIMATORS, batch_us, streaming_us
 from machine import describe, load
 
 import limbtrack
@@ -45,18 +45,6 @@ RATE_HZ = 100.0
 #: Initial standard deviations of q, dq, ddq given to both UKFs (limbtrack's default).
 INIT_STD = np.array([0.1, 1.0, 5.0])
 MIB = 2.0**20
-
-
-def batch_us(model: _core.Model, name: str, t: np.ndarray, z: np.ndarray, repeats: int,
-             params: dict | None = None) -> tuple[float, np.ndarray]:
-    """Best microseconds per sample of `Tracker.run` over `repeats` runs, and its estimate."""
-    best = np.inf
-    for _ in range(repeats):
-        tracker = _core.Tracker(model, name, params)
-        start = time.perf_counter()
-        mean, _ = tracker.run(t, z)
-        best = min(best, time.perf_counter() - start)
-    return 1e6 * best / len(t), mean
 
 
 def q_rmse(mean: np.ndarray, truth: np.ndarray, n: int) -> float:

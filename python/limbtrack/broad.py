@@ -30,6 +30,7 @@ from limbtrack.calibration import (
     heading_offset,
     with_dip,
 )
+from limbtrack.evaluation import text_table
 from limbtrack.io import Recording
 from limbtrack.orientation import (
     earth_from_base,
@@ -543,16 +544,7 @@ def format_table(results: list[BroadResult]) -> str:
             axis=0,
         )
         rows.append((f"{label} ({len(members)})", *(f"{v:.2f}" for v in values)))
-    widths = [max(len(row[i]) for row in [head, *rows]) for i in range(len(head))]
-    lines = [
-        "  ".join(
-            c.ljust(w) if i == 0 else c.rjust(w)
-            for i, (c, w) in enumerate(zip(row, widths, strict=True))
-        )
-        for row in [head, *rows]
-    ]
-    lines.insert(1, "  ".join("-" * w for w in widths))
-    return "\n".join(lines)
+    return "\n".join(text_table(head, rows))
 
 
 def save_results(path: str | os.PathLike[str], results: list[BroadResult]) -> None:

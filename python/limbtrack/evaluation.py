@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -80,16 +81,7 @@ class Evaluation:
         ]
         mean_rmse, mean_correlation = np.mean(self.rmse_deg), _mean_defined(self.correlation)
         rows.append(("mean", f"{mean_rmse:.3f}", _format_correlation(mean_correlation)))
-        head = ("joint", "RMSE [deg]", "correlation")
-        widths = [max(len(r[i]) for r in [head, *rows]) for i in range(3)]
-        lines = [
-            "  ".join(
-                cell.ljust(w) if i == 0 else cell.rjust(w)
-                for i, (cell, w) in enumerate(zip(row, widths, strict=True))
-            )
-            for row in [head, *rows]
-        ]
-        lines.insert(1, "  ".join("-" * w for w in widths))
+        lines = text_table(("joint", "RMSE [deg]", "correlation"), rows)
         skipped = f", first {self.skip:g} s skipped" if self.skip else ""
         lines.append(f"({self.n_samples} samples{skipped})")
         return "\n".join(lines)
@@ -155,3 +147,18 @@ def evaluate(estimate: Estimate, truth: Estimate, skip: float = 0.0) -> Evaluati
 
 def _from(trajectory: Estimate) -> str:
     return f" ({trajectory.source})" if trajectory.source else ""
+
+
+def text_table(head: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
+    """Lines of a plain-text table: the first column left-aligned, the others right-aligned,
+    a rule under the head."""
+    widths = [max(len(row[i]) for row in [head, *rows]) for i in range(len(head))]
+    lines = [
+        "  ".join(
+            cell.ljust(w) if i == 0 else cell.rjust(w)
+            for i, (cell, w) in enumerate(zip(row, widths, strict=True))
+        )
+        for row in [head, *rows]
+    ]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return lines
