@@ -72,9 +72,10 @@ def filterpy_ukf(model: _core.Model, t: np.ndarray, z: np.ndarray,
     """The peer, as a filterpy user writes it: seconds of the sample loop, the estimate, and
     the seconds per sample that its h(x) calls alone take (timed apart, after the loop).
 
-    The state is the stack of per-joint blocks [q, dq, ddq] (as inside limbtrack, so that both
-    filters take the same matrix square root and draw the same sigma points); the estimate is
-    returned in edge order (all q, all dq, all ddq) like `Tracker.run`'s.
+    The state is the joint angles, then each joint's [dq, ddq]: the order in which limbtrack's
+    UKF factors the covariance, so that both filters take the same matrix square root and draw
+    the same sigma points. The estimate is returned in edge order (all q, all dq, all ddq) like
+    `Tracker.run`'s.
     """
     from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
@@ -89,20 +90,24 @@ def filterpy_ukf(model: _core.Model, t: np.ndarray, z: np.ndarray,
         [dt**3 / 6, dt**2 / 2, dt],
     ])
     jerk, std = model_noise(model)
-    F = np.kron(np.eye(n), transition)
+    # Position k of the filter's state holds entry order[k] of the per-joint block stack.
+    order = np.r_[np.arange(0, 3 * n, 3), [i for i in range(3 * n) if i % 3]]
+    F = np.kron(np.eye(n), transition)[np.ix_(order, order)]
+    blocks = np.empty(3 * n)
 
     def fx(x, dt):  # type: ignore[no-untyped-def]
         return F @ x
 
     def hx(x):  # type: ignore[no-untyped-def]
-        blocks = x.reshape(n, 3)
-        return model.measure(blocks[None, :, 0], blocks[None, :, 1], blocks[None, :, 2])[0]
+        blocks[order] = x
+        b = blocks.reshape(n, 3)
+        return model.measure(b[None, :, 0], b[None, :, 1], b[None, :, 2])[0]
 
     points = MerweScaledSigmaPoints(3 * n, alpha=1.0, beta=2.0, kappa=0.0)
     ukf = UnscentedKalmanFilter(3 * n, z.shape[1], dt, hx, fx, points)
-    ukf.x = x0.reshape(3, n).T.ravel().copy()
-    ukf.P = np.diag(np.tile(INIT_STD**2, n))
-    ukf.Q = np.kron(np.diag(jerk), white_jerk)
+    ukf.x = x0.reshape(3, n).T.ravel()[order]
+    ukf.P = np.diag(np.tile(INIT_STD**2, n)[order])
+    ukf.Q = np.kron(np.diag(jerk), white_jerk)[np.ix_(order, order)]
     ukf.R = np.diag(std**2)
     out = np.empty((len(t), 3 * n))
     start = time.perf_counter()
@@ -113,7 +118,8 @@ def filterpy_ukf(model: _core.Model, t: np.ndarray, z: np.ndarray,
         if k:
             ukf.predict()
         ukf.update(z[k])
-        out[k] = ukf.x.reshape(n, 3).T.ravel()
+        blocks[order] = ukf.x
+        out[k] = blocks.reshape(n, 3).T.ravel()
     seconds = time.perf_counter() - start
     repeats = 200
     start = time.perf_counter()

@@ -6,7 +6,7 @@ use limbtrack_core::estimators::Algorithm;
 use limbtrack_core::gaussian::Moment;
 use limbtrack_core::simulate::{simulate, Scenario, SimulationParams};
 use limbtrack_core::tracker::{Init, Tracker};
-use limbtrack_core::unscented::{transform, UtParams};
+use limbtrack_core::unscented::{Unscented, UtParams};
 use limbtrack_core::{FilterParams, MeasurementModel, Model};
 use nalgebra::{DMatrix, DVector};
 use std::hint::black_box;
@@ -40,16 +40,28 @@ fn benches(c: &mut Criterion) {
         });
     }
     let state: Vec<f64> = (0..15).map(|i| 0.1 * i as f64).collect();
+    let mut moved = state.clone();
+    (0..5).for_each(|j| moved[3 * j] += 0.01);
     let mut out = vec![0.0; m];
-    let mut scratch = Vec::new();
-    c.bench_function("measurement/arm5 both sensors", |b| {
+    let mut scratch = Default::default();
+    // The model reuses the pose of a posture it has just seen, so alternating two postures
+    // times the whole model, and one posture the rates alone.
+    let mut flip = false;
+    c.bench_function("measurement/arm5 both sensors, new posture", |b| {
+        b.iter(|| {
+            flip = !flip;
+            model.chain.predict_all(black_box(if flip { &moved } else { &state }), &mut out, &mut scratch)
+        })
+    });
+    c.bench_function("measurement/arm5 both sensors, same posture", |b| {
         b.iter(|| model.chain.predict_all(black_box(&state), &mut out, &mut scratch))
     });
     let x = Moment::new(DVector::from_column_slice(&state), DMatrix::identity(15, 15) * 0.01);
+    let order: Vec<usize> = (0..15).collect();
+    let mut ut = Unscented::new(15, m, &UtParams::default(), &order).unwrap();
     c.bench_function("unscented/arm5 15-d, both sensors", |b| {
         b.iter(|| {
-            transform(black_box(&x), &UtParams::default(), m, |xs, z| model.chain.predict_all(xs, z, &mut Vec::new()))
-                .unwrap()
+            ut.transform(black_box(&x.mean), &x.cov, |xs, z| model.chain.predict_all(xs, z, &mut scratch)).unwrap()
         })
     });
 }

@@ -3,7 +3,7 @@
 //! variants write into preallocated storage so the per-sample path never allocates.
 
 use crate::error::Result;
-use crate::linalg::{factor, inverse, solve, solve_vector};
+use crate::linalg::{factor, forward_solve_vector, gemv, inverse, solve_vector, sub_outer, whiten_columns};
 use nalgebra::{DMatrix, DVector};
 
 pub use crate::linalg::symmetrize;
@@ -92,78 +92,38 @@ impl Moment {
     }
 }
 
-/// Storage for marginalizing a canonical form onto one fixed set of indices.
+/// Storage for conditioning a Gaussian of dimension n on an observation of dimension m.
 #[derive(Debug, Clone)]
-pub struct Marginalizer {
-    keep: Vec<usize>,
-    drop: Vec<usize>,
-    y_tt: DMatrix<f64>,
-    l_tt: DMatrix<f64>,
-    /// Y(t,t)^-1 Y(t,s)
-    gain: DMatrix<f64>,
-    y_t: DVector<f64>,
+pub struct Conditioner {
+    factor: DMatrix<f64>,
+    /// C L^-T (n x m), L the Cholesky factor of the innovation covariance.
+    whitened: DMatrix<f64>,
+    row: Vec<f64>,
 }
 
-impl Marginalizer {
-    pub fn new(n: usize, keep: &[usize]) -> Self {
-        let drop: Vec<usize> = (0..n).filter(|i| !keep.contains(i)).collect();
-        let (s, t) = (keep.len(), drop.len());
-        Marginalizer {
-            keep: keep.to_vec(),
-            drop,
-            y_tt: DMatrix::zeros(t, t),
-            l_tt: DMatrix::zeros(t, t),
-            gain: DMatrix::zeros(t, s),
-            y_t: DVector::zeros(t),
-        }
+impl Conditioner {
+    pub fn new(n: usize, m: usize) -> Self {
+        Conditioner { factor: DMatrix::zeros(m, m), whitened: DMatrix::zeros(n, m), row: vec![0.0; m] }
     }
 
-    pub fn keep(&self) -> &[usize] {
-        &self.keep
-    }
-
-    /// Marginal of `joint` over the kept indices in canonical form (seed eq. 28-29 as the Schur
-    /// complement): Y~ = Y(s,s) - Y(s,t) Y(t,t)^-1 Y(t,s),  y~ = y(s) - Y(s,t) Y(t,t)^-1 y(t).
-    pub fn marginalize(&mut self, joint: &Canonical, out: &mut Canonical) -> Result<()> {
-        let (y, v) = (&joint.info_matrix, &joint.info_vector);
-        for (a, &i) in self.keep.iter().enumerate() {
-            out.info_vector[a] = v[i];
-            for (b, &j) in self.keep.iter().enumerate() {
-                out.info_matrix[(a, b)] = y[(i, j)];
-            }
-        }
-        if self.drop.is_empty() {
-            return Ok(());
-        }
-        for (a, &i) in self.drop.iter().enumerate() {
-            self.y_t[a] = v[i];
-            for (b, &j) in self.drop.iter().enumerate() {
-                self.y_tt[(a, b)] = y[(i, j)];
-            }
-            for (b, &j) in self.keep.iter().enumerate() {
-                self.gain[(a, b)] = y[(i, j)];
-            }
-        }
-        factor(&self.y_tt, &mut self.l_tt, "information matrix block")?;
-        // Solves rather than an explicit inverse of Y(t,t).
-        solve(&self.l_tt, &mut self.gain);
-        solve_vector(&self.l_tt, &mut self.y_t);
-        // Y(s,t) Y(t,t)^-1 Y(t,s) = Y(s,t) gain, with Y(s,t) read from `joint` directly.
-        for a in 0..self.keep.len() {
-            for b in 0..self.keep.len() {
-                let mut v = 0.0;
-                for (c, &k) in self.drop.iter().enumerate() {
-                    v += y[(self.keep[a], k)] * self.gain[(c, b)];
-                }
-                out.info_matrix[(a, b)] -= v;
-            }
-            let mut w = 0.0;
-            for (c, &k) in self.drop.iter().enumerate() {
-                w += y[(self.keep[a], k)] * self.y_t[c];
-            }
-            out.info_vector[a] -= w;
-        }
-        symmetrize(&mut out.info_matrix);
+    /// Conditions `state` on an observation with innovation `nu`, innovation covariance `s`
+    /// and state-observation cross-covariance `cross` (n x m): mu += C S^-1 nu,
+    /// P -= C S^-1 C^T. With S = L L^T and W = C L^-T these are W (L^-1 nu) and W W^T: one
+    /// triangular solve, no inverse, and an exactly symmetric covariance. `nu` is overwritten.
+    pub fn condition(
+        &mut self,
+        state: &mut Moment,
+        cross: &DMatrix<f64>,
+        s: &DMatrix<f64>,
+        nu: &mut DVector<f64>,
+    ) -> Result<()> {
+        factor(s, &mut self.factor, "innovation covariance")?;
+        self.whitened.copy_from(cross);
+        whiten_columns(&self.factor, &mut self.whitened);
+        forward_solve_vector(&self.factor, nu);
+        let n = state.dim();
+        gemv(state.mean.as_mut_slice(), self.whitened.as_slice(), 0, n, nu.as_slice(), 1.0);
+        sub_outer(&mut state.cov, &self.whitened, &mut self.row);
         Ok(())
     }
 }
@@ -194,36 +154,21 @@ impl Canonical {
         )
     }
 
-    /// Marginal over `keep` (seed eq. 28-29); see [`Marginalizer::marginalize`].
-    pub fn marginalize(&self, keep: &[usize]) -> Result<Canonical> {
-        let mut out = Canonical::zeros(keep.len());
-        Marginalizer::new(self.dim(), keep).marginalize(self, &mut out)?;
-        Ok(out)
-    }
-
     /// Multiplies in a factor over the state indices `at` (a message, in canonical form).
     pub fn absorb(&mut self, at: &[usize], message: &Canonical) {
-        self.add_scaled(at, message, 1.0);
-    }
-
-    /// Divides out a factor absorbed earlier.
-    pub fn remove(&mut self, at: &[usize], message: &Canonical) {
-        self.add_scaled(at, message, -1.0);
-    }
-
-    fn add_scaled(&mut self, at: &[usize], message: &Canonical, sign: f64) {
         for (a, &i) in at.iter().enumerate() {
-            self.info_vector[i] += sign * message.info_vector[a];
+            self.info_vector[i] += message.info_vector[a];
             for (b, &j) in at.iter().enumerate() {
-                self.info_matrix[(i, j)] += sign * message.info_matrix[(a, b)];
+                self.info_matrix[(i, j)] += message.info_matrix[(a, b)];
             }
         }
     }
 }
 
-/// Cholesky factor of a symmetric positive definite matrix (allocating; for one-off use).
+/// Lower Cholesky factor of a symmetric positive definite matrix (allocating; for one-off
+/// use).
 pub fn cholesky_factor(m: &DMatrix<f64>, what: &'static str) -> Result<DMatrix<f64>> {
     let mut l = DMatrix::zeros(m.nrows(), m.ncols());
     factor(m, &mut l, what)?;
-    Ok(l)
+    Ok(l.lower_triangle())
 }

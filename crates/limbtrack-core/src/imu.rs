@@ -1,9 +1,9 @@
 //! IMU measurement model h(x) (seed eq. 2, 7-10): gyroscope, accelerometer and magnetometer
 //! readings of a sensor rigidly attached to a frame of the chain.
 
-use crate::kinematics::{Chain, Channel, FrameMotion, JointState};
+use crate::kinematics::{Chain, Channel, FrameMotion, FrameRates, JointState};
 use crate::measurement::MeasurementModel;
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 
 /// Readings of sensor `s`; `joint(k)` is the state of the k-th joint on the path to its frame.
 /// Writes `3 * channels` values into `out` in `Channel::ALL` order.
@@ -14,31 +14,157 @@ pub fn sensor_reading(chain: &Chain, s: usize, joint: impl Fn(usize) -> JointSta
 
 /// Readings of sensor `s` given the motion of the frame it is rigid with.
 pub fn reading_at(chain: &Chain, s: usize, frame: &FrameMotion, out: &mut [f64]) {
-    let sensor = &chain.sensors[s];
-    let base_from_sensor = frame.base_from_frame * sensor.frame_from_sensor;
-    let mut k = 0;
-    for &channel in &sensor.channels {
-        let v_base: Vector3<f64> = match channel {
-            Channel::Gyr => frame.omega_base,
-            Channel::Acc => {
-                // Specific force: the accelerometer cannot tell gravity from acceleration, so it
-                // reads the sensor point's acceleration minus gravity (+|g| up at rest).
-                let r = frame.base_from_frame * sensor.position;
-                let accel = frame.accel_base
-                    + frame.omega_dot_base.cross(&r)
-                    + frame.omega_base.cross(&frame.omega_base.cross(&r));
-                accel - chain.gravity_base
-            }
-            Channel::Mag => chain.field_base,
-        };
-        let v = base_from_sensor.tr_mul(&v_base);
-        out[k..k + 3].copy_from_slice(v.as_slice());
-        k += 3;
+    SensorPose::new(chain, s, &frame.base_from_frame).reading(&chain.sensors[s].channels, &frame.rates, out);
+}
+
+/// What a sensor's reading takes from its frame's orientation alone.
+#[derive(Debug, Clone, Copy)]
+struct SensorPose {
+    base_from_sensor: Matrix3<f64>,
+    /// From the frame's origin to the sensor, in the base frame.
+    offset_base: Vector3<f64>,
+    gravity_sensor: Vector3<f64>,
+    field_sensor: Vector3<f64>,
+}
+
+impl SensorPose {
+    fn new(chain: &Chain, s: usize, base_from_frame: &Matrix3<f64>) -> Self {
+        let sensor = &chain.sensors[s];
+        let base_from_sensor = base_from_frame * sensor.frame_from_sensor;
+        SensorPose {
+            base_from_sensor,
+            offset_base: base_from_frame * sensor.position,
+            gravity_sensor: base_from_sensor.tr_mul(&chain.gravity_base),
+            field_sensor: base_from_sensor.tr_mul(&chain.field_base),
+        }
+    }
+
+    /// Writes `3 * channels.len()` values into `out` in the order of `channels`.
+    #[inline]
+    fn reading(&self, channels: &[Channel], frame: &FrameRates, out: &mut [f64]) {
+        for (k, &channel) in channels.iter().enumerate() {
+            let v = match channel {
+                Channel::Gyr => self.base_from_sensor.tr_mul(&frame.omega),
+                Channel::Acc => {
+                    // Specific force: the accelerometer cannot tell gravity from acceleration,
+                    // so it reads the sensor point's acceleration minus gravity (+|g| up at rest).
+                    let r = &self.offset_base;
+                    let accel = frame.accel + frame.omega_dot.cross(r) + frame.omega.cross(&frame.omega.cross(r));
+                    self.base_from_sensor.tr_mul(&accel) - self.gravity_sensor
+                }
+                Channel::Mag => self.field_sensor,
+            };
+            out[3 * k..3 * k + 3].copy_from_slice(v.as_slice());
+        }
     }
 }
 
+/// A joint's frame pose as last computed, with what it was computed from.
+#[derive(Debug, Clone, Copy)]
+struct JointPose {
+    q: f64,
+    /// Stamp of the parent frame's pose it was computed from.
+    parent_stamp: u64,
+    stamp: u64,
+    base_from_frame: Matrix3<f64>,
+    /// From the parent's origin to this frame's, in the base frame.
+    offset_base: Vector3<f64>,
+}
+
+/// Storage of the chain's forward pass, reused from call to call. Besides the rates of the
+/// last pass it keeps, per joint and per sensor, the pose of the posture it last saw: the
+/// unscented transform draws most sigma points at the mean joint angles (see
+/// [`crate::unscented`]), and the trigonometry and rotations of a posture seen before, bitwise,
+/// are reused. A stamp per pose tells its children whether what they were computed from is
+/// still current.
+#[derive(Debug, Clone, Default)]
+pub struct ForwardScratch {
+    /// Per frame (the base, then one per joint), the rates of the current pass.
+    rates: Vec<FrameRates>,
+    joints: Vec<JointPose>,
+    /// Per sensor, its pose and the stamp of its frame's pose it was computed from.
+    sensors: Vec<(u64, SensorPose)>,
+    next_stamp: u64,
+    base: Matrix3<f64>,
+}
+
+/// Stamp of the base frame's pose, which never changes.
+const BASE_STAMP: u64 = 0;
+
+impl ForwardScratch {
+    /// Sizes the storage for `chain` on first use; a no-op afterwards.
+    fn fit(&mut self, chain: &Chain) {
+        if self.rates.len() == chain.n_joints() + 1 && self.sensors.len() == chain.sensors.len() {
+            return;
+        }
+        let unseen = JointPose {
+            q: f64::NAN,
+            parent_stamp: u64::MAX,
+            stamp: u64::MAX,
+            base_from_frame: Matrix3::identity(),
+            offset_base: Vector3::zeros(),
+        };
+        self.rates = vec![FrameRates::default(); chain.n_joints() + 1];
+        self.joints = vec![unseen; chain.n_joints()];
+        let pose = SensorPose {
+            base_from_sensor: Matrix3::identity(),
+            offset_base: Vector3::zeros(),
+            gravity_sensor: Vector3::zeros(),
+            field_sensor: Vector3::zeros(),
+        };
+        self.sensors = vec![(u64::MAX, pose); chain.sensors.len()];
+        self.next_stamp = BASE_STAMP + 1;
+        self.base = Matrix3::identity();
+    }
+
+    /// Orientation and stamp of a frame's pose in the current pass.
+    fn frame_pose(&self, frame: usize) -> (&Matrix3<f64>, u64) {
+        if frame == 0 {
+            (&self.base, BASE_STAMP)
+        } else {
+            let pose = &self.joints[frame - 1];
+            (&pose.base_from_frame, pose.stamp)
+        }
+    }
+
+    /// Moves the pass across joint `j`, whose parent frame this pass has already reached.
+    #[inline]
+    fn advance(&mut self, chain: &Chain, j: usize, x: JointState) {
+        let joint = &chain.joints[j];
+        let (earlier, rest) = self.joints.split_at_mut(j);
+        let (parent_from, parent_stamp) = match joint.parent {
+            0 => (&self.base, BASE_STAMP),
+            p => (&earlier[p - 1].base_from_frame, earlier[p - 1].stamp),
+        };
+        let pose = &mut rest[0];
+        // A NaN angle never equals itself, so it is always recomputed.
+        if !(pose.q == x.q && pose.parent_stamp == parent_stamp) {
+            let (base_from_frame, offset_base) = joint.link.child_in_base(parent_from, x.q);
+            *pose = JointPose { q: x.q, parent_stamp, stamp: self.next_stamp, base_from_frame, offset_base };
+            self.next_stamp += 1;
+        }
+        let axis = parent_from.column(2).into_owned();
+        self.rates[j + 1] = self.rates[joint.parent].through(&axis, &pose.offset_base, x.dq, x.ddq);
+    }
+
+    /// Reading of sensor `s`, whose frame this pass has reached.
+    #[inline]
+    fn read(&mut self, chain: &Chain, s: usize, out: &mut [f64]) {
+        let frame = chain.sensors[s].frame;
+        let (base_from_frame, stamp) = self.frame_pose(frame);
+        if self.sensors[s].0 != stamp {
+            self.sensors[s] = (stamp, SensorPose::new(chain, s, base_from_frame));
+        }
+        self.sensors[s].1.reading(&chain.sensors[s].channels, &self.rates[frame], out);
+    }
+}
+
+fn joint_state(x: &[f64], k: usize) -> JointState {
+    JointState { q: x[3 * k], dq: x[3 * k + 1], ddq: x[3 * k + 2] }
+}
+
 impl MeasurementModel for Chain {
-    type Scratch = Vec<FrameMotion>;
+    type Scratch = ForwardScratch;
 
     fn n_joints(&self) -> usize {
         self.joints.len()
@@ -64,29 +190,25 @@ impl MeasurementModel for Chain {
         self.sensors[s].channels.get(c).copied()
     }
 
-    fn predict(&self, s: usize, sub_state: &[f64], out: &mut [f64]) {
-        sensor_reading(
-            self,
-            s,
-            |k| JointState { q: sub_state[3 * k], dq: sub_state[3 * k + 1], ddq: sub_state[3 * k + 2] },
-            out,
-        );
+    fn predict(&self, s: usize, sub_state: &[f64], out: &mut [f64], scratch: &mut ForwardScratch) {
+        scratch.fit(self);
+        for (k, &j) in Chain::depends_on(self, s).iter().enumerate() {
+            scratch.advance(self, j, joint_state(sub_state, k));
+        }
+        scratch.read(self, s, out);
     }
 
     /// One forward pass over the whole tree, then every sensor reads its frame: joints shared
     /// by several sensors (the shoulder, for both arm sensors) are evaluated once.
-    fn predict_all(&self, state: &[f64], out: &mut [f64], frames: &mut Vec<FrameMotion>) {
-        frames.clear();
-        frames.push(FrameMotion::base());
-        for (j, joint) in self.joints.iter().enumerate() {
-            let x = JointState { q: state[3 * j], dq: state[3 * j + 1], ddq: state[3 * j + 2] };
-            let next = frames[joint.parent].through(&joint.link, x);
-            frames.push(next);
+    fn predict_all(&self, state: &[f64], out: &mut [f64], scratch: &mut ForwardScratch) {
+        scratch.fit(self);
+        for j in 0..self.joints.len() {
+            scratch.advance(self, j, joint_state(state, j));
         }
         let mut offset = 0;
         for (s, sensor) in self.sensors.iter().enumerate() {
             let dim = sensor.dim();
-            reading_at(self, s, &frames[sensor.frame], &mut out[offset..offset + dim]);
+            scratch.read(self, s, &mut out[offset..offset + dim]);
             offset += dim;
         }
     }
@@ -139,7 +261,7 @@ impl ImuGraph {
 }
 
 impl MeasurementModel for ImuGraph {
-    type Scratch = Vec<FrameMotion>;
+    type Scratch = ForwardScratch;
 
     fn n_joints(&self) -> usize {
         self.chain.n_joints()
@@ -169,16 +291,16 @@ impl MeasurementModel for ImuGraph {
         self.chain.sensors[s].channels.get(c).copied()
     }
 
-    fn predict(&self, s: usize, sub_state: &[f64], out: &mut [f64]) {
+    fn predict(&self, s: usize, sub_state: &[f64], out: &mut [f64], scratch: &mut ForwardScratch) {
         let joints = 3 * self.chain.depends_on(s).len();
-        self.chain.predict(s, &sub_state[..joints], out);
+        self.chain.predict(s, &sub_state[..joints], out, scratch);
         if self.bias_block[s].is_some() {
             self.add_bias(s, &sub_state[joints..joints + 3], out);
         }
     }
 
-    fn predict_all(&self, state: &[f64], out: &mut [f64], frames: &mut Vec<FrameMotion>) {
-        self.chain.predict_all(state, out, frames);
+    fn predict_all(&self, state: &[f64], out: &mut [f64], scratch: &mut ForwardScratch) {
+        self.chain.predict_all(state, out, scratch);
         for (s, block) in self.bias_block.iter().enumerate() {
             if let Some(b) = block {
                 let offset = self.chain.measurement_offset(s);

@@ -162,15 +162,37 @@ pub struct Chain {
     ancestors: Vec<Vec<usize>>,
 }
 
+/// Angular velocity and acceleration and the origin's linear acceleration (gravity not
+/// included) of one frame, all in the base frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FrameRates {
+    pub omega: Vector3<f64>,
+    pub omega_dot: Vector3<f64>,
+    pub accel: Vector3<f64>,
+}
+
+impl FrameRates {
+    /// The child's rates across a revolute joint turning at `dq`, `ddq` about `axis` (the
+    /// parent's z axis, in the base frame), the child's origin lying `r` from the parent's:
+    /// seed eq. 2, the recursive Newton-Euler forward pass, written in the base frame so no
+    /// rotation back is needed per step.
+    #[inline]
+    pub fn through(&self, axis: &Vector3<f64>, r: &Vector3<f64>, dq: f64, ddq: f64) -> Self {
+        let omega = self.omega + axis * dq;
+        let omega_dot = self.omega_dot + axis * ddq + self.omega.cross(axis) * dq;
+        // The child origin is rigid with the child link, which turns with `omega` about an
+        // axis through the parent origin, hence the rigid-body terms use the child's rates.
+        let accel = self.accel + omega_dot.cross(r) + omega.cross(&omega.cross(r));
+        FrameRates { omega, omega_dot, accel }
+    }
+}
+
 /// Motion of one frame expressed in the base frame.
 #[derive(Debug, Clone, Copy)]
 pub struct FrameMotion {
     pub base_from_frame: Matrix3<f64>,
     pub origin_base: Vector3<f64>,
-    pub omega_base: Vector3<f64>,
-    pub omega_dot_base: Vector3<f64>,
-    /// Linear acceleration of the frame origin (gravity not included).
-    pub accel_base: Vector3<f64>,
+    pub rates: FrameRates,
 }
 
 impl FrameMotion {
@@ -178,29 +200,19 @@ impl FrameMotion {
         FrameMotion {
             base_from_frame: Matrix3::identity(),
             origin_base: Vector3::zeros(),
-            omega_base: Vector3::zeros(),
-            omega_dot_base: Vector3::zeros(),
-            accel_base: Vector3::zeros(),
+            rates: FrameRates::default(),
         }
     }
 
-    /// Child frame motion across one revolute joint: seed eq. 2, the recursive Newton-Euler
-    /// forward pass, written in the base frame so no rotation back is needed per step.
+    /// Child frame motion across one revolute joint (seed eq. 2).
     #[inline]
     pub fn through(&self, link: &DhLink, x: JointState) -> Self {
-        let axis = self.base_from_frame.column(2).into_owned();
-        let omega = self.omega_base + axis * x.dq;
-        let omega_dot = self.omega_dot_base + axis * x.ddq + self.omega_base.cross(&axis) * x.dq;
         let (base_from_child, r) = link.child_in_base(&self.base_from_frame, x.q);
-        // The child origin is rigid with the child link, which turns with `omega` about an
-        // axis through the parent origin, hence the rigid-body terms use the child's rates.
-        let accel = self.accel_base + omega_dot.cross(&r) + omega.cross(&omega.cross(&r));
+        let axis = self.base_from_frame.column(2).into_owned();
         FrameMotion {
             base_from_frame: base_from_child,
             origin_base: self.origin_base + r,
-            omega_base: omega,
-            omega_dot_base: omega_dot,
-            accel_base: accel,
+            rates: self.rates.through(&axis, &r, x.dq, x.ddq),
         }
     }
 }

@@ -1,6 +1,12 @@
 //! Allocation-free dense linear algebra on preallocated matrices: Cholesky factorization with
-//! a jitter recovery, and the solves and inverse built on it. The estimators call these once
-//! or more per sample, so none of them may touch the heap.
+//! a jitter recovery, and the solves and products built on it. The estimators call these
+//! several times per sample, so none of them may touch the heap.
+//!
+//! The matrices are small (a few to a few tens of rows) and column-major, so what costs is
+//! loop overhead more than arithmetic. The kernels are matrix-vector products over contiguous
+//! columns, four rows at a time with the sums in registers ([`gemv`]), and dot products of
+//! contiguous segments. To have both the rows and the columns of the lower Cholesky factor L
+//! contiguous, a factor is stored with L in its lower triangle and L^T mirrored above.
 
 use crate::error::{Error, Result};
 use nalgebra::{DMatrix, DVector};
@@ -22,35 +28,91 @@ pub fn symmetrize(m: &mut DMatrix<f64>) {
     }
 }
 
-/// Overwrites `l` (holding a symmetric matrix) with its lower Cholesky factor, zeros above.
+/// Dot product with four independent sums, which lets the compiler use SIMD lanes (a single
+/// running sum forces strict sequential order).
+#[inline]
+fn dot(x: &[f64], y: &[f64]) -> f64 {
+    let mut acc = [0.0; 4];
+    let (xc, yc) = (x.chunks_exact(4), y.chunks_exact(4));
+    let tail: f64 = xc.remainder().iter().zip(yc.remainder()).map(|(a, b)| a * b).sum();
+    for (a, b) in xc.zip(yc) {
+        for l in 0..4 {
+            acc[l] += a[l] * b[l];
+        }
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+/// y[r..r + B] <- y[r..r + B] + alpha * sum_i x[i] a_i[r..r + B].
+#[inline(always)]
+fn gemv_block<const B: usize>(y: &mut [f64], a: &[f64], first: usize, stride: usize, x: &[f64], alpha: f64, r: usize) {
+    let mut acc = [0.0; B];
+    // Chunk i starts at row r of column i and holds at least the B rows needed.
+    for (column, &xi) in a[first + r..].chunks(stride).zip(x) {
+        let c: &[f64; B] = column[..B].try_into().expect("rows of the block");
+        for l in 0..B {
+            acc[l] += xi * c[l];
+        }
+    }
+    y[r..r + B].iter_mut().zip(acc).for_each(|(v, s)| *v += alpha * s);
+}
+
+/// y <- y + alpha * sum_i x[i] a_i, where column a_i = a[first + i * stride..][..y.len()]
+/// and `stride >= y.len()`. Eight rows at a time, then four, two and one, so each column's
+/// entries are loaded once per block and the sums stay in registers.
+#[inline]
+pub fn gemv(y: &mut [f64], a: &[f64], first: usize, stride: usize, x: &[f64], alpha: f64) {
+    let len = y.len();
+    debug_assert!(stride >= len);
+    if x.is_empty() {
+        return;
+    }
+    let mut r = 0;
+    while r + 8 <= len {
+        gemv_block::<8>(y, a, first, stride, x, alpha, r);
+        r += 8;
+    }
+    if r + 4 <= len {
+        gemv_block::<4>(y, a, first, stride, x, alpha, r);
+        r += 4;
+    }
+    if r + 2 <= len {
+        gemv_block::<2>(y, a, first, stride, x, alpha, r);
+        r += 2;
+    }
+    if r < len {
+        gemv_block::<1>(y, a, first, stride, x, alpha, r);
+    }
+}
+
+/// Overwrites `l` (holding a symmetric matrix) with its lower Cholesky factor, mirrored into
+/// the upper triangle. Left-looking: column j below the diagonal loses L[j.., ..j] L[j, ..j]^T,
+/// a product whose vector, row j of L, is the mirrored upper part of column j.
 fn cholesky_in_place(l: &mut DMatrix<f64>) -> bool {
     let n = l.nrows();
+    let data = l.as_mut_slice();
     for j in 0..n {
-        let mut d = l[(j, j)];
-        for k in 0..j {
-            d -= l[(j, k)] * l[(j, k)];
-        }
+        let (done, rest) = data.split_at_mut(j * n);
+        let (row_j, below) = rest[..n].split_at_mut(j);
+        gemv(below, done, j, n, row_j, -1.0);
+        let d = below[0];
         if !(d > 0.0) || !d.is_finite() {
             return false;
         }
         let d = d.sqrt();
-        l[(j, j)] = d;
+        below[0] = d;
+        let inv = 1.0 / d;
+        below[1..].iter_mut().for_each(|v| *v *= inv);
         for i in j + 1..n {
-            let mut v = l[(i, j)];
-            for k in 0..j {
-                v -= l[(i, k)] * l[(j, k)];
-            }
-            l[(i, j)] = v / d;
-        }
-        for i in 0..j {
-            l[(i, j)] = 0.0;
+            data[i * n + j] = data[j * n + i];
         }
     }
     true
 }
 
-/// Writes the lower Cholesky factor of the symmetric positive definite `a` into `l`, retrying
-/// with the jitter above. `what` names the matrix in the error.
+/// Writes the lower Cholesky factor L of the symmetric positive definite `a` into `l`, with
+/// L^T mirrored above the diagonal, retrying with the jitter above. `what` names the matrix
+/// in the error.
 pub fn factor(a: &DMatrix<f64>, l: &mut DMatrix<f64>, what: &'static str) -> Result<()> {
     l.copy_from(a);
     if cholesky_in_place(l) {
@@ -70,16 +132,43 @@ pub fn factor(a: &DMatrix<f64>, l: &mut DMatrix<f64>, what: &'static str) -> Res
     Err(Error::NotPositiveDefinite { what, context: String::new() })
 }
 
+/// x <- L^-1 x: forward substitution, row k of L being the upper part of column k.
+#[inline]
+fn forward(l: &DMatrix<f64>, x: &mut [f64]) {
+    let n = l.nrows();
+    for k in 0..n {
+        let column = &l.as_slice()[k * n..k * n + n];
+        x[k] = (x[k] - dot(&column[..k], &x[..k])) / column[k];
+    }
+}
+
+/// x <- L^-T x: back substitution with the columns of L below the diagonal.
+#[inline]
+fn backward(l: &DMatrix<f64>, x: &mut [f64]) {
+    let n = l.nrows();
+    for k in (0..n).rev() {
+        let column = &l.as_slice()[k * n..k * n + n];
+        x[k] = (x[k] - dot(&column[k + 1..], &x[k + 1..])) / column[k];
+    }
+}
+
+/// b <- L^-1 b.
+pub fn forward_solve_vector(l: &DMatrix<f64>, b: &mut DVector<f64>) {
+    forward(l, b.as_mut_slice());
+}
+
 /// b <- (L L^T)^-1 b for every column of `b`.
 pub fn solve(l: &DMatrix<f64>, b: &mut DMatrix<f64>) {
-    l.solve_lower_triangular_unchecked_mut(b);
-    l.tr_solve_lower_triangular_unchecked_mut(b);
+    b.as_mut_slice().chunks_exact_mut(l.nrows()).for_each(|x| {
+        forward(l, x);
+        backward(l, x);
+    });
 }
 
 /// b <- (L L^T)^-1 b.
 pub fn solve_vector(l: &DMatrix<f64>, b: &mut DVector<f64>) {
-    l.solve_lower_triangular_unchecked_mut(b);
-    l.tr_solve_lower_triangular_unchecked_mut(b);
+    forward(l, b.as_mut_slice());
+    backward(l, b.as_mut_slice());
 }
 
 /// out <- (L L^T)^-1, exactly symmetric.
@@ -87,6 +176,38 @@ pub fn inverse(l: &DMatrix<f64>, out: &mut DMatrix<f64>) {
     out.fill_with_identity();
     solve(l, out);
     symmetrize(out);
+}
+
+/// c <- c L^-T for `c` (n x m) and a factor of m x m: column k of the result is
+/// (c_k - sum_{i<k} L[k,i] result_i) / L[k,k]. With c = P_xz this is the whitened
+/// cross-covariance W, and W W^T = P_xz S^-1 P_xz^T.
+pub fn whiten_columns(l: &DMatrix<f64>, c: &mut DMatrix<f64>) {
+    let (n, m) = (c.nrows(), l.nrows());
+    for k in 0..m {
+        let row_k = &l.as_slice()[k * m..k * m + k];
+        let (done, rest) = c.as_mut_slice().split_at_mut(k * n);
+        let column = &mut rest[..n];
+        gemv(column, done, 0, n, row_k, -1.0);
+        let inv = 1.0 / l[(k, k)];
+        column.iter_mut().for_each(|v| *v *= inv);
+    }
+}
+
+/// c <- c - w w^T (c symmetric n x n, w n x m) on the lower triangle, then mirrored, so the
+/// result is exactly symmetric; `row` is storage for m values.
+pub fn sub_outer(c: &mut DMatrix<f64>, w: &DMatrix<f64>, row: &mut [f64]) {
+    let n = c.nrows();
+    for j in 0..n {
+        for (k, v) in row.iter_mut().enumerate() {
+            *v = w[(j, k)];
+        }
+        gemv(&mut c.as_mut_slice()[j * n + j..(j + 1) * n], w.as_slice(), j, n, row, -1.0);
+    }
+    for j in 0..n {
+        for i in 0..j {
+            c[(i, j)] = c[(j, i)];
+        }
+    }
 }
 
 /// c <- beta c + alpha a b, by column updates. nalgebra's `gemm` hands larger products to a
@@ -104,21 +225,6 @@ pub fn mul_add(c: &mut DMatrix<f64>, alpha: f64, a: &DMatrix<f64>, b: &DMatrix<f
             column.iter_mut().zip(a_k).for_each(|(v, x)| *v += scale * x);
         }
     }
-}
-
-/// Dot product with four independent sums, which lets the compiler use SIMD lanes (a single
-/// running sum forces strict sequential order).
-#[inline]
-fn dot(x: &[f64], y: &[f64]) -> f64 {
-    let mut acc = [0.0; 4];
-    let (xc, yc) = (x.chunks_exact(4), y.chunks_exact(4));
-    let tail: f64 = xc.remainder().iter().zip(yc.remainder()).map(|(a, b)| a * b).sum();
-    for (a, b) in xc.zip(yc) {
-        for l in 0..4 {
-            acc[l] += a[l] * b[l];
-        }
-    }
-    acc[0] + acc[1] + acc[2] + acc[3] + tail
 }
 
 /// c <- a^T b, as dot products of contiguous columns.

@@ -7,7 +7,8 @@
 pub const CHANNEL_DIM: usize = 3;
 
 pub trait MeasurementModel {
-    /// Reusable storage for [`MeasurementModel::predict_all`], so it need not allocate.
+    /// Reusable storage for [`MeasurementModel::predict`] and [`MeasurementModel::predict_all`],
+    /// so they need not allocate and may keep work from one call to reuse in the next.
     type Scratch: Default + Clone + std::fmt::Debug + Send;
 
     fn n_joints(&self) -> usize;
@@ -24,7 +25,7 @@ pub trait MeasurementModel {
     fn depends_on(&self, s: usize) -> &[usize];
     /// Predicted reading of sensor `s`. `sub_state` holds the 3 values of each block of
     /// `depends_on(s)` in that order; `out` has length `sensor_dim(s)`.
-    fn predict(&self, s: usize, sub_state: &[f64], out: &mut [f64]);
+    fn predict(&self, s: usize, sub_state: &[f64], out: &mut [f64], scratch: &mut Self::Scratch);
 
     /// Modality of channel `c` of sensor `s`, for models whose channels have one.
     fn channel_kind(&self, _s: usize, _c: usize) -> Option<crate::kinematics::Channel> {
@@ -52,4 +53,15 @@ pub trait MeasurementModel {
 /// State indices of the blocks of `joints` in a full per-joint-block state vector.
 pub fn block_indices(joints: &[usize]) -> Vec<usize> {
     joints.iter().flat_map(|&j| 3 * j..3 * j + 3).collect()
+}
+
+/// Order in which the unscented transform factors the covariance of a sub-state made of
+/// `blocks` (laid out as [`MeasurementModel::predict`] takes it): the joint angles first, in
+/// block order, then everything else. The readings are nonlinear in the angles, and the
+/// sigma points along the later coordinates keep the angles at their mean, which the chain's
+/// forward pass reuses (see [`crate::unscented::Unscented`]).
+pub fn angles_first(blocks: &[usize], n_joints: usize) -> Vec<usize> {
+    let is_angle = |i: usize| i % 3 == 0 && blocks[i / 3] < n_joints;
+    let all = 0..3 * blocks.len();
+    all.clone().filter(|&i| is_angle(i)).chain(all.filter(|&i| !is_angle(i))).collect()
 }

@@ -4,7 +4,7 @@
 
 use crate::error::{Error, Result};
 use crate::gaussian::Moment;
-use crate::linalg::{factor, tr_mul, tr_mul_symmetric};
+use crate::linalg::{factor, gemv, solve};
 use nalgebra::{DMatrix, DVector};
 
 /// Sigma-point scaling: spread `alpha`, prior-shape `beta`, secondary scaling `kappa`.
@@ -73,50 +73,65 @@ pub struct Transformed {
 
 /// Preallocated storage of the unscented transform for one input dimension n and one output
 /// dimension m, so a transform per sample costs no allocation.
+///
+/// The sigma points are the mean plus and minus the columns of a Cholesky factor of the
+/// covariance taken in a chosen `order` of the coordinates (any square root gives the UT its
+/// guarantees). The factor is lower triangular, so the points along the columns of the later
+/// coordinates leave the earlier ones at their mean: with the joint angles first, most points
+/// share the mean posture, and a model that reuses the work of a posture it has seen (the
+/// chain's trigonometry and rotations) does that work for a few points only. The points along
+/// later columns are evaluated first, so the shared posture comes in one run.
 #[derive(Debug, Clone)]
 pub struct Unscented {
-    weights: SigmaWeights,
+    order: Vec<usize>,
+    /// sqrt(n + lambda).
+    spread: f64,
+    /// Per sigma point, its weight in the mean and in the covariance.
+    mean_weights: Vec<f64>,
+    cov_weights: Vec<f64>,
+    permuted: DMatrix<f64>,
+    /// Cholesky factor of the permuted covariance (L below the diagonal, L^T above).
     sqrt: DMatrix<f64>,
     point: Vec<f64>,
-    reading: Vec<f64>,
-    /// Sigma-point deviations from the mean, one row per point (row 0 is the mean itself).
-    dx: DMatrix<f64>,
-    /// Predicted readings, then their deviations from the predicted mean, one row per point.
-    dz: DMatrix<f64>,
-    weighted_dz: DMatrix<f64>,
+    /// Readings, then their deviations from the predicted mean, one column per point:
+    /// column 0 is the mean's, 1 + j and 1 + n + j those of the points along column j of L.
+    readings: DMatrix<f64>,
+    /// Column j: the reading along column j of L minus the one against it (m x n).
+    spread_readings: DMatrix<f64>,
+    /// P_zz row storage, one value per point.
+    row: Vec<f64>,
+    /// P_xz^T in factor order (m x n), and P_xz in factor order (n x m).
+    cross_t: DMatrix<f64>,
+    cross_permuted: DMatrix<f64>,
     pub out: Transformed,
 }
 
 impl Unscented {
-    pub fn new(n: usize, m: usize, params: &UtParams) -> Result<Self> {
+    /// `order` lists the n coordinates in the order the covariance is factored in.
+    pub fn new(n: usize, m: usize, params: &UtParams, order: &[usize]) -> Result<Self> {
+        let mut sorted = order.to_vec();
+        sorted.sort_unstable();
+        if sorted != (0..n).collect::<Vec<_>>() {
+            return Err(Error::Input(format!("unscented transform: {order:?} is not an order of 0..{n}")));
+        }
         let weights = params.weights(n)?;
         let count = 2 * n + 1;
+        let weighted = |centre: f64| (0..count).map(|k| if k == 0 { centre } else { weights.other }).collect();
         Ok(Unscented {
-            weights,
+            order: order.to_vec(),
+            spread: weights.spread,
+            mean_weights: weighted(weights.mean_center),
+            cov_weights: weighted(weights.cov_center),
+            permuted: DMatrix::zeros(n, n),
             sqrt: DMatrix::zeros(n, n),
             point: vec![0.0; n],
-            reading: vec![0.0; m],
-            dx: DMatrix::zeros(count, n),
-            dz: DMatrix::zeros(count, m),
-            weighted_dz: DMatrix::zeros(count, m),
+            readings: DMatrix::zeros(m, count),
+            spread_readings: DMatrix::zeros(m, n),
+            row: vec![0.0; count],
+            cross_t: DMatrix::zeros(m, n),
+            cross_permuted: DMatrix::zeros(n, m),
             out: Transformed { mean: DVector::zeros(m), cov: DMatrix::zeros(m, m), cross: DMatrix::zeros(n, m) },
         })
-    }
-
-    fn weight_mean(&self, k: usize) -> f64 {
-        if k == 0 {
-            self.weights.mean_center
-        } else {
-            self.weights.other
-        }
-    }
-
-    fn weight_cov(&self, k: usize) -> f64 {
-        if k == 0 {
-            self.weights.cov_center
-        } else {
-            self.weights.other
-        }
     }
 
     /// Transforms N(mean, cov) through `f`, leaving the result in `self.out`.
@@ -127,48 +142,100 @@ impl Unscented {
         mut f: impl FnMut(&[f64], &mut [f64]),
     ) -> Result<()> {
         let n = mean.len();
-        let m = self.reading.len();
-        factor(cov, &mut self.sqrt, "covariance of the sigma-point distribution")?;
-        let spread = self.weights.spread;
-        for i in 0..n {
-            self.dx[(0, i)] = 0.0;
+        let m = self.out.mean.len();
+        let count = 2 * n + 1;
+        for (b, &j) in self.order.iter().enumerate() {
+            for (a, &i) in self.order.iter().enumerate() {
+                self.permuted[(a, b)] = cov[(i, j)];
+            }
         }
+        factor(&self.permuted, &mut self.sqrt, "covariance of the sigma-point distribution")?;
+        let spread = self.spread;
+        self.point.copy_from_slice(mean.as_slice());
+        let readings = self.readings.as_mut_slice();
+        f(&self.point, &mut readings[..m]);
+        for j in (0..n).rev() {
+            for (k, sign) in [(1 + j, 1.0), (1 + n + j, -1.0)] {
+                // Column j of L is zero above row j: the earlier coordinates stay put.
+                for a in j..n {
+                    let i = self.order[a];
+                    self.point[i] = mean[i] + sign * spread * self.sqrt[(a, j)];
+                }
+                f(&self.point, &mut readings[k * m..(k + 1) * m]);
+            }
+            for a in j..n {
+                let i = self.order[a];
+                self.point[i] = mean[i];
+            }
+        }
+        let z_mean = self.out.mean.as_mut_slice();
+        z_mean.fill(0.0);
+        gemv(z_mean, readings, 0, m, &self.mean_weights, 1.0);
         for j in 0..n {
-            for i in 0..n {
-                let d = spread * self.sqrt[(i, j)];
-                self.dx[(1 + j, i)] = d;
-                self.dx[(1 + n + j, i)] = -d;
-            }
-        }
-        self.out.mean.fill(0.0);
-        for k in 0..2 * n + 1 {
-            for i in 0..n {
-                self.point[i] = mean[i] + self.dx[(k, i)];
-            }
-            f(&self.point, &mut self.reading);
-            let w = self.weight_mean(k);
             for r in 0..m {
-                self.dz[(k, r)] = self.reading[r];
-                self.out.mean[r] += w * self.reading[r];
+                self.spread_readings[(r, j)] = readings[(1 + j) * m + r] - readings[(1 + n + j) * m + r];
             }
         }
-        for k in 0..2 * n + 1 {
-            let w = self.weight_cov(k);
+        for reading in readings.chunks_exact_mut(m) {
+            reading.iter_mut().zip(z_mean.iter()).for_each(|(v, c)| *v -= c);
+        }
+        // P_zz = sum_k w_k dz_k dz_k^T, by columns of its lower triangle.
+        let cov = &mut self.out.cov;
+        for j in 0..m {
+            for (k, x) in self.row.iter_mut().enumerate() {
+                *x = self.cov_weights[k] * readings[k * m + j];
+            }
+            let column = &mut cov.as_mut_slice()[j * m + j..(j + 1) * m];
+            column.fill(0.0);
+            gemv(column, readings, j, m, &self.row[..count], 1.0);
+        }
+        symmetrize_from_lower(cov);
+        // P_xz = sum_k w_k dx_k dz_k^T with dx = +-spread L_j and dx = 0 at the centre: in
+        // factor order, column i of P_xz^T is the differences of opposite points weighted by
+        // row i of L.
+        let scale = spread * self.cov_weights[count - 1];
+        for i in 0..n {
+            let row_i = &self.sqrt.as_slice()[i * n..i * n + i + 1];
+            let column = &mut self.cross_t.as_mut_slice()[i * m..(i + 1) * m];
+            column.fill(0.0);
+            gemv(column, self.spread_readings.as_slice(), 0, m, row_i, scale);
+        }
+        self.cross_permuted.tr_copy_from(&self.cross_t);
+        for (a, &i) in self.order.iter().enumerate() {
             for r in 0..m {
-                let d = self.dz[(k, r)] - self.out.mean[r];
-                self.dz[(k, r)] = d;
-                self.weighted_dz[(k, r)] = w * d;
+                self.out.cross[(i, r)] = self.cross_permuted[(a, r)];
             }
         }
-        tr_mul_symmetric(&mut self.out.cov, &self.weighted_dz, &self.dz);
-        tr_mul(&mut self.out.cross, &self.dx, &self.weighted_dz);
         Ok(())
+    }
+
+    /// H^T = P^-1 P_xz (n x m) of the last transform: the statistical linearization
+    /// z ~ H x + b that the sigma points fit (the pseudo measurement matrix of seed eq. 26),
+    /// solved with the transform's own factor of P. Once per transform: it consumes the
+    /// transform's P_xz in factor order.
+    pub fn linearization(&mut self, h_t: &mut DMatrix<f64>) {
+        solve(&self.sqrt, &mut self.cross_permuted);
+        for (a, &i) in self.order.iter().enumerate() {
+            for r in 0..self.out.mean.len() {
+                h_t[(i, r)] = self.cross_permuted[(a, r)];
+            }
+        }
+    }
+}
+
+/// Copies the lower triangle of `m` onto the upper.
+fn symmetrize_from_lower(m: &mut DMatrix<f64>) {
+    for j in 0..m.ncols() {
+        for i in 0..j {
+            m[(i, j)] = m[(j, i)];
+        }
     }
 }
 
 /// One-off unscented transform of `x` through `f` with `m` outputs.
 pub fn transform(x: &Moment, params: &UtParams, m: usize, f: impl FnMut(&[f64], &mut [f64])) -> Result<Transformed> {
-    let mut ut = Unscented::new(x.dim(), m, params)?;
+    let order: Vec<usize> = (0..x.dim()).collect();
+    let mut ut = Unscented::new(x.dim(), m, params, &order)?;
     ut.transform(&x.mean, &x.cov, f)?;
     Ok(ut.out)
 }

@@ -1,10 +1,10 @@
 //! Gaussian machinery against independent facts: the UT is exact on linear maps, canonical and
-//! moment forms round-trip, canonical marginalization equals moment marginalization, and the
+//! moment forms round-trip, any sigma-point factorization order is exact on a linear map, and the
 //! white-jerk covariance equals a numerical integral of the continuous model.
 
 use limbtrack_core::estimators::process::{transition, white_jerk_covariance};
 use limbtrack_core::gaussian::Moment;
-use limbtrack_core::unscented::{transform, UtParams};
+use limbtrack_core::unscented::{transform, Unscented, UtParams};
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -58,16 +58,25 @@ fn canonical_and_moment_forms_round_trip() {
     assert_eq!(back.cov, back.cov.transpose(), "conversion must give a symmetric covariance");
 }
 
+/// Any factorization order gives the same exact moments on a linear map, and the statistical
+/// linearization P^-1 P_xz recovers the map itself.
 #[test]
-fn canonical_marginalization_equals_moment_marginalization() {
+fn unscented_transform_in_any_order_is_exact_and_recovers_a_linear_map() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
-    let x = random_gaussian(&mut rng, 15);
-    for keep in [vec![0, 1, 2, 3, 4, 5, 6, 7, 8], vec![2, 5, 11, 14], (0..15).collect()] {
-        let from_canonical = x.to_canonical().unwrap().marginalize(&keep).unwrap().to_moment().unwrap();
-        let from_moment = x.marginal(&keep);
-        assert!((&from_canonical.mean - &from_moment.mean).amax() < 1e-9, "keep {keep:?}");
-        assert!(max_abs(&(&from_canonical.cov - &from_moment.cov)) < 1e-9, "keep {keep:?}");
+    let x = random_gaussian(&mut rng, 7);
+    let h = DMatrix::from_fn(4, 7, |_, _| rng.random_range(-1.0..1.0));
+    let map = |xs: &[f64], z: &mut [f64]| z.copy_from_slice((&h * DVector::from_column_slice(xs)).as_slice());
+    for order in [vec![0, 1, 2, 3, 4, 5, 6], vec![3, 0, 6, 1, 5, 2, 4], vec![6, 5, 4, 3, 2, 1, 0]] {
+        let mut ut = Unscented::new(7, 4, &UtParams::default(), &order).unwrap();
+        ut.transform(&x.mean, &x.cov, map).unwrap();
+        assert!((&ut.out.mean - &h * &x.mean).amax() < 1e-9, "order {order:?}");
+        assert!(max_abs(&(&ut.out.cov - &h * &x.cov * h.transpose())) < 1e-9, "order {order:?}");
+        assert!(max_abs(&(&ut.out.cross - &x.cov * h.transpose())) < 1e-9, "order {order:?}");
+        let mut h_t = DMatrix::zeros(7, 4);
+        ut.linearization(&mut h_t);
+        assert!(max_abs(&(h_t - h.transpose())) < 1e-9, "order {order:?}");
     }
+    assert!(Unscented::new(3, 1, &UtParams::default(), &[0, 0, 2]).is_err());
 }
 
 #[test]

@@ -37,7 +37,7 @@ impl MeasurementModel for LinearModel {
     fn depends_on(&self, s: usize) -> &[usize] {
         &self.deps[s]
     }
-    fn predict(&self, s: usize, sub_state: &[f64], out: &mut [f64]) {
+    fn predict(&self, s: usize, sub_state: &[f64], out: &mut [f64], _: &mut Vec<f64>) {
         let z = &self.h[s] * DVector::from_column_slice(sub_state) + &self.c[s];
         out.copy_from_slice(z.as_slice());
     }
@@ -46,7 +46,7 @@ impl MeasurementModel for LinearModel {
         for s in 0..2 {
             sub_state.clear();
             sub_state.extend(self.deps[s].iter().flat_map(|&j| state[3 * j..3 * j + 3].iter().copied()));
-            self.predict(s, sub_state, &mut out[offset..offset + self.h[s].nrows()]);
+            self.predict(s, sub_state, &mut out[offset..offset + self.h[s].nrows()], &mut Vec::new());
             offset += self.h[s].nrows();
         }
     }

@@ -180,13 +180,13 @@ fn sensors_depend_exactly_on_their_ancestors() {
     let m = chain.measurement_dim();
     let state: Vec<f64> = (0..18).map(|i| 0.1 * i as f64 - 0.7).collect();
     let mut base = vec![0.0; m];
-    chain.predict_all(&state, &mut base, &mut Vec::new());
+    chain.predict_all(&state, &mut base, &mut Default::default());
     for j in 0..6 {
         let mut moved = state.clone();
         moved[3 * j] += 0.5;
         moved[3 * j + 1] += 0.5;
         let mut out = vec![0.0; m];
-        chain.predict_all(&moved, &mut out, &mut Vec::new());
+        chain.predict_all(&moved, &mut out, &mut Default::default());
         for s in 0..chain.sensors.len() {
             let offset = chain.measurement_offset(s);
             let changed = out[offset..offset + 9] != base[offset..offset + 9];

@@ -1,159 +1,299 @@
-//! Gaussian message passing in information form (seed eq. 13-23). Each sensor's evidence is a
-//! factor over the joints it depends on only: its unscented transform runs over the marginal of
-//! those joints, and its message is added to that block of the joint canonical form, from
+//! Gaussian message passing (seed eq. 13-23). Each sensor's evidence is a factor over the
+//! joints it depends on only: its unscented transform runs over the marginal of those joints,
+//! and its message, a Gaussian factor over them, is multiplied into the joint belief, from
 //! which the joints below receive it through their correlation (seed-notes, S2S1 step 5-6).
+//!
+//! A message is kept in factored information form: the pseudo measurement y = H x_A + e with
+//! e ~ N(0, R) over the sensor's states A, whose canonical form is I = H^T R^-1 H,
+//! i = H^T R^-1 y (seed eq. 26-27 as corrected in seed-notes). The belief stays in moment form:
+//! by the matrix inversion lemma, multiplying a message into it is an update of the reading's
+//! dimension, where adding canonical forms would need two conversions of the whole state per
+//! step. Both give the same belief (tested).
 
 use super::{gating, FilterParams, Reapply, Schedule};
 use crate::error::Result;
-use crate::gaussian::{symmetrize, Canonical, Marginalizer, Moment};
-use crate::linalg::{factor, mul_add, solve, tr_mul, tr_mul_symmetric};
-use crate::measurement::{block_indices, MeasurementModel, CHANNEL_DIM};
+use crate::gaussian::{symmetrize, Canonical, Conditioner, Moment};
+use crate::linalg::{factor, mul_add, solve, tr_mul};
+use crate::measurement::{angles_first, block_indices, MeasurementModel, CHANNEL_DIM};
 use crate::unscented::Unscented;
 use nalgebra::{DMatrix, DVector};
 
-/// Storage for the messages of one sensor: everything sized by its block and its reading.
+/// A sensor's message in factored form: y = H x_A + e, e ~ N(0, R).
+#[derive(Debug, Clone)]
+pub struct Message {
+    /// H^T (a x m).
+    pub h_t: DMatrix<f64>,
+    /// R (m x m).
+    pub noise: DMatrix<f64>,
+    /// y (m).
+    pub y: DVector<f64>,
+}
+
+impl Message {
+    fn zeros(a: usize, m: usize) -> Self {
+        Message { h_t: DMatrix::zeros(a, m), noise: DMatrix::zeros(m, m), y: DVector::zeros(m) }
+    }
+
+    /// The message in canonical form: I = H^T R^-1 H, i = H^T R^-1 y (allocating).
+    pub fn canonical(&self) -> Result<Canonical> {
+        let mut l = DMatrix::zeros(self.noise.nrows(), self.noise.ncols());
+        factor(&self.noise, &mut l, "message noise")?;
+        let mut weighted = self.h_t.transpose();
+        solve(&l, &mut weighted);
+        let mut info_matrix = DMatrix::zeros(self.h_t.nrows(), self.h_t.nrows());
+        mul_add(&mut info_matrix, 1.0, &self.h_t, &weighted, 0.0);
+        symmetrize(&mut info_matrix);
+        Ok(Canonical { info_vector: weighted.tr_mul(&self.y), info_matrix })
+    }
+
+    /// Multiplies the message into `belief` (moment form) over the state indices `at`: the
+    /// Kalman update with the pseudo measurement, C = P[:, A] H^T, S = R + H P_AA H^T,
+    /// nu = y - H mu_A, which is the canonical product by the matrix inversion lemma.
+    /// `cross`, `s` and `nu` are storage (n x m, m x m, m).
+    pub fn multiply_into(
+        &self,
+        belief: &mut Moment,
+        at: &[usize],
+        conditioner: &mut Conditioner,
+        cross: &mut DMatrix<f64>,
+        s: &mut DMatrix<f64>,
+        nu: &mut DVector<f64>,
+    ) -> Result<()> {
+        couple(&belief.cov, at, &self.h_t, cross);
+        s.copy_from(&self.noise);
+        for (a, &i) in at.iter().enumerate() {
+            for r in 0..s.nrows() {
+                for c in 0..s.ncols() {
+                    s[(r, c)] += self.h_t[(a, r)] * cross[(i, c)];
+                }
+            }
+        }
+        symmetrize(s);
+        nu.copy_from(&self.y);
+        for (a, &i) in at.iter().enumerate() {
+            for r in 0..nu.len() {
+                nu[r] -= self.h_t[(a, r)] * belief.mean[i];
+            }
+        }
+        conditioner.condition(belief, cross, s, nu)
+    }
+}
+
+/// C = P[:, A] H^T (n x m): how each state covaries with the reading under the message.
+fn couple(cov: &DMatrix<f64>, at: &[usize], h_t: &DMatrix<f64>, out: &mut DMatrix<f64>) {
+    out.fill(0.0);
+    for (a, &i) in at.iter().enumerate() {
+        for r in 0..h_t.ncols() {
+            let h = h_t[(a, r)];
+            if h != 0.0 {
+                out.column_mut(r).axpy(h, &cov.column(i), 1.0);
+            }
+        }
+    }
+}
+
+/// Storage for the messages of one sensor: everything sized by its states and its reading.
 #[derive(Debug, Clone)]
 struct SensorWorkspace {
-    marginalizer: Marginalizer,
-    local_info: Canonical,
+    /// State indices of the blocks the sensor depends on.
+    at: Vec<usize>,
+    /// Whether those are all the states: then no state covaries with the reading other than
+    /// through the transform's own cross-covariance.
+    covers_all: bool,
     local: Moment,
-    local_factor: DMatrix<f64>,
     ut: Unscented,
-    /// Pseudo measurement matrix H = P_xz^T Y~ (m x a).
-    h: DMatrix<f64>,
-    noise: DMatrix<f64>,
-    noise_factor: DMatrix<f64>,
+    message: Message,
     innovation: DVector<f64>,
     innovation_cov: DMatrix<f64>,
-    /// R^-1 H
-    weighted: DMatrix<f64>,
-    residual: DVector<f64>,
-    message: Canonical,
-    /// Whether `message` is already part of the belief in the current step.
-    sent: bool,
+    /// Cross-covariance of the whole state with the reading (n x m).
+    cross: DMatrix<f64>,
+    conditioner: Conditioner,
 }
 
 /// Preallocated storage of one message-passing update.
 #[derive(Debug, Clone)]
-pub struct MessageWorkspace {
+pub struct MessageWorkspace<S> {
     schedule: Schedule,
-    belief: Canonical,
-    factor: DMatrix<f64>,
     sensors: Vec<SensorWorkspace>,
+    scratch: S,
+    /// The belief before the first message of the step, for replacing a message.
+    prior: Moment,
+    /// Sensors whose message is in the belief, in the order they were first sent.
+    sent: Vec<usize>,
 }
 
-impl MessageWorkspace {
+impl<S: Default> MessageWorkspace<S> {
     pub fn new(model: &impl MeasurementModel, params: &FilterParams, schedule: Schedule) -> Result<Self> {
         let n = 3 * model.n_blocks();
         let sensors = (0..model.n_sensors())
             .map(|s| {
-                let idx = block_indices(model.depends_on(s));
-                let (a, m) = (idx.len(), model.sensor_dim(s));
+                let at = block_indices(model.depends_on(s));
+                let (a, m) = (at.len(), model.sensor_dim(s));
                 Ok(SensorWorkspace {
-                    marginalizer: Marginalizer::new(n, &idx),
-                    local_info: Canonical::zeros(a),
+                    covers_all: a == n,
+                    at,
                     local: Moment::zeros(a),
-                    local_factor: DMatrix::zeros(a, a),
-                    ut: Unscented::new(a, m, &params.ut)?,
-                    h: DMatrix::zeros(m, a),
-                    noise: DMatrix::zeros(m, m),
-                    noise_factor: DMatrix::zeros(m, m),
+                    ut: Unscented::new(a, m, &params.ut, &angles_first(model.depends_on(s), model.n_joints()))?,
+                    message: Message::zeros(a, m),
                     innovation: DVector::zeros(m),
                     innovation_cov: DMatrix::zeros(m, m),
-                    weighted: DMatrix::zeros(m, a),
-                    residual: DVector::zeros(m),
-                    message: Canonical::zeros(a),
-                    sent: false,
+                    cross: DMatrix::zeros(n, m),
+                    conditioner: Conditioner::new(n, m),
                 })
             })
             .collect::<Result<_>>()?;
-        Ok(MessageWorkspace { schedule, belief: Canonical::zeros(n), factor: DMatrix::zeros(n, n), sensors })
+        let sent = Vec::with_capacity(model.n_sensors());
+        Ok(MessageWorkspace { schedule, sensors, scratch: S::default(), prior: Moment::zeros(n), sent })
     }
 }
 
-/// Message from sensor `s` to its joints, linearized at the local belief `ws.local` (moment
-/// form) whose information matrix is `ws.local_info`: the UT update of seed eq. 26-27 as
-/// corrected in seed-notes. With H = P_xz^T Y the pseudo measurement matrix, the message is
-/// I = H^T R^-1 H,  i = H^T R^-1 (z - z^- + H mu).
+/// Linearizes sensor `s` at the marginal of `belief` over its states and writes its message
+/// into `ws.message`; then, unless `keep_message_only`, multiplies it into `belief`, reusing
+/// the transform's moments (S = P_zz + R, C from P_xz) rather than those of the stored form.
 /// Channels that are missing or fail the gate are left out and flagged in `rejected`.
-fn sensor_message(
-    model: &impl MeasurementModel,
+#[allow(clippy::too_many_arguments)]
+fn send<M: MeasurementModel>(
+    model: &M,
     params: &FilterParams,
     s: usize,
     ws: &mut SensorWorkspace,
+    scratch: &mut M::Scratch,
+    belief: &mut Moment,
     z: &[f64],
     warming_up: bool,
     rejected: &mut [bool],
+    keep_message_only: bool,
 ) -> Result<()> {
-    ws.ut.transform(&ws.local.mean, &ws.local.cov, |x, out| model.predict(s, x, out))?;
-    let predicted = &ws.ut.out;
-    tr_mul(&mut ws.h, &predicted.cross, &ws.local_info.info_matrix);
-    ws.noise.copy_from(&predicted.cov);
-    if params.linearization_error {
-        // P_zz - H P H^T = P_zz - H P_xz: what the affine fit does not explain.
-        mul_add(&mut ws.noise, -1.0, &ws.h, &predicted.cross, 1.0);
-        symmetrize(&mut ws.noise);
-    } else {
-        ws.noise.fill(0.0);
-    }
+    belief.marginal_into(&ws.at, &mut ws.local);
+    ws.ut.transform(&ws.local.mean, &ws.local.cov, |x, out| model.predict(s, x, out, scratch))?;
+    let predicted = &mut ws.ut.out;
     ws.innovation_cov.copy_from(&predicted.cov);
     for (k, v) in params.measurement_std[s].iter().enumerate() {
-        ws.noise[(k, k)] += v * v;
         ws.innovation_cov[(k, k)] += v * v;
         ws.innovation[k] = z[k] - predicted.mean[k];
     }
     for (channel, flag) in rejected.iter_mut().enumerate() {
         let row = CHANNEL_DIM * channel;
         let kind = model.channel_kind(s, channel);
-        if gating::reject(params.gating.as_ref(), warming_up, kind, &ws.innovation, &ws.innovation_cov, row) {
-            *flag = true;
-            gating::exclude(&mut ws.innovation, &mut ws.noise, &mut ws.h, true, row);
+        *flag = gating::reject(params.gating.as_ref(), warming_up, kind, &ws.innovation, &ws.innovation_cov, row);
+        if *flag {
+            gating::exclude(&mut ws.innovation, &mut ws.innovation_cov, &mut predicted.cross, false, row);
         }
     }
-    factor(&ws.noise, &mut ws.noise_factor, "measurement noise plus linearization error")?;
-    ws.weighted.copy_from(&ws.h);
-    solve(&ws.noise_factor, &mut ws.weighted);
-    tr_mul_symmetric(&mut ws.message.info_matrix, &ws.h, &ws.weighted);
-    ws.residual.copy_from(&ws.innovation);
-    ws.residual.gemv(1.0, &ws.h, &ws.local.mean, 1.0);
-    ws.message.info_vector.gemv_tr(1.0, &ws.weighted, &ws.residual, 0.0);
-    Ok(())
+    let message = &mut ws.message;
+    ws.ut.linearization(&mut message.h_t);
+    let predicted = &ws.ut.out;
+    // H P_AA H^T = P_xz^T H^T: the part of the reading's spread the affine fit explains.
+    tr_mul(&mut message.noise, &predicted.cross, &message.h_t);
+    symmetrize(&mut message.noise);
+    if params.linearization_error {
+        // R = R_sensor + (P_zz - H P_AA H^T) = S - H P_AA H^T: what the affine fit leaves
+        // unexplained counts as noise, and one message equals the UKF update for this sensor.
+        message.noise.iter_mut().zip(ws.innovation_cov.iter()).for_each(|(r, s)| *r = s - *r);
+    } else {
+        // The unscented information filter of seed eq. 26-27 (Lee 2008): R = R_sensor, so
+        // S = R_sensor + H P_AA H^T.
+        ws.innovation_cov.copy_from(&message.noise);
+        message.noise.fill(0.0);
+        for (k, v) in params.measurement_std[s].iter().enumerate() {
+            message.noise[(k, k)] = v * v;
+            ws.innovation_cov[(k, k)] += v * v;
+        }
+    }
+    // y = nu + H mu_A: the reading as a linear measurement of the states.
+    message.y.copy_from(&ws.innovation);
+    message.y.gemv_tr(1.0, &message.h_t, &ws.local.mean, 1.0);
+    if keep_message_only {
+        return Ok(());
+    }
+    if ws.covers_all {
+        ws.cross.copy_from(&predicted.cross);
+    } else {
+        couple(&belief.cov, &ws.at, &message.h_t, &mut ws.cross);
+    }
+    ws.conditioner.condition(belief, &ws.cross, &ws.innovation_cov, &mut ws.innovation)
 }
 
 /// Updates `state` in place with the reading `z` by passing the messages of the schedule.
-pub fn update(
-    model: &impl MeasurementModel,
+pub fn update<M: MeasurementModel>(
+    model: &M,
     params: &FilterParams,
-    ws: &mut MessageWorkspace,
+    ws: &mut MessageWorkspace<M::Scratch>,
     state: &mut Moment,
     z: &[f64],
     warming_up: bool,
     rejected: &mut [bool],
 ) -> Result<()> {
-    ws.sensors.iter_mut().for_each(|w| w.sent = false);
     rejected.fill(false);
-    state.to_canonical_into(&mut ws.belief, &mut ws.factor)?;
-    // Until the first message arrives the belief is the prior, whose moment form is at hand:
-    // its marginal needs no conversion back from canonical form.
-    let mut belief_is_prior = true;
+    ws.sent.clear();
+    let replacing = ws.schedule.reapply == Reapply::Replace;
+    if replacing {
+        ws.prior.mean.copy_from(&state.mean);
+        ws.prior.cov.copy_from(&state.cov);
+    }
     for &s in &ws.schedule.sensors {
-        let sw = &mut ws.sensors[s];
-        sw.marginalizer.marginalize(&ws.belief, &mut sw.local_info)?;
-        if belief_is_prior {
-            state.marginal_into(sw.marginalizer.keep(), &mut sw.local);
-        } else {
-            sw.local_info.to_moment_into(&mut sw.local, &mut sw.local_factor)?;
-        }
-        belief_is_prior = false;
-        if ws.schedule.reapply == Reapply::Replace && sw.sent {
-            ws.belief.remove(sw.marginalizer.keep(), &sw.message);
-        }
         let offset = model.measurement_offset(s);
         let dim = model.sensor_dim(s);
         let channels = &mut rejected[offset / CHANNEL_DIM..(offset + dim) / CHANNEL_DIM];
-        sensor_message(model, params, s, sw, &z[offset..offset + dim], warming_up, channels)?;
-        ws.belief.absorb(sw.marginalizer.keep(), &sw.message);
-        sw.sent = true;
+        let resent = ws.sent.contains(&s);
+        let replace = replacing && resent;
+        let sw = &mut ws.sensors[s];
+        send(model, params, s, sw, &mut ws.scratch, state, &z[offset..offset + dim], warming_up, channels, replace)?;
+        if !resent {
+            ws.sent.push(s);
+        }
+        if replace {
+            // The belief is rebuilt from the step's prior with every sensor's latest message,
+            // so the replaced one no longer counts.
+            state.mean.copy_from(&ws.prior.mean);
+            state.cov.copy_from(&ws.prior.cov);
+            for &k in ws.sent.iter().filter(|&&k| k != s).chain(std::iter::once(&s)) {
+                let w = &mut ws.sensors[k];
+                w.message.multiply_into(
+                    state,
+                    &w.at,
+                    &mut w.conditioner,
+                    &mut w.cross,
+                    &mut w.innovation_cov,
+                    &mut w.innovation,
+                )?;
+            }
+        }
     }
-    ws.belief.to_moment_into(state, &mut ws.factor)
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// The moment-form product of a belief with a message equals the product of their
+    /// canonical forms (seed eq. 11-12, 16): the identity the estimator rests on.
+    #[test]
+    fn moment_form_product_equals_canonical_product() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let (n, m) = (7, 4);
+        let at = [1, 2, 4, 6];
+        let a = DMatrix::from_fn(n, n, |_, _| rng.random_range(-1.0..1.0));
+        let mut belief = Moment::new(
+            DVector::from_fn(n, |_, _| rng.random_range(-1.0..1.0)),
+            &a * a.transpose() + DMatrix::identity(n, n) * 0.1,
+        );
+        let r = DMatrix::from_fn(m, m, |_, _| rng.random_range(-1.0..1.0));
+        let message = Message {
+            h_t: DMatrix::from_fn(at.len(), m, |_, _| rng.random_range(-1.0..1.0)),
+            noise: &r * r.transpose() + DMatrix::identity(m, m) * 0.2,
+            y: DVector::from_fn(m, |_, _| rng.random_range(-1.0..1.0)),
+        };
+        let mut expected = belief.to_canonical().unwrap();
+        expected.absorb(&at, &message.canonical().unwrap());
+        let expected = expected.to_moment().unwrap();
+        let mut conditioner = Conditioner::new(n, m);
+        let (mut cross, mut s, mut nu) = (DMatrix::zeros(n, m), DMatrix::zeros(m, m), DVector::zeros(m));
+        message.multiply_into(&mut belief, &at, &mut conditioner, &mut cross, &mut s, &mut nu).unwrap();
+        assert!((&belief.mean - &expected.mean).amax() < 1e-10);
+        assert!((&belief.cov - &expected.cov).amax() < 1e-10);
+    }
 }

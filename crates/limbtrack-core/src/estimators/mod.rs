@@ -208,7 +208,7 @@ pub struct Filter<M: MeasurementModel> {
 #[derive(Debug, Clone)]
 enum Workspace<S> {
     Ukf(Box<ukf::UkfWorkspace<S>>),
-    MessagePassing(message_passing::MessageWorkspace),
+    MessagePassing(Box<message_passing::MessageWorkspace<S>>),
 }
 
 impl<M: MeasurementModel> Filter<M> {
@@ -223,13 +223,12 @@ impl<M: MeasurementModel> Filter<M> {
             return Err(Error::Input("initial state has non-finite values".into()));
         }
         crate::gaussian::cholesky_factor(&initial.cov, "initial covariance")?;
-        let workspace =
-            match &algorithm {
-                Algorithm::Ukf => Workspace::Ukf(Box::new(ukf::UkfWorkspace::new(model.as_ref(), &params)?)),
-                Algorithm::MessagePassing(schedule) => Workspace::MessagePassing(
-                    message_passing::MessageWorkspace::new(model.as_ref(), &params, schedule.clone())?,
-                ),
-            };
+        let workspace = match &algorithm {
+            Algorithm::Ukf => Workspace::Ukf(Box::new(ukf::UkfWorkspace::new(model.as_ref(), &params)?)),
+            Algorithm::MessagePassing(schedule) => Workspace::MessagePassing(Box::new(
+                message_passing::MessageWorkspace::new(model.as_ref(), &params, schedule.clone())?,
+            )),
+        };
         let saved = initial.clone();
         let rejected = vec![false; model.measurement_dim() / crate::measurement::CHANNEL_DIM];
         Ok(Filter {

@@ -2,9 +2,8 @@
 
 use super::{gating, FilterParams};
 use crate::error::Result;
-use crate::gaussian::{symmetrize, Moment};
-use crate::linalg::{factor, mul_add, solve};
-use crate::measurement::{MeasurementModel, CHANNEL_DIM};
+use crate::gaussian::{Conditioner, Moment};
+use crate::measurement::{angles_first, MeasurementModel, CHANNEL_DIM};
 use crate::unscented::Unscented;
 use nalgebra::{DMatrix, DVector};
 
@@ -14,27 +13,24 @@ pub struct UkfWorkspace<S> {
     ut: Unscented,
     scratch: S,
     innovation_cov: DMatrix<f64>,
-    innovation_factor: DMatrix<f64>,
-    /// K^T = S^-1 P_xz^T (m x n).
-    gain_t: DMatrix<f64>,
     innovation: DVector<f64>,
+    conditioner: Conditioner,
 }
 
 impl<S: Default> UkfWorkspace<S> {
     pub fn new(model: &impl MeasurementModel, params: &FilterParams) -> Result<Self> {
         let (n, m) = (3 * model.n_blocks(), model.measurement_dim());
+        let blocks: Vec<usize> = (0..model.n_blocks()).collect();
         Ok(UkfWorkspace {
-            ut: Unscented::new(n, m, &params.ut)?,
+            ut: Unscented::new(n, m, &params.ut, &angles_first(&blocks, model.n_joints()))?,
             scratch: S::default(),
             innovation_cov: DMatrix::zeros(m, m),
-            innovation_factor: DMatrix::zeros(m, m),
-            gain_t: DMatrix::zeros(m, n),
             innovation: DVector::zeros(m),
+            conditioner: Conditioner::new(n, m),
         })
     }
 }
 
-/// Updates `state` in place with the stacked reading `z`.
 /// Updates `state` in place with the stacked reading `z`; channels that are missing or fail
 /// the gate are left out and flagged in `rejected` (one flag per channel, model order).
 pub fn update<M: MeasurementModel>(
@@ -73,13 +69,5 @@ pub fn update<M: MeasurementModel>(
             channel += 1;
         }
     }
-    factor(&ws.innovation_cov, &mut ws.innovation_factor, "innovation covariance")?;
-    // K^T from the solve S K^T = P_xz^T, never S^-1 itself.
-    ws.gain_t.tr_copy_from(&predicted.cross);
-    solve(&ws.innovation_factor, &mut ws.gain_t);
-    state.mean.gemv_tr(1.0, &ws.gain_t, &ws.innovation, 1.0);
-    // P <- P - K S K^T = P - P_xz K^T.
-    mul_add(&mut state.cov, -1.0, &predicted.cross, &ws.gain_t, 1.0);
-    symmetrize(&mut state.cov);
-    Ok(())
+    ws.conditioner.condition(state, &predicted.cross, &ws.innovation_cov, &mut ws.innovation)
 }
