@@ -194,3 +194,37 @@ fn sensors_depend_exactly_on_their_ancestors() {
         }
     }
 }
+
+/// The forward pass reuses the poses of postures it has seen; whatever the sequence of calls
+/// (single sensors, all sensors, angles repeated or not, on a branching tree), every reading
+/// must equal that of a pass that starts afresh.
+#[test]
+fn reused_poses_give_the_readings_of_a_fresh_pass() {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let chain = random_chain(&mut rng);
+    let n = chain.n_joints();
+    let m = chain.measurement_dim();
+    let mut scratch = Default::default();
+    let mut state: Vec<f64> = (0..3 * n).map(|_| rng.random_range(-1.0..1.0)).collect();
+    for call in 0..400 {
+        // Change a few entries, angles included, so some poses stay and some do not.
+        for _ in 0..rng.random_range(0..3) {
+            let i = rng.random_range(0..3 * n);
+            state[i] = if rng.random_range(0..2) == 0 { state[i] + 0.3 } else { rng.random_range(-1.0..1.0) };
+        }
+        if call % 3 == 0 {
+            let (mut reused, mut fresh) = (vec![0.0; m], vec![0.0; m]);
+            chain.predict_all(&state, &mut reused, &mut scratch);
+            chain.predict_all(&state, &mut fresh, &mut Default::default());
+            assert_eq!(reused, fresh, "all sensors, call {call}");
+        } else {
+            let s = rng.random_range(0..chain.sensors.len());
+            let sub: Vec<f64> = chain.depends_on(s).iter().flat_map(|&j| state[3 * j..3 * j + 3].to_vec()).collect();
+            let dim = chain.sensors[s].dim();
+            let (mut reused, mut fresh) = (vec![0.0; dim], vec![0.0; dim]);
+            chain.predict(s, &sub, &mut reused, &mut scratch);
+            chain.predict(s, &sub, &mut fresh, &mut Default::default());
+            assert_eq!(reused, fresh, "sensor {s}, call {call}");
+        }
+    }
+}

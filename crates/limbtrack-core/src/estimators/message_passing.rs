@@ -13,7 +13,7 @@
 use super::{gating, FilterParams, Reapply, Schedule};
 use crate::error::Result;
 use crate::gaussian::{symmetrize, Canonical, Conditioner, Moment};
-use crate::linalg::{factor, mul_add, solve, tr_mul};
+use crate::linalg::{factor, gemv, mul_add, solve, tr_mul};
 use crate::measurement::{angles_first, block_indices, MeasurementModel, CHANNEL_DIM};
 use crate::unscented::Unscented;
 use nalgebra::{DMatrix, DVector};
@@ -81,12 +81,19 @@ impl Message {
 
 /// C = P[:, A] H^T (n x m): how each state covaries with the reading under the message.
 fn couple(cov: &DMatrix<f64>, at: &[usize], h_t: &DMatrix<f64>, out: &mut DMatrix<f64>) {
+    let n = cov.nrows();
     out.fill(0.0);
-    for (a, &i) in at.iter().enumerate() {
-        for r in 0..h_t.ncols() {
-            let h = h_t[(a, r)];
-            if h != 0.0 {
-                out.column_mut(r).axpy(h, &cov.column(i), 1.0);
+    let contiguous = at.windows(2).all(|w| w[1] == w[0] + 1);
+    for r in 0..h_t.ncols() {
+        let h_r = h_t.column(r);
+        let column = &mut out.as_mut_slice()[r * n..(r + 1) * n];
+        if contiguous && !at.is_empty() {
+            // The columns of P at A are consecutive: one matrix-vector product.
+            gemv(column, cov.as_slice(), at[0] * n, n, h_r.as_slice(), 1.0);
+        } else {
+            for (a, &i) in at.iter().enumerate() {
+                let h = h_r[a];
+                column.iter_mut().zip(cov.column(i).iter()).for_each(|(c, p)| *c += h * p);
             }
         }
     }
@@ -147,10 +154,11 @@ impl<S: Default> MessageWorkspace<S> {
     }
 }
 
-/// Linearizes sensor `s` at the marginal of `belief` over its states and writes its message
-/// into `ws.message`; then, unless `keep_message_only`, multiplies it into `belief`, reusing
-/// the transform's moments (S = P_zz + R, C from P_xz) rather than those of the stored form.
-/// Channels that are missing or fail the gate are left out and flagged in `rejected`.
+/// Linearizes sensor `s` at the marginal of `belief` over its states; writes its message
+/// into `ws.message` if `keep` (it is needed again when a message is replaced), and
+/// multiplies it into `belief` if `multiply`, reusing the transform's moments (S = P_zz + R,
+/// C from P_xz) rather than those of the stored form. Channels that are missing or fail the
+/// gate are left out and flagged in `rejected`.
 #[allow(clippy::too_many_arguments)]
 fn send<M: MeasurementModel>(
     model: &M,
@@ -162,7 +170,8 @@ fn send<M: MeasurementModel>(
     z: &[f64],
     warming_up: bool,
     rejected: &mut [bool],
-    keep_message_only: bool,
+    keep: bool,
+    multiply: bool,
 ) -> Result<()> {
     belief.marginal_into(&ws.at, &mut ws.local);
     ws.ut.transform(&ws.local.mean, &ws.local.cov, |x, out| model.predict(s, x, out, scratch))?;
@@ -181,29 +190,37 @@ fn send<M: MeasurementModel>(
         }
     }
     let message = &mut ws.message;
-    ws.ut.linearization(&mut message.h_t);
-    let predicted = &ws.ut.out;
-    // H P_AA H^T = P_xz^T H^T: the part of the reading's spread the affine fit explains.
-    tr_mul(&mut message.noise, &predicted.cross, &message.h_t);
-    symmetrize(&mut message.noise);
-    if params.linearization_error {
-        // R = R_sensor + (P_zz - H P_AA H^T) = S - H P_AA H^T: what the affine fit leaves
-        // unexplained counts as noise, and one message equals the UKF update for this sensor.
-        message.noise.iter_mut().zip(ws.innovation_cov.iter()).for_each(|(r, s)| *r = s - *r);
-    } else {
-        // The unscented information filter of seed eq. 26-27 (Lee 2008): R = R_sensor, so
-        // S = R_sensor + H P_AA H^T.
-        ws.innovation_cov.copy_from(&message.noise);
-        message.noise.fill(0.0);
-        for (k, v) in params.measurement_std[s].iter().enumerate() {
-            message.noise[(k, k)] = v * v;
-            ws.innovation_cov[(k, k)] += v * v;
-        }
+    // H is needed to form the message, to reach states outside the sensor's, and for the
+    // innovation covariance without the linearization error; a sensor over all states that
+    // sends once, with it, needs only the transform's moments.
+    if keep || !ws.covers_all || !params.linearization_error {
+        ws.ut.linearization(&mut message.h_t);
     }
-    // y = nu + H mu_A: the reading as a linear measurement of the states.
-    message.y.copy_from(&ws.innovation);
-    message.y.gemv_tr(1.0, &message.h_t, &ws.local.mean, 1.0);
-    if keep_message_only {
+    let predicted = &ws.ut.out;
+    if keep || !params.linearization_error {
+        // H P_AA H^T = P_xz^T H^T: the part of the reading's spread the affine fit explains.
+        tr_mul(&mut message.noise, &predicted.cross, &message.h_t);
+        symmetrize(&mut message.noise);
+        if params.linearization_error {
+            // R = R_sensor + (P_zz - H P_AA H^T) = S - H P_AA H^T: what the affine fit leaves
+            // unexplained counts as noise, and one message equals the UKF update for this
+            // sensor.
+            message.noise.iter_mut().zip(ws.innovation_cov.iter()).for_each(|(r, s)| *r = s - *r);
+        } else {
+            // The unscented information filter of seed eq. 26-27 (Lee 2008): R = R_sensor, so
+            // S = R_sensor + H P_AA H^T.
+            ws.innovation_cov.copy_from(&message.noise);
+            message.noise.fill(0.0);
+            for (k, v) in params.measurement_std[s].iter().enumerate() {
+                message.noise[(k, k)] = v * v;
+                ws.innovation_cov[(k, k)] += v * v;
+            }
+        }
+        // y = nu + H mu_A: the reading as a linear measurement of the states.
+        message.y.copy_from(&ws.innovation);
+        message.y.gemv_tr(1.0, &message.h_t, &ws.local.mean, 1.0);
+    }
+    if !multiply {
         return Ok(());
     }
     if ws.covers_all {
@@ -238,7 +255,8 @@ pub fn update<M: MeasurementModel>(
         let resent = ws.sent.contains(&s);
         let replace = replacing && resent;
         let sw = &mut ws.sensors[s];
-        send(model, params, s, sw, &mut ws.scratch, state, &z[offset..offset + dim], warming_up, channels, replace)?;
+        let reading = &z[offset..offset + dim];
+        send(model, params, s, sw, &mut ws.scratch, state, reading, warming_up, channels, replacing, !replace)?;
         if !resent {
             ws.sent.push(s);
         }
