@@ -193,6 +193,21 @@ pub fn whiten_columns(l: &DMatrix<f64>, c: &mut DMatrix<f64>) {
     }
 }
 
+/// c <- c L^-1 for `c` (n x m) and a factor of m x m: column k of the result is
+/// (c_k - sum_{i>k} L[i,k] result_i) / L[k,k], from the last column back. After
+/// [`whiten_columns`] it completes c (L L^T)^-1.
+pub fn unwhiten_columns(l: &DMatrix<f64>, c: &mut DMatrix<f64>) {
+    let (n, m) = (c.nrows(), l.nrows());
+    for k in (0..m).rev() {
+        let below_k = &l.as_slice()[k * m + k + 1..(k + 1) * m];
+        let (head, done) = c.as_mut_slice().split_at_mut((k + 1) * n);
+        let column = &mut head[k * n..];
+        gemv(column, done, 0, n, below_k, -1.0);
+        let inv = 1.0 / l[(k, k)];
+        column.iter_mut().for_each(|v| *v *= inv);
+    }
+}
+
 /// c <- c - w w^T (c symmetric n x n, w n x m) on the lower triangle, then mirrored, so the
 /// result is exactly symmetric; `row` is storage for m values.
 pub fn sub_outer(c: &mut DMatrix<f64>, w: &DMatrix<f64>, row: &mut [f64]) {

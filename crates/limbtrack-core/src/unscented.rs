@@ -4,7 +4,7 @@
 
 use crate::error::{Error, Result};
 use crate::gaussian::Moment;
-use crate::linalg::{factor, gemv, solve};
+use crate::linalg::{factor, gemv, unwhiten_columns, whiten_columns};
 use nalgebra::{DMatrix, DVector};
 
 /// Sigma-point scaling: spread `alpha`, prior-shape `beta`, secondary scaling `kappa`.
@@ -100,9 +100,9 @@ pub struct Unscented {
     spread_readings: DMatrix<f64>,
     /// P_zz row storage, one value per point.
     row: Vec<f64>,
-    /// P_xz^T in factor order (m x n), and P_xz in factor order (n x m).
+    /// P_xz^T in factor order (m x n), and storage of its size.
     cross_t: DMatrix<f64>,
-    cross_permuted: DMatrix<f64>,
+    solved: DMatrix<f64>,
     pub out: Transformed,
 }
 
@@ -129,7 +129,7 @@ impl Unscented {
             spread_readings: DMatrix::zeros(m, n),
             row: vec![0.0; count],
             cross_t: DMatrix::zeros(m, n),
-            cross_permuted: DMatrix::zeros(n, m),
+            solved: DMatrix::zeros(m, n),
             out: Transformed { mean: DVector::zeros(m), cov: DMatrix::zeros(m, m), cross: DMatrix::zeros(n, m) },
         })
     }
@@ -200,10 +200,9 @@ impl Unscented {
             column.fill(0.0);
             gemv(column, self.spread_readings.as_slice(), 0, m, row_i, scale);
         }
-        self.cross_permuted.tr_copy_from(&self.cross_t);
         for (a, &i) in self.order.iter().enumerate() {
             for r in 0..m {
-                self.out.cross[(i, r)] = self.cross_permuted[(a, r)];
+                self.out.cross[(i, r)] = self.cross_t[(r, a)];
             }
         }
         Ok(())
@@ -211,13 +210,14 @@ impl Unscented {
 
     /// H^T = P^-1 P_xz (n x m) of the last transform: the statistical linearization
     /// z ~ H x + b that the sigma points fit (the pseudo measurement matrix of seed eq. 26),
-    /// solved with the transform's own factor of P. Once per transform: it consumes the
-    /// transform's P_xz in factor order.
+    /// solved with the transform's own factor of P, as H = P_xz^T L^-T L^-1.
     pub fn linearization(&mut self, h_t: &mut DMatrix<f64>) {
-        solve(&self.sqrt, &mut self.cross_permuted);
+        self.solved.copy_from(&self.cross_t);
+        whiten_columns(&self.sqrt, &mut self.solved);
+        unwhiten_columns(&self.sqrt, &mut self.solved);
         for (a, &i) in self.order.iter().enumerate() {
             for r in 0..self.out.mean.len() {
-                h_t[(i, r)] = self.cross_permuted[(a, r)];
+                h_t[(i, r)] = self.solved[(r, a)];
             }
         }
     }

@@ -60,22 +60,30 @@ impl Message {
         nu: &mut DVector<f64>,
     ) -> Result<()> {
         couple(&belief.cov, at, &self.h_t, cross);
-        s.copy_from(&self.noise);
-        for (a, &i) in at.iter().enumerate() {
+        let n = belief.dim();
+        // S = R + H C_A and nu = y - H mu_A, each entry a dot product of a column of H^T with
+        // the entries at A of a column of C or of the mean.
+        for c in 0..s.ncols() {
+            let cross_c = &cross.as_slice()[c * n..(c + 1) * n];
             for r in 0..s.nrows() {
-                for c in 0..s.ncols() {
-                    s[(r, c)] += self.h_t[(a, r)] * cross[(i, c)];
-                }
+                s[(r, c)] = self.noise[(r, c)] + dot_at(self.h_t.column(r).as_slice(), cross_c, at);
             }
         }
         symmetrize(s);
-        nu.copy_from(&self.y);
-        for (a, &i) in at.iter().enumerate() {
-            for r in 0..nu.len() {
-                nu[r] -= self.h_t[(a, r)] * belief.mean[i];
-            }
+        for r in 0..nu.len() {
+            nu[r] = self.y[r] - dot_at(self.h_t.column(r).as_slice(), belief.mean.as_slice(), at);
         }
         conditioner.condition(belief, cross, s, nu)
+    }
+}
+
+/// sum_a h[a] v[at[a]].
+fn dot_at(h: &[f64], v: &[f64], at: &[usize]) -> f64 {
+    match at.first() {
+        Some(&first) if at.windows(2).all(|w| w[1] == w[0] + 1) => {
+            h.iter().zip(&v[first..first + at.len()]).map(|(a, b)| a * b).sum()
+        }
+        _ => h.iter().zip(at).map(|(a, &i)| a * v[i]).sum(),
     }
 }
 
