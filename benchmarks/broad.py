@@ -27,7 +27,8 @@ def main() -> int:
         "--gate", type=float, help="turn on the tracker's innovation gate with this probability"
     )
     parser.add_argument(
-        "--gyr-bias-walk", type=float, help="turn on gyroscope-bias states (rad/s/sqrt(s))"
+        "--gyr-bias-walk", type=float, default=0.0,
+        help="gyroscope-bias states with this walk (rad/s/sqrt(s); default 0: none)"
     )
     parser.add_argument(
         "--gyr-bias-std", type=float, help="initial std of the bias states (rad/s)"

@@ -21,14 +21,18 @@ import limbtrack
 from limbtrack import _core
 
 ESTIMATORS = ("ukf", "s2s1", "s2s1s2", "s2s1s2-replace")
+#: The seed's model, which the tables here measure: no gyroscope-bias states (the trackers'
+#: default has them; `speed.py` times that too).
+SEED_MODEL = {"gyr_bias_walk": 0.0}
 
 
 def batch_us(model: _core.Model, name: str, t: np.ndarray, z: np.ndarray, repeats: int,
              params: dict | None = None) -> tuple[float, np.ndarray]:
-    """Best microseconds per sample of `Tracker.run` over `repeats` runs, and its estimate."""
+    """Best microseconds per sample of `Tracker.run` over `repeats` runs, and its estimate;
+    `params` go on top of the seed's model."""
     best = np.inf
     for _ in range(repeats):
-        tracker = _core.Tracker(model, name, params)
+        tracker = _core.Tracker(model, name, {**SEED_MODEL, **(params or {})})
         start = time.perf_counter()
         mean, _ = tracker.run(t, z)
         best = min(best, time.perf_counter() - start)
@@ -37,8 +41,9 @@ def batch_us(model: _core.Model, name: str, t: np.ndarray, z: np.ndarray, repeat
 
 def streaming_us(model: _core.Model, name: str, t: np.ndarray, z: np.ndarray,
                  params: dict | None = None) -> float:
-    """Microseconds per sample of `Tracker.step`, one Python call per sample."""
-    tracker = _core.Tracker(model, name, params)
+    """Microseconds per sample of `Tracker.step`, one Python call per sample; `params` go on
+    top of the seed's model."""
+    tracker = _core.Tracker(model, name, {**SEED_MODEL, **(params or {})})
     rows = list(z)
     start = time.perf_counter()
     for tk, zk in zip(t.tolist(), rows, strict=True):
@@ -62,7 +67,7 @@ def main() -> None:
         t, z, truth = _core.simulate(model, args.scenario, args.duration, 100.0, seed)
         samples += len(t)
         for name in ESTIMATORS:
-            tracker = _core.Tracker(model, name)
+            tracker = _core.Tracker(model, name, SEED_MODEL)
             start = time.perf_counter()
             mean, _ = tracker.run(t, z)
             seconds[name] += time.perf_counter() - start

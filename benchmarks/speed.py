@@ -33,7 +33,7 @@ import tempfile
 import time
 
 import numpy as np
-from estimators import ESTIMATORS, batch_us, streaming_us
+from estimators import ESTIMATORS, SEED_MODEL, batch_us, streaming_us
 from machine import describe, load
 
 import limbtrack
@@ -150,15 +150,15 @@ def _peak_growth(kind: str, data: str) -> tuple[float, float, int]:
     before = peak_resident_bytes()
     start = time.perf_counter()
     if kind == "track":
-        estimate = limbtrack.track(model, recording, "s2s1s2")
+        estimate = limbtrack.track(model, recording, "s2s1s2", SEED_MODEL)
         kept = estimate.mean.nbytes + estimate.std.nbytes
     elif kind == "chunks":
-        tracker = _core.Tracker(model, "s2s1s2")
+        tracker = _core.Tracker(model, "s2s1s2", SEED_MODEL)
         for first in range(0, len(t), CHUNK_SIZE):
             tracker.run(t[first:first + CHUNK_SIZE], z[first:first + CHUNK_SIZE])
         kept = 0
     else:
-        mean, std = _core.Tracker(model, "s2s1s2").run(t, z)
+        mean, std = _core.Tracker(model, "s2s1s2", SEED_MODEL).run(t, z)
         kept = mean.nbytes + std.nbytes
     seconds = time.perf_counter() - start
     return float(peak_resident_bytes() - before), seconds, kept
@@ -193,6 +193,11 @@ def short_table(model: _core.Model, t: np.ndarray, z: np.ndarray, truth: np.ndar
     print("| us/sample, streaming | " + " | ".join(f"{v:.2f}" for v in streaming) + " |")
     print("| q RMSE [rad] | " + " | ".join(
         f"{q_rmse(batch[e][1], truth, model.n_joints):.5f}" for e in ESTIMATORS) + " |")
+    # The trackers' default adds a gyroscope-bias state per sensor: 21 states, not 15.
+    biased = {name: batch_us(model, name, t, z, repeats, {"gyr_bias_walk": 1e-4})[0]
+              for name in ESTIMATORS}
+    print("| us/sample, batch, with gyroscope-bias states (the default) | "
+          + " | ".join(f"{biased[e]:.2f}" for e in ESTIMATORS) + " |")
     return {name: batch[name][0] for name in ESTIMATORS}
 
 

@@ -54,3 +54,20 @@ def test_gyro_bias_states_reach_the_core():
         TrackerParams(gyr_bias_walk=-1e-3)
     with pytest.raises(ValueError, match="gyr_bias_std"):
         TrackerParams(gyr_bias_std=0.0)
+
+
+def test_gyro_bias_states_are_on_by_default_and_zero_turns_them_off():
+    import numpy as np
+
+    import limbtrack
+    from limbtrack._core import Tracker
+
+    model = limbtrack.load_model("arm5")
+    rec, _ = limbtrack.simulate(model, duration=1.0, seed=0)
+    _, _, bias = Tracker(model, "ukf").run(rec.t, rec.z, bias=True)
+    assert bias.shape == (len(rec.t), 6)  # 3 axes for each of the two gyroscopes
+    assert np.isfinite(bias).all()
+    _, _, none = Tracker(model, "ukf", {"gyr_bias_walk": 0.0}).run(rec.t, rec.z, bias=True)
+    assert none.shape[1] == 0
+    with pytest.raises(ValueError, match="gyr_bias_walk"):
+        Tracker(model, "ukf", {"gyr_bias_walk": -1.0})

@@ -52,8 +52,13 @@ def test_arm5_without_magnetometer_tracks_a_plausible_elbow() -> None:
                 model, sensor, np.zeros(5), acc[sensor][still], "q4", sign * axis
             )
             m = with_sensor_rotation(m, sensor, rotation)
+        # The bias is calibrated from the N-pose; the online bias states, on by default,
+        # measured worse here (the elbow runs past 180 degrees), so they are off.
         est = limbtrack.track(
-            m, calibrated, "s2s1s2-replace", {"acc_noise": 1.0, "init_window": 3.0}
+            m,
+            calibrated,
+            "s2s1s2-replace",
+            {"acc_noise": 1.0, "init_window": 3.0, "gyr_bias_walk": 0.0},
         )
         runs.append(est)
     est = max(runs, key=lambda e: float(np.median(e.q[:, 3])))

@@ -190,9 +190,10 @@ class BroadSettings:
     remains after the low-pass, the gyroscope's the residual bias.
 
     The core's innovation gate (``params.gate``) and gyroscope-bias states
-    (``params.gyr_bias_walk``) are off by default because on these trials they measured worse
-    (docs/results.md): the gate tests every channel, the gyroscope's included, and once a
-    disturbance has pushed the state off it keeps rejecting good readings; the bias states
+    (``params.gyr_bias_walk``, on by default elsewhere) are off here because on these
+    trials they measured worse (docs/results.md): the gate tests every channel, the
+    gyroscope's included, and once a disturbance has pushed the state off it keeps rejecting
+    good readings; the bias states
     take the unmodelled linear acceleration and field disturbances for bias. The magnetometer
     is instead checked against the start's field norm and dip, which does not depend on the
     state and so cannot lock out.
@@ -203,7 +204,7 @@ class BroadSettings:
     algorithm: str = "ukf"
     params: TrackerParams = field(
         default_factory=lambda: TrackerParams(
-            gyr_noise=0.005, acc_noise=0.2, mag_noise=0.05, process_noise=1e6
+            gyr_noise=0.005, acc_noise=0.2, mag_noise=0.05, process_noise=1e6, gyr_bias_walk=0.0
         )
     )
     #: Time constant of the gyroscope-stabilized low-pass of the accelerometer [s] (0: off).

@@ -223,9 +223,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="leave out an accelerometer or magnetometer reading whose innovation "
                      "fails a chi-square test passed by a consistent reading with probability P "
                      "(e.g. 0.9999); default: every reading is used")
-    trk.add_argument("--gyr-bias-walk", type=_positive, metavar="RATE",
-                     help="estimate a slowly varying gyroscope bias per sensor, random walk "
-                     "rad/s/sqrt(s) (e.g. 1e-3); default: no bias states, as in the paper")
+    trk.add_argument("--gyr-bias-walk", type=float, metavar="RATE",
+                     help="random walk of the gyroscope bias estimated per sensor, "
+                     "rad/s/sqrt(s) (default 1e-4); 0: no bias states, as in the paper")
     trk.add_argument("-o", "--output", metavar="EST.csv|DIR",
                      help="where to write the estimate (default: standard output); for "
                      "several recordings, the folder for their estimates (created if needed; "

@@ -387,7 +387,9 @@ def _tracker_params(
         x0 = np.zeros_like(truth0)
         x0[:n] = truth0[:n] + condition.init_error * signs
         start = {"init": "state", "x0": x0}
+    # The seed's model, without gyroscope-bias states, as Table I is.
     return TrackerParams(
+        gyr_bias_walk=0.0,
         process_noise=condition.process_noise,
         gyr_noise=told.get("gyr"),
         acc_noise=told.get("acc"),

@@ -81,17 +81,22 @@ class TrackerParams:
     #: ``"error"`` (default): a NaN or infinite reading stops tracking with an error naming
     #: it; ``"skip"``: its channel is left out of that sample's update and reported.
     missing: Literal["error", "skip"] | None = None
-    #: Random walk of the gyroscope bias, rad/s/sqrt(s): a positive value adds a bias state
-    #: (3 axes) for each sensor with a gyroscope, estimated online alongside the joints; None
-    #: (default) leaves the bias out of the model, as the seed paper does.
+    #: Random walk of the gyroscope bias, rad/s/sqrt(s). Each sensor with a gyroscope has a
+    #: bias state (3 axes) estimated online alongside the joints, with this walk (None: the
+    #: default, 1e-4); 0 leaves the bias out of the model, as the seed paper does.
     gyr_bias_walk: float | None = None
     #: Initial standard deviation of each bias state, rad/s (default 0.05, above a MEMS
     #: gyroscope's typical offset of about 0.02 rad/s).
     gyr_bias_std: float | None = None
 
     def __post_init__(self) -> None:
-        for name in ("gyr_noise", "acc_noise", "mag_noise", "gyr_bias_walk", "gyr_bias_std"):
+        for name in ("gyr_noise", "acc_noise", "mag_noise", "gyr_bias_std"):
             _check_positive(name, getattr(self, name))
+        walk = self.gyr_bias_walk
+        if walk is not None and not (math.isfinite(walk) and walk >= 0):
+            raise ValueError(
+                f"gyr_bias_walk must be >= 0 rad/s/sqrt(s) (0: no bias states), not {walk!r}"
+            )
         if self.init_window is not None and not (
             math.isfinite(self.init_window) and self.init_window >= 0
         ):

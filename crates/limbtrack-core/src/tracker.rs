@@ -35,6 +35,12 @@ pub struct InitStd {
     pub bias: f64,
 }
 
+/// Default random walk of a gyroscope bias [rad/s/sqrt(s)], for front ends that estimate
+/// the biases unless told not to: on simulated arm5 recordings with 0.02 rad/s biases it gave
+/// the lowest joint error of the walks tried (1e-4 to 1e-3; docs/results.md), and it is of
+/// the order of a MEMS gyroscope's bias instability.
+pub const DEFAULT_GYR_BIAS_WALK: f64 = 1e-4;
+
 /// Default initial standard deviation of a gyroscope bias [rad/s]: a few times the bias of a
 /// typical MEMS gyroscope after power-up (about 0.02 rad/s).
 pub const DEFAULT_BIAS_STD: f64 = 0.05;

@@ -6,7 +6,9 @@ use limbtrack_core::kinematics::{Channel, JointState};
 use limbtrack_core::measurement::MeasurementModel;
 use limbtrack_core::model::BUILTIN_MODELS;
 use limbtrack_core::simulate::{simulate as simulate_core, GyroBias, MagDistortion, Scenario, SimulationParams};
-use limbtrack_core::tracker::{csv_order, Init, InitStd, Outputs, Tracker, DEFAULT_BIAS_STD, DEFAULT_INIT_WINDOW};
+use limbtrack_core::tracker::{
+    csv_order, Init, InitStd, Outputs, Tracker, DEFAULT_BIAS_STD, DEFAULT_GYR_BIAS_WALK, DEFAULT_INIT_WINDOW,
+};
 use limbtrack_core::{imu, Error, FilterParams, Model};
 use nalgebra::{DVector, Matrix3, Vector3};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
@@ -265,7 +267,14 @@ fn tracker_params(model: &Model, params: Option<&Bound<'_, PyDict>>) -> PyResult
     if let Some(v) = get(params, "linearization_error")? {
         filter.linearization_error = v;
     }
-    if let Some(walk) = get::<f64>(params, "gyr_bias_walk")? {
+    // Bias states are on unless the walk is 0, which gives the seed paper's model.
+    let walk = get::<f64>(params, "gyr_bias_walk")?.unwrap_or(DEFAULT_GYR_BIAS_WALK);
+    if !(walk.is_finite() && walk >= 0.0) {
+        return Err(input_error(format!(
+            "parameter 'gyr_bias_walk': expected a random walk >= 0 rad/s/sqrt(s) (0: no bias states), got {walk}"
+        )));
+    }
+    if walk > 0.0 {
         let gyroscopes = model.chain.sensors.iter().filter(|s| s.channels.contains(&Channel::Gyr)).count();
         filter.walk_psd = vec![walk * walk; gyroscopes];
     }
