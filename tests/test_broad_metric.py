@@ -111,3 +111,21 @@ def test_evaluate_reference_from_the_command_line(
     )
     out = capsys.readouterr().out
     assert "heading 5.000 deg, inclination 3.000 deg (200 samples" in out
+
+
+def test_carried_ahead_turns_by_the_body_rate_over_the_latency():
+    from limbtrack.broad import carried_ahead, orientation_errors
+    from limbtrack.orientation import quat_about, quat_mul
+
+    # A constant rate about a tilted body axis: the orientation 5 ms later is known exactly.
+    axis = np.array([0.3, -0.4, 0.866])
+    axis /= np.linalg.norm(axis)
+    rate, latency = 2.0, 0.005
+    t = np.linspace(0.0, 1.0, 50)
+    start = quat_about([1.0, 0.0, 0.0], 0.7)
+    now = quat_mul(np.repeat(start[None], len(t), axis=0), quat_about(axis, rate * t))
+    later = quat_mul(np.repeat(start[None], len(t), axis=0), quat_about(axis, rate * (t + latency)))
+    ahead = carried_ahead(now, np.repeat((rate * axis)[None], len(t), axis=0), latency)
+    assert np.degrees(orientation_errors(ahead, later).total).max() < 1e-9
+    assert np.degrees(orientation_errors(now, later).total).min() > 0.5
+    assert np.allclose(carried_ahead(now, np.zeros((len(t), 3)), latency), now, atol=1e-15)

@@ -117,3 +117,24 @@ def test_progress_bar_stays_off_without_a_terminal(arm5, session, capsys):
 
 def test_tracker_is_reexported():
     assert limbtrack.tracking.Tracker is limbtrack.Tracker
+
+
+def test_latency_reports_the_state_predicted_ahead():
+    import limbtrack
+    from limbtrack._core import Tracker
+
+    model = limbtrack.load_model("arm5")
+    rec, _ = limbtrack.simulate(model, duration=5.0, seed=1)
+    dt = float(rec.t[1] - rec.t[0])
+    now = Tracker(model, "ukf").run(rec.t, rec.z)[0]
+    ahead = Tracker(model, "ukf", {"latency": dt}).run(rec.t, rec.z)[0]
+    q = slice(0, model.n_joints)
+    settled = slice(100, None)
+    # Predicted one step ahead, the estimate lands on the next sample's filtered estimate,
+    # much closer than the estimate of its own sample is.
+    miss = np.abs(ahead[:-1, q] - now[1:, q])[settled].mean()
+    step = np.abs(now[:-1, q] - now[1:, q])[settled].mean()
+    assert miss < 0.1 * step
+    assert np.array_equal(Tracker(model, "ukf", {"latency": 0.0}).run(rec.t, rec.z)[0], now)
+    with pytest.raises(ValueError, match="latency"):
+        Tracker(model, "ukf", {"latency": -1.0})

@@ -34,6 +34,7 @@ from limbtrack.evaluation import text_table
 from limbtrack.io import Recording
 from limbtrack.orientation import (
     earth_from_base,
+    quat_about,
     quat_mul,
     quat_normalize,
     quat_to_matrix,
@@ -49,6 +50,7 @@ __all__ = [
     "BroadSettings",
     "OrientationErrors",
     "OrientationScore",
+    "carried_ahead",
     "gimbal_lock_fraction",
     "orientation_errors",
     "run_benchmark",
@@ -181,6 +183,13 @@ def gimbal_lock_fraction(model: Model, reference: Reference, within_deg: float =
     return float(np.mean(np.abs(seen @ first_axis) > math.cos(math.radians(within_deg))))
 
 
+#: The IMU's readings lag BROAD's optical reference by about a sample (285.7 Hz): shifting
+#: either limbtrack's or VQF's estimate by one sample lowers both errors on the fast trials
+#: (docs/results.md). limbtrack reports its estimates this far ahead (``latency``); the table
+#: also scores VQF's carried ahead as far with its own gyroscope, for a like comparison.
+LATENCY = 0.0035
+
+
 @dataclass(frozen=True)
 class BroadSettings:
     """How limbtrack is run on a BROAD trial; one setting for every trial.
@@ -204,7 +213,12 @@ class BroadSettings:
     algorithm: str = "ukf"
     params: TrackerParams = field(
         default_factory=lambda: TrackerParams(
-            gyr_noise=0.005, acc_noise=0.2, mag_noise=0.05, process_noise=1e6, gyr_bias_walk=0.0
+            gyr_noise=0.005,
+            acc_noise=0.2,
+            mag_noise=0.05,
+            process_noise=1e6,
+            gyr_bias_walk=0.0,
+            latency=LATENCY,
         )
     )
     #: Time constant of the gyroscope-stabilized low-pass of the accelerometer [s] (0: off).
@@ -326,6 +340,15 @@ def track_trial(trial: BroadTrial, settings: BroadSettings | None = None) -> Tri
     )
 
 
+def carried_ahead(quat: np.ndarray, gyr: np.ndarray, latency: float) -> np.ndarray:
+    """``earth_from_sensor`` quaternions (N, 4) turned on by each sample's body rate (N, 3)
+    over ``latency`` seconds: an orientation estimate compensated for the readings' latency."""
+    rotvec = np.asarray(gyr, dtype=np.float64) * latency
+    angle = np.linalg.norm(rotvec, axis=1)
+    axis = np.where(angle[:, None] > 0, rotvec, np.array([0.0, 0.0, 1.0]))
+    return quat_normalize(quat_mul(quat, quat_about(axis, angle)))
+
+
 def vqf_orientation(trial: BroadTrial, magnetometer: bool = True) -> np.ndarray:
     """VQF's orientation estimate (``earth_from_sensor``, ENU) with its default parameters at
     the trial's rate. Needs the ``vqf`` package (``pip install 'limbtrack[benchmark]'``)."""
@@ -355,6 +378,7 @@ BENCHMARK_COLUMNS = (
     "vqf_total_deg",
     "vqf_heading_deg",
     "vqf_inclination_deg",
+    "vqf_ahead_total_deg",
     "mag_rejected",
     "acc_rejected",
     "gyr_rejected",
@@ -371,6 +395,8 @@ class BroadResult:
     disturbed: bool
     limbtrack: OrientationScore
     vqf: OrientationScore
+    #: VQF's estimate carried ahead by limbtrack's latency with the gyroscope.
+    vqf_ahead: OrientationScore
     #: Fractions of the samples in which the magnetometer (field check or gate), the
     #: accelerometer and the gyroscope (gate) were left out.
     mag_rejected: float
@@ -395,6 +421,7 @@ class BroadResult:
             "vqf_total_deg": self.vqf.total_deg,
             "vqf_heading_deg": self.vqf.heading_deg,
             "vqf_inclination_deg": self.vqf.inclination_deg,
+            "vqf_ahead_total_deg": self.vqf_ahead.total_deg,
             "mag_rejected": self.mag_rejected,
             "acc_rejected": self.acc_rejected,
             "gyr_rejected": self.gyr_rejected,
@@ -432,10 +459,14 @@ def run_benchmark(
         trial = load_broad(path)
         run = track_trial(trial, settings)
         vqf = vqf_orientation(trial, magnetometer)
+        rec = trial.recording
+        gyr = rec.z[:, _block(rec, "imu", "gyr")]
+        vqf_ahead = carried_ahead(vqf, gyr, settings.params.latency or 0.0)
         ref = trial.reference
         scored = ref.valid & (ref.movement if ref.movement is not None else True)
         lt_score = score_orientation(run.quat, ref, align_heading_first=not magnetometer)
         vqf_score = score_orientation(vqf, ref, align_heading_first=not magnetometer)
+        vqf_ahead_score = score_orientation(vqf_ahead, ref, align_heading_first=not magnetometer)
         lt_quat = (
             run.quat
             if magnetometer
@@ -451,6 +482,7 @@ def run_benchmark(
             disturbed=trial.disturbed,
             limbtrack=lt_score,
             vqf=vqf_score,
+            vqf_ahead=vqf_ahead_score,
             mag_rejected=float(run.mag_rejected.mean()),
             acc_rejected=float(run.acc_rejected.mean()),
             gyr_rejected=float(run.gyr_rejected.mean()),
@@ -504,7 +536,10 @@ def benchmark_and_report(
 def format_table(results: list[BroadResult]) -> str:
     """The per-trial table (RMSE in degrees) with the means over undisturbed, disturbed and all
     trials."""
-    head = ("trial", "limbtrack total", "heading", "incl.", "VQF total", "heading", "incl.")
+    head = (
+        "trial", "limbtrack total", "heading", "incl.", "VQF total", "heading", "incl.",
+        "VQF ahead",
+    )
     rows = [
         (
             r.trial,
@@ -517,6 +552,7 @@ def format_table(results: list[BroadResult]) -> str:
                     r.vqf.total_deg,
                     r.vqf.heading_deg,
                     r.vqf.inclination_deg,
+                    r.vqf_ahead.total_deg,
                 )
             ),
         )
@@ -539,6 +575,7 @@ def format_table(results: list[BroadResult]) -> str:
                     m.vqf.total_deg,
                     m.vqf.heading_deg,
                     m.vqf.inclination_deg,
+                    m.vqf_ahead.total_deg,
                 ]
                 for m in members
             ],

@@ -226,6 +226,9 @@ def build_parser() -> argparse.ArgumentParser:
     trk.add_argument("--gyr-bias-walk", type=float, metavar="RATE",
                      help="random walk of the gyroscope bias estimated per sensor, "
                      "rad/s/sqrt(s) (default 1e-4); 0: no bias states, as in the paper")
+    trk.add_argument("--latency", type=float, metavar="S",
+                     help="how long the readings lag the motion, s (sensor filtering, clock "
+                     "offset): estimates are predicted this far ahead; default 0")
     trk.add_argument("-o", "--output", metavar="EST.csv|DIR",
                      help="where to write the estimate (default: standard output); for "
                      "several recordings, the folder for their estimates (created if needed; "
@@ -425,7 +428,7 @@ def _track(args: argparse.Namespace) -> int:
         process_noise=args.process_noise, gyr_noise=args.gyr_noise,
         acc_noise=args.acc_noise, mag_noise=args.mag_noise, schedule=args.schedule,
         reapply=args.reapply, init=args.init, init_window=args.init_window,
-        gate=args.gate, gyr_bias_walk=args.gyr_bias_walk,
+        gate=args.gate, gyr_bias_walk=args.gyr_bias_walk, latency=args.latency,
     )
     model = load_model(args.model)
     if args.schedule is not None:

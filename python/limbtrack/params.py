@@ -88,10 +88,16 @@ class TrackerParams:
     #: Initial standard deviation of each bias state, rad/s (default 0.05, above a MEMS
     #: gyroscope's typical offset of about 0.02 rad/s).
     gyr_bias_std: float | None = None
+    #: How long the readings lag the motion, s (an IMU's internal filtering, a clock offset):
+    #: each estimate is the filtered state predicted this far ahead by the process model, so
+    #: that it refers to its sample's time. None or 0 (default): no compensation.
+    latency: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("gyr_noise", "acc_noise", "mag_noise", "gyr_bias_std"):
             _check_positive(name, getattr(self, name))
+        if self.latency is not None and not (math.isfinite(self.latency) and self.latency >= 0):
+            raise ValueError(f"latency must be >= 0 s, not {self.latency!r}")
         walk = self.gyr_bias_walk
         if walk is not None and not (math.isfinite(walk) and walk >= 0):
             raise ValueError(

@@ -4,7 +4,7 @@
 
 use crate::error::{Error, Result};
 use crate::estimators::init::{rest_directions, static_posture};
-use crate::estimators::{Algorithm, Filter, FilterParams};
+use crate::estimators::{process, Algorithm, Filter, FilterParams};
 use crate::gaussian::Moment;
 use crate::imu::ImuGraph;
 use crate::measurement::{MeasurementModel, CHANNEL_DIM};
@@ -106,6 +106,10 @@ pub struct Tracker {
     columns: Vec<String>,
     /// Treat non-finite readings as missing (left out of the update) instead of an error.
     skip_missing: bool,
+    /// How long the readings lag the motion [s]; the estimates are reported this far ahead.
+    latency: f64,
+    /// The state predicted `latency` ahead, when reported.
+    ahead: Moment,
 }
 
 impl Tracker {
@@ -138,6 +142,7 @@ impl Tracker {
             _ => {}
         }
         let columns = model.measurement_columns();
+        let ahead = Moment::zeros(3 * graph.n_blocks());
         Ok(Tracker {
             model,
             graph,
@@ -149,6 +154,8 @@ impl Tracker {
             samples_seen: 0,
             columns,
             skip_missing: false,
+            latency: 0.0,
+            ahead,
         })
     }
 
@@ -156,6 +163,18 @@ impl Tracker {
     /// (reported as rejected) instead of stopping with an error.
     pub fn set_skip_missing(&mut self, skip: bool) {
         self.skip_missing = skip;
+    }
+
+    /// Sensor latency compensation: when the readings lag the motion by `latency` seconds
+    /// (an IMU's internal filtering, a clock offset), each estimate is the filtered state
+    /// predicted that far ahead by the process model, mean and covariance, so it refers to
+    /// the sample's time stamp. The filter itself is unchanged. 0 turns it off.
+    pub fn set_latency(&mut self, latency: f64) -> Result<()> {
+        if !(latency.is_finite() && latency >= 0.0) {
+            return Err(Error::Input(format!("latency must be >= 0 s, got {latency}")));
+        }
+        self.latency = latency;
+        Ok(())
     }
 
     pub fn model(&self) -> &Model {
@@ -278,7 +297,18 @@ impl Tracker {
             self.samples_seen += 1;
             if let Some(out) = &mut out {
                 let filter = self.filter.as_ref().expect("initialized");
-                let state = filter.state();
+                let mut state = filter.state();
+                if self.latency > 0.0 {
+                    let (ahead, params) = (&mut self.ahead, filter.params());
+                    ahead.mean.copy_from(&state.mean);
+                    ahead.cov.copy_from(&state.cov);
+                    process::predict_mean(&mut ahead.mean, self.latency, n);
+                    process::predict_covariance(&mut ahead.cov, self.latency, &params.jerk_psd, &params.walk_psd);
+                    for (j, joint) in self.graph.chain().joints.iter().enumerate() {
+                        ahead.mean[3 * j] = joint.equivalent_angle(ahead.mean[3 * j]);
+                    }
+                    state = &self.ahead;
+                }
                 if let Some(rejected) = out.rejected.as_deref_mut() {
                     let c = m / CHANNEL_DIM;
                     rejected[k * c..(k + 1) * c].copy_from_slice(filter.rejected());

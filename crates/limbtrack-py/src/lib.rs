@@ -189,8 +189,9 @@ fn get<'py, T: for<'a> FromPyObject<'a, 'py>>(options: Option<&Bound<'py, PyDict
     }
 }
 
-const TRACKER_PARAMS: [&str; 21] = [
+const TRACKER_PARAMS: [&str; 22] = [
     "x0",
+    "latency",
     "gate_modalities",
     "gyr_bias_walk",
     "gyr_bias_std",
@@ -353,6 +354,9 @@ impl PyTracker {
             None | Some("error") => {}
             Some("skip") => inner.set_skip_missing(true),
             Some(other) => return Err(input_error(format!("parameter 'missing': '{other}' is not 'error' or 'skip'"))),
+        }
+        if let Some(latency) = get::<f64>(params, "latency")? {
+            inner.set_latency(latency).map_err(|e| input_error(format!("parameter 'latency': {e}")))?;
         }
         Ok(PyTracker { inner })
     }
