@@ -43,17 +43,24 @@ fn dot(x: &[f64], y: &[f64]) -> f64 {
     (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
-/// y[r..r + B] <- y[r..r + B] + alpha * sum_i x[i] a_i[r..r + B].
+/// y[r..r + B] <- y[r..r + B] + alpha * sum_i x[i] a_i[r..r + B], for a non-empty x.
 #[inline(always)]
 fn gemv_block<const B: usize>(y: &mut [f64], a: &[f64], first: usize, stride: usize, x: &[f64], alpha: f64, r: usize) {
     let mut acc = [0.0; B];
-    // Chunk i starts at row r of column i and holds at least the B rows needed.
-    for (column, &xi) in a[first + r..].chunks(stride).zip(x) {
+    let mut add = |column: &[f64], xi: f64| {
         let c: &[f64; B] = column[..B].try_into().expect("rows of the block");
         for l in 0..B {
             acc[l] += xi * c[l];
         }
+    };
+    // Whole strides from row r of each column but the last, which may end the matrix.
+    let (head, last) = x.split_at(x.len() - 1);
+    let start = first + r;
+    let end = start + head.len() * stride;
+    for (column, &xi) in a[start..end].chunks_exact(stride).zip(head) {
+        add(column, xi);
     }
+    add(&a[end..], last[0]);
     y[r..r + B].iter_mut().zip(acc).for_each(|(v, s)| *v += alpha * s);
 }
 
