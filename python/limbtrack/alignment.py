@@ -57,7 +57,7 @@ def time_offset(
     score = np.array(
         [
             np.sum(e[max(k, 0) : n + min(k, 0)] * r[max(-k, 0) : n - max(k, 0)]) / (n - abs(k))
-            for k in lags
+            for k in lags.tolist()
         ]
     )
     best = int(np.argmax(score))

@@ -298,7 +298,7 @@ def wahba(
     return quat_from_matrix(u @ d @ vt)
 
 
-def _frame_up(model: Model, sensor: str, q: Sequence[float]) -> np.ndarray:
+def _frame_up(model: Model, sensor: str, q: Sequence[float] | np.ndarray) -> np.ndarray:
     """Up (against gravity) in the coordinates of the frame ``sensor`` is rigid with, at pose q."""
     spec = model_spec(model)
     frame = next((s["frame"] for s in spec["sensor"] if s["name"] == sensor), None)
@@ -308,7 +308,7 @@ def _frame_up(model: Model, sensor: str, q: Sequence[float]) -> np.ndarray:
     return _unit(base_from_frame.T @ -np.asarray(spec["gravity"], dtype=np.float64))
 
 
-def _check_pose(model: Model, q: Sequence[float], what: str) -> np.ndarray:
+def _check_pose(model: Model, q: Sequence[float] | np.ndarray, what: str) -> np.ndarray:
     q = np.asarray(q, dtype=np.float64).ravel()
     if q.shape != (model.n_joints,):
         raise ValueError(f"{what}: expected {model.n_joints} joint angles, got {q.size}")
@@ -316,7 +316,7 @@ def _check_pose(model: Model, q: Sequence[float], what: str) -> np.ndarray:
 
 
 def mounting_from_poses(
-    model: Model, sensor: str, poses: Sequence[tuple[Sequence[float], np.ndarray]]
+    model: Model, sensor: str, poses: Sequence[tuple[Sequence[float] | np.ndarray, np.ndarray]]
 ) -> np.ndarray:
     """``frame_from_sensor`` from still poses of known joint angles (e.g. the N-pose and the
     T-pose): each pose pairs its joint angles with the accelerometer readings taken there,
@@ -346,11 +346,11 @@ def _principal_axis(gyr: np.ndarray) -> np.ndarray:
 def mounting_from_axis(
     model: Model,
     sensor: str,
-    q_rest: Sequence[float],
+    q_rest: Sequence[float] | np.ndarray,
     acc_rest: np.ndarray,
     joint: str,
-    axis_sensor: Sequence[float],
-    q_axis: Sequence[float] | None = None,
+    axis_sensor: Sequence[float] | np.ndarray,
+    q_axis: Sequence[float] | np.ndarray | None = None,
 ) -> np.ndarray:
     """``frame_from_sensor`` from a still pose and one joint axis seen by the sensor.
 
@@ -372,11 +372,11 @@ def mounting_from_axis(
 def mounting_from_functional(
     model: Model,
     sensor: str,
-    q_rest: Sequence[float],
+    q_rest: Sequence[float] | np.ndarray,
     acc_rest: np.ndarray,
     joint: str,
     gyr_movement: np.ndarray,
-    q_movement: Sequence[float] | None = None,
+    q_movement: Sequence[float] | np.ndarray | None = None,
 ) -> np.ndarray:
     """``frame_from_sensor`` from a still pose plus a movement of one joint alone: out in the
     joint's positive direction and back, about pose ``q_movement`` (default ``q_rest``).

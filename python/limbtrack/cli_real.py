@@ -269,22 +269,30 @@ def evaluate_reference(args: argparse.Namespace) -> int:
     """``limbtrack evaluate EST --reference REF``: orientation error as BROAD scores it when REF
     is an orientation (a BROAD trial or a t,qw,qx,qy,qz CSV), joint-angle RMSE and correlation
     after time alignment when REF is a joint trajectory."""
-    from limbtrack.model import load_model
-
     if _is_orientation_reference(args.reference):
-        from limbtrack.broad import score_orientation
-        from limbtrack.readers import load_reference
+        return _evaluate_orientation(args)
+    return _evaluate_joint_angles(args)
 
-        model = load_model(args.model or "segment3")
-        reference = load_reference(args.reference)
-        estimate, quat = _estimate_orientation(args.estimate, model)
-        quat = _on_times(quat, estimate.t, reference)
-        magnetometer = "mag" in model.channels(model.sensor_names[0])
-        align = args.align_heading or not magnetometer
-        print(score_orientation(quat, reference, align_heading_first=align))
-        return 0
+
+def _evaluate_orientation(args: argparse.Namespace) -> int:
+    from limbtrack.broad import score_orientation
+    from limbtrack.model import load_model
+    from limbtrack.readers import load_reference
+
+    model = load_model(args.model or "segment3")
+    reference = load_reference(args.reference)
+    estimate, quat = _estimate_orientation(args.estimate, model)
+    quat = _on_times(quat, estimate.t, reference)
+    magnetometer = "mag" in model.channels(model.sensor_names[0])
+    align = args.align_heading or not magnetometer
+    print(score_orientation(quat, reference, align_heading_first=align))
+    return 0
+
+
+def _evaluate_joint_angles(args: argparse.Namespace) -> int:
     from limbtrack.alignment import evaluate_aligned
     from limbtrack.io import load_truth
+    from limbtrack.model import load_model
 
     model = load_model(args.model) if args.model else None
     estimate = load_truth(args.estimate, model)

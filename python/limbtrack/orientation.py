@@ -215,7 +215,7 @@ def earth_from_base(model: Model) -> np.ndarray:
         raise ValueError(f"model {model.name!r}: gravity is zero, so 'up' is undefined")
     up = up / np.linalg.norm(up)
     north = field - np.dot(field, up) * up
-    if np.linalg.norm(north) < 1e-9 * max(1.0, np.linalg.norm(field)):
+    if np.linalg.norm(north) < 1e-9 * max(1.0, float(np.linalg.norm(field))):
         raise ValueError(
             f"model {model.name!r}: the field has no horizontal part, so north is undefined"
         )

@@ -17,6 +17,7 @@ hold the last trusted reading, turned by the gyroscope, through samples that are
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -84,8 +85,9 @@ def stabilized_lowpass(
     gain = gains.tolist()
     trusted = trust.tolist()
     times = t.tolist()
-    out = [(0.0, 0.0, 0.0)] * len(rows)
-    state = rows[0] if rows else [0.0, 0.0, 0.0]
+    # Rows from tolist() are lists and filtered states tuples; both are (x, y, z) triples.
+    out: list[Sequence[float]] = [(0.0, 0.0, 0.0)] * len(rows)
+    state: Sequence[float] = rows[0] if rows else [0.0, 0.0, 0.0]
     first_seen = False
     back = 0
     for k, (x, y, z) in enumerate(rows):

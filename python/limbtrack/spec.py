@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 from limbtrack._core import Model
@@ -38,7 +38,7 @@ def model_from_spec(spec: Mapping[str, Any]) -> Model:
     return Model.from_toml(_to_toml(spec))
 
 
-def with_sensor_rotation(model: Model, sensor: str, frame_from_sensor: Sequence[float]) -> Model:
+def with_sensor_rotation(model: Model, sensor: str, frame_from_sensor: Iterable[float]) -> Model:
     """The same model with one sensor's mounting rotation replaced (quaternion [w, x, y, z])."""
     spec = model_spec(model)
     entry = _sensor_entry(spec, sensor)
@@ -46,7 +46,7 @@ def with_sensor_rotation(model: Model, sensor: str, frame_from_sensor: Sequence[
     return model_from_spec(spec)
 
 
-def with_field(model: Model, field_base: Sequence[float]) -> Model:
+def with_field(model: Model, field_base: Iterable[float]) -> Model:
     """The same model with the Earth field replaced (base frame, the readings' unit)."""
     spec = model_spec(model)
     spec["field"] = [float(v) for v in field_base]
