@@ -6,7 +6,7 @@ then tracks it with every estimator with and without the bias states (``gyr_bias
 prints the mean q RMSE over the joints after the first ``--settle`` seconds, mean +- std over
 the runs, in degrees, and the error of the final bias estimate.
 
-    python benchmarks/gyro_bias.py [--runs 5] [--duration 40] [--settle 20] [--walk 1e-3]
+    python benchmarks/gyro_bias.py [--runs 5] [--duration 40] [--settle 20] [--walk 1e-4]
 """
 
 from __future__ import annotations
@@ -38,14 +38,15 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=40.0)
     parser.add_argument("--settle", type=float, default=20.0)
     parser.add_argument("--bias", type=float, default=0.02)
-    parser.add_argument("--walk", type=float, default=1e-3)
+    parser.add_argument("--walk", type=float, default=1e-4, help="the trackers' default")
     args = parser.parse_args()
 
     model = limbtrack.load_model("arm5")
     variants = [
-        ("without bias states", {}),
+        ("without bias states", {"gyr_bias_walk": 0.0}),
         (f"gyr_bias_walk={args.walk:g}", {"gyr_bias_walk": args.walk}),
     ]
+    with_states = variants[1][0]
     rmse = {(v, e): [] for v, _ in variants for e in ESTIMATORS}
     bias_error = {e: [] for e in ESTIMATORS}
     for seed in range(args.runs):
@@ -58,11 +59,9 @@ def main() -> None:
         for label, params in variants:
             for name in ESTIMATORS:
                 tracker = _core.Tracker(model, name, params)
-                if params:
-                    mean, _, estimated = tracker.run(recording.t, recording.z, bias=True)
+                mean, _, estimated = tracker.run(recording.t, recording.z, bias=True)
+                if label == with_states:
                     bias_error[name].append(np.max(np.abs(estimated[-1] - bias)))
-                else:
-                    mean, _ = tracker.run(recording.t, recording.z)
                 err = mean[late, q_cols] - truth.q[late]
                 rmse[(label, name)].append(np.degrees(np.mean(np.sqrt(np.mean(err**2, axis=0)))))
 
