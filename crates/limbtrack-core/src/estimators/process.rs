@@ -19,21 +19,31 @@ pub fn white_jerk_covariance(dt: f64, psd: f64) -> Matrix3<f64> {
 /// Temporal update of the full covariance (seed eq. 25), P <- A P A^T + R, exploiting that
 /// A is block diagonal: one constant-acceleration block per joint (`jerk_psd`), then an
 /// identity block per random-walk state such as a gyroscope bias (`walk_psd`, [unit^2/s]).
+/// A joint's block adds to its angle dt times its rate and dt^2/2 times its acceleration, and
+/// to its rate dt times its acceleration: those row operations give A P, the same on the
+/// columns gives A P A^T.
 pub fn predict_covariance(cov: &mut DMatrix<f64>, dt: f64, jerk_psd: &[f64], walk_psd: &[f64]) {
-    let a = transition(dt);
-    let joints = jerk_psd.len();
-    let blocks = joints + walk_psd.len();
-    for i in 0..blocks {
-        for j in 0..blocks {
-            let mut block = cov.fixed_view::<3, 3>(3 * i, 3 * j).into_owned();
-            if i < joints {
-                block = a * block;
-            }
-            if j < joints {
-                block *= a.transpose();
-            }
-            cov.fixed_view_mut::<3, 3>(3 * i, 3 * j).copy_from(&block);
+    let n = cov.nrows();
+    let (h, g) = (dt, 0.5 * dt * dt);
+    for c in 0..n {
+        let column = &mut cov.as_mut_slice()[c * n..(c + 1) * n];
+        for block in column.chunks_exact_mut(3).take(jerk_psd.len()) {
+            let (q, dq, ddq) = (block[0], block[1], block[2]);
+            block[0] = q + h * dq + g * ddq;
+            block[1] = dq + h * ddq;
         }
+    }
+    for i in 0..jerk_psd.len() {
+        let (before, rest) = cov.as_mut_slice().split_at_mut((3 * i + 1) * n);
+        let (rate, acceleration) = rest.split_at_mut(n);
+        let angle = &mut before[3 * i * n..];
+        for ((p, v), a) in angle.iter_mut().zip(rate.iter_mut()).zip(&acceleration[..n]) {
+            *p += h * *v + g * a;
+            *v += h * a;
+        }
+    }
+    let joints = jerk_psd.len();
+    for i in 0..joints + walk_psd.len() {
         let q = if i < joints {
             white_jerk_covariance(dt, jerk_psd[i])
         } else {
