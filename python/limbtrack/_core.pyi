@@ -89,8 +89,9 @@ class Tracker:
             ``"state"``), ``init_window`` (s), ``x0`` (state in :meth:`Model.state_columns`
             order), ``init_std`` (``[q, dq, ddq]`` std), ``gate`` (chi-square pass
             probability per channel), ``gate_warmup`` (s), ``gate_modalities`` (default
-            ``["acc", "mag"]``), ``gyr_bias_walk`` (rad/s/sqrt(s), turns on gyroscope-bias
-            states), ``gyr_bias_std`` (rad/s), ``missing`` (``"error"`` or
+            ``["acc", "mag"]``), ``gyr_bias_walk`` (rad/s/sqrt(s) of the gyroscope-bias
+            states, default 1e-4; 0 leaves them out), ``gyr_bias_std`` (rad/s), ``latency``
+            (s, estimates reported this far ahead), ``missing`` (``"error"`` or
             ``"skip"``). An unknown key is a ``ValueError``
             naming it. :class:`limbtrack.TrackerParams` documents each.
     """
