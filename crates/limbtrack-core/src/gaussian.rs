@@ -1,6 +1,7 @@
 //! Gaussian forms (seed eq. 11-12): moment form N(mu, Sigma) and canonical (information)
-//! form N(y, Y) with Y = Sigma^-1, y = Y mu, their conversions and marginalization. The `_into`
-//! variants write into preallocated storage so the per-sample path never allocates.
+//! form N(y, Y) with Y = Sigma^-1, y = Y mu, their conversions, marginals, and conditioning of
+//! a moment form on an observation. The `_into` variants write into preallocated storage so the
+//! per-sample path never allocates.
 
 use crate::error::Result;
 use crate::linalg::{factor, forward_solve_vector, gemv, inverse, solve_vector, sub_outer, whiten_columns};
@@ -72,12 +73,6 @@ impl Moment {
     }
 
     /// Marginal over `keep`: in moment form, simply the sub-vector and sub-matrix.
-    pub fn marginal(&self, keep: &[usize]) -> Moment {
-        let mut out = Moment::zeros(keep.len());
-        self.marginal_into(keep, &mut out);
-        out
-    }
-
     pub fn marginal_into(&self, keep: &[usize], out: &mut Moment) {
         for (a, &i) in keep.iter().enumerate() {
             out.mean[a] = self.mean[i];

@@ -259,17 +259,3 @@ pub fn tr_mul(c: &mut DMatrix<f64>, a: &DMatrix<f64>, b: &DMatrix<f64>) {
         }
     }
 }
-
-/// c <- a^T b for a product known to be symmetric (such as W^T A with W = A D): the upper
-/// triangle is computed and mirrored, so the result is exactly symmetric for half the work.
-pub fn tr_mul_symmetric(c: &mut DMatrix<f64>, a: &DMatrix<f64>, b: &DMatrix<f64>) {
-    let k = a.nrows();
-    for j in 0..b.ncols() {
-        let b_j = &b.as_slice()[j * k..(j + 1) * k];
-        for i in 0..=j {
-            let v = dot(&a.as_slice()[i * k..(i + 1) * k], b_j);
-            c[(i, j)] = v;
-            c[(j, i)] = v;
-        }
-    }
-}
