@@ -225,9 +225,14 @@ pub fn sub_outer(c: &mut DMatrix<f64>, w: &DMatrix<f64>, row: &mut [f64]) {
         }
         gemv(&mut c.as_mut_slice()[j * n + j..(j + 1) * n], w.as_slice(), j, n, row, -1.0);
     }
-    for j in 0..n {
+    mirror_lower(c);
+}
+
+/// Copies the lower triangle of the square `m` onto the upper.
+pub fn mirror_lower(m: &mut DMatrix<f64>) {
+    for j in 0..m.ncols() {
         for i in 0..j {
-            c[(i, j)] = c[(j, i)];
+            m[(i, j)] = m[(j, i)];
         }
     }
 }

@@ -7,6 +7,7 @@ use crate::estimators::init::{rest_directions, static_posture};
 use crate::estimators::{process, Algorithm, Filter, FilterParams};
 use crate::gaussian::Moment;
 use crate::imu::ImuGraph;
+use crate::kinematics::Chain;
 use crate::measurement::{MeasurementModel, CHANNEL_DIM};
 use crate::model::Model;
 use crate::unscented::UtParams;
@@ -290,10 +291,7 @@ impl Tracker {
             }
             let filter = self.filter.as_mut().expect("initialized above");
             filter.step(tk, zk).map_err(|e| with_index(e, index))?;
-            let state = filter.state_mut();
-            for (j, joint) in self.graph.chain().joints.iter().enumerate() {
-                state.mean[3 * j] = joint.equivalent_angle(state.mean[3 * j]);
-            }
+            wrap_angles(self.graph.chain(), &mut filter.state_mut().mean);
             self.samples_seen += 1;
             if let Some(out) = &mut out {
                 let filter = self.filter.as_ref().expect("initialized");
@@ -304,9 +302,7 @@ impl Tracker {
                     ahead.cov.copy_from(&state.cov);
                     process::predict_mean(&mut ahead.mean, self.latency, n);
                     process::predict_covariance(&mut ahead.cov, self.latency, &params.jerk_psd, &params.walk_psd);
-                    for (j, joint) in self.graph.chain().joints.iter().enumerate() {
-                        ahead.mean[3 * j] = joint.equivalent_angle(ahead.mean[3 * j]);
-                    }
+                    wrap_angles(self.graph.chain(), &mut ahead.mean);
                     state = &self.ahead;
                 }
                 if let Some(rejected) = out.rejected.as_deref_mut() {
@@ -331,6 +327,14 @@ impl Tracker {
         let (mut mean, mut std) = (vec![0.0; n3], vec![0.0; n3]);
         self.run(&[t], z, Some(Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: None, bias: None }))?;
         Ok((mean, std))
+    }
+}
+
+/// Replaces each joint angle of a per-joint-block state by its 2 pi-equivalent inside the
+/// joint's range: readings are 2 pi-periodic in every angle, so no prediction changes.
+fn wrap_angles(chain: &Chain, mean: &mut DVector<f64>) {
+    for (j, joint) in chain.joints.iter().enumerate() {
+        mean[3 * j] = joint.equivalent_angle(mean[3 * j]);
     }
 }
 

@@ -4,7 +4,7 @@
 
 use crate::error::{Error, Result};
 use crate::gaussian::Moment;
-use crate::linalg::{factor, gemv, unwhiten_columns, whiten_columns};
+use crate::linalg::{factor, gemv, mirror_lower, unwhiten_columns, whiten_columns};
 use nalgebra::{DMatrix, DVector};
 
 /// Sigma-point scaling: spread `alpha`, prior-shape `beta`, secondary scaling `kappa`.
@@ -189,11 +189,12 @@ impl Unscented {
             column.fill(0.0);
             gemv(column, readings, j, m, &self.row[..count], 1.0);
         }
-        symmetrize_from_lower(cov);
+        mirror_lower(cov);
         // P_xz = sum_k w_k dx_k dz_k^T with dx = +-spread L_j and dx = 0 at the centre: in
         // factor order, column i of P_xz^T is the differences of opposite points weighted by
         // row i of L.
-        let scale = spread * self.cov_weights[count - 1];
+        // Every point but the centre has the same weight.
+        let scale = spread * self.cov_weights[1];
         for i in 0..n {
             let row_i = &self.sqrt.as_slice()[i * n..i * n + i + 1];
             let column = &mut self.cross_t.as_mut_slice()[i * m..(i + 1) * m];
@@ -219,15 +220,6 @@ impl Unscented {
             for r in 0..self.out.mean.len() {
                 h_t[(i, r)] = self.solved[(r, a)];
             }
-        }
-    }
-}
-
-/// Copies the lower triangle of `m` onto the upper.
-fn symmetrize_from_lower(m: &mut DMatrix<f64>) {
-    for j in 0..m.ncols() {
-        for i in 0..j {
-            m[(i, j)] = m[(j, i)];
         }
     }
 }

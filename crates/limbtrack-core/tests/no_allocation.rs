@@ -44,14 +44,10 @@ fn tracking_steps_do_not_allocate() {
         let mut params = FilterParams::from_model(&model);
         // Gating on, so its checks are part of what is counted.
         params.gating = Some(Gating::with_probability(0.9999, 0.0).unwrap());
-        let mut tracker = Tracker::new(
-            model.clone(),
-            algorithm,
-            FilterParams::from_model(&model),
-            Init::FromSamples { window: 0.1 },
-            None,
-        )
-        .unwrap();
+        let mut tracker =
+            Tracker::new(model.clone(), algorithm, params, Init::FromSamples { window: 0.1 }, None).unwrap();
+        // Latency compensation on, so the prediction of the reported state is counted too.
+        tracker.set_latency(0.01).unwrap();
         let count = sim.t.len();
         let (mut mean, mut std, mut cov) =
             (vec![0.0; count * width], vec![0.0; count * width], vec![0.0; count * width * width]);

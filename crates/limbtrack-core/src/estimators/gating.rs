@@ -6,6 +6,8 @@
 
 use crate::error::{Error, Result};
 use crate::kinematics::Channel;
+use crate::measurement::CHANNEL_DIM;
+use crate::unscented::Transformed;
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
 /// Innovation gate on every channel.
@@ -87,7 +89,7 @@ fn chi_square_3_quantile(p: f64) -> f64 {
 /// Whether the channel at rows `row..row + 3`, of modality `kind`, is missing or fails the
 /// gate. `innovation` is z - z^- and `innovation_cov` the innovation covariance including
 /// measurement noise.
-pub fn reject(
+fn reject(
     gating: Option<&Gating>,
     warming_up: bool,
     kind: Option<Channel>,
@@ -113,7 +115,7 @@ pub fn reject(
 /// Removes the channel at rows `row..row + 3` from an update: its innovation and its columns of
 /// `coupling` (the cross-covariance, or H^T) become zero and its block of `innovation_cov` is
 /// decoupled, so it contributes nothing while the other channels' update is unchanged.
-pub fn exclude(
+fn exclude(
     innovation: &mut DVector<f64>,
     innovation_cov: &mut DMatrix<f64>,
     coupling: &mut DMatrix<f64>,
@@ -131,6 +133,36 @@ pub fn exclude(
             coupling.row_mut(r).fill(0.0);
         } else {
             coupling.column_mut(r).fill(0.0);
+        }
+    }
+}
+
+/// The innovation `nu` = z - z^- of a transform's prediction and its covariance `s` =
+/// P_zz + R (R diagonal, standard deviations `stds`), with every channel that is missing or
+/// fails the gate left out: flagged in `rejected`, and its rows of nu and S and its columns of
+/// the prediction's P_xz decoupled. `kinds` gives each channel's modality, in row order.
+#[allow(clippy::too_many_arguments)]
+pub fn innovation<'a>(
+    gating: Option<&Gating>,
+    warming_up: bool,
+    predicted: &mut Transformed,
+    stds: impl Iterator<Item = &'a f64>,
+    kinds: impl Iterator<Item = Option<Channel>>,
+    z: &[f64],
+    nu: &mut DVector<f64>,
+    s: &mut DMatrix<f64>,
+    rejected: &mut [bool],
+) {
+    s.copy_from(&predicted.cov);
+    for (k, v) in stds.enumerate() {
+        s[(k, k)] += v * v;
+        nu[k] = z[k] - predicted.mean[k];
+    }
+    for ((channel, flag), kind) in rejected.iter_mut().enumerate().zip(kinds) {
+        let row = CHANNEL_DIM * channel;
+        *flag = reject(gating, warming_up, kind, nu, s, row);
+        if *flag {
+            exclude(nu, s, &mut predicted.cross, false, row);
         }
     }
 }

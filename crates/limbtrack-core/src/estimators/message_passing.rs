@@ -59,45 +59,50 @@ impl Message {
         s: &mut DMatrix<f64>,
         nu: &mut DVector<f64>,
     ) -> Result<()> {
-        couple(&belief.cov, at, &self.h_t, cross);
+        let run = consecutive_from(at);
+        couple(&belief.cov, at, run, &self.h_t, cross);
         let n = belief.dim();
         // S = R + H C_A and nu = y - H mu_A, each entry a dot product of a column of H^T with
         // the entries at A of a column of C or of the mean.
         for c in 0..s.ncols() {
             let cross_c = &cross.as_slice()[c * n..(c + 1) * n];
             for r in 0..s.nrows() {
-                s[(r, c)] = self.noise[(r, c)] + dot_at(self.h_t.column(r).as_slice(), cross_c, at);
+                s[(r, c)] = self.noise[(r, c)] + dot_at(self.h_t.column(r).as_slice(), cross_c, at, run);
             }
         }
         symmetrize(s);
         for r in 0..nu.len() {
-            nu[r] = self.y[r] - dot_at(self.h_t.column(r).as_slice(), belief.mean.as_slice(), at);
+            nu[r] = self.y[r] - dot_at(self.h_t.column(r).as_slice(), belief.mean.as_slice(), at, run);
         }
         conditioner.condition(belief, cross, s, nu)
     }
 }
 
-/// sum_a h[a] v[at[a]].
-fn dot_at(h: &[f64], v: &[f64], at: &[usize]) -> f64 {
-    match at.first() {
-        Some(&first) if at.windows(2).all(|w| w[1] == w[0] + 1) => {
-            h.iter().zip(&v[first..first + at.len()]).map(|(a, b)| a * b).sum()
-        }
-        _ => h.iter().zip(at).map(|(a, &i)| a * v[i]).sum(),
+/// The first of the state indices `at` when they are consecutive (a serial chain's sensor
+/// depends on a run of joints from the root), so their entries can be read as one slice.
+fn consecutive_from(at: &[usize]) -> Option<usize> {
+    at.first().copied().filter(|_| at.windows(2).all(|w| w[1] == w[0] + 1))
+}
+
+/// sum_a h[a] v[at[a]]; `run` is [`consecutive_from`] of `at`.
+fn dot_at(h: &[f64], v: &[f64], at: &[usize], run: Option<usize>) -> f64 {
+    match run {
+        Some(first) => h.iter().zip(&v[first..first + at.len()]).map(|(a, b)| a * b).sum(),
+        None => h.iter().zip(at).map(|(a, &i)| a * v[i]).sum(),
     }
 }
 
-/// C = P[:, A] H^T (n x m): how each state covaries with the reading under the message.
-fn couple(cov: &DMatrix<f64>, at: &[usize], h_t: &DMatrix<f64>, out: &mut DMatrix<f64>) {
+/// C = P[:, A] H^T (n x m): how each state covaries with the reading under the message;
+/// `run` is [`consecutive_from`] of `at`.
+fn couple(cov: &DMatrix<f64>, at: &[usize], run: Option<usize>, h_t: &DMatrix<f64>, out: &mut DMatrix<f64>) {
     let n = cov.nrows();
     out.fill(0.0);
-    let contiguous = at.windows(2).all(|w| w[1] == w[0] + 1);
     for r in 0..h_t.ncols() {
         let h_r = h_t.column(r);
         let column = &mut out.as_mut_slice()[r * n..(r + 1) * n];
-        if contiguous && !at.is_empty() {
+        if let Some(first) = run {
             // The columns of P at A are consecutive: one matrix-vector product.
-            gemv(column, cov.as_slice(), at[0] * n, n, h_r.as_slice(), 1.0);
+            gemv(column, cov.as_slice(), first * n, n, h_r.as_slice(), 1.0);
         } else {
             for (a, &i) in at.iter().enumerate() {
                 let h = h_r[a];
@@ -183,20 +188,17 @@ fn send<M: MeasurementModel>(
 ) -> Result<()> {
     belief.marginal_into(&ws.at, &mut ws.local);
     ws.ut.transform(&ws.local.mean, &ws.local.cov, |x, out| model.predict(s, x, out, scratch))?;
-    let predicted = &mut ws.ut.out;
-    ws.innovation_cov.copy_from(&predicted.cov);
-    for (k, v) in params.measurement_std[s].iter().enumerate() {
-        ws.innovation_cov[(k, k)] += v * v;
-        ws.innovation[k] = z[k] - predicted.mean[k];
-    }
-    for (channel, flag) in rejected.iter_mut().enumerate() {
-        let row = CHANNEL_DIM * channel;
-        let kind = model.channel_kind(s, channel);
-        *flag = gating::reject(params.gating.as_ref(), warming_up, kind, &ws.innovation, &ws.innovation_cov, row);
-        if *flag {
-            gating::exclude(&mut ws.innovation, &mut ws.innovation_cov, &mut predicted.cross, false, row);
-        }
-    }
+    gating::innovation(
+        params.gating.as_ref(),
+        warming_up,
+        &mut ws.ut.out,
+        params.measurement_std[s].iter(),
+        (0..rejected.len()).map(|c| model.channel_kind(s, c)),
+        z,
+        &mut ws.innovation,
+        &mut ws.innovation_cov,
+        rejected,
+    );
     let message = &mut ws.message;
     // H is needed to form the message, to reach states outside the sensor's, and for the
     // innovation covariance without the linearization error; a sensor over all states that
@@ -234,7 +236,7 @@ fn send<M: MeasurementModel>(
     if ws.covers_all {
         ws.cross.copy_from(&predicted.cross);
     } else {
-        couple(&belief.cov, &ws.at, &message.h_t, &mut ws.cross);
+        couple(&belief.cov, &ws.at, consecutive_from(&ws.at), &message.h_t, &mut ws.cross);
     }
     ws.conditioner.condition(belief, &ws.cross, &ws.innovation_cov, &mut ws.innovation)
 }

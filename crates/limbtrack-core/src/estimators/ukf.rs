@@ -45,29 +45,17 @@ pub fn update<M: MeasurementModel>(
     let scratch = &mut ws.scratch;
     ws.ut.transform(&state.mean, &state.cov, |x, out| model.predict_all(x, out, scratch))?;
     let predicted = &mut ws.ut.out;
-    ws.innovation_cov.copy_from(&predicted.cov);
-    let mut k = 0;
-    for std in &params.measurement_std {
-        for v in std.iter() {
-            ws.innovation_cov[(k, k)] += v * v;
-            k += 1;
-        }
-    }
-    for (i, v) in ws.innovation.iter_mut().enumerate() {
-        *v = z[i] - predicted.mean[i];
-    }
-    let mut channel = 0;
-    for s in 0..model.n_sensors() {
-        for c in 0..model.sensor_dim(s) / CHANNEL_DIM {
-            let row = CHANNEL_DIM * channel;
-            let kind = model.channel_kind(s, c);
-            rejected[channel] =
-                gating::reject(params.gating.as_ref(), warming_up, kind, &ws.innovation, &ws.innovation_cov, row);
-            if rejected[channel] {
-                gating::exclude(&mut ws.innovation, &mut ws.innovation_cov, &mut predicted.cross, false, row);
-            }
-            channel += 1;
-        }
-    }
+    let kinds = (0..model.n_sensors()).flat_map(|s| (0..model.sensor_dim(s) / CHANNEL_DIM).map(move |c| (s, c)));
+    gating::innovation(
+        params.gating.as_ref(),
+        warming_up,
+        predicted,
+        params.measurement_std.iter().flat_map(|std| std.iter()),
+        kinds.map(|(s, c)| model.channel_kind(s, c)),
+        z,
+        &mut ws.innovation,
+        &mut ws.innovation_cov,
+        rejected,
+    );
     ws.conditioner.condition(state, &predicted.cross, &ws.innovation_cov, &mut ws.innovation)
 }
