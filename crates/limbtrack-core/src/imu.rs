@@ -17,6 +17,15 @@ pub fn reading_at(chain: &Chain, s: usize, frame: &FrameMotion, out: &mut [f64])
     SensorPose::new(chain, s, &frame.base_from_frame).reading(&chain.sensors[s].channels, &frame.rates, out);
 }
 
+/// What sensor `s` reads with the chain at rest and its frame turned by `base_from_frame`
+/// (from [`Chain::frame_orientations`]): the accelerometer's and the magnetometer's readings,
+/// in the sensor frame. They are those of [`sensor_reading`] with zero rates, bitwise, without
+/// the rates' work: the fit of the initial posture evaluates them some ten thousand times.
+pub fn rest_reading(chain: &Chain, s: usize, base_from_frame: &Matrix3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let pose = SensorPose::new(chain, s, base_from_frame);
+    (Vector3::zeros() - pose.gravity_sensor, pose.field_sensor)
+}
+
 /// What a sensor's reading takes from its frame's orientation alone.
 #[derive(Debug, Clone, Copy)]
 struct SensorPose {

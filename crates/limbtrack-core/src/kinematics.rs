@@ -271,6 +271,18 @@ impl Chain {
         motion
     }
 
+    /// Orientation of every frame in the base frame (index 0 is the base) at the angles `q`,
+    /// into `out`: one pass down the tree, each joint's sin and cos taken once for all the
+    /// frames below it. The rotations are those of [`Chain::frame_motion`], bitwise.
+    pub fn frame_orientations(&self, q: &[f64], out: &mut Vec<Matrix3<f64>>) {
+        out.clear();
+        out.push(Matrix3::identity());
+        for (joint, &angle) in self.joints.iter().zip(q) {
+            let base_from_child = joint.link.child_in_base(&out[joint.parent], angle).0;
+            out.push(base_from_child);
+        }
+    }
+
     /// Forward kinematics of every frame (index 0 is the base).
     pub fn frame_poses(&self, q: &[f64]) -> Vec<Isometry3<f64>> {
         let mut poses = vec![Isometry3::identity()];

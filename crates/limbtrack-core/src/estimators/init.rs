@@ -7,9 +7,9 @@
 //! good fits the one inside the joints' anatomical ranges wins.
 
 use crate::error::{Error, Result};
-use crate::imu::sensor_reading;
-use crate::kinematics::{Chain, Channel, JointState};
-use nalgebra::{DMatrix, DVector, Vector3};
+use crate::imu::rest_reading;
+use crate::kinematics::{Chain, Channel};
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 use rand::{RngExt, SeedableRng};
 
 /// Mean rest direction of gravity and field seen by one sensor (unit vectors, sensor frame).
@@ -37,20 +37,24 @@ fn range_violation(chain: &Chain, q: &[f64]) -> f64 {
         .sum()
 }
 
-fn residual(chain: &Chain, rest: &[RestDirections], q: &[f64], out: &mut Vec<f64>) {
+/// Storage of the residual's evaluation.
+#[derive(Default)]
+struct Scratch {
+    frames: Vec<Matrix3<f64>>,
+}
+
+fn residual(chain: &Chain, rest: &[RestDirections], q: &[f64], out: &mut Vec<f64>, scratch: &mut Scratch) {
     out.clear();
-    let mut reading = [0.0; 9];
     let g_norm = chain.gravity_base.norm();
     let m_norm = chain.field_base.norm();
+    chain.frame_orientations(q, &mut scratch.frames);
     for (s, sensor) in chain.sensors.iter().enumerate() {
-        let joints = chain.depends_on(s);
-        sensor_reading(chain, s, |k| JointState { q: q[joints[k]], dq: 0.0, ddq: 0.0 }, &mut reading);
-        for (c, channel) in sensor.channels.iter().enumerate() {
-            let predicted = Vector3::new(reading[3 * c], reading[3 * c + 1], reading[3 * c + 2]);
-            let (seen, norm) = match channel {
-                Channel::Acc => (rest[s].up, g_norm),
-                Channel::Mag => (rest[s].field, m_norm),
-                Channel::Gyr => (None, 1.0),
+        let (acc, mag) = rest_reading(chain, s, &scratch.frames[sensor.frame]);
+        for channel in &sensor.channels {
+            let (predicted, seen, norm) = match channel {
+                Channel::Acc => (acc, rest[s].up, g_norm),
+                Channel::Mag => (mag, rest[s].field, m_norm),
+                Channel::Gyr => continue,
             };
             if let Some(seen) = seen {
                 out.extend((predicted / norm - seen).iter());
@@ -64,11 +68,16 @@ fn cost(r: &[f64]) -> f64 {
     r.iter().map(|v| v * v).sum()
 }
 
-fn levenberg_marquardt(chain: &Chain, rest: &[RestDirections], start: Vec<f64>) -> (Vec<f64>, f64) {
+fn levenberg_marquardt(
+    chain: &Chain,
+    rest: &[RestDirections],
+    start: Vec<f64>,
+    scratch: &mut Scratch,
+) -> (Vec<f64>, f64) {
     let n = start.len();
     let mut q = start;
     let mut r = Vec::new();
-    residual(chain, rest, &q, &mut r);
+    residual(chain, rest, &q, &mut r, scratch);
     let mut current = cost(&r);
     let mut lambda = 1e-3;
     let (mut r_plus, mut r_minus, mut r_try) = (Vec::new(), Vec::new(), Vec::new());
@@ -76,12 +85,13 @@ fn levenberg_marquardt(chain: &Chain, rest: &[RestDirections], start: Vec<f64>) 
         let m = r.len();
         let mut jac = DMatrix::zeros(m, n);
         let h = 1e-6;
+        let mut qp = q.clone();
         for j in 0..n {
-            let mut qp = q.clone();
-            qp[j] += h;
-            residual(chain, rest, &qp, &mut r_plus);
+            qp[j] = q[j] + h;
+            residual(chain, rest, &qp, &mut r_plus, scratch);
             qp[j] -= 2.0 * h;
-            residual(chain, rest, &qp, &mut r_minus);
+            residual(chain, rest, &qp, &mut r_minus, scratch);
+            qp[j] = q[j];
             for i in 0..m {
                 jac[(i, j)] = (r_plus[i] - r_minus[i]) / (2.0 * h);
             }
@@ -101,7 +111,7 @@ fn levenberg_marquardt(chain: &Chain, rest: &[RestDirections], start: Vec<f64>) 
             };
             let step = chol.solve(&jtr);
             let candidate: Vec<f64> = q.iter().zip(step.iter()).map(|(v, d)| v - d).collect();
-            residual(chain, rest, &candidate, &mut r_try);
+            residual(chain, rest, &candidate, &mut r_try, scratch);
             let c = cost(&r_try);
             if c < current {
                 let gain = current - c;
@@ -134,6 +144,7 @@ pub fn static_posture(chain: &Chain, rest: &[RestDirections]) -> Result<Vec<f64>
     let n = chain.n_joints();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x1157);
     let mut candidates = Vec::with_capacity(STARTS + 1);
+    let mut scratch = Scratch::default();
     for k in 0..=STARTS {
         let start: Vec<f64> = if k == 0 {
             vec![0.0; n]
@@ -147,11 +158,11 @@ pub fn static_posture(chain: &Chain, rest: &[RestDirections]) -> Result<Vec<f64>
                 })
                 .collect()
         };
-        let (q, _) = levenberg_marquardt(chain, rest, start);
+        let (q, _) = levenberg_marquardt(chain, rest, start, &mut scratch);
         let q: Vec<f64> = q.iter().zip(&chain.joints).map(|(v, j)| j.equivalent_angle(*v)).collect();
         // Re-evaluate after wrapping, since the regularization term is not periodic.
         let mut r = Vec::new();
-        residual(chain, rest, &q, &mut r);
+        residual(chain, rest, &q, &mut r, &mut scratch);
         candidates.push((cost(&r), range_violation(chain, &q), q));
     }
     let best = candidates.iter().map(|c| c.0).fold(f64::INFINITY, f64::min);
