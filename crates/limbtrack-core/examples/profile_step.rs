@@ -2,7 +2,7 @@
 //! sample; the target of `benchmarks/instructions.sh`, which counts instructions under callgrind.
 //!
 //!     cargo run --release --example profile_step -- ukf 20
-//!     cargo run --release --example profile_step -- schedule:S2 20
+//!     cargo run --release --example profile_step -- schedule:forearm 20
 
 use limbtrack_core::estimators::Algorithm;
 use limbtrack_core::simulate::{simulate, Scenario, SimulationParams};
@@ -16,7 +16,7 @@ fn main() -> Result<(), limbtrack_core::Error> {
     let duration: f64 = args.next().and_then(|s| s.parse().ok()).unwrap_or(20.0);
     let model = Arc::new(Model::builtin("arm5")?);
     let sim = simulate(&model, &Scenario::Paper { gamma: 0.5 }, &SimulationParams { duration, ..Default::default() })?;
-    // `schedule:S2` runs the messages of the listed sensors only, to cost parts of a schedule.
+    // `schedule:forearm,upperarm` runs the messages of the listed sensors only, to cost parts of a schedule.
     let algorithm = match name.strip_prefix("schedule:") {
         Some(list) => {
             let sensors: Vec<String> = list.split(',').map(String::from).collect();

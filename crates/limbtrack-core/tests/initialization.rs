@@ -1,7 +1,7 @@
 //! The initial posture from rest readings, including the shoulder's mirror solution.
 
 use limbtrack_core::estimators::init::{rest_directions, static_posture};
-use limbtrack_core::imu::sensor_reading;
+use limbtrack_core::imu::{rest_reading, sensor_reading};
 use limbtrack_core::kinematics::JointState;
 use limbtrack_core::simulate::{simulate, Scenario, SimulationParams};
 use limbtrack_core::{MeasurementModel, Model};
@@ -16,6 +16,26 @@ fn readings(model: &Model, q: &[f64]) -> Vec<f64> {
         sensor_reading(chain, s, |k| JointState { q: q[joints[k]], dq: 0.0, ddq: 0.0 }, &mut z[offset..offset + 9]);
     }
     z
+}
+
+/// The fit's shortcut (one pass of orientations, no rates) reads exactly what the full
+/// measurement model reads at rest, so the fit is that of the model.
+#[test]
+fn rest_readings_equal_the_models_readings_at_rest_bitwise() {
+    let model = Model::builtin("arm5").unwrap();
+    let chain = &model.chain;
+    let mut frames = Vec::new();
+    for q in [[0.0; 5], [0.4, 0.7, -0.3, 1.1, 0.5], [2.0, -0.6, -1.2, 1.6, -0.2], [-3.0, 2.9, 0.1, -2.5, 3.1]] {
+        let z = readings(&model, &q);
+        chain.frame_orientations(&q, &mut frames);
+        for s in 0..chain.n_sensors() {
+            let (acc, mag) = rest_reading(chain, s, &frames[chain.sensors[s].frame]);
+            let offset = chain.measurement_offset(s);
+            // arm5's channels: gyr, acc, mag.
+            assert_eq!(acc.as_slice(), &z[offset + 3..offset + 6], "acc of sensor {s} at {q:?}");
+            assert_eq!(mag.as_slice(), &z[offset + 6..offset + 9], "mag of sensor {s} at {q:?}");
+        }
+    }
 }
 
 #[test]

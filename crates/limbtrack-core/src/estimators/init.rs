@@ -37,19 +37,14 @@ fn range_violation(chain: &Chain, q: &[f64]) -> f64 {
         .sum()
 }
 
-/// Storage of the residual's evaluation.
-#[derive(Default)]
-struct Scratch {
-    frames: Vec<Matrix3<f64>>,
-}
-
-fn residual(chain: &Chain, rest: &[RestDirections], q: &[f64], out: &mut Vec<f64>, scratch: &mut Scratch) {
+/// `frames` is storage for the frames' orientations.
+fn residual(chain: &Chain, rest: &[RestDirections], q: &[f64], out: &mut Vec<f64>, frames: &mut Vec<Matrix3<f64>>) {
     out.clear();
     let g_norm = chain.gravity_base.norm();
     let m_norm = chain.field_base.norm();
-    chain.frame_orientations(q, &mut scratch.frames);
+    chain.frame_orientations(q, frames);
     for (s, sensor) in chain.sensors.iter().enumerate() {
-        let (acc, mag) = rest_reading(chain, s, &scratch.frames[sensor.frame]);
+        let (acc, mag) = rest_reading(chain, s, &frames[sensor.frame]);
         for channel in &sensor.channels {
             let (predicted, seen, norm) = match channel {
                 Channel::Acc => (acc, rest[s].up, g_norm),
@@ -72,12 +67,12 @@ fn levenberg_marquardt(
     chain: &Chain,
     rest: &[RestDirections],
     start: Vec<f64>,
-    scratch: &mut Scratch,
+    frames: &mut Vec<Matrix3<f64>>,
 ) -> (Vec<f64>, f64) {
     let n = start.len();
     let mut q = start;
     let mut r = Vec::new();
-    residual(chain, rest, &q, &mut r, scratch);
+    residual(chain, rest, &q, &mut r, frames);
     let mut current = cost(&r);
     let mut lambda = 1e-3;
     let (mut r_plus, mut r_minus, mut r_try) = (Vec::new(), Vec::new(), Vec::new());
@@ -88,9 +83,9 @@ fn levenberg_marquardt(
         let mut qp = q.clone();
         for j in 0..n {
             qp[j] = q[j] + h;
-            residual(chain, rest, &qp, &mut r_plus, scratch);
+            residual(chain, rest, &qp, &mut r_plus, frames);
             qp[j] -= 2.0 * h;
-            residual(chain, rest, &qp, &mut r_minus, scratch);
+            residual(chain, rest, &qp, &mut r_minus, frames);
             qp[j] = q[j];
             for i in 0..m {
                 jac[(i, j)] = (r_plus[i] - r_minus[i]) / (2.0 * h);
@@ -111,7 +106,7 @@ fn levenberg_marquardt(
             };
             let step = chol.solve(&jtr);
             let candidate: Vec<f64> = q.iter().zip(step.iter()).map(|(v, d)| v - d).collect();
-            residual(chain, rest, &candidate, &mut r_try, scratch);
+            residual(chain, rest, &candidate, &mut r_try, frames);
             let c = cost(&r_try);
             if c < current {
                 let gain = current - c;
@@ -144,7 +139,7 @@ pub fn static_posture(chain: &Chain, rest: &[RestDirections]) -> Result<Vec<f64>
     let n = chain.n_joints();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x1157);
     let mut candidates = Vec::with_capacity(STARTS + 1);
-    let mut scratch = Scratch::default();
+    let mut frames = Vec::with_capacity(chain.n_joints() + 1);
     for k in 0..=STARTS {
         let start: Vec<f64> = if k == 0 {
             vec![0.0; n]
@@ -158,11 +153,11 @@ pub fn static_posture(chain: &Chain, rest: &[RestDirections]) -> Result<Vec<f64>
                 })
                 .collect()
         };
-        let (q, _) = levenberg_marquardt(chain, rest, start, &mut scratch);
+        let (q, _) = levenberg_marquardt(chain, rest, start, &mut frames);
         let q: Vec<f64> = q.iter().zip(&chain.joints).map(|(v, j)| j.equivalent_angle(*v)).collect();
         // Re-evaluate after wrapping, since the regularization term is not periodic.
         let mut r = Vec::new();
-        residual(chain, rest, &q, &mut r, &mut scratch);
+        residual(chain, rest, &q, &mut r, &mut frames);
         candidates.push((cost(&r), range_violation(chain, &q), q));
     }
     let best = candidates.iter().map(|c| c.0).fold(f64::INFINITY, f64::min);
