@@ -98,5 +98,9 @@ fn white_jerk_covariance_matches_the_continuous_integral() {
         integral += g * g.transpose() * (dt / steps as f64);
     }
     let q = white_jerk_covariance(dt, psd);
-    assert!((q - integral * psd).amax() < 1e-9 * q.amax());
+    // Entry by entry: the entries span dt^5/20 to dt, so a bound relative to the largest would
+    // let a wrong dt^5 coefficient through. The midpoint rule is good to ~1e-9 of each.
+    for (got, exact) in q.iter().zip((integral * psd).iter()) {
+        assert!((got - exact).abs() < 1e-7 * exact.abs(), "{got:e} against {exact:e}\n{q}");
+    }
 }

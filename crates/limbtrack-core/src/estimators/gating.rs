@@ -115,6 +115,9 @@ fn reject(
 /// Removes the channel at rows `row..row + 3` from an update: its innovation and its columns of
 /// `coupling` (the cross-covariance, or H^T) become zero and its block of `innovation_cov` is
 /// decoupled, so it contributes nothing while the other channels' update is unchanged.
+/// Every quantity of the update that has a column or row per reading row must go through
+/// this (or [`decouple_rejected`]): one that keeps the channel moves the belief without the
+/// evidence behind it.
 fn exclude(
     innovation: &mut DVector<f64>,
     innovation_cov: &mut DMatrix<f64>,
@@ -134,6 +137,15 @@ fn exclude(
         } else {
             coupling.column_mut(r).fill(0.0);
         }
+    }
+}
+
+/// Zeroes the columns of `coupling` (one per reading row, such as a message's H^T) that belong
+/// to the channels flagged in `rejected`, so a quantity derived after [`innovation`] leaves out
+/// the same channels it did.
+pub fn decouple_rejected(coupling: &mut DMatrix<f64>, rejected: &[bool]) {
+    for (channel, _) in rejected.iter().enumerate().filter(|(_, r)| **r) {
+        coupling.columns_mut(CHANNEL_DIM * channel, CHANNEL_DIM).fill(0.0);
     }
 }
 

@@ -204,7 +204,9 @@ fn send<M: MeasurementModel>(
     // innovation covariance without the linearization error; a sensor over all states that
     // sends once, with it, needs only the transform's moments.
     if keep || !ws.covers_all || !params.linearization_error {
+        // The transform fits H to its own moments, which still hold the channels left out.
         ws.ut.linearization(&mut message.h_t);
+        gating::decouple_rejected(&mut message.h_t, rejected);
     }
     let predicted = &ws.ut.out;
     if keep || !params.linearization_error {
@@ -218,7 +220,8 @@ fn send<M: MeasurementModel>(
             message.noise.iter_mut().zip(ws.innovation_cov.iter()).for_each(|(r, s)| *r = s - *r);
         } else {
             // The unscented information filter of seed eq. 26-27 (Lee 2008): R = R_sensor, so
-            // S = R_sensor + H P_AA H^T.
+            // S = R_sensor + H P_AA H^T. A channel left out has zero rows in H, so its block
+            // of S stays decoupled from the others and its innovation zero.
             ws.innovation_cov.copy_from(&message.noise);
             message.noise.fill(0.0);
             for (k, v) in params.measurement_std[s].iter().enumerate() {
