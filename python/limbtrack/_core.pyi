@@ -138,6 +138,11 @@ class Tracker:
     def samples_seen(self) -> int:
         """Number of samples processed so far."""
 
+    def take_reacquisitions(self) -> list[tuple[int, float, float, list[str]]]:
+        """Re-acquisitions since the last call: (sample index, t, gap since the previous
+        sample, joints re-fitted), where a pause or a dropout had left joints less certain
+        than a fresh fit of the posture, which replaced them."""
+
 def simulate(
     model: Model,
     scenario: str = "paper",

@@ -3,7 +3,7 @@
 //! project (all q, then all dq, then all ddq) rather than the filters' per-joint blocks.
 
 use crate::error::{Error, Result};
-use crate::estimators::init::{rest_directions, static_posture};
+use crate::estimators::init::{rest_directions, static_posture, Posture};
 use crate::estimators::{process, Algorithm, Filter, FilterParams};
 use crate::gaussian::Moment;
 use crate::imu::ImuGraph;
@@ -94,6 +94,17 @@ pub struct Outputs<'a> {
     pub bias: Option<&'a mut [f64]>,
 }
 
+/// A re-acquisition: at sample `index` (time `t`), the prediction of `joints` knew less than
+/// a fresh fit of the posture to that sample, which replaced it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reacquisition {
+    pub index: usize,
+    pub t: f64,
+    /// Time since the previous sample [s].
+    pub gap: f64,
+    pub joints: Vec<usize>,
+}
+
 #[derive(Debug, Clone)]
 pub struct Tracker {
     model: Arc<Model>,
@@ -111,6 +122,11 @@ pub struct Tracker {
     latency: f64,
     /// The state predicted `latency` ahead, when reported.
     ahead: Moment,
+    /// Re-acquisitions since the last [`Tracker::take_reacquisitions`].
+    reacquisitions: Vec<Reacquisition>,
+    /// The joints found lost and the channels present when a fit last could not help them
+    /// (a joint no present channel determines); the fit is not repeated until either changes.
+    fruitless: Option<(Vec<usize>, Vec<bool>)>,
 }
 
 impl Tracker {
@@ -157,6 +173,8 @@ impl Tracker {
             skip_missing: false,
             latency: 0.0,
             ahead,
+            reacquisitions: Vec::new(),
+            fruitless: None,
         })
     }
 
@@ -200,6 +218,12 @@ impl Tracker {
         self.samples_seen
     }
 
+    /// Re-acquisitions since the last call: the samples where a gap in the time stamps or
+    /// a dropout had left joints less certain than a fresh fit, and a fit replaced them.
+    pub fn take_reacquisitions(&mut self) -> Vec<Reacquisition> {
+        std::mem::take(&mut self.reacquisitions)
+    }
+
     fn initial_state(&self, t: &[f64], z: &[f64]) -> Result<Moment> {
         let chain = self.graph.chain();
         let n = chain.n_joints();
@@ -218,8 +242,12 @@ impl Tracker {
                     })
                     .count()
                     .max(1);
-                let q = static_posture(chain, &rest_directions(chain, z, count))?;
-                for (j, v) in q.iter().enumerate() {
+                // The start keeps the set spread even where the fit knows a joint less: a wide
+                // spread over the angles of a joint that no reading fixes (without
+                // magnetometers, the arm's heading is spread over the shoulder's three) sends
+                // the first sigma points far into other basins.
+                let posture = static_posture(chain, &rest_directions(chain, &self.params.measurement_std, z, count))?;
+                for (j, v) in posture.q.iter().enumerate() {
                     mean[3 * j] = *v;
                 }
             }
@@ -228,6 +256,71 @@ impl Tracker {
         let bias_var = self.init_std.bias.powi(2);
         let cov = DMatrix::from_diagonal(&DVector::from_fn(dim, |i, _| if i < 3 * n { var[i % 3] } else { bias_var }));
         Ok(Moment::new(mean, cov))
+    }
+
+    /// Standard deviation of each re-fitted angle: the fit's own where it knows a joint less
+    /// than the set start spread (a joint only a noisy or absent channel determines).
+    fn start_std(&self, posture: &Posture) -> Vec<f64> {
+        posture.std.iter().map(|s| s.max(self.init_std.q)).collect()
+    }
+
+    /// Called with the state predicted to sample `z`: when some joint angle is less certain
+    /// than a fresh start would be (after a gap in the time stamps, or a dropout of the
+    /// sensors that see it), the posture is fitted to `z` alone and replaces the prediction of
+    /// every such joint the fit knows better, angle, rate and acceleration, uncorrelated with
+    /// the rest. Returns the joints replaced.
+    fn reacquire(&mut self, state: &mut Moment, z: &[f64]) -> Option<Vec<usize>> {
+        let chain = self.graph.chain();
+        let n = chain.n_joints();
+        let floor = self.init_std.q.powi(2);
+        // The common case costs n comparisons and allocates nothing.
+        if (0..n).all(|j| state.cov[(3 * j, 3 * j)] <= floor) {
+            self.fruitless = None;
+            return None;
+        }
+        // While a joint stays lost and unfittable (heading without a magnetometer) this runs
+        // at every sample: the comparison reuses the last key's storage.
+        let mut key = self.fruitless.take().unwrap_or_default();
+        let same = key.0.iter().copied().eq((0..n).filter(|&j| state.cov[(3 * j, 3 * j)] > floor))
+            && key.1.iter().copied().eq(z.chunks_exact(CHANNEL_DIM).map(|c| c.iter().all(|v| v.is_finite())));
+        if same {
+            self.fruitless = Some(key);
+            return None;
+        }
+        key.0.clear();
+        key.0.extend((0..n).filter(|&j| state.cov[(3 * j, 3 * j)] > floor));
+        key.1.clear();
+        key.1.extend(z.chunks_exact(CHANNEL_DIM).map(|c| c.iter().all(|v| v.is_finite())));
+        let rest = rest_directions(chain, &self.params.measurement_std, z, 1);
+        let replaced: Vec<usize> = match static_posture(chain, &rest) {
+            Ok(posture) => {
+                let start = self.start_std(&posture);
+                let better: Vec<usize> =
+                    key.0.iter().copied().filter(|&j| start[j].powi(2) < state.cov[(3 * j, 3 * j)]).collect();
+                for &j in &better {
+                    let block = 3 * j..3 * j + 3;
+                    for i in block.clone() {
+                        state.cov.row_mut(i).fill(0.0);
+                        state.cov.column_mut(i).fill(0.0);
+                    }
+                    let values = [(posture.q[j], start[j]), (0.0, self.init_std.dq), (0.0, self.init_std.ddq)];
+                    for (i, (mean, std)) in block.zip(values) {
+                        state.mean[i] = mean;
+                        state.cov[(i, i)] = std * std;
+                    }
+                }
+                better
+            }
+            // No direction to fit to: nothing to re-acquire from.
+            Err(_) => Vec::new(),
+        };
+        if replaced.is_empty() {
+            self.fruitless = Some(key);
+            None
+        } else {
+            self.fruitless = None;
+            Some(replaced)
+        }
     }
 
     fn check_finite(&self, index: usize, t: f64, z: &[f64]) -> Result<()> {
@@ -289,8 +382,16 @@ impl Tracker {
                 self.filter =
                     Some(Filter::new(self.graph.clone(), self.algorithm.clone(), self.params.clone(), initial)?);
             }
-            let filter = self.filter.as_mut().expect("initialized above");
-            filter.step(tk, zk).map_err(|e| with_index(e, index))?;
+            let mut filter = self.filter.take().expect("initialized above");
+            let previous = filter.time();
+            let mut replaced = None;
+            let outcome = filter.step_with(tk, zk, |state| replaced = self.reacquire(state, zk));
+            self.filter = Some(filter);
+            outcome.map_err(|e| with_index(e, index))?;
+            if let (Some(joints), Some(previous)) = (replaced, previous) {
+                self.reacquisitions.push(Reacquisition { index, t: tk, gap: tk - previous, joints });
+            }
+            let filter = self.filter.as_mut().expect("put back above");
             wrap_angles(self.graph.chain(), &mut filter.state_mut().mean);
             self.samples_seen += 1;
             if let Some(out) = &mut out {

@@ -451,6 +451,19 @@ impl PyTracker {
     fn samples_seen(&self) -> usize {
         self.inner.samples_seen()
     }
+
+    /// Re-acquisitions since the last call, as (sample index, t, gap since the previous
+    /// sample, names of the joints re-fitted): where a pause in the time stamps or a dropout
+    /// had left joints less certain than a fresh fit of the posture, which replaced them.
+    fn take_reacquisitions(&mut self) -> Vec<(usize, f64, f64, Vec<String>)> {
+        let chain = &self.inner.model().chain;
+        let names: Vec<String> = chain.joints.iter().map(|j| j.name.clone()).collect();
+        self.inner
+            .take_reacquisitions()
+            .into_iter()
+            .map(|r| (r.index, r.t, r.gap, r.joints.iter().map(|&j| names[j].clone()).collect()))
+            .collect()
+    }
 }
 
 const SIMULATION_OPTIONS: [&str; 9] =

@@ -1,6 +1,10 @@
 //! Initial joint angles from a static posture: the gravity and field directions each sensor
 //! sees fix its segment's orientation, and q follows by inverse kinematics of the chain,
 //! solved here as a least-squares fit of the rest readings (Levenberg-Marquardt, multi-start).
+//! Each direction's residual is weighted by its reading's noise, so a noisy magnetometer
+//! bends the fit as little as its noise says, and the fit's covariance (J^T J)^-1 of the
+//! weighted residuals tells how well each joint is determined: a joint that only a noisy or
+//! absent channel could fix, such as heading without a magnetometer, comes out uncertain.
 //!
 //! Several postures can explain the same readings: the spherical shoulder's mirror solution
 //! (q1 +- pi, pi - q2, q3 + pi, q4, q5) gives exactly the same sensor readings. Among equally
@@ -12,12 +16,27 @@ use crate::kinematics::{Chain, Channel};
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 use rand::{RngExt, SeedableRng};
 
-/// Mean rest direction of gravity and field seen by one sensor (unit vectors, sensor frame).
+/// Mean rest direction of gravity and field seen by one sensor (unit vectors, sensor frame),
+/// each with the standard deviation of one component of that unit vector.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RestDirections {
     pub up: Option<Vector3<f64>>,
     pub field: Option<Vector3<f64>>,
+    pub up_std: f64,
+    pub field_std: f64,
 }
+
+/// A fitted posture: joint angles and the standard deviation of each from the fit's
+/// covariance, at most that of an angle known to be anywhere on the circle.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Posture {
+    pub q: Vec<f64>,
+    pub std: Vec<f64>,
+}
+
+/// Standard deviation of an angle uniform on the circle, pi / sqrt(3): a fit cannot know a
+/// joint less than that.
+pub const UNKNOWN_ANGLE_STD: f64 = 1.813_799_364_234_217_8;
 
 /// Random restarts beyond the zero posture; enough to reach every basin of a 5-joint arm.
 const STARTS: usize = 96;
@@ -51,8 +70,9 @@ fn residual(chain: &Chain, rest: &[RestDirections], q: &[f64], out: &mut Vec<f64
                 Channel::Mag => (mag, rest[s].field, m_norm),
                 Channel::Gyr => continue,
             };
+            let std = if *channel == Channel::Acc { rest[s].up_std } else { rest[s].field_std };
             if let Some(seen) = seen {
-                out.extend((predicted / norm - seen).iter());
+                out.extend(((predicted / norm - seen) / std).iter());
             }
         }
     }
@@ -61,6 +81,32 @@ fn residual(chain: &Chain, rest: &[RestDirections], q: &[f64], out: &mut Vec<f64
 
 fn cost(r: &[f64]) -> f64 {
     r.iter().map(|v| v * v).sum()
+}
+
+/// Central-difference Jacobian of the residuals at `q`.
+fn jacobian(
+    chain: &Chain,
+    rest: &[RestDirections],
+    q: &[f64],
+    m: usize,
+    frames: &mut Vec<Matrix3<f64>>,
+) -> DMatrix<f64> {
+    let n = q.len();
+    let mut jac = DMatrix::zeros(m, n);
+    let h = 1e-6;
+    let mut qp = q.to_vec();
+    let (mut r_plus, mut r_minus) = (Vec::new(), Vec::new());
+    for j in 0..n {
+        qp[j] = q[j] + h;
+        residual(chain, rest, &qp, &mut r_plus, frames);
+        qp[j] -= 2.0 * h;
+        residual(chain, rest, &qp, &mut r_minus, frames);
+        qp[j] = q[j];
+        for i in 0..m {
+            jac[(i, j)] = (r_plus[i] - r_minus[i]) / (2.0 * h);
+        }
+    }
+    jac
 }
 
 fn levenberg_marquardt(
@@ -75,22 +121,9 @@ fn levenberg_marquardt(
     residual(chain, rest, &q, &mut r, frames);
     let mut current = cost(&r);
     let mut lambda = 1e-3;
-    let (mut r_plus, mut r_minus, mut r_try) = (Vec::new(), Vec::new(), Vec::new());
+    let mut r_try = Vec::new();
     for _ in 0..100 {
-        let m = r.len();
-        let mut jac = DMatrix::zeros(m, n);
-        let h = 1e-6;
-        let mut qp = q.clone();
-        for j in 0..n {
-            qp[j] = q[j] + h;
-            residual(chain, rest, &qp, &mut r_plus, frames);
-            qp[j] -= 2.0 * h;
-            residual(chain, rest, &qp, &mut r_minus, frames);
-            qp[j] = q[j];
-            for i in 0..m {
-                jac[(i, j)] = (r_plus[i] - r_minus[i]) / (2.0 * h);
-            }
-        }
+        let jac = jacobian(chain, rest, &q, r.len(), frames);
         let rv = DVector::from_column_slice(&r);
         let jtj = jac.transpose() * &jac;
         let jtr = jac.transpose() * rv;
@@ -126,8 +159,9 @@ fn levenberg_marquardt(
     (q, current)
 }
 
-/// Joint angles that best explain the rest directions, preferring the anatomical range.
-pub fn static_posture(chain: &Chain, rest: &[RestDirections]) -> Result<Vec<f64>> {
+/// Joint angles that best explain the rest directions, preferring the anatomical range, and
+/// how well the directions determine each.
+pub fn static_posture(chain: &Chain, rest: &[RestDirections]) -> Result<Posture> {
     if rest.len() != chain.sensors.len() {
         return Err(Error::Input("rest directions: one entry per sensor is needed".into()));
     }
@@ -167,17 +201,35 @@ pub fn static_posture(chain: &Chain, rest: &[RestDirections]) -> Result<Vec<f64>
         .filter(|c| c.0 <= best + tolerance)
         .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.total_cmp(&b.0)))
         .expect("at least one candidate");
-    Ok(chosen.2)
+    let q = chosen.2;
+    let mut r = Vec::new();
+    residual(chain, rest, &q, &mut r, &mut frames);
+    let jac = jacobian(chain, rest, &q, r.len(), &mut frames);
+    // The regularization rows keep J^T J invertible; a joint they alone fix gets a variance of
+    // 1 / REGULARIZATION^2, far past the cap.
+    let cov = (jac.transpose() * &jac).try_inverse();
+    let std = (0..n)
+        .map(|j| cov.as_ref().map_or(UNKNOWN_ANGLE_STD, |c| c[(j, j)].max(0.0).sqrt().min(UNKNOWN_ANGLE_STD)))
+        .collect();
+    Ok(Posture { q, std })
 }
 
 /// Mean rest directions of every sensor over the first `count` rows of `z` (row-major,
-/// stacked measurement in model order).
-pub fn rest_directions(chain: &Chain, z: &[f64], count: usize) -> Vec<RestDirections> {
+/// stacked measurement in model order). `noise` is each sensor's measurement noise standard
+/// deviation per row (as `FilterParams::measurement_std`): a direction's is its channel's
+/// over the norm of gravity or of the field. It is not divided by the number of rows
+/// averaged, since a moving limb's acceleration does not average out as noise does.
+pub fn rest_directions(
+    chain: &Chain,
+    noise: &[nalgebra::DVector<f64>],
+    z: &[f64],
+    count: usize,
+) -> Vec<RestDirections> {
     let m: usize = chain.sensors.iter().map(|s| s.dim()).sum();
     let mut offset = 0;
     let mut result = Vec::with_capacity(chain.sensors.len());
-    for sensor in &chain.sensors {
-        let mut directions = RestDirections { up: None, field: None };
+    for (s, sensor) in chain.sensors.iter().enumerate() {
+        let mut directions = RestDirections { up: None, field: None, up_std: 1.0, field_std: 1.0 };
         for (c, channel) in sensor.channels.iter().enumerate() {
             let col = offset + 3 * c;
             let mut sum = Vector3::zeros();
@@ -189,9 +241,10 @@ pub fn rest_directions(chain: &Chain, z: &[f64], count: usize) -> Vec<RestDirect
                 }
             }
             let direction = sum.try_normalize(1e-12);
+            let std = noise[s][3 * c];
             match channel {
-                Channel::Acc => directions.up = direction,
-                Channel::Mag => directions.field = direction,
+                Channel::Acc => (directions.up, directions.up_std) = (direction, std / chain.gravity_base.norm()),
+                Channel::Mag => (directions.field, directions.field_std) = (direction, std / chain.field_base.norm()),
                 Channel::Gyr => {}
             }
         }

@@ -288,6 +288,12 @@ impl<M: MeasurementModel> Filter<M> {
     /// first sample, whose time the initial state refers to), then the evidence update.
     /// `z` is the stacked measurement in model order. On error the state is left unchanged.
     pub fn step(&mut self, t: f64, z: &[f64]) -> Result<()> {
+        self.step_with(t, z, |_| {})
+    }
+
+    /// [`Filter::step`], with `between` given the predicted state before the evidence update:
+    /// a caller that knows more than the prediction (a fresh fit after a gap) puts it there.
+    pub fn step_with(&mut self, t: f64, z: &[f64], between: impl FnOnce(&mut Moment)) -> Result<()> {
         if z.len() != self.model.measurement_dim() {
             return Err(Error::Input(format!(
                 "measurement: expected {} values, got {}",
@@ -304,6 +310,7 @@ impl<M: MeasurementModel> Filter<M> {
             }
             self.predict(dt);
         }
+        between(&mut self.state);
         let start = *self.start_time.get_or_insert(t);
         let warming_up = self.params.gating.is_some_and(|g| t - start < g.warmup);
         let (model, params, state, rejected) = (self.model.as_ref(), &self.params, &mut self.state, &mut self.rejected);
