@@ -386,3 +386,111 @@ def test_write_into_missing_directory_names_the_path(tmp_path, columns):
 def test_recording_shape_is_checked(columns):
     with pytest.raises(ValueError, match="shape"):
         Recording(np.zeros(3), np.zeros((3, 2)), columns)
+
+
+# --- gaps and columns the model does not use -------------------------------------------------
+
+
+def test_gaps_are_read_as_nan_with_missing_skip(tmp_path, arm5, columns):
+    rows = valid_rows(6, len(columns))
+    rows[2][5] = ""
+    rows[3][7] = "NaN"
+    rows[4][8] = " nan "
+    path = write(tmp_path, csv_text(["t", *columns], rows))
+    # By default a gap stays an error that points to the way to accept it.
+    _, message = load_error(path, arm5)
+    assert f"line 4, column 6 {columns[4]!r}: empty cell" in message
+    assert "--missing skip" in message
+    loaded = load_recording(path, arm5, missing="skip")
+    gaps = np.argwhere(np.isnan(loaded.z)).tolist()
+    assert gaps == [[2, 4], [3, 6], [4, 7]]
+    assert np.isfinite(np.delete(loaded.z.ravel(), [2 * 18 + 4, 3 * 18 + 6, 4 * 18 + 7])).all()
+    # A gap on one axis takes its whole channel (three axes) out of the update.
+    assert loaded.missing_counts() == {columns[4][:-2]: 1, columns[6][:-2]: 2}
+
+
+@pytest.mark.parametrize("bad", ["", "nan"])
+def test_a_gap_in_time_is_an_error_even_with_missing_skip(tmp_path, arm5, columns, bad):
+    rows = valid_rows(4, len(columns))
+    rows[2][0] = bad
+    error = load_error_with(write(tmp_path, csv_text(["t", *columns], rows)), arm5, "skip")
+    assert (error.line, error.column) == (4, "t")
+    assert "every sample needs a time t" in str(error)
+
+
+def test_an_infinity_is_no_gap(tmp_path, arm5, columns):
+    rows = valid_rows(4, len(columns))
+    rows[1][3] = "inf"
+    error = load_error_with(write(tmp_path, csv_text(["t", *columns], rows)), arm5, "skip")
+    assert f"line 3, column 4 {columns[2]!r}: value 'inf' is not finite" in str(error)
+
+
+def test_missing_must_be_error_or_skip(tmp_path, arm5, columns):
+    path = write(tmp_path, csv_text(["t", *columns], valid_rows(2, len(columns))))
+    with pytest.raises(ValueError, match="missing must be one of error, skip"):
+        load_recording(path, arm5, missing="ignore")
+
+
+def test_truth_with_gaps(tmp_path, arm5):
+    state = list(arm5.state_columns())
+    rows = [[repr(i / 100), *(["0.5"] * len(state))] for i in range(4)]
+    rows[1][1:6] = ["", "nan", "", "", ""]
+    path = write(tmp_path, csv_text(["t", *state], rows), "truth.csv")
+    with pytest.raises(RecordingError, match="line 3, column 2 'q1': empty cell"):
+        load_truth(path, arm5)
+    truth = load_truth(path, arm5, missing="skip")
+    assert np.isnan(truth.q[1]).all()
+    assert np.isfinite(np.delete(truth.mean, 1, axis=0)).all()
+
+
+def load_error_with(path, model, missing):
+    with pytest.raises(RecordingError) as info:
+        load_recording(path, model, missing=missing)
+    return info.value
+
+
+def test_unused_channel_columns_are_ignored_with_a_warning(tmp_path, columns):
+    from limbtrack.io import IgnoredColumnsWarning
+    from limbtrack.spec import without_channels
+
+    model = without_channels(Model.builtin("arm5"), ["forearm_mag", "upperarm_acc"])
+    rows = valid_rows(3, len(columns))
+    path = write(tmp_path, csv_text(["t", *columns], rows))
+    with pytest.warns(IgnoredColumnsWarning) as caught:
+        loaded = load_recording(path, model)
+    assert len(caught) == 1
+    assert str(caught[0].message) == (
+        f"{path}: ignoring the columns upperarm_acc_x, upperarm_acc_y, upperarm_acc_z, "
+        f"forearm_mag_x, forearm_mag_y, forearm_mag_z: model {model.name!r} does not use them"
+    )
+    assert loaded.columns == list(model.measurement_columns())
+    kept = [1 + columns.index(c) for c in loaded.columns]
+    np.testing.assert_array_equal(loaded.z, np.array(rows, dtype=float)[:, kept])
+
+
+@pytest.mark.parametrize(
+    "extra, fragment",
+    [
+        ("forearm_mgn_x", "'forearm_mgn_x' is not a measurement column"),
+        ("forearm_mag_w", "'forearm_mag_w' is not a measurement column"),
+        ("hand_mag_x", "has no sensor 'hand'"),
+    ],
+)
+def test_typos_stay_errors_next_to_unused_channels(tmp_path, columns, extra, fragment):
+    from limbtrack.spec import without_channels
+
+    model = without_channels(Model.builtin("arm5"), ["forearm_mag"])
+    header = ["t", *columns, extra]
+    error, message = load_error(write(tmp_path, csv_text(header, valid_rows(2, 19))), model)
+    assert fragment in message
+    assert (error.line, error.column, error.column_number) == (1, extra, len(header))
+
+
+def test_missing_channels_point_to_ignore(tmp_path, arm5, columns):
+    kept = [c for c in columns if not c.startswith(("forearm_mag", "upperarm_acc_z"))]
+    text = csv_text(["t", *kept], valid_rows(2, len(kept)))
+    _, message = load_error(write(tmp_path, text), arm5)
+    assert message.endswith(
+        "; or track without those channels: --ignore upperarm_acc,forearm_mag "
+        "(without_channels in Python)"
+    )

@@ -39,3 +39,36 @@ def test_malformed_toml_names_the_file_and_position(tmp_path):
 def test_missing_toml_file(tmp_path):
     with pytest.raises(FileNotFoundError):
         load_model(tmp_path / "absent.toml")
+
+
+def test_without_channels_drops_exactly_the_named_ones():
+    from limbtrack.spec import without_channel, without_channels
+
+    arm5 = load_model("arm5")
+    model = without_channels(arm5, ["forearm_mag", "upperarm_acc", "forearm_mag"])
+    assert model.channels("upperarm") == ["gyr", "mag"]
+    assert model.channels("forearm") == ["gyr", "acc"]
+    assert model.name == "arm5 without forearm_mag, upperarm_acc"
+    assert Model.from_toml(model.to_toml()).measurement_columns() == model.measurement_columns()
+    # The joints are untouched: the same chain, fewer readings.
+    assert model.state_columns() == arm5.state_columns()
+    assert without_channel(arm5, "mag").measurement_columns() == without_channels(
+        arm5, ["upperarm_mag", "forearm_mag"]).measurement_columns()
+
+
+@pytest.mark.parametrize(
+    "channels, match",
+    [
+        (["hand_mag"], "'hand_mag': model 'arm5' has no sensor 'hand'; its sensors are "
+         "upperarm, forearm"),
+        (["forearm_magn"], "'forearm_magn': sensor 'forearm' of model 'arm5' has no 'magn' "
+         "channel; it has gyr, acc, mag"),
+        (["forearm_gyr", "forearm_acc", "forearm_mag"], "would leave sensor 'forearm' of model "
+         "'arm5' without readings"),
+    ],
+)
+def test_without_channels_refuses_what_it_cannot_do(channels, match):
+    from limbtrack.spec import without_channels
+
+    with pytest.raises(ValueError, match=match):
+        without_channels(load_model("arm5"), channels)

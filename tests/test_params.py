@@ -71,3 +71,38 @@ def test_gyro_bias_states_are_on_by_default_and_zero_turns_them_off():
     assert none.shape[1] == 0
     with pytest.raises(ValueError, match="gyr_bias_walk"):
         Tracker(model, "ukf", {"gyr_bias_walk": -1.0})
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"sensor_noise": {"forearm": {"magn": 0.5}}},
+         r"sensor_noise\['forearm'\]: unknown channel 'magn'; channels are gyr, acc, mag"),
+        ({"init": "zero", "x0": [0.0] * 15}, "x0 is the initial state of init='state'"),
+        ({"init_std": [0.1, 0.0, 5.0]}, r"init_std \(dq\) must be a positive"),
+    ],
+)
+def test_more_invalid_values(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        TrackerParams(**kwargs)
+
+
+def test_x0_alone_is_the_initial_state():
+    assert TrackerParams(x0=[0.0] * 15).to_dict() == {"init": "state", "x0": [0.0] * 15}
+
+
+def test_sensor_noise_is_checked_against_the_model():
+    import limbtrack
+    from limbtrack.spec import without_channels
+
+    model = without_channels(limbtrack.load_model("arm5"), ["forearm_mag"])
+    TrackerParams(sensor_noise={"forearm": {"acc": 1.0}}).check_model(model)
+    with pytest.raises(ValueError, match="noise for forearm.mag: sensor 'forearm' of model "
+                       "'arm5 without forearm_mag' has no 'mag' channel; it has gyr, acc"):
+        TrackerParams(sensor_noise={"forearm": {"mag": 1.0}}).check_model(model)
+    with pytest.raises(ValueError, match="noise for sensor 'hand': model .* has no such sensor"):
+        TrackerParams(sensor_noise={"hand": {"mag": 1.0}}).check_model(model)
+    # track() makes the same check: the core would ignore a channel it does not know.
+    recording, _ = limbtrack.simulate(model, duration=0.2, seed=0)
+    with pytest.raises(ValueError, match="noise for forearm.mag"):
+        limbtrack.track(model, recording, params={"sensor_noise": {"forearm": {"mag": 1.0}}})

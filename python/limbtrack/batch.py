@@ -13,8 +13,10 @@ import concurrent.futures
 import multiprocessing
 import os
 import time
+import warnings
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Literal
 
 from limbtrack._core import Model
 from limbtrack.params import TrackerParams
@@ -33,6 +35,8 @@ class FileResult:
         duration: time span of the recording [s], or None on failure.
         seconds: wall time spent on the file, reading and writing included [s].
         error: why the file failed (file, line and column where known), or None.
+        notes: lines to show the user: warnings (``"warning: ..."``, such as columns the
+            model does not use) and the readings left out as missing.
     """
 
     source: str
@@ -41,6 +45,7 @@ class FileResult:
     duration: float | None = None
     seconds: float = 0.0
     error: str | None = None
+    notes: list[str] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -131,13 +136,26 @@ def _track_one(
     source: str, output: str, model_toml: str, algorithm: str, params: TrackerParams | None
 ) -> FileResult:
     from limbtrack.io import load_recording, save_estimate
-    from limbtrack.tracking import track
+    from limbtrack.tracking import missing_note, track
 
     start = time.perf_counter()
     result = FileResult(source, output)
+    # Gaps are read as NaN only for a tracker that leaves them out; for any other they stay
+    # an error naming the file, line and column.
+    missing: Literal["error", "skip"] = (
+        "skip" if params is not None and params.missing == "skip" else "error"
+    )
     try:
         model = Model.from_toml(model_toml)
-        recording = load_recording(source, model)
+        # A worker's warnings would reach its own standard error in Python's two-line form;
+        # they go back with the result instead, to be shown with the file's line.
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            recording = load_recording(source, model, missing=missing)
+        result.notes += [f"warning: {w.message}" for w in caught]
+        note = missing_note(recording)
+        if note:
+            result.notes.append(note)
         estimate = track(model, recording, algorithm, params)
         save_estimate(output, estimate)
     except OSError as e:

@@ -33,7 +33,9 @@ from limbtrack.calibration import (
 from limbtrack.evaluation import text_table
 from limbtrack.io import Recording
 from limbtrack.orientation import (
+    OrientationErrors,
     earth_from_base,
+    orientation_errors,
     quat_about,
     quat_mul,
     quat_normalize,
@@ -58,39 +60,6 @@ __all__ = [
     "track_trial",
     "vqf_orientation",
 ]
-
-
-@dataclass(frozen=True)
-class OrientationErrors:
-    """Per-sample error angles [rad], each (N,): total, heading and inclination."""
-
-    total: np.ndarray
-    heading: np.ndarray
-    inclination: np.ndarray
-
-
-def orientation_errors(estimate: np.ndarray, reference: np.ndarray) -> OrientationErrors:
-    """Error angles of ``earth_from_sensor`` quaternions (N, 4) against a reference (N, 4).
-
-    With the error quaternion e = estimate * reference^-1 (earth frame): total = 2 acos |e_w|,
-    heading = 2 atan |e_z / e_w|, inclination = 2 acos sqrt(e_w^2 + e_z^2). Rows with a NaN
-    give NaN.
-    """
-    estimate = np.asarray(estimate, dtype=np.float64)
-    reference = np.asarray(reference, dtype=np.float64)
-    if estimate.shape != reference.shape or estimate.ndim != 2 or estimate.shape[1] != 4:
-        raise ValueError(
-            f"expected estimate and reference of shape (N, 4), got {estimate.shape} and "
-            f"{reference.shape}"
-        )
-    conj = reference * np.array([1.0, -1.0, -1.0, -1.0])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        e = quat_normalize(quat_mul(quat_normalize(estimate), quat_normalize(conj)))
-        w, z = np.abs(e[:, 0]), e[:, 3]
-        total = 2.0 * np.arccos(np.clip(w, 0.0, 1.0))
-        heading = 2.0 * np.arctan2(np.abs(z), w)
-        inclination = 2.0 * np.arccos(np.clip(np.sqrt(e[:, 0] ** 2 + z**2), 0.0, 1.0))
-    return OrientationErrors(total, heading, inclination)
 
 
 @dataclass(frozen=True)

@@ -7,6 +7,7 @@ import math
 import os
 import sys
 import textwrap
+import warnings
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
@@ -112,6 +113,41 @@ def _names(text: str) -> list[str]:
     return names
 
 
+def _sensor_noise(text: str) -> tuple[str, str, float]:
+    from limbtrack.io import CHANNELS
+
+    where, _, value = text.partition("=")
+    sensor, _, channel = where.strip().rpartition(".")
+    if not value or not sensor or channel not in CHANNELS:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: expected SENSOR.CHANNEL=STD with CHANNEL gyr, acc or mag, e.g. "
+            "forearm.mag=0.5"
+        )
+    return sensor, channel, _positive(value.strip())
+
+
+_INIT_STD_KEYS = ("q", "dq", "ddq", "bias")
+
+
+def _init_std(text: str) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for part in text.split(","):
+        key, _, value = (p.strip() for p in part.partition("="))
+        if key not in _INIT_STD_KEYS or not value:
+            raise argparse.ArgumentTypeError(
+                f"{part.strip()!r}: expected KEY=STD with KEY one of {', '.join(_INIT_STD_KEYS)}"
+            )
+        if key in out:
+            raise argparse.ArgumentTypeError(f"{text!r}: {key} is given twice")
+        out[key] = _positive(value)
+    given = [k for k in _INIT_STD_KEYS[:3] if k in out]
+    if given and len(given) != 3:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: give q, dq and ddq together (the tracker replaces all three)"
+        )
+    return out
+
+
 def _version() -> str:
     from importlib.metadata import PackageNotFoundError, version
 
@@ -188,6 +224,8 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="examples:\n  limbtrack track rec.csv -o est.csv\n"
         "  limbtrack track rec.csv --algorithm ukf --acc-noise 0.5 -o est.csv\n"
         "  limbtrack track rec.csv --schedule forearm,upperarm,forearm --reapply add\n"
+        "  limbtrack track rec.csv --missing skip --no-mag --noise forearm.acc=0.5\n"
+        "  limbtrack track rec.csv --init-state 0,0.3,0,1.2,0 --init-std q=0.05,dq=0.5,ddq=5\n"
         "  cat rec.csv | limbtrack track - > est.csv\n"
         "  limbtrack track recordings/ -o estimates/\n"
         "  limbtrack track day1/*.csv day2/*.csv --suffix .ukf.csv --algorithm ukf",
@@ -210,6 +248,13 @@ def build_parser() -> argparse.ArgumentParser:
                      help="start from the first samples or from the zero pose")
     trk.add_argument("--init-window", type=_positive, metavar="S",
                      help="length of the start used by --init samples, s")
+    trk.add_argument("--init-state", type=_numbers, metavar="Q1,...,QN",
+                     help="start from these joint angles, rad, at rest (dq = ddq = 0), in "
+                     "place of --init")
+    trk.add_argument("--init-std", type=_init_std, metavar="q=STD,dq=STD,ddq=STD,bias=STD",
+                     help="standard deviations of the starting state: joint angle, velocity "
+                     "and acceleration (rad, rad/s, rad/s^2; the three together) and "
+                     "gyroscope bias (rad/s); either group alone")
     trk.add_argument("--process-noise", type=_one_or_list(_positive), metavar="PSD[,...]",
                      help="white-jerk spectral density driving the joints, rad^2/s^5: one "
                      "for all joints or one per joint")
@@ -219,6 +264,21 @@ def build_parser() -> argparse.ArgumentParser:
                      help="accelerometer noise std, m/s^2")
     trk.add_argument("--mag-noise", type=_positive, metavar="STD",
                      help="magnetometer noise std (unit-free)")
+    trk.add_argument("--noise", type=_sensor_noise, action="append", default=[],
+                     metavar="SENSOR.CHANNEL=STD",
+                     help="noise std of one sensor's channel (gyr, acc or mag), over "
+                     "--gyr/acc/mag-noise, e.g. forearm.mag=0.5; repeatable")
+    trk.add_argument("--ignore", type=_names, action="extend", metavar="SENSOR_CHANNEL,...",
+                     help="track without these channels, e.g. forearm_mag,upperarm_acc: their "
+                     "columns are left out of the recording, with a warning")
+    trk.add_argument("--no-acc", action="store_true",
+                     help="track without any accelerometer (as --ignore of each)")
+    trk.add_argument("--no-mag", action="store_true",
+                     help="track without any magnetometer (as --ignore of each)")
+    trk.add_argument("--missing", choices=["error", "skip"], default="error",
+                     help="an empty or NaN reading is an error (default), or its channel "
+                     "(3 axes) is left out of that sample's update (skip); the number of "
+                     "readings left out is reported")
     trk.add_argument("--gate", type=_probability, metavar="P",
                      help="leave out an accelerometer or magnetometer reading whose innovation "
                      "fails a chi-square test passed by a consistent reading with probability P "
@@ -244,8 +304,11 @@ def build_parser() -> argparse.ArgumentParser:
         "evaluate",
         help="compare an estimate with the ground truth",
         description=_wrap("Print the RMSE (in degrees) and the Pearson correlation of each joint "
-        "angle of an estimate against a reference sampled at the same times."),
+        "angle of an estimate against a reference sampled at the same times. Angle errors are "
+        "wrapped to (-180, 180] deg; samples where the --truth file has an empty or NaN joint "
+        "angle (a gap) are left out and counted."),
         epilog="examples:\n  limbtrack evaluate est.csv --truth truth.csv --skip 10\n"
+        "  limbtrack evaluate est.csv --truth optical.csv --orientation\n"
         "  limbtrack evaluate est.csv --reference trial.hdf5 --model segment3",
         formatter_class=_Formatter,
     )
@@ -255,7 +318,11 @@ def build_parser() -> argparse.ArgumentParser:
                     help="leave out the first S seconds while the tracker settles (default: 5)")
     ev.add_argument("--model", metavar="NAME|FILE.toml",
                     help="model whose state columns to read (default: as the files' headers "
-                    "say)")
+                    "say; arm5 with --orientation)")
+    ev.add_argument("--orientation", action="store_true",
+                    help="also print each sensor's orientation error (its segment's, by "
+                    "forward kinematics of the joint angles), split into inclination and "
+                    "heading about the model's vertical")
     from limbtrack.cli_real import add_commands, add_reference_options
 
     add_reference_options(ev)
@@ -410,7 +477,7 @@ def _track(args: argparse.Namespace) -> int:
     from limbtrack.io import load_recording, save_estimate
     from limbtrack.model import load_model
     from limbtrack.params import TrackerParams
-    from limbtrack.tracking import track
+    from limbtrack.tracking import missing_note, track
 
     many = (
         len(args.recordings) > 1 or os.path.isdir(args.recordings[0]) or args.suffix is not None
@@ -424,13 +491,24 @@ def _track(args: argparse.Namespace) -> int:
         algorithm = "schedule"
     elif algorithm == "schedule":
         raise _UsageError("--algorithm schedule needs --schedule SENSOR,...")
+    if args.init_state is not None and args.init is not None:
+        raise _UsageError("--init-state is the starting state; leave out --init")
+    init_std = args.init_std or {}
+    if "bias" in init_std and args.gyr_bias_walk == 0:
+        raise _UsageError("--init-std bias: --gyr-bias-walk 0 leaves out the bias states")
+    model = _tracked_model(args, load_model(args.model))
     params = TrackerParams(
         process_noise=args.process_noise, gyr_noise=args.gyr_noise,
-        acc_noise=args.acc_noise, mag_noise=args.mag_noise, schedule=args.schedule,
+        acc_noise=args.acc_noise, mag_noise=args.mag_noise,
+        sensor_noise=_noise_table(args.noise), schedule=args.schedule,
         reapply=args.reapply, init=args.init, init_window=args.init_window,
-        gate=args.gate, gyr_bias_walk=args.gyr_bias_walk, latency=args.latency,
+        x0=_start(model, args.init_state),
+        init_std=[init_std[k] for k in ("q", "dq", "ddq")] if "q" in init_std else None,
+        gyr_bias_std=init_std.get("bias"), gate=args.gate, missing=args.missing,
+        gyr_bias_walk=args.gyr_bias_walk, latency=args.latency,
     )
-    model = load_model(args.model)
+    # Before any recording is read: a mistake here would fail every file of a batch alike.
+    params.check_model(model)
     if args.schedule is not None:
         unknown = [s for s in args.schedule if s not in model.sensor_names]
         if unknown:
@@ -440,10 +518,46 @@ def _track(args: argparse.Namespace) -> int:
             )
     if many:
         return _track_many(args, model, algorithm or "s2s1s2", params)
-    recording = load_recording(args.recordings[0], model)
+    recording = load_recording(args.recordings[0], model, missing=args.missing)
+    note = missing_note(recording)
+    if note:
+        print(f"limbtrack: {note}", file=sys.stderr)
     estimate = track(model, recording, algorithm or "s2s1s2", params, progress=True)
     save_estimate(args.output or "-", estimate)
     return 0
+
+
+def _tracked_model(args: argparse.Namespace, model: Model) -> Model:
+    """The model less the channels --ignore, --no-acc and --no-mag leave out."""
+    from limbtrack.spec import without_channels
+
+    ignore = list(args.ignore or [])
+    for flag, channel in ((args.no_acc, "acc"), (args.no_mag, "mag")):
+        if flag:
+            ignore += [f"{s}_{channel}" for s in model.sensor_names if channel in model.channels(s)]
+    return without_channels(model, ignore) if ignore else model
+
+
+def _noise_table(entries: list[tuple[str, str, float]]) -> dict[str, dict[str, float]] | None:
+    table: dict[str, dict[str, float]] = {}
+    for sensor, channel, std in entries:
+        if channel in table.setdefault(sensor, {}):
+            raise _UsageError(f"--noise {sensor}.{channel} is given twice")
+        table[sensor][channel] = std
+    return table or None
+
+
+def _start(model: Model, angles: list[float] | None) -> list[float] | None:
+    """The state --init-state gives: the joint angles, at rest."""
+    if angles is None:
+        return None
+    n = model.n_joints
+    if len(angles) != n:
+        raise ValueError(
+            f"--init-state: model {model.name!r} has {n} joints ({', '.join(model.joint_names)}), "
+            f"got {len(angles)} angles"
+        )
+    return [*angles, *[0.0] * (2 * n)]
 
 
 def _track_many(
@@ -472,6 +586,8 @@ def _track_many(
     with tqdm(total=len(sources), unit="file", desc="tracking", disable=None,
               file=sys.stderr, leave=False) as bar:
         for result in track_files(sources, outputs, model, algorithm, params, args.jobs):
+            for note in result.notes:
+                bar.write(f"limbtrack: {note}", sys.stderr)
             if result.ok:
                 bar.write(f"{result.source} -> {result.output}: {result.samples} samples "
                           f"({result.duration:.1f} s) in {result.seconds:.2f} s", sys.stdout)
@@ -486,23 +602,31 @@ def _track_many(
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from limbtrack.evaluation import evaluate
+    from limbtrack.evaluation import evaluate, evaluate_orientation
     from limbtrack.io import load_truth
     from limbtrack.model import load_model
 
     if (args.truth is None) == (args.reference is None):
         raise _UsageError("give the reference as --truth TRUTH.csv or --reference REF")
     if args.reference is not None:
+        if args.orientation:
+            raise _UsageError("--orientation goes with --truth; an orientation --reference is "
+                              "scored by orientation anyway")
         from limbtrack.cli_real import evaluate_reference
 
         return evaluate_reference(args)
-    model = load_model(args.model) if args.model else None
+    # Forward kinematics needs a model; the joint table alone does not.
+    model = load_model(args.model or "arm5") if args.model or args.orientation else None
     if args.estimate == "-" and args.truth == "-":
         raise _UsageError("the estimate and --truth cannot both be read from standard input")
     # Only the state columns are compared, so the estimate's std columns are not required.
     estimate = load_truth(args.estimate, model)
-    truth = load_truth(args.truth, model)
+    # Gaps in the reference (an optical system losing its markers) are left out and counted.
+    truth = load_truth(args.truth, model, missing="skip")
     print(evaluate(estimate, truth, skip=args.skip))
+    if model is not None and args.orientation:
+        print()
+        print(evaluate_orientation(model, estimate, truth, skip=args.skip))
     return 0
 
 
@@ -590,6 +714,13 @@ class _UsageError(Exception):
     pass
 
 
+def _show_warning(  # type: ignore[no-untyped-def]
+    message, category, filename, lineno, file=None, line=None
+) -> None:
+    # One line in the command's own voice, not Python's two with the source line.
+    print(f"limbtrack: warning: {message}", file=sys.stderr)
+
+
 def _fail(message: str) -> int:
     print(f"limbtrack: error: {message}", file=sys.stderr)
     return 2
@@ -606,7 +737,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return 2
     try:
-        return int(args.run(args))
+        from limbtrack.io import IgnoredColumnsWarning
+
+        with warnings.catch_warnings():
+            warnings.showwarning = _show_warning
+            # Every file's ignored columns, not only the first file's of a process.
+            warnings.simplefilter("always", IgnoredColumnsWarning)
+            return int(args.run(args))
     except _UsageError as e:
         parser.print_usage(sys.stderr)
         return _fail(str(e))

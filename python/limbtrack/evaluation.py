@@ -1,4 +1,5 @@
-"""Accuracy of an estimated joint trajectory against a reference."""
+"""Accuracy of an estimated joint trajectory against a reference: per joint angle, and per
+segment orientation by forward kinematics."""
 
 from __future__ import annotations
 
@@ -8,15 +9,34 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from limbtrack._core import Model
 from limbtrack.io import Estimate
+from limbtrack.orientation import orientation_errors, sensor_orientation, vertical
 
-__all__ = ["Evaluation", "correlation", "evaluate", "rmse"]
+__all__ = [
+    "Evaluation",
+    "OrientationEvaluation",
+    "correlation",
+    "evaluate",
+    "evaluate_orientation",
+    "rmse",
+    "wrap_angle",
+]
 
 
 def rmse(estimate: np.ndarray, reference: np.ndarray) -> np.ndarray:
     """Root-mean-square error of each column: ``sqrt(mean((estimate - reference)**2))``."""
     estimate, reference = _pair(estimate, reference)
-    return np.sqrt(np.mean((estimate - reference) ** 2, axis=0))
+    return _rms(estimate - reference)
+
+
+def _rms(x: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.mean(x**2, axis=0))
+
+
+def wrap_angle(angle: np.ndarray) -> np.ndarray:
+    """Angles [rad] wrapped to (-pi, pi]; of a difference of angles, the shortest turn."""
+    return np.pi - np.mod(np.pi - np.asarray(angle, dtype=np.float64), 2 * np.pi)
 
 
 def correlation(estimate: np.ndarray, reference: np.ndarray) -> np.ndarray:
@@ -58,10 +78,12 @@ class Evaluation:
     rmse: np.ndarray
     #: Pearson correlation of each joint angle with the reference.
     correlation: np.ndarray
-    #: Samples compared, after the skip.
+    #: Samples compared, after the skip and without the reference's gaps.
     n_samples: int
     #: Length of the start of the recording left out, s.
     skip: float
+    #: Samples after the skip left out because the reference has a gap (a NaN joint angle).
+    n_missing: int = 0
 
     @property
     def rmse_deg(self) -> np.ndarray:
@@ -82,8 +104,63 @@ class Evaluation:
         mean_rmse, mean_correlation = np.mean(self.rmse_deg), _mean_defined(self.correlation)
         rows.append(("mean", f"{mean_rmse:.3f}", _format_correlation(mean_correlation)))
         lines = text_table(("joint", "RMSE [deg]", "correlation"), rows)
-        skipped = f", first {self.skip:g} s skipped" if self.skip else ""
-        lines.append(f"({self.n_samples} samples{skipped})")
+        lines.append(_footer(self.n_samples, self.skip, self.n_missing))
+        return "\n".join(lines)
+
+
+def _footer(n_samples: int, skip: float, n_missing: int) -> str:
+    skipped = f", first {skip:g} s skipped" if skip else ""
+    gaps = f", {n_missing} reference samples with gaps left out" if n_missing else ""
+    return f"({n_samples} samples{skipped}{gaps})"
+
+
+@dataclass(frozen=True)
+class OrientationEvaluation:
+    """Per-sensor accuracy of the orientations forward kinematics gives from the joint
+    angles; ``str()`` gives a table (RMSE in degrees).
+
+    A sensor's error is the rotation between its estimated and its true orientation in the
+    base frame; its mounting cancels out, so it is the error of the segment it is on. Each
+    is split about the model's vertical (against ``gravity``) as
+    :func:`limbtrack.orientation.orientation_errors` does: ``inclination`` is the angle
+    between the estimated and the true vertical in the segment's frame, ``heading`` the
+    remaining rotation about the vertical, ``total`` the whole (geodesic) angle.
+    """
+
+    sensors: list[str]
+    #: RMSE of each sensor's total error angle, rad.
+    total: np.ndarray
+    #: RMSE of each sensor's inclination error, rad.
+    inclination: np.ndarray
+    #: RMSE of each sensor's heading error, rad.
+    heading: np.ndarray
+    #: Samples compared, after the skip and without the reference's gaps.
+    n_samples: int
+    #: Length of the start of the recording left out, s.
+    skip: float
+    #: Samples after the skip left out because the reference has a gap (a NaN joint angle).
+    n_missing: int = 0
+
+    def as_dict(self) -> dict[str, dict[str, float]]:
+        """``{sensor: {"total_deg": ..., "inclination_deg": ..., "heading_deg": ...}}``."""
+        return {
+            s: {
+                "total_deg": math.degrees(t),
+                "inclination_deg": math.degrees(i),
+                "heading_deg": math.degrees(h),
+            }
+            for s, t, i, h in zip(
+                self.sensors, self.total, self.inclination, self.heading, strict=True
+            )
+        }
+
+    def __str__(self) -> str:
+        rows = [
+            (s, *(f"{v:.3f}" for v in values.values())) for s, values in self.as_dict().items()
+        ]
+        head = ("sensor", "total [deg]", "inclination [deg]", "heading [deg]")
+        lines = text_table(head, rows)
+        lines.append(_footer(self.n_samples, self.skip, self.n_missing))
         return "\n".join(lines)
 
 
@@ -102,16 +179,75 @@ def evaluate(estimate: Estimate, truth: Estimate, skip: float = 0.0) -> Evaluati
     seconds (while a tracker converges).
 
     Both must hold the same joints and be sampled at the same times; joints are matched by
-    name, in the estimate's order.
+    name, in the estimate's order. Samples whose reference has a NaN joint angle (a gap in
+    an optical reference) are left out and counted. Each angle error is wrapped to
+    (-pi, pi] before the RMSE, so that an estimate of 179 deg against 181 deg is 2 deg off.
     """
-    if skip < 0:
-        raise ValueError(f"skip must not be negative, not {skip!r} s")
-    missing = [j for j in estimate.joint_names if j not in truth.joint_names]
+    ref_q = _angles(truth, estimate.joint_names, "reference", f"the estimate{_from(estimate)}")
+    keep, n_missing = _compared_samples(estimate, truth, ref_q, skip)
+    est_q, ref_q = estimate.q[keep], ref_q[keep]
+    return Evaluation(
+        joints=list(estimate.joint_names),
+        rmse=_rms(wrap_angle(est_q - ref_q)),
+        correlation=correlation(est_q, ref_q),
+        n_samples=int(keep.sum()),
+        skip=float(skip),
+        n_missing=n_missing,
+    )
+
+
+def evaluate_orientation(
+    model: Model, estimate: Estimate, truth: Estimate, skip: float = 0.0
+) -> OrientationEvaluation:
+    """Compare the orientation of every sensor of ``model`` (the segment it is on) at the
+    joint angles of ``estimate`` with that at the angles of ``truth``; see
+    :class:`OrientationEvaluation`.
+
+    Samples are chosen as by :func:`evaluate`: the same times in both, the first ``skip``
+    seconds and the reference's gaps left out.
+    """
+    joints = list(model.joint_names)
+    whose = f"model {model.name!r}"
+    est_q = _angles(estimate, joints, "estimate", whose)
+    ref_q = _angles(truth, joints, "reference", whose)
+    keep, n_missing = _compared_samples(estimate, truth, ref_q, skip)
+    up = vertical(model)
+    errors = [
+        orientation_errors(
+            sensor_orientation(model, est_q[keep], sensor),
+            sensor_orientation(model, ref_q[keep], sensor),
+            up,
+        )
+        for sensor in model.sensor_names
+    ]
+    return OrientationEvaluation(
+        sensors=list(model.sensor_names),
+        total=np.array([_rms(e.total) for e in errors]),
+        inclination=np.array([_rms(e.inclination) for e in errors]),
+        heading=np.array([_rms(e.heading) for e in errors]),
+        n_samples=int(keep.sum()),
+        skip=float(skip),
+        n_missing=n_missing,
+    )
+
+
+def _angles(trajectory: Estimate, joints: Sequence[str], what: str, whose: str) -> np.ndarray:
+    """The angles of ``joints`` in ``trajectory``, (N, len(joints))."""
+    missing = [j for j in joints if j not in trajectory.joint_names]
     if missing:
         raise ValueError(
-            f"the reference{_from(truth)} lacks the joints {', '.join(missing)} of the "
-            f"estimate{_from(estimate)}"
+            f"the {what}{_from(trajectory)} lacks the joints {', '.join(missing)} of {whose}"
         )
+    return trajectory.q[:, [trajectory.joint_names.index(j) for j in joints]]
+
+
+def _compared_samples(
+    estimate: Estimate, truth: Estimate, ref_q: np.ndarray, skip: float
+) -> tuple[np.ndarray, int]:
+    """Which samples to compare, and how many after the skip were left out because the
+    reference angles ``ref_q`` have a gap there."""
+    if skip < 0:
+        raise ValueError(f"skip must not be negative, not {skip!r} s")
     if len(estimate) != len(truth):
         raise ValueError(
             f"the estimate{_from(estimate)} has {len(estimate)} samples but the reference"
@@ -133,16 +269,14 @@ def evaluate(estimate: Estimate, truth: Estimate, skip: float = 0.0) -> Evaluati
             f"skipping {skip:g} s leaves no samples: the estimate spans "
             f"{estimate.t[-1] - estimate.t[0]:g} s"
         )
-    index = [truth.joint_names.index(j) for j in estimate.joint_names]
-    est_q = estimate.q[keep]
-    ref_q = truth.q[keep][:, index]
-    return Evaluation(
-        joints=list(estimate.joint_names),
-        rmse=rmse(est_q, ref_q),
-        correlation=correlation(est_q, ref_q),
-        n_samples=int(keep.sum()),
-        skip=float(skip),
-    )
+    gap = keep & np.isnan(ref_q).any(axis=1)
+    n_missing = int(gap.sum())
+    if n_missing == int(keep.sum()):
+        raise ValueError(
+            f"the reference{_from(truth)} has gaps (NaN joint angles) at all {n_missing} "
+            f"samples{f' after the first {skip:g} s' if skip else ''}: nothing to compare"
+        )
+    return keep & ~gap, n_missing
 
 
 def _from(trajectory: Estimate) -> str:

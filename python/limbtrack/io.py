@@ -16,14 +16,16 @@ from __future__ import annotations
 import contextlib
 import csv
 import io as _io
+import math
 import operator
 import os
 import stat
 import sys
 import tempfile
+import warnings
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import IO, TYPE_CHECKING, Union
+from typing import IO, TYPE_CHECKING, Literal, Union
 
 import numpy as np
 
@@ -35,6 +37,7 @@ if TYPE_CHECKING:
 __all__ = [
     "PathOrFile",
     "RecordingError",
+    "IgnoredColumnsWarning",
     "Recording",
     "Estimate",
     "load_recording",
@@ -90,6 +93,11 @@ class RecordingError(ValueError):
         super().__init__(message)
 
 
+class IgnoredColumnsWarning(UserWarning):
+    """A recording has measurement columns of the model's sensors that the model does not use
+    (a channel left out of the model on purpose, e.g. a magnetometer near steel)."""
+
+
 @dataclass
 class Recording:
     """Sensor readings of one session.
@@ -138,6 +146,16 @@ class Recording:
             )
         index = [self.columns.index(c) for c in columns]
         return Recording(self.t, self.z[:, index], list(columns), self.source)
+
+    def missing_counts(self) -> dict[str, int]:
+        """For each channel ``<sensor>_<gyr|acc|mag>`` with a gap, the number of samples at
+        which any of its axes is NaN: the readings a tracker with ``missing="skip"`` leaves
+        out, since it leaves out a channel's three axes together."""
+        gaps: dict[str, np.ndarray] = {}
+        for k, name in enumerate(self.columns):
+            channel = name.rsplit("_", 1)[0]
+            gaps[channel] = gaps.get(channel, False) | np.isnan(self.z[:, k])
+        return {c: int(g.sum()) for c, g in gaps.items() if g.any()}
 
     def to_pandas(self) -> pandas.DataFrame:
         """A DataFrame indexed by ``t`` with one column per measurement (needs pandas)."""
@@ -289,16 +307,24 @@ class _Header:
 _BLOCK_ROWS = 8192
 
 
+#: What to do about a missing value when the reader does not accept gaps.
+_MISSING_FIX = "fill in or drop the samples with missing values"
+
+
 def _read_table(
     path_or_file: PathOrFile,
     example_header: str,
     select: Callable[[_Header], list[int]],
+    missing_ok: bool = False,
+    missing_fix: str = _MISSING_FIX,
 ) -> tuple[_Header, np.ndarray, np.ndarray]:
-    """Read a CSV file whose header ``select`` validates and maps to the columns to keep.
+    """Read a CSV file whose header ``select`` validates and maps to the columns to keep,
+    ``t`` first.
 
-    Returns the header, the kept columns of every row as floats (validated to be finite)
-    and the line number of every row. Rows are converted in blocks so that a long recording
-    never sits in memory as text.
+    Returns the header, the kept columns of every row as floats (validated to be finite;
+    with ``missing_ok``, an empty or NaN cell outside ``t`` is a gap read as NaN) and the line
+    number of every row. Rows are converted in blocks so that a long recording never sits in
+    memory as text. ``missing_fix`` is the advice given for a gap that is not allowed.
     """
     with _open_input(path_or_file) as (f, source):
         reader = csv.reader(f)
@@ -313,7 +339,9 @@ def _read_table(
 
         def convert() -> None:
             assert header is not None
-            values.append(_convert_block(header, columns, block, block_lines))
+            values.append(
+                _convert_block(header, columns, block, block_lines, missing_ok, missing_fix)
+            )
             lines.extend(block_lines)
             block.clear()
             block_lines.clear()
@@ -376,31 +404,59 @@ def _picker(columns: list[int]) -> Callable[[list[str]], Sequence[str]]:
 
 
 def _convert_block(
-    header: _Header, columns: list[int], block: list[Sequence[str]], lines: list[int]
+    header: _Header,
+    columns: list[int],
+    block: list[Sequence[str]],
+    lines: list[int],
+    missing_ok: bool,
+    missing_fix: str,
 ) -> np.ndarray:
     try:
         values = np.array(block, dtype=np.float64)
     except ValueError:
-        # numpy does not say where the bad cell is; find it for the message.
-        for row, line in zip(block, lines, strict=True):
-            for k, text in enumerate(row):
-                if not _is_number(text):
-                    problem = "empty cell" if not text.strip() else f"{text!r} is not a number"
-                    raise header.error(
-                        problem, line=line, col=columns[k],
-                        fix="every cell must be a decimal number such as 0.25 or -1.5e-3",
-                    ) from None
-        raise
+        # numpy reads no empty cell as a gap, nor says where a bad cell is: cell by cell.
+        values = np.array(
+            [
+                [
+                    _cell(header, text, line, columns[k], k > 0 and missing_ok, missing_fix)
+                    for k, text in enumerate(row)
+                ]
+                for row, line in zip(block, lines, strict=True)
+            ]
+        )
     values = values.reshape(len(block), len(columns))
     bad = ~np.isfinite(values)
+    if missing_ok:
+        bad[:, 1:] &= ~np.isnan(values[:, 1:])
     if bad.any():
         r, k = (int(i) for i in np.argwhere(bad)[0])
+        if k == 0:
+            fix = "every sample needs a time t; drop the rows without one"
+        elif missing_ok:
+            fix = "a gap is an empty or NaN cell, an infinity is a broken value: fix the cell"
+        else:
+            fix = missing_fix
         raise header.error(
             f"value {block[r][k].strip()!r} is not finite",
-            line=lines[r], col=columns[k],
-            fix="fill in or drop the samples with missing readings",
+            line=lines[r], col=columns[k], fix=fix,
         )
     return values
+
+
+def _cell(header: _Header, text: str, line: int, col: int, gap_ok: bool, gap_fix: str) -> float:
+    """The value of one cell; an empty one is NaN where ``gap_ok``, else an error."""
+    if not text.strip():
+        if gap_ok:
+            return math.nan
+        fix = "every sample needs a time t" if header.names[col] == "t" else gap_fix
+        raise header.error("empty cell", line=line, col=col, fix=fix)
+    try:
+        return float(text)
+    except ValueError:
+        raise header.error(
+            f"{text!r} is not a number", line=line, col=col,
+            fix="every cell must be a decimal number such as 0.25 or -1.5e-3",
+        ) from None
 
 
 def _is_number(text: str) -> bool:
@@ -433,13 +489,15 @@ def _check_header(header: _Header, example_header: str) -> None:
         first[name] = i
 
 
-def _check_required(header: _Header, required: Sequence[str], what: str) -> list[int]:
+def _check_required(
+    header: _Header, required: Sequence[str], what: str, other_fix: str = ""
+) -> list[int]:
     missing = [c for c in required if c not in header.names]
     if missing:
         raise header.error(
             f"missing {'column' if len(missing) == 1 else f'{len(missing)} columns'}: "
             f"{', '.join(missing)}",
-            fix=f"{what} needs the columns {_abbreviate(required)}",
+            fix=f"{what} needs the columns {_abbreviate(required)}{other_fix}",
         )
     return [header.names.index(c) for c in required]
 
@@ -466,29 +524,60 @@ def _check_time(header: _Header, t: np.ndarray, lines: np.ndarray, t_col: int) -
         )
 
 
-def load_recording(path_or_file: PathOrFile, model: Model) -> Recording:
+#: Values of ``missing``: refuse gaps, or read them as NaN.
+_MISSING = ("error", "skip")
+
+
+def load_recording(
+    path_or_file: PathOrFile, model: Model, missing: Literal["error", "skip"] = "error"
+) -> Recording:
     """Read a recording CSV for ``model``.
 
     The columns may come in any order; the returned recording's columns follow
-    ``model.measurement_columns()``. Raises :class:`RecordingError` for a file that is not a
-    valid recording of this model (the message says where and how to fix it), and
-    ``OSError`` for a file that cannot be opened.
+    ``model.measurement_columns()``. Columns of the model's sensors in channels the model
+    does not use (``forearm_mag_x`` for a model whose forearm sensor has no ``"mag"``) are
+    left out with an :class:`IgnoredColumnsWarning` naming them. With ``missing="skip"`` an
+    empty or NaN reading is read as NaN, which ``track`` with ``missing="skip"`` leaves out;
+    by default it is an error. Raises :class:`RecordingError` for a file that is not a valid
+    recording of this model (the message says where and how to fix it), and ``OSError`` for
+    a file that cannot be opened.
     """
+    _check_missing(missing)
     wanted = list(model.measurement_columns())
     example = ",".join(["t", *wanted[:2], "..."])
+    unused: list[str] = []
     header, values, lines = _read_table(
-        path_or_file, example, lambda h: _check_measurement_header(h, model, wanted)
+        path_or_file, example, lambda h: _check_measurement_header(h, model, wanted, unused),
+        missing_ok=missing == "skip",
+        missing_fix=f"{_MISSING_FIX}, or leave them out of the tracking with --missing skip "
+        "(missing='skip' in Python)",
     )
     t = values[:, 0]
     _check_time(header, t, lines, header.names.index("t"))
+    if unused:
+        warnings.warn(
+            IgnoredColumnsWarning(
+                f"{header.source}: ignoring the columns {', '.join(unused)}: model "
+                f"{model.name!r} does not use them"
+            ),
+            stacklevel=2,
+        )
     return Recording(t, values[:, 1:], wanted, header.source)
 
 
-def _check_measurement_header(header: _Header, model: Model, wanted: list[str]) -> list[int]:
+def _check_missing(missing: str) -> None:
+    if missing not in _MISSING:
+        raise ValueError(f"missing must be one of {', '.join(_MISSING)}, not {missing!r}")
+
+
+def _check_measurement_header(
+    header: _Header, model: Model, wanted: list[str], unused: list[str]
+) -> list[int]:
+    """The indices of ``t`` and the ``wanted`` columns; columns of the model's sensors in
+    channels it does not use are appended to ``unused``, anything else is an error."""
     sensors = list(model.sensor_names)
     unknown_form: list[int] = []
     unknown_sensor: dict[str, list[int]] = {}
-    unknown_channel: dict[tuple[str, str], list[int]] = {}
     for i, name in enumerate(header.names):
         if name == "t" or name in wanted:
             continue
@@ -498,7 +587,7 @@ def _check_measurement_header(header: _Header, model: Model, wanted: list[str]) 
         elif parts[0] not in sensors:
             unknown_sensor.setdefault(parts[0], []).append(i)
         else:
-            unknown_channel.setdefault((parts[0], parts[1]), []).append(i)
+            unused.append(name)
     if unknown_form:
         i = unknown_form[0]
         others = [repr(header.names[j]) for j in unknown_form[1:]]
@@ -518,15 +607,14 @@ def _check_measurement_header(header: _Header, model: Model, wanted: list[str]) 
             col=cols[0],
             fix="remove the columns of that sensor or use a model that has it",
         )
-    if unknown_channel:
-        (sensor, channel), cols = next(iter(unknown_channel.items()))
-        raise header.error(
-            f"sensor {sensor!r} of model {model.name!r} has no {channel!r} channel; it has "
-            f"{', '.join(model.channels(sensor))}",
-            col=cols[0],
-            fix="remove those columns or use a model whose sensor has that channel",
-        )
-    return _check_required(header, ["t", *wanted], f"model {model.name!r}")
+    absent = list(dict.fromkeys(c[:-2] for c in wanted if c not in header.names))
+    other_fix = (
+        f"; or track without those channels: --ignore {','.join(absent)} (without_channels "
+        "in Python)"
+        if absent
+        else ""
+    )
+    return _check_required(header, ["t", *wanted], f"model {model.name!r}", other_fix)
 
 
 def _state_columns_from_header(header: _Header) -> list[str]:
@@ -544,7 +632,10 @@ def _state_columns_from_header(header: _Header) -> list[str]:
     return joints + ["d" + j for j in joints] + ["dd" + j for j in joints]
 
 
-def _load_states(path_or_file: PathOrFile, model: Model | None, with_std: bool) -> Estimate:
+def _load_states(
+    path_or_file: PathOrFile, model: Model | None, with_std: bool, missing: str = "error"
+) -> Estimate:
+    _check_missing(missing)
     what = "an estimate" if with_std else "a state trajectory"
     state: list[str] = []
 
@@ -569,7 +660,7 @@ def _load_states(path_or_file: PathOrFile, model: Model | None, with_std: bool) 
         example = ",".join(["t", *model.state_columns()[:2], "..."])
     else:
         example = "t,q1,q2,...,dq1,...,ddq1,..."
-    header, values, lines = _read_table(path_or_file, example, select)
+    header, values, lines = _read_table(path_or_file, example, select, missing == "skip")
     t = values[:, 0]
     _check_time(header, t, lines, header.names.index("t"))
     n = len(state)
@@ -587,12 +678,18 @@ def load_estimate(path_or_file: PathOrFile, model: Model | None = None) -> Estim
     return _load_states(path_or_file, model, with_std=True)
 
 
-def load_truth(path_or_file: PathOrFile, model: Model | None = None) -> Estimate:
+def load_truth(
+    path_or_file: PathOrFile,
+    model: Model | None = None,
+    missing: Literal["error", "skip"] = "error",
+) -> Estimate:
     """Read a ground-truth CSV: ``t`` and the state columns; the result's ``std`` is None.
 
-    Extra columns are ignored, so an estimate file can serve as the reference too.
+    Extra columns are ignored, so an estimate file can serve as the reference too. With
+    ``missing="skip"`` an empty or NaN cell (a gap in an optical reference) is read as NaN,
+    which :func:`limbtrack.evaluate` leaves out; by default it is an error.
     """
-    return _load_states(path_or_file, model, with_std=False)
+    return _load_states(path_or_file, model, with_std=False, missing=missing)
 
 
 # ---------------------------------------------------------------------------------------------

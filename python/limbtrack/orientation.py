@@ -9,6 +9,7 @@ given in frame b into frame a, so products read right to left:
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -28,6 +29,9 @@ __all__ = [
     "frame_rotations",
     "joint_axis",
     "earth_from_base",
+    "vertical",
+    "OrientationErrors",
+    "orientation_errors",
 ]
 
 
@@ -120,6 +124,48 @@ def quat_from_matrix(r: np.ndarray) -> np.ndarray:
     return quat_normalize(q)
 
 
+@dataclass(frozen=True)
+class OrientationErrors:
+    """Per-sample error angles [rad], each (N,): total, heading and inclination."""
+
+    total: np.ndarray
+    heading: np.ndarray
+    inclination: np.ndarray
+
+
+def orientation_errors(
+    estimate: np.ndarray,
+    reference: np.ndarray,
+    vertical: Sequence[float] | np.ndarray = (0.0, 0.0, 1.0),
+) -> OrientationErrors:
+    """Error angles of ``frame_from_sensor`` quaternions (N, 4) against a reference (N, 4),
+    both relative to one frame in which ``vertical`` points up (default z, as in the ENU
+    earth frame).
+
+    With the error quaternion e = estimate * reference^-1 (a rotation in that frame) and e_v
+    the part of its vector along the vertical: total = 2 acos |e_w| (the geodesic angle),
+    heading = 2 atan(|e_v| / |e_w|) (the rotation about the vertical), inclination =
+    2 acos sqrt(e_w^2 + e_v^2) (the rest: the angle between the estimated and the true
+    vertical seen from the sensor). Rows with a NaN give NaN.
+    """
+    estimate = np.asarray(estimate, dtype=np.float64)
+    reference = np.asarray(reference, dtype=np.float64)
+    if estimate.shape != reference.shape or estimate.ndim != 2 or estimate.shape[1] != 4:
+        raise ValueError(
+            f"expected estimate and reference of shape (N, 4), got {estimate.shape} and "
+            f"{reference.shape}"
+        )
+    up = np.asarray(vertical, dtype=np.float64)
+    up = up / np.linalg.norm(up)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        e = quat_normalize(quat_mul(quat_normalize(estimate), quat_conj(quat_normalize(reference))))
+        w, v = np.abs(e[:, 0]), e[:, 1:] @ up
+        total = 2.0 * np.arccos(np.clip(w, 0.0, 1.0))
+        heading = 2.0 * np.arctan2(np.abs(v), w)
+        inclination = 2.0 * np.arccos(np.clip(np.sqrt(w**2 + v**2), 0.0, 1.0))
+    return OrientationErrors(total, heading, inclination)
+
+
 def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Vectors ``v`` (..., 3) rotated by ``q``: ``a_from_b`` applied to vectors in frame b."""
     return np.einsum("...ij,...j->...i", quat_to_matrix(q), np.asarray(v, dtype=np.float64))
@@ -202,18 +248,22 @@ def joint_axis(model: Model, joint: str, sensor: str, q: np.ndarray) -> np.ndarr
     return segment.T @ frames[parent][0][:, 2]
 
 
+def vertical(model: Model) -> np.ndarray:
+    """The unit vector pointing up in the model's base frame: against its gravity."""
+    up = -np.asarray(model_spec(model)["gravity"], dtype=np.float64)
+    if np.linalg.norm(up) == 0:
+        raise ValueError(f"model {model.name!r}: gravity is zero, so 'up' is undefined")
+    return up / np.linalg.norm(up)
+
+
 def earth_from_base(model: Model) -> np.ndarray:
     """The rotation from the model's base frame to the ENU earth frame (x east, y north, z up).
 
     Up is against the model's gravity; north is the horizontal part of its field, which the
     model's field therefore must have (a field along the vertical leaves north undefined).
     """
-    spec = model_spec(model)
-    up = -np.asarray(spec["gravity"], dtype=np.float64)
-    field = np.asarray(spec["field"], dtype=np.float64)
-    if np.linalg.norm(up) == 0:
-        raise ValueError(f"model {model.name!r}: gravity is zero, so 'up' is undefined")
-    up = up / np.linalg.norm(up)
+    up = vertical(model)
+    field = np.asarray(model_spec(model)["field"], dtype=np.float64)
     north = field - np.dot(field, up) * up
     if np.linalg.norm(north) < 1e-9 * max(1.0, float(np.linalg.norm(field))):
         raise ValueError(

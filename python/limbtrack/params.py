@@ -5,9 +5,14 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
+
+from limbtrack.io import CHANNELS
+
+if TYPE_CHECKING:
+    from limbtrack._core import Model
 
 __all__ = ["TrackerParams", "ALGORITHMS"]
 
@@ -40,7 +45,8 @@ class TrackerParams:
     #: Magnetometer noise, unit-free (std of each component of the unit field direction).
     mag_noise: float | None = None
     #: Per-sensor, per-channel noise overriding the three above, e.g.
-    #: ``{"forearm": {"acc": 0.5}}``; same units.
+    #: ``{"forearm": {"acc": 0.5}}``; same units. :func:`track` refuses a sensor or channel
+    #: the model lacks.
     sensor_noise: Mapping[str, Mapping[str, float]] | None = None
     #: Unscented transform spread of the sigma points (dimensionless, 0 < alpha <= 1;
     #: default 1).
@@ -64,10 +70,11 @@ class TrackerParams:
     init: Literal["samples", "zero", "state"] | None = None
     #: Length of the start of the recording used by ``init="samples"``, s (default 0.1).
     init_window: float | None = None
-    #: Initial state in ``model.state_columns()`` order (rad, rad/s, rad/s^2).
+    #: Initial state in ``model.state_columns()`` order (rad, rad/s, rad/s^2); given without
+    #: ``init``, it implies ``init="state"``.
     x0: Sequence[float] | np.ndarray | None = None
     #: Initial standard deviations of joint angle, velocity and acceleration
-    #: (rad, rad/s, rad/s^2).
+    #: (rad, rad/s, rad/s^2), all three together; the bias's is ``gyr_bias_std``.
     init_std: Sequence[float] | None = None
     #: Innovation gate: a channel (3 axes of one modality of one sensor) whose innovation
     #: fails a chi-square test passed by a consistent reading with this probability (e.g.
@@ -118,6 +125,11 @@ class TrackerParams:
         if self.sensor_noise is not None:
             for sensor, channels in self.sensor_noise.items():
                 for channel, std in channels.items():
+                    if channel not in CHANNELS:
+                        raise ValueError(
+                            f"sensor_noise[{sensor!r}]: unknown channel {channel!r}; channels "
+                            f"are {', '.join(CHANNELS)}"
+                        )
                     _check_positive(f"sensor_noise[{sensor!r}][{channel!r}]", std)
         if self.reapply is not None and self.reapply not in _REAPPLY:
             raise ValueError(f"reapply must be one of {', '.join(_REAPPLY)}, not {self.reapply!r}")
@@ -125,10 +137,16 @@ class TrackerParams:
             raise ValueError(f"init must be one of {', '.join(_INIT)}, not {self.init!r}")
         if self.init == "state" and self.x0 is None:
             raise ValueError("init='state' needs x0, the initial state")
-        if self.init_std is not None and len(self.init_std) != 3:
-            raise ValueError(
-                "init_std holds three standard deviations: joint angle, velocity, acceleration"
-            )
+        if self.x0 is not None and self.init not in (None, "state"):
+            raise ValueError(f"x0 is the initial state of init='state', not of init={self.init!r}")
+        if self.init_std is not None:
+            if len(self.init_std) != 3:
+                raise ValueError(
+                    "init_std holds three standard deviations: joint angle, velocity, "
+                    "acceleration"
+                )
+            for what, std in zip(("q", "dq", "ddq"), self.init_std, strict=True):
+                _check_positive(f"init_std ({what})", std)
         if isinstance(self.schedule, str):
             raise ValueError("schedule is a list of sensor names, e.g. ['forearm', 'upperarm']")
 
@@ -144,9 +162,29 @@ class TrackerParams:
             )
         return cls(**params)
 
+    def check_model(self, model: Model) -> None:
+        """Refuse settings that name what ``model`` lacks: a ``sensor_noise`` entry for a
+        sensor or channel it does not have (the core would ignore the channel silently)."""
+        for sensor, channels in (self.sensor_noise or {}).items():
+            if sensor not in model.sensor_names:
+                raise ValueError(
+                    f"noise for sensor {sensor!r}: model {model.name!r} has no such sensor; its "
+                    f"sensors are {', '.join(model.sensor_names)}"
+                )
+            has = model.channels(sensor)
+            for channel in channels:
+                if channel not in has:
+                    raise ValueError(
+                        f"noise for {sensor}.{channel}: sensor {sensor!r} of model "
+                        f"{model.name!r} has no {channel!r} channel; it has {', '.join(has)}"
+                    )
+
     def to_dict(self) -> dict[str, Any]:
-        """The params dictionary for :class:`Tracker`, without the fields left at None."""
+        """The params dictionary for :class:`Tracker`, without the fields left at None; an
+        ``x0`` without ``init`` is the initial state (``init="state"``)."""
         out: dict[str, Any] = {}
+        if self.x0 is not None and self.init is None:
+            out["init"] = "state"
         for f in fields(self):
             value = getattr(self, f.name)
             if value is None:

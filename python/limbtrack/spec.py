@@ -25,6 +25,7 @@ __all__ = [
     "with_sensor_rotation",
     "with_field",
     "without_channel",
+    "without_channels",
 ]
 
 
@@ -59,20 +60,49 @@ def without_channel(model: Model, channel: str, name: str | None = None) -> Mode
     A sensor left with no channel is an error. ``name`` renames the result (default: the
     model's name with ``-no<channel>`` appended).
     """
+    having = [s for s in model.sensor_names if channel in model.channels(s)]
+    return without_channels(model, [f"{s}_{channel}" for s in having],
+                            name or f"{model.name}-no{channel}")
+
+
+def without_channels(model: Model, channels: Iterable[str], name: str | None = None) -> Model:
+    """The same model without the given sensor channels, named ``<sensor>_<gyr|acc|mag>``
+    (e.g. ``["forearm_mag", "upperarm_acc"]``), so that their readings are not used.
+
+    A channel the model does not have, or a sensor left with no channel, is a ``ValueError``
+    naming it. ``name`` renames the result (default: the model's name followed by
+    ``without`` and the channels).
+    """
     spec = model_spec(model)
+    removed = list(dict.fromkeys(channels))
+    for item in removed:
+        sensor, _, channel = item.partition("_")
+        if sensor not in model.sensor_names:
+            raise ValueError(
+                f"{item!r}: model {model.name!r} has no sensor {sensor!r}; its sensors are "
+                f"{', '.join(model.sensor_names)} (channels are named <sensor>_<gyr|acc|mag>)"
+            )
+        if channel not in model.channels(sensor):
+            raise ValueError(
+                f"{item!r}: sensor {sensor!r} of model {model.name!r} has no {channel!r} "
+                f"channel; it has {', '.join(model.channels(sensor))}"
+            )
     for entry in spec["sensor"]:
-        channels = entry.get("channels", ["gyr", "acc", "mag"])
-        kept = [c for c in channels if c != channel]
+        dropped = [c for c in model.channels(entry["name"]) if f"{entry['name']}_{c}" in removed]
+        if not dropped:
+            continue
+        kept = [c for c in model.channels(entry["name"]) if c not in dropped]
         if not kept:
             raise ValueError(
-                f"sensor {entry['name']!r} of model {model.name!r} has only the {channel!r} "
-                "channel; removing it would leave the sensor without readings"
+                f"removing {', '.join(dropped)} would leave sensor {entry['name']!r} of model "
+                f"{model.name!r} without readings; keep at least one of its channels"
             )
         entry["channels"] = kept
         noise = entry.get("noise")
         if noise is not None:
-            noise.pop(channel, None)
-    spec["name"] = name or f"{model.name}-no{channel}"
+            for c in dropped:
+                noise.pop(c, None)
+    spec["name"] = name or f"{model.name} without {', '.join(removed)}"
     return model_from_spec(spec)
 
 

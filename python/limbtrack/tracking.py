@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+import warnings
 from collections.abc import Mapping
 from typing import Any
 
@@ -12,7 +13,7 @@ from limbtrack._core import Model, Tracker
 from limbtrack.io import Estimate, Recording
 from limbtrack.params import TrackerParams
 
-__all__ = ["Estimate", "Tracker", "track"]
+__all__ = ["Estimate", "ReacquisitionWarning", "Tracker", "track"]
 
 #: Samples handed to the core per call: large enough that the call overhead vanishes, small
 #: enough that a progress bar moves a few times a second.
@@ -37,6 +38,8 @@ def track(
         raise ValueError(f"chunk_size must be at least 1, not {chunk_size}")
     if isinstance(params, Mapping):
         params = TrackerParams.from_dict(params)
+    if params is not None:
+        params.check_model(model)
     params_dict = params.to_dict() if params is not None else None
     wanted = list(model.measurement_columns())
     if recording.columns != wanted:
@@ -51,8 +54,35 @@ def track(
             m, s = tracker.run(recording.t[start:stop], recording.z[start:stop])
             mean[start:stop] = m
             std[start:stop] = s
+            for note in reacquisition_notes(tracker, recording.source):
+                warnings.warn(note, ReacquisitionWarning, stacklevel=2)
             bar.update(stop - start)
     return Estimate(recording.t.copy(), mean, std, columns, recording.source)
+
+
+class ReacquisitionWarning(UserWarning):
+    """The tracker re-fitted joints that a pause or a dropout had left less certain than a
+    fresh start: the estimate before and after are not joined by the motion model."""
+
+
+def reacquisition_notes(tracker: Tracker, source: str) -> list[str]:
+    """One line per re-acquisition since the last call, naming the recording's line (the
+    header is line 1)."""
+    return [
+        f"{source}: line {index + 2} (t = {t:.3f} s, {gap:.3f} s after the previous sample): "
+        f"{', '.join(joints)} less certain than a fresh start; posture re-fitted there"
+        for index, t, gap, joints in tracker.take_reacquisitions()
+    ]
+
+
+def missing_note(recording: Recording) -> str | None:
+    """One line on the readings that tracking with ``missing="skip"`` leaves out of
+    ``recording``, per channel; None when nothing is missing."""
+    counts = recording.missing_counts()
+    if not counts:
+        return None
+    per_channel = ", ".join(f"{channel} at {n} samples" for channel, n in counts.items())
+    return f"{recording.source}: missing readings left out: {per_channel} (of {len(recording)})"
 
 
 #: Longer than the core's default initialization window (0.1 s).
