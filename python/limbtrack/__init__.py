@@ -13,7 +13,7 @@ Typical use::
 from importlib.metadata import PackageNotFoundError as _PackageNotFoundError
 from importlib.metadata import version as _version
 
-from limbtrack._core import Model, Tracker
+from limbtrack._core import Model, Tracker, TrackingError
 from limbtrack.evaluation import Evaluation, correlation, evaluate, rmse
 from limbtrack.io import (
     Estimate,
@@ -46,6 +46,7 @@ __all__ = [
     "RecordingError",
     "Tracker",
     "TrackerParams",
+    "TrackingError",
     "correlation",
     "evaluate",
     "load_estimate",

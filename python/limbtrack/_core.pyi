@@ -73,6 +73,13 @@ class Model:
         :meth:`measurement_columns` order (gyr rad/s, acc m/s^2 specific force, mag unit-free
         field direction, each in the sensor's frame)."""
 
+class TrackingError(ValueError):
+    """A sample the tracker could not process (a non-finite value, time not increasing, a
+    covariance no longer positive definite)."""
+
+    #: 0-based index of the sample, counted from the tracker's first.
+    sample: int
+
 class Tracker:
     """A recursive estimator of the joint state from sensor readings.
 
@@ -109,6 +116,10 @@ class Tracker:
     ) -> tuple[_Array, ...]:
         """Process samples t (N,) with readings z (N, m), continuing from the current state.
 
+    Arrays of other number types are converted; anything else is a ``TypeError`` naming the
+    parameter. A sample the core refuses is a :class:`TrackingError`; the samples before it
+    stay processed.
+
         Returns the state mean and marginal standard deviation after each sample, each
         (N, 3n); then, in this order and only when asked for: with ``covariance=True`` the
         full covariance after each sample, (N, 3n, 3n), rows and columns in the same order;
@@ -137,6 +148,18 @@ class Tracker:
     @property
     def samples_seen(self) -> int:
         """Number of samples processed so far."""
+
+    def get_state(self) -> dict[str, Any]:
+        """Everything the tracker carries from one sample to the next: ``samples_seen``,
+        ``filter`` (None before the first sample, else ``mean``, ``covariance`` in the
+        filter's own layout, ``time`` and ``start_time``) and ``fruitless`` (the last
+        fruitless re-acquisition). Plain values and arrays, so it pickles. A tracker made
+        with the same model, algorithm and params that is given it by :meth:`set_state`
+        continues bit for bit as this one would; the tracker itself pickles the same way."""
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Continue from a :meth:`get_state` of a tracker made alike; a state of another
+        model or layout is a ``ValueError``."""
 
     def take_reacquisitions(self) -> list[tuple[int, float, float, list[str]]]:
         """Re-acquisitions since the last call: (sample index, t, gap since the previous

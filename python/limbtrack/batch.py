@@ -11,14 +11,17 @@ from __future__ import annotations
 
 import concurrent.futures
 import multiprocessing
+import multiprocessing.queues
 import os
+import signal
 import time
 import warnings
-from collections.abc import Iterator, Sequence
+from collections.abc import Generator, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
 from limbtrack._core import Model
+from limbtrack.io import Terminated, file_identity
 from limbtrack.params import TrackerParams
 
 __all__ = ["FileResult", "expand_inputs", "output_paths", "track_files"]
@@ -86,10 +89,10 @@ def output_paths(sources: Sequence[str], folder: str | None, suffix: str) -> lis
         stem = base[:-4] if base.lower().endswith(".csv") else base
         outputs.append(os.path.join(folder if folder is not None else os.path.dirname(source),
                                     stem + suffix))
-    claimed: dict[str, str] = {}
-    inputs = {os.path.realpath(s) for s in sources}
+    claimed: dict[tuple[object, ...], str] = {}
+    inputs = {file_identity(s) for s in sources}
     for source, output in zip(sources, outputs, strict=True):
-        key = os.path.realpath(output)
+        key = file_identity(output)
         if key in inputs:
             raise ValueError(f"{source}: its estimate {output} would overwrite a recording; "
                              "choose another --suffix")
@@ -107,33 +110,132 @@ def track_files(
     algorithm: str = "s2s1s2",
     params: TrackerParams | None = None,
     jobs: int | None = None,
+    strict: bool = False,
 ) -> Iterator[FileResult]:
     """Track each of ``sources`` into the matching ``outputs`` path, ``jobs`` files at a time
-    (default: one per core), yielding each file's result as soon as it is done."""
+    (default: one per core), yielding each file's result as soon as it is done. ``strict``
+    makes the input checks' findings (:mod:`limbtrack.checks`) errors of their file.
+
+    A worker process that dies (killed by the out-of-memory killer, say) takes down the
+    pool, and with it the files every worker held at the time. Those are tracked again,
+    each in a worker of its own, so that a file that kills its worker again fails alone;
+    the files not yet started go on in a fresh pool.
+    """
     if len(sources) != len(outputs):
         raise ValueError(f"{len(sources)} recordings but {len(outputs)} output paths")
     if jobs is not None and jobs < 1:
         raise ValueError(f"jobs must be at least 1, not {jobs}")
     workers = max(1, min(jobs or os.cpu_count() or 1, len(sources)))
-    # Model objects do not pickle; the TOML text is the model, whole.
-    model_toml = model.to_toml()
+    tasks = list(zip(sources, outputs, strict=True))
+    # Model objects do not cross to a spawned worker cheaply; the TOML text is the model, whole.
+    settings = (model.to_toml(), algorithm, params, strict)
+    held: list[int] = []
+    waiting = list(range(len(tasks)))
+    while waiting:
+        lost, still = yield from _pool_round(tasks, waiting, workers, settings)
+        if not lost and len(still) == len(waiting):
+            # Workers that die before taking any file would do so again.
+            for i in still:
+                yield FileResult(*tasks[i], error=f"{tasks[i][0]}: {_DIED} before starting")
+            return
+        held += lost
+        waiting = still
+    for i in held:
+        lost, still = yield from _pool_round(tasks, [i], 1, settings, note=_RETRIED)
+        if lost or still:
+            yield FileResult(*tasks[i], error=f"{tasks[i][0]}: {_DIED} while tracking it, "
+                             "twice (killed, e.g. by the out-of-memory killer?)")
+
+
+_DIED = "the worker process died"
+_RETRIED = (
+    "warning: a worker process died while this file was being tracked (by it or beside it); "
+    "it was tracked again on its own"
+)
+
+
+def _pool_round(
+    tasks: list[tuple[str, str]],
+    indices: list[int],
+    workers: int,
+    settings: tuple[str, str, TrackerParams | None, bool],
+    note: str | None = None,
+) -> Generator[FileResult, None, tuple[list[int], list[int]]]:
+    """Yield the result of each of ``tasks[indices]`` as it finishes, in one pool; returns,
+    when a worker died, the tasks started and not finished and those not started."""
     # spawn: the same fresh workers on every platform, never a fork of a threaded parent.
     context = multiprocessing.get_context("spawn")
-    with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context) as pool:
-        futures = {
-            pool.submit(_track_one, source, output, model_toml, algorithm, params): (source, output)
-            for source, output in zip(sources, outputs, strict=True)
-        }
+    started = context.SimpleQueue()
+    before = set(multiprocessing.active_children())
+    pool = concurrent.futures.ProcessPoolExecutor(
+        min(workers, len(indices)), mp_context=context, initializer=_start_worker,
+        initargs=(started,),
+    )
+    unfinished = set(indices)
+    try:
+        futures = {pool.submit(_track_one, i, *tasks[i], *settings): i for i in indices}
         for future in concurrent.futures.as_completed(futures):
-            source, output = futures[future]
+            i = futures[future]
             try:
-                yield future.result()
+                result = future.result()
             except concurrent.futures.process.BrokenProcessPool:
-                yield FileResult(source, output, error=f"{source}: the worker process died")
+                break
+            except Exception as e:
+                # What the worker could not even report (a result that does not pickle).
+                result = FileResult(*tasks[i], error=f"{tasks[i][0]}: {type(e).__name__}: {e}")
+            unfinished.discard(i)
+            if note:
+                result.notes.insert(0, note)
+            yield result
+    except BaseException:
+        # Ctrl-C reaches the workers by itself; SIGTERM or SIGHUP sent to this process alone
+        # is passed on, so that each worker removes its unfinished output and exits; and a
+        # caller that stops iterating stops the work too.
+        for child in set(multiprocessing.active_children()) - before:
+            child.terminate()
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+    taken = set()
+    while not started.empty():
+        taken.add(started.get())
+    lost = [i for i in indices if i in unfinished and i in taken]
+    return lost, [i for i in indices if i in unfinished and i not in taken]
+
+
+#: In a worker, where it says which task it has started.
+_started: multiprocessing.queues.SimpleQueue | None = None  # type: ignore[type-arg]
+
+
+def _start_worker(started: multiprocessing.queues.SimpleQueue) -> None:  # type: ignore[type-arg]
+    global _started
+    _started = started
+    # SIGTERM and SIGHUP end a worker as Ctrl-C does: its unfinished output removed.
+    for signum in (getattr(signal, n) for n in ("SIGTERM", "SIGHUP") if hasattr(signal, n)):
+        signal.signal(signum, _raise_terminated)
+
+
+def _raise_terminated(signum: int, frame: object) -> None:
+    raise Terminated(signum)
 
 
 def _track_one(
-    source: str, output: str, model_toml: str, algorithm: str, params: TrackerParams | None
+    index: int, source: str, output: str, model_toml: str, algorithm: str,
+    params: TrackerParams | None, strict: bool,
+) -> FileResult:
+    try:
+        if _started is not None:
+            _started.put(index)
+        return _track_file(source, output, model_toml, algorithm, params, strict)
+    except (KeyboardInterrupt, Terminated) as e:
+        # The output's temporary file went while unwinding. The pool's worker loop would
+        # take the next file after any exception; a stopped worker must stop.
+        os._exit(128 + (e.signum if isinstance(e, Terminated) else signal.SIGINT))
+
+
+def _track_file(
+    source: str, output: str, model_toml: str, algorithm: str, params: TrackerParams | None,
+    strict: bool,
 ) -> FileResult:
     from limbtrack.io import load_recording, save_estimate
     from limbtrack.tracking import missing_note, track
@@ -152,11 +254,13 @@ def _track_one(
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             recording = load_recording(source, model, missing=missing)
+            result.notes += [f"warning: {w.message}" for w in caught]
+            caught.clear()
+            note = missing_note(recording)
+            if note:
+                result.notes.append(note)
+            estimate = track(model, recording, algorithm, params, strict=strict)
         result.notes += [f"warning: {w.message}" for w in caught]
-        note = missing_note(recording)
-        if note:
-            result.notes.append(note)
-        estimate = track(model, recording, algorithm, params)
         save_estimate(output, estimate)
     except OSError as e:
         result.error = f"{e.filename}: {e.strerror}" if e.filename and e.strerror else str(e)
@@ -164,6 +268,9 @@ def _track_one(
         # RecordingError names the file itself; the core's errors (a failed step) do not.
         message = str(e)
         result.error = message if message.startswith(source) else f"{source}: {message}"
+    except Exception as e:
+        # A bug, not the file's fault; still only this file's result.
+        result.error = f"{source}: internal error: {type(e).__name__}: {e}"
     else:
         result.samples = len(recording)
         result.duration = float(recording.t[-1] - recording.t[0])

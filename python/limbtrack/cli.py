@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import sys
@@ -298,6 +299,11 @@ def build_parser() -> argparse.ArgumentParser:
                      f"SUFFIX (default: {_ESTIMATE_SUFFIX}); also for a single recording")
     trk.add_argument("--jobs", type=_count, metavar="N",
                      help="recordings tracked at once (default: one per core)")
+    trk.add_argument("--strict", action="store_true",
+                     help="a channel the input checks find implausible (an accelerometer or "
+                     "magnetometer reading zeros or far from gravity or the field, a stuck "
+                     "or clipped sensor) is an error; by default it is left out with a "
+                     "warning")
     trk.set_defaults(run=_track)
 
     ev = commands.add_parser(
@@ -445,14 +451,21 @@ def _add_model(parser: argparse.ArgumentParser) -> None:
                         help="builtin model name or TOML model file (default: arm5)")
 
 
-def _check_output(path: str | None) -> None:
-    """Refuse an output that cannot be written before doing the work, not after."""
+def _check_output(path: str | None, *inputs: str | None, clash: str = "") -> None:
+    """Refuse an output that cannot be written before doing the work, not after, and one
+    that is one of ``inputs`` (the same file by another path or a hard link): the atomic
+    write would replace that file with the result, and the input would be lost."""
+    from limbtrack.io import same_file
+
     if path is None or path == "-":
         return
     if os.path.isdir(path):
         raise IsADirectoryError(21, "Is a directory", path)
-    if not os.path.isdir(os.path.dirname(os.path.abspath(path))):
+    if not os.path.isdir(os.path.dirname(os.path.realpath(path))):
         raise FileNotFoundError(2, "No such file or directory", path)
+    for source in inputs:
+        if source is not None and source != "-" and same_file(path, source):
+            raise ValueError(f"{path} is the same file as {source}: {clash}")
 
 
 def _simulate(args: argparse.Namespace) -> int:
@@ -460,7 +473,8 @@ def _simulate(args: argparse.Namespace) -> int:
     from limbtrack.simulation import simulate
 
     _check_output(args.output)
-    _check_output(args.truth)
+    _check_output(args.truth, args.output, clash="the recording (-o) and its --truth would "
+                  "overwrite each other; give them different names")
     recording, truth = simulate(
         args.model, args.scenario, args.duration, args.rate, args.seed,
         time_jitter=args.time_jitter, bandwidth=args.bandwidth, gamma=args.gamma,
@@ -479,11 +493,10 @@ def _track(args: argparse.Namespace) -> int:
     from limbtrack.params import TrackerParams
     from limbtrack.tracking import missing_note, track
 
-    many = (
-        len(args.recordings) > 1 or os.path.isdir(args.recordings[0]) or args.suffix is not None
-    )
+    many = _many(args)
     if not many:
-        _check_output(args.output)
+        _check_output(args.output, args.recordings[0], clash="the estimate would replace the "
+                      "recording being tracked; choose another output name")
     algorithm = args.algorithm
     if args.schedule is not None:
         if algorithm not in (None, "schedule"):
@@ -522,9 +535,16 @@ def _track(args: argparse.Namespace) -> int:
     note = missing_note(recording)
     if note:
         print(f"limbtrack: {note}", file=sys.stderr)
-    estimate = track(model, recording, algorithm or "s2s1s2", params, progress=True)
+    estimate = track(model, recording, algorithm or "s2s1s2", params, progress=True,
+                     strict=args.strict)
     save_estimate(args.output or "-", estimate)
     return 0
+
+
+def _many(args: argparse.Namespace) -> bool:
+    """Whether ``track`` is given a batch: estimates into files of their own, one per
+    recording, never to standard output."""
+    return len(args.recordings) > 1 or os.path.isdir(args.recordings[0]) or args.suffix is not None
 
 
 def _tracked_model(args: argparse.Namespace, model: Model) -> Model:
@@ -585,7 +605,8 @@ def _track_many(
     # disable=None: the bar shows only when standard error is a terminal.
     with tqdm(total=len(sources), unit="file", desc="tracking", disable=None,
               file=sys.stderr, leave=False) as bar:
-        for result in track_files(sources, outputs, model, algorithm, params, args.jobs):
+        for result in track_files(sources, outputs, model, algorithm, params, args.jobs,
+                                  strict=args.strict):
             for note in result.notes:
                 bar.write(f"limbtrack: {note}", sys.stderr)
             if result.ok:
@@ -645,7 +666,9 @@ def _models_list(args: argparse.Namespace) -> int:
 def _models_show(args: argparse.Namespace) -> int:
     from limbtrack.model import load_model
 
-    sys.stdout.write(load_model(args.model).to_toml())
+    from limbtrack.io import stdout_stream
+
+    stdout_stream().write(load_model(args.model).to_toml())
     return 0
 
 
@@ -736,13 +759,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help(sys.stderr)
         return 2
-    try:
-        from limbtrack.io import IgnoredColumnsWarning
+    from limbtrack.checks import InputWarning
+    from limbtrack.io import IgnoredColumnsWarning, Terminated, signals_raise
 
-        with warnings.catch_warnings():
+    try:
+        with warnings.catch_warnings(), signals_raise():
             warnings.showwarning = _show_warning
             # Every file's ignored columns, not only the first file's of a process.
             warnings.simplefilter("always", IgnoredColumnsWarning)
+            warnings.simplefilter("always", InputWarning)
             return int(args.run(args))
     except _UsageError as e:
         parser.print_usage(sys.stderr)
@@ -759,7 +784,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as e:
         return _fail(str(e))
     except KeyboardInterrupt:
+        _interrupted(args, "interrupted")
         return 130
+    except Terminated as e:
+        _interrupted(args, f"stopped by {e}")
+        return 128 + e.signum
+
+
+def _interrupted(args: argparse.Namespace, how: str) -> None:
+    """Say that a result going to standard output is cut short: redirected to a file, it
+    ends at a row boundary and would otherwise pass for complete. Outputs named by -o are
+    written whole or not at all, and need no word."""
+    to_stdout = args.command in ("simulate", "track") and args.output in (None, "-")
+    if args.command == "track" and _many(args):
+        to_stdout = False
+    note = "; the output on standard output is incomplete" if to_stdout else ""
+    with contextlib.suppress(OSError, AttributeError):
+        print(f"limbtrack: {how}{note}", file=sys.stderr)
 
 
 if __name__ == "__main__":

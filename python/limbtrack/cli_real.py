@@ -13,6 +13,13 @@ from limbtrack.cli import _check_output, _Formatter, _numbers, _positive, _Usage
 __all__ = ["add_commands", "evaluate_reference"]
 
 
+#: Why -o may not name the recording a calibration reads.
+_REPLACES_INPUT = (
+    "the calibrated recording would replace the recording it is calibrated from; choose "
+    "another output name"
+)
+
+
 def _span(text: str) -> tuple[float, float]:
     parts = text.split(":")
     try:
@@ -91,7 +98,7 @@ def _gyro_bias(args: argparse.Namespace) -> int:
     from limbtrack.io import save_recording
     from limbtrack.model import load_model
 
-    _check_output(args.output)
+    _check_output(args.output, args.recording, clash=_REPLACES_INPUT)
     recording = _load(args.recording, load_model(args.model))
     biases = {}
     for sensor in _sensors_with(recording, "gyr"):
@@ -109,7 +116,7 @@ def _mag(args: argparse.Namespace) -> int:
     from limbtrack.io import save_recording
     from limbtrack.model import load_model
 
-    _check_output(args.output)
+    _check_output(args.output, args.recording, clash=_REPLACES_INPUT)
     recording = _load(args.recording, load_model(args.model))
     sensors = _sensors_with(recording, "mag")
     if not sensors:

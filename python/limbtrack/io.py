@@ -15,13 +15,16 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import errno
 import io as _io
 import math
 import operator
 import os
+import signal
 import stat
 import sys
 import tempfile
+import threading
 import warnings
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
@@ -47,6 +50,11 @@ __all__ = [
     "load_truth",
     "save_truth",
     "open_output",
+    "file_identity",
+    "same_file",
+    "stdout_stream",
+    "Terminated",
+    "signals_raise",
 ]
 
 PathOrFile = Union[str, "os.PathLike[str]", IO[str]]
@@ -108,12 +116,15 @@ class Recording:
         columns: measurement column names, ``<sensor>_<gyr|acc|mag>_<x|y|z>``; after
             :func:`load_recording` they follow ``model.measurement_columns()``.
         source: where the recording came from (a file name, ``"<stdin>"``, ``"simulate"``).
+        lines: for a recording read from a file, the line of each sample (the header is
+            line 1), so that a problem found later can be pointed at; else None.
     """
 
     t: np.ndarray
     z: np.ndarray
     columns: list[str]
     source: str | None = None
+    lines: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.t = np.ascontiguousarray(self.t, dtype=np.float64)
@@ -145,7 +156,13 @@ class Recording:
                 f"recording{_from(self.source)} lacks the columns {', '.join(missing)}"
             )
         index = [self.columns.index(c) for c in columns]
-        return Recording(self.t, self.z[:, index], list(columns), self.source)
+        return Recording(self.t, self.z[:, index], list(columns), self.source, self.lines)
+
+    def where(self, index: int) -> str:
+        """Where sample ``index`` (0-based) is, for a message: its file line if known."""
+        if self.lines is not None:
+            return f"line {int(self.lines[index])}"
+        return f"sample {index}"
 
     def missing_counts(self) -> dict[str, int]:
         """For each channel ``<sensor>_<gyr|acc|mag>`` with a gap, the number of samples at
@@ -467,8 +484,22 @@ def _is_number(text: str) -> bool:
     return True
 
 
+#: Separators that spreadsheet programs write in place of commas, by their names.
+_OTHER_SEPARATORS = {";": "semicolons", "\t": "tabs", "|": "'|'"}
+
+
 def _check_header(header: _Header, example_header: str) -> None:
     names = header.names
+    for separator, what in _OTHER_SEPARATORS.items():
+        # Read with commas, such a header is a single column named after all of it.
+        if any(separator in name for name in names):
+            shown = names[0] if len(names[0]) <= 40 else names[0][:37] + "..."
+            raise header.error(
+                f"the header {shown!r} holds {what}: the separator looks wrong",
+                fix=f"a recording is comma-separated: replace the {what} by commas (from a "
+                "spreadsheet, save as CSV with ',' between values and '.' as the decimal "
+                "point)",
+            )
     if all(_is_number(cell) for cell in names):
         raise header.error(
             "the first line holds numbers, not column names",
@@ -562,7 +593,7 @@ def load_recording(
             ),
             stacklevel=2,
         )
-    return Recording(t, values[:, 1:], wanted, header.source)
+    return Recording(t, values[:, 1:], wanted, header.source, lines)
 
 
 def _check_missing(missing: str) -> None:
@@ -704,6 +735,35 @@ def _default_mode() -> int:
     return 0o666 & ~umask
 
 
+def file_identity(path: str | os.PathLike[str]) -> tuple[object, ...]:
+    """What tells files apart: the device and inode of a file that exists, so that a hard
+    link or another path to it is the same file; else the path with links and ``..``
+    resolved, which the file would get."""
+    try:
+        status = os.stat(path)
+    except OSError:
+        return ("path", os.path.realpath(path))
+    return ("inode", status.st_dev, status.st_ino)
+
+
+def same_file(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:
+    """Whether two paths name one file (see :func:`file_identity`)."""
+    return file_identity(a) == file_identity(b)
+
+
+def stdout_stream() -> IO[str]:
+    """Standard output, or an ``OSError`` saying what to do when it was closed (``>&-``),
+    where Python leaves ``sys.stdout`` None."""
+    if sys.stdout is None:
+        raise OSError(
+            errno.EBADF,
+            "standard output is closed; write to a file with -o FILE, or discard the output "
+            "with -o /dev/null",
+            "<stdout>",
+        )
+    return sys.stdout
+
+
 @contextlib.contextmanager
 def open_output(path_or_file: PathOrFile) -> Iterator[IO[str]]:
     """A text stream for writing a CSV file.
@@ -711,28 +771,38 @@ def open_output(path_or_file: PathOrFile) -> Iterator[IO[str]]:
     ``"-"`` writes to standard output and an open file is written as is. A path is written
     to a temporary file in the same directory that replaces the path only once everything
     has been written, so a failure leaves any existing file untouched and no partial file.
+    A symbolic link is followed: the file it points to is replaced, and the link kept. What
+    is not a regular file (``/dev/null``, a named pipe) is written in place, as a shell's
+    ``>`` would: replacing it would turn a device into a plain file.
     """
     if isinstance(path_or_file, str) and path_or_file == "-":
-        yield sys.stdout
-        sys.stdout.flush()
+        stream = stdout_stream()
+        yield stream
+        stream.flush()
         return
     if not isinstance(path_or_file, (str, os.PathLike)):
         yield path_or_file
         return
-    path = os.fspath(path_or_file)
-    directory = os.path.dirname(os.path.abspath(path))
+    path = os.path.realpath(path_or_file)
+    directory = os.path.dirname(path)
     try:
-        mode = stat.S_IMODE(os.stat(path).st_mode)
+        status = os.stat(path)
     except FileNotFoundError:
         mode = _default_mode()
-    if os.path.isdir(path):
-        raise IsADirectoryError(21, "Is a directory", path)
+    else:
+        if stat.S_ISDIR(status.st_mode):
+            raise IsADirectoryError(errno.EISDIR, "Is a directory", os.fspath(path_or_file))
+        if not stat.S_ISREG(status.st_mode):
+            with open(path, "w", newline="", encoding="utf-8") as f:
+                yield f
+            return
+        mode = stat.S_IMODE(status.st_mode)
     try:
         fd, tmp = tempfile.mkstemp(
             dir=directory, prefix=f".{os.path.basename(path)}.", suffix=".tmp"
         )
     except OSError as e:
-        raise type(e)(e.errno, e.strerror, path) from None
+        raise type(e)(e.errno, e.strerror, os.fspath(path_or_file)) from None
     try:
         with os.fdopen(fd, "w", newline="", encoding="utf-8") as f:
             yield f
@@ -742,6 +812,42 @@ def open_output(path_or_file: PathOrFile) -> Iterator[IO[str]]:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+class Terminated(BaseException):
+    """SIGTERM or SIGHUP, raised where the program is (see :func:`signals_raise`), so that
+    what Ctrl-C cleans up (an unfinished output's temporary file) is cleaned up for these
+    too. Not an ``Exception``: no ``except Exception`` swallows it."""
+
+    def __init__(self, signum: int) -> None:
+        self.signum = signum
+        super().__init__(signal.Signals(signum).name)
+
+
+#: The signals that end a program and that :func:`signals_raise` turns into exceptions.
+_ENDING_SIGNALS = tuple(
+    getattr(signal, name) for name in ("SIGTERM", "SIGHUP") if hasattr(signal, name)
+)
+
+
+@contextlib.contextmanager
+def signals_raise() -> Iterator[None]:
+    """Inside, SIGTERM and SIGHUP raise :class:`Terminated` instead of ending the process
+    where it stands. Python can install signal handlers only in the main thread; elsewhere
+    this does nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: object) -> None:
+        raise Terminated(signum)
+
+    previous = {s: signal.signal(s, handler) for s in _ENDING_SIGNALS}
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
 
 
 def _write_table(

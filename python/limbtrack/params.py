@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Any, Literal
@@ -99,6 +100,17 @@ class TrackerParams:
     #: each estimate is the filtered state predicted this far ahead by the process model, so
     #: that it refers to its sample's time. None or 0 (default): no compensation.
     latency: float | None = None
+    #: How magnetometer readings enter the update: ``"vector"``, the field vector of the
+    #: model (the seed's measurement), or ``"heading"``, a heading only, in each sensor's
+    #: own field measured at the start, with readings of implausible strength or dip left
+    #: out as disturbances: a disturbed or inhomogeneous field can then turn the chain but
+    #: not tilt it.
+    magnetometer: Literal["vector", "heading"] | None = None
+    #: With ``magnetometer="heading"``: the time constant, s, with which each sensor's
+    #: reference field follows the heading its magnetometer reads at the tracked posture
+    #: (default 10; ``math.inf`` keeps the start's), so that a reference taken at a start
+    #: whose heading split between segments was wrong comes right as the motion shows it.
+    field_time_constant: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("gyr_noise", "acc_noise", "mag_noise", "gyr_bias_std"):
@@ -201,5 +213,7 @@ class TrackerParams:
 
 
 def _check_positive(name: str, value: float | None) -> None:
+    if value is not None and (isinstance(value, bool) or not isinstance(value, numbers.Real)):
+        raise TypeError(f"parameter {name!r} must be a number, not {type(value).__name__}")
     if value is not None and not (math.isfinite(value) and value > 0):
         raise ValueError(f"{name} must be a positive standard deviation, not {value!r}")

@@ -36,7 +36,11 @@ def simulate(
     deviation; ``gyr_bias``, a constant gyroscope bias: one number is the standard deviation
     of a random bias drawn per sensor, three numbers are the bias itself (x, y, z, rad/s).
     ``time_jitter`` moves each time stamp at random by up to that fraction of the sampling
-    step (below 0.5), for irregular sampling.
+    step (below 0.5), for irregular sampling. ``sensor_fields`` gives each sensor's local
+    magnetic field in the base frame (one ``[x, y, z]`` per sensor, unit-free like the
+    model's ``field``), in place of the model's; ``mag_disturbances`` adds bursts, each
+    ``(sensor, start_s, end_s, [x, y, z])``, a field added to that sensor's in the base frame
+    over that time.
 
     The same arguments and seed give the same recording.
     """

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import re
 import sys
 import warnings
 from collections.abc import Mapping
@@ -9,8 +11,9 @@ from typing import Any
 
 import numpy as np
 
-from limbtrack._core import Model, Tracker
-from limbtrack.io import Estimate, Recording
+from limbtrack._core import Model, Tracker, TrackingError
+from limbtrack.checks import InputWarning, check_readings, leave_out
+from limbtrack.io import Estimate, Recording, RecordingError
 from limbtrack.params import TrackerParams
 
 __all__ = ["Estimate", "ReacquisitionWarning", "Tracker", "track"]
@@ -27,23 +30,34 @@ def track(
     params: TrackerParams | Mapping[str, Any] | None = None,
     progress: bool = False,
     chunk_size: int = CHUNK_SIZE,
+    check: bool = True,
+    strict: bool = False,
 ) -> Estimate:
     """Estimate the joint state at every sample of ``recording``.
 
     ``params`` is a :class:`TrackerParams` or the equivalent dictionary. With ``progress``
     a progress bar is drawn on standard error, when that is a terminal. The result has one
     row per sample with the state's mean and marginal standard deviation.
+
+    Before tracking, each channel is checked once (``check``; :mod:`limbtrack.checks`): a
+    channel that cannot be physical (all zeros, a norm far from gravity or the field, stuck,
+    clipped) is left out where it is implausible, with an :class:`InputWarning` naming it,
+    or, with ``strict``, is a :class:`~limbtrack.io.RecordingError`. A sample the tracker
+    cannot process is a ``RecordingError`` naming the recording's line.
     """
+    _check_types(model, recording, params)
     if chunk_size < 1:
         raise ValueError(f"chunk_size must be at least 1, not {chunk_size}")
     if isinstance(params, Mapping):
         params = TrackerParams.from_dict(params)
     if params is not None:
         params.check_model(model)
-    params_dict = params.to_dict() if params is not None else None
     wanted = list(model.measurement_columns())
     if recording.columns != wanted:
         recording = recording.select(wanted)
+    if check:
+        recording, params = _checked(model, recording, params, strict)
+    params_dict = params.to_dict() if params is not None else None
     tracker = Tracker(model, algorithm, params_dict)
     columns = list(model.state_columns())
     n = len(recording)
@@ -51,13 +65,86 @@ def track(
     std = np.empty((n, len(columns)))
     with _progress_bar(n, progress) as bar:
         for start, stop in _chunks(recording.t, chunk_size, params):
-            m, s = tracker.run(recording.t[start:stop], recording.z[start:stop])
+            try:
+                m, s = tracker.run(recording.t[start:stop], recording.z[start:stop])
+            except TrackingError as e:
+                raise _at_sample(model, recording, e) from None
             mean[start:stop] = m
             std[start:stop] = s
             for note in reacquisition_notes(tracker, recording.source):
                 warnings.warn(note, ReacquisitionWarning, stacklevel=2)
             bar.update(stop - start)
     return Estimate(recording.t.copy(), mean, std, columns, recording.source)
+
+
+def _check_types(model: object, recording: object, params: object) -> None:
+    if not isinstance(model, Model):
+        hint = f" (limbtrack.load_model({model!r}) gives it)" if isinstance(model, str) else ""
+        raise TypeError(f"track: parameter 'model' must be a Model{hint}, not "
+                        f"{type(model).__name__}")
+    if not isinstance(recording, Recording):
+        hint = (" (limbtrack.load_recording(path, model) reads one)"
+                if isinstance(recording, str) else "")
+        raise TypeError(f"track: parameter 'recording' must be a Recording{hint}, not "
+                        f"{type(recording).__name__}")
+    if params is not None and not isinstance(params, (TrackerParams, Mapping)):
+        raise TypeError(f"track: parameter 'params' must be a TrackerParams or a dict, not "
+                        f"{type(params).__name__}")
+
+
+def _checked(
+    model: Model, recording: Recording, params: TrackerParams | None, strict: bool
+) -> tuple[Recording, TrackerParams | None]:
+    """The recording with its implausible readings left out, and the settings that leave
+    out what is NaN; or, with ``strict``, an error for the first finding."""
+    findings = check_readings(model, recording)
+    if not findings:
+        return recording, params
+    source = recording.source or "<recording>"
+    if strict:
+        raise RecordingError(
+            source, "; ".join(f"{f.channel} {f.problem}" for f in findings),
+            fix="check the sensors and their units, or leave the channel out (--ignore); "
+            "without --strict (strict=False) such readings are left out with a warning",
+        )
+    for finding in findings:
+        warnings.warn(InputWarning(f"{source}: {finding.message}"), stacklevel=3)
+    # A recording read with missing="error" has no NaN of its own: only these are skipped.
+    return leave_out(recording, findings), dataclasses.replace(
+        params or TrackerParams(), missing="skip"
+    )
+
+
+#: How the core names a sample in its messages; the recording's line replaces it.
+_CORE_SAMPLE = re.compile(r"^sample \d+: | at sample \d+")
+#: A reading this many times its channel's scale (1 rad/s, gravity, the field) is named as
+#: the likely cause of a sample the tracker could not process.
+_SUSPECT = 100.0
+
+
+def _at_sample(model: Model, recording: Recording, error: TrackingError) -> RecordingError:
+    """The core's refusal of a sample, as an error naming the recording's line and the
+    channel whose reading stands out there, if one does."""
+    from limbtrack.spec import model_spec
+
+    index = int(error.sample)
+    spec = model_spec(model)
+    scale = {"gyr": 1.0, "acc": float(np.linalg.norm(spec["gravity"])),
+             "mag": float(np.linalg.norm(spec["field"]))}
+    z = recording.z[index]
+    ratios = {
+        name[:-2]: float(np.linalg.norm(z[k : k + 3])) / scale[name.split("_")[-2]]
+        for k, name in enumerate(recording.columns) if name.endswith("_x")
+    }
+    line = int(recording.lines[index]) if recording.lines is not None else None
+    problem = _CORE_SAMPLE.sub("", str(error))
+    if line is None:
+        problem += f" (sample {index}, 0-based)"
+    channel = max(ratios, key=lambda c: ratios[c]) if ratios else None
+    if channel is not None and ratios[channel] > _SUSPECT:
+        problem += (f"; there {channel} reads {ratios[channel]:.3g} times its usual scale, "
+                    "beyond any physical reading: check that cell")
+    return RecordingError(recording.source or "<recording>", problem, line=line)
 
 
 class ReacquisitionWarning(UserWarning):

@@ -151,6 +151,17 @@ impl Model {
     pub fn from_spec(spec: ModelSpec) -> Result<Model> {
         finite(&spec.gravity, "gravity")?;
         finite(&spec.field, "field")?;
+        // Readings are compared as directions, divided by these norms (init.rs), so a zero
+        // vector, or one whose squared norm under- or overflows, would give NaN and no fit.
+        let magnitude = |vector: &[f64; 3], what: &str, example: &str| -> Result<()> {
+            let norm = Vector3::from(*vector).norm();
+            if norm.is_finite() && norm > 0.0 {
+                return Ok(());
+            }
+            Err(Error::Model(format!("{what} = {vector:?} has no usable length (norm {norm}); give {example}")))
+        };
+        magnitude(&spec.gravity, "gravity", "the acceleration of gravity in the base frame, e.g. [9.81, 0, 0] m/s^2")?;
+        magnitude(&spec.field, "field", "the magnetic field direction in the base frame, e.g. [0.85, 0.53, 0]")?;
         let default_noise = &spec.noise;
         for (v, what) in [
             (default_noise.gyr, "noise.gyr"),
@@ -159,6 +170,31 @@ impl Model {
             (default_noise.jerk, "noise.jerk"),
         ] {
             positive(v, what)?;
+        }
+        // A reading's residual is weighted by 1 / std, squared and differentiated in the
+        // posture fit: a std of 1e-300, or of 1e308, turns the fit's costs into infinities
+        // or zeros. No sensor is that exact, and a channel that noisy tells nothing.
+        const NOISE_STD: (f64, f64) = (1e-9, 1e6);
+        let resolvable = |v: f64, what: &str| -> Result<f64> {
+            if v >= NOISE_STD.0 && v <= NOISE_STD.1 {
+                return Ok(v);
+            }
+            Err(Error::Model(format!(
+                "{what} = {v:e} is outside [{:e}, {:e}]; give the sensor's real noise standard deviation",
+                NOISE_STD.0, NOISE_STD.1
+            )))
+        };
+        // Lengths enter the accelerometer's lever arms, squared by the rates: kilometres
+        // are a slip of the unit, and 1e308 overflows.
+        const LENGTH: f64 = 1e4;
+        let within_reach = |values: &[f64], what: &str| -> Result<()> {
+            if values.iter().all(|v| v.abs() <= LENGTH) {
+                return Ok(());
+            }
+            Err(Error::Model(format!("{what} = {values:?}: lengths are in metres, at most {LENGTH:e}")))
+        };
+        for (v, what) in [(default_noise.gyr, "noise.gyr"), (default_noise.acc, "noise.acc"), (default_noise.mag, "noise.mag")] {
+            v.map(|v| resolvable(v, what)).transpose()?;
         }
         let frame_of = |name: &str, known: &[JointSpec], whose: &str| -> Result<usize> {
             if name == "base" {
@@ -183,10 +219,19 @@ impl Model {
                 return Err(Error::Model(format!("{whose}: the name is used twice or reserved")));
             }
             finite(&[js.a, js.d, js.alpha_deg, js.offset_deg], &format!("{whose}: a, d, alpha_deg, offset_deg"))?;
+            within_reach(&[js.a, js.d], &format!("{whose}: a, d"))?;
             let parent = match &js.parent {
                 Some(p) => frame_of(p, &spec.joints[..j], &whose)?,
                 None => j,
             };
+            if let Some(range) = js.range_deg {
+                // The posture fit draws its starts uniformly over the range, which needs a
+                // finite width.
+                finite(
+                    &[range[0], range[1], (range[1] - range[0]).to_radians()],
+                    &format!("{whose}: range_deg, its width"),
+                )?;
+            }
             let range = match js.range_deg {
                 Some([lo, hi]) if !(lo < hi) => {
                     return Err(Error::Model(format!("{whose}: range_deg must be [low, high] with low < high")))
@@ -224,6 +269,7 @@ impl Model {
                 )));
             }
             finite(&ss.position, &format!("{whose}: position"))?;
+            within_reach(&ss.position, &format!("{whose}: position"))?;
             let frame = frame_of(&ss.frame, &spec.joints, &whose)?;
             let rotation = match ss.rotation {
                 None => Matrix3::identity(),
@@ -233,6 +279,8 @@ impl Model {
                     if q.norm() < 1e-9 {
                         return Err(Error::Model(format!("{whose}: rotation quaternion is zero")));
                     }
+                    // It is normalized: an overflowing norm would turn it into NaN.
+                    finite(&[q.norm()], &format!("{whose}: rotation quaternion's norm"))?;
                     UnitQuaternion::from_quaternion(q).to_rotation_matrix().into_inner()
                 }
             };
@@ -263,7 +311,7 @@ impl Model {
                 let v = positive(own_v, &format!("{whose}: noise.{}", c.name()))?.or(default_v).ok_or_else(|| {
                     Error::Model(format!("{whose}: no {} noise and no noise.{} default", c.name(), c.name()))
                 })?;
-                std.push((c, v));
+                std.push((c, resolvable(v, &format!("{whose}: noise.{}", c.name()))?));
             }
             sensor_noise.push(SensorNoise { std });
             sensors.push(Sensor {

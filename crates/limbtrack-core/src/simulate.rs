@@ -181,6 +181,21 @@ pub struct SimulationParams {
     pub time_jitter: f64,
     /// Magnetometer distortion of every sensor, reading = soft_iron * field + hard_iron.
     pub mag_distortion: Option<MagDistortion>,
+    /// The local field each sensor's magnetometer reads, in the base frame, one per sensor,
+    /// in place of the model's: near a body the field differs from sensor to sensor in
+    /// heading, dip and strength. Empty: the model's field everywhere.
+    pub sensor_fields: Vec<nalgebra::Vector3<f64>>,
+    /// Bursts of magnetic disturbance (a magnet or a steel tool passing by).
+    pub mag_disturbances: Vec<MagDisturbance>,
+}
+
+/// A field added to one sensor's local field, in the base frame, from `start` to `end` [s].
+#[derive(Debug, Clone, PartialEq)]
+pub struct MagDisturbance {
+    pub sensor: usize,
+    pub start: f64,
+    pub end: f64,
+    pub field: nalgebra::Vector3<f64>,
 }
 
 /// Hard and soft iron: what nearby ferromagnetic material and offsets do to a magnetometer.
@@ -200,6 +215,8 @@ impl Default for SimulationParams {
             gyr_bias: GyroBias::None,
             time_jitter: 0.0,
             mag_distortion: None,
+            sensor_fields: Vec::new(),
+            mag_disturbances: Vec::new(),
         }
     }
 }
@@ -231,7 +248,20 @@ pub fn simulate(model: &Model, scenario: &Scenario, params: &SimulationParams) -
     let chain = &model.chain;
     let n = chain.n_joints();
     let m = chain.measurement_dim();
+    if !params.sensor_fields.is_empty() && params.sensor_fields.len() != chain.sensors.len() {
+        return Err(Error::Input(format!(
+            "sensor fields: expected one per sensor ({}), got {}",
+            chain.sensors.len(),
+            params.sensor_fields.len()
+        )));
+    }
+    if let Some(d) = params.mag_disturbances.iter().find(|d| d.sensor >= chain.sensors.len() || !(d.start < d.end)) {
+        return Err(Error::Input(format!(
+            "magnetic disturbance {d:?}: no such sensor, or it does not start before it ends"
+        )));
+    }
     let trajectories = scenario.trajectories(model, params.duration, params.seed)?;
+    let mut angles = vec![0.0; n];
     let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
     let gyr_bias: Vec<[f64; 3]> = chain
         .sensors
@@ -290,6 +320,19 @@ pub fn simulate(model: &Model, scenario: &Scenario, params: &SimulationParams) -
             let joints = chain.depends_on(s);
             let out = &mut row[offset..offset + sensor.dim()];
             sensor_reading(chain, s, |i| states[joints[i]], out);
+            let local = params.sensor_fields.get(s).copied().unwrap_or(chain.field_base);
+            let field = params
+                .mag_disturbances
+                .iter()
+                .filter(|d| d.sensor == s && (d.start..d.end).contains(&tk))
+                .fold(local, |f, d| f + d.field);
+            if let (Some(c), true) =
+                (sensor.channels.iter().position(|c| *c == Channel::Mag), field != chain.field_base)
+            {
+                angles.iter_mut().zip(&states).for_each(|(a, x)| *a = x.q);
+                let reading = chain.sensor_pose(s, &angles).rotation.inverse() * field;
+                out[3 * c..3 * c + 3].copy_from_slice(reading.as_slice());
+            }
             for (c, channel) in sensor.channels.iter().enumerate() {
                 if let (Channel::Mag, Some(d)) = (channel, &params.mag_distortion) {
                     let v =

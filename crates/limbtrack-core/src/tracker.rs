@@ -3,6 +3,7 @@
 //! project (all q, then all dq, then all ddq) rather than the filters' per-joint blocks.
 
 use crate::error::{Error, Result};
+use crate::estimators::heading::{MagnetometerHeading, HEADING_WARMUP};
 use crate::estimators::init::{rest_directions, static_posture, Posture};
 use crate::estimators::{process, Algorithm, Filter, FilterParams};
 use crate::gaussian::Moment;
@@ -77,6 +78,13 @@ impl FilterParams {
     }
 }
 
+/// Factor on a magnetometer's standard deviation in the start fit when each sensor's own
+/// field is yet to be measured. At 10, with arm5's noise, a magnetometer counts some 400
+/// times less than an accelerometer, so fields 30 degrees apart tilt the fit by a tenth of a
+/// degree and the magnetometers decide only what the accelerometers leave open. Far larger
+/// factors leave that open part so flat that the fit stops short in it wherever it started.
+const UNKNOWN_FIELD_WEIGHT: f64 = 10.0;
+
 /// Where [`Tracker::run`] writes its estimates, row-major, one row per sample, CSV layout.
 #[derive(Debug)]
 pub struct Outputs<'a> {
@@ -127,6 +135,19 @@ pub struct Tracker {
     /// The joints found lost and the channels present when a fit last could not help them
     /// (a joint no present channel determines); the fit is not repeated until either changes.
     fruitless: Option<(Vec<usize>, Vec<bool>)>,
+    /// Magnetometers read as headings, when so set; `reading` holds a sample's readings so read.
+    heading: Option<MagnetometerHeading>,
+    reading: Vec<f64>,
+}
+
+/// How magnetometer readings enter the update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Magnetometer {
+    /// As the field vector of the model (the seed's measurement model).
+    Vector,
+    /// As a heading only, in each sensor's own field measured at the start and followed with
+    /// the given time constant [s] ([`crate::estimators::heading`]).
+    Heading { field_time_constant: f64 },
 }
 
 impl Tracker {
@@ -175,6 +196,8 @@ impl Tracker {
             ahead,
             reacquisitions: Vec::new(),
             fruitless: None,
+            heading: None,
+            reading: Vec::new(),
         })
     }
 
@@ -193,6 +216,27 @@ impl Tracker {
             return Err(Error::Input(format!("latency must be >= 0 s, got {latency}")));
         }
         self.latency = latency;
+        Ok(())
+    }
+
+    /// How magnetometer readings enter the update; [`Magnetometer::Vector`] unless set. Set it
+    /// before the first sample: a heading needs the references measured at the start.
+    pub fn set_magnetometer(&mut self, mode: Magnetometer) -> Result<()> {
+        if self.filter.is_some() {
+            return Err(Error::Input("the magnetometer mode is set before the first sample".into()));
+        }
+        self.heading = match mode {
+            Magnetometer::Vector => None,
+            Magnetometer::Heading { field_time_constant } => {
+                if !(field_time_constant > 0.0) {
+                    return Err(Error::Input(format!(
+                        "the field time constant must be > 0 s (infinite: references fixed), got {field_time_constant}"
+                    )));
+                }
+                Some(MagnetometerHeading::new(self.graph.chain(), &self.params.measurement_std, field_time_constant))
+            }
+        };
+        self.reading = vec![0.0; self.graph.chain().measurement_dim()];
         Ok(())
     }
 
@@ -224,38 +268,63 @@ impl Tracker {
         std::mem::take(&mut self.reacquisitions)
     }
 
-    fn initial_state(&self, t: &[f64], z: &[f64]) -> Result<Moment> {
+    fn initial_state(&mut self, t: &[f64], z: &[f64]) -> Result<Moment> {
         let chain = self.graph.chain();
         let n = chain.n_joints();
-        let m = chain.measurement_dim();
         let dim = 3 * self.graph.n_blocks();
         let mut mean = DVector::zeros(dim);
         match &self.init {
             Init::Zero => {}
             Init::State(x) => mean.rows_mut(0, 3 * n).copy_from(x),
-            Init::FromSamples { window } => {
-                let count = t.iter().take_while(|&&ti| ti - t[0] <= *window).count().max(1);
-                // Validated rows only: past the first invalid one the batch will stop anyway.
-                let count = (0..count)
-                    .take_while(|&r| {
-                        t[r].is_finite() && (self.skip_missing || z[r * m..(r + 1) * m].iter().all(|v| v.is_finite()))
-                    })
-                    .count()
-                    .max(1);
+            Init::FromSamples { .. } => {
+                let count = self.window_rows(t, z);
                 // The start keeps the set spread even where the fit knows a joint less: a wide
                 // spread over the angles of a joint that no reading fixes (without
                 // magnetometers, the arm's heading is spread over the shoulder's three) sends
                 // the first sigma points far into other basins.
-                let posture = static_posture(chain, &rest_directions(chain, &self.params.measurement_std, z, count))?;
+                let mut rest = rest_directions(chain, &self.params.measurement_std, z, count);
+                let mut posture = static_posture(chain, &rest)?;
+                if let Some(heading) = &self.heading {
+                    if !heading.agree(&rest, posture.field_misfit) {
+                        // The magnetometers are in fields of their own, which may differ by
+                        // tens of degrees: they then only set what the accelerometers leave
+                        // open (the chain's heading) and cannot twist it.
+                        rest.iter_mut().for_each(|r| r.field_std *= UNKNOWN_FIELD_WEIGHT);
+                        posture = static_posture(chain, &rest)?;
+                    }
+                }
                 for (j, v) in posture.q.iter().enumerate() {
                     mean[3 * j] = *v;
                 }
             }
         }
+        let rows = self.window_rows(t, z);
+        if let Some(heading) = &mut self.heading {
+            let q: Vec<f64> = (0..n).map(|j| mean[3 * j]).collect();
+            heading.set_references(chain, &q, z, rows);
+        }
         let var = [self.init_std.q.powi(2), self.init_std.dq.powi(2), self.init_std.ddq.powi(2)];
         let bias_var = self.init_std.bias.powi(2);
         let cov = DMatrix::from_diagonal(&DVector::from_fn(dim, |i, _| if i < 3 * n { var[i % 3] } else { bias_var }));
         Ok(Moment::new(mean, cov))
+    }
+
+    /// Rows at the start of `t`, `z` that the start is fitted to: those of the init window
+    /// (the first alone when the start is given), up to the first invalid one, past which
+    /// the batch will stop anyway.
+    fn window_rows(&self, t: &[f64], z: &[f64]) -> usize {
+        let m = self.graph.chain().measurement_dim();
+        let window = match self.init {
+            Init::FromSamples { window } => window,
+            Init::Zero | Init::State(_) => 0.0,
+        };
+        let count = t.iter().take_while(|&&ti| ti - t[0] <= window).count().max(1);
+        (0..count)
+            .take_while(|&r| {
+                t[r].is_finite() && (self.skip_missing || z[r * m..(r + 1) * m].iter().all(|v| v.is_finite()))
+            })
+            .count()
+            .max(1)
     }
 
     /// Standard deviation of each re-fitted angle: the fit's own where it knows a joint less
@@ -291,7 +360,10 @@ impl Tracker {
         key.0.extend((0..n).filter(|&j| state.cov[(3 * j, 3 * j)] > floor));
         key.1.clear();
         key.1.extend(z.chunks_exact(CHANNEL_DIM).map(|c| c.iter().all(|v| v.is_finite())));
-        let rest = rest_directions(chain, &self.params.measurement_std, z, 1);
+        let mut rest = rest_directions(chain, &self.params.measurement_std, z, 1);
+        if let Some(heading) = &self.heading {
+            rest.iter_mut().enumerate().for_each(|(s, r)| r.field_reference = heading.reference(s));
+        }
         let replaced: Vec<usize> = match static_posture(chain, &rest) {
             Ok(posture) => {
                 let start = self.start_std(&posture);
@@ -383,14 +455,9 @@ impl Tracker {
                     Some(Filter::new(self.graph.clone(), self.algorithm.clone(), self.params.clone(), initial)?);
             }
             let mut filter = self.filter.take().expect("initialized above");
-            let previous = filter.time();
-            let mut replaced = None;
-            let outcome = filter.step_with(tk, zk, |state| replaced = self.reacquire(state, zk));
+            let outcome = self.step_filter(&mut filter, index, tk, zk);
             self.filter = Some(filter);
             outcome.map_err(|e| with_index(e, index))?;
-            if let (Some(joints), Some(previous)) = (replaced, previous) {
-                self.reacquisitions.push(Reacquisition { index, t: tk, gap: tk - previous, joints });
-            }
             let filter = self.filter.as_mut().expect("put back above");
             wrap_angles(self.graph.chain(), &mut filter.state_mut().mean);
             self.samples_seen += 1;
@@ -418,6 +485,33 @@ impl Tracker {
                     bias[k * b3..(k + 1) * b3].copy_from_slice(&state.mean.as_slice()[n3..n3 + b3]);
                 }
             }
+        }
+        Ok(())
+    }
+
+    /// Advances `filter` to the sample, re-acquires what the prediction lost, reads the
+    /// magnetometers as headings if so set, and corrects.
+    fn step_filter(&mut self, filter: &mut Filter<ImuGraph>, index: usize, t: f64, z_raw: &[f64]) -> Result<()> {
+        let z = z_raw;
+        let previous = filter.time();
+        filter.advance(t)?;
+        let replaced = self.reacquire(filter.state_mut(), z);
+        let z = match &mut self.heading {
+            Some(heading) => {
+                let warmup = self.params.gating.map_or(HEADING_WARMUP, |g| g.warmup);
+                let warming_up = filter.start_time().is_none_or(|start| t - start < warmup);
+                heading.readings(self.graph.chain(), &filter.state().mean, z, &mut self.reading, warming_up);
+                &self.reading
+            }
+            None => z,
+        };
+        filter.correct(z)?;
+        if let (Some(heading), Some(previous)) = (&mut self.heading, previous) {
+            heading.follow(self.graph.chain(), &filter.state().mean, z_raw, &self.reading, t - previous);
+        }
+        if let Some(joints) = replaced {
+            let gap = previous.map_or(0.0, |p| t - p);
+            self.reacquisitions.push(Reacquisition { index, t, gap, joints });
         }
         Ok(())
     }
@@ -463,5 +557,116 @@ pub fn write_csv_covariance(state: &Moment, n: usize, cov: &mut [f64]) {
         for c in 0..3 * n {
             cov[r * 3 * n + c] = state.cov[(order(r), order(c))];
         }
+    }
+}
+
+/// What a [`Tracker`] carries from one sample to the next, beyond what it is made with (the
+/// model, the algorithm, the settings): a run split in two, with this exported after the
+/// first part and imported into a tracker made alike, equals one run bit for bit. Live use
+/// needs it to survive a restart.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackerState {
+    pub samples_seen: usize,
+    /// None before the first sample: the next run fits its start as a fresh tracker does.
+    pub filter: Option<FilterState>,
+    /// The joints and channels of the last fruitless re-acquisition, which decide whether the
+    /// next sample fits the posture again.
+    pub fruitless: Option<(Vec<usize>, Vec<bool>)>,
+}
+
+/// The filter's part of a [`TrackerState`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct FilterState {
+    /// Mean and covariance in per-joint blocks [q, dq, ddq], then the bias blocks.
+    pub mean: DVector<f64>,
+    pub cov: DMatrix<f64>,
+    /// Time of the last sample processed.
+    pub time: f64,
+    /// Time of the first, which the gate's warm-up counts from.
+    pub start_time: f64,
+}
+
+impl Tracker {
+    /// The state to carry over to [`Tracker::import_state`].
+    pub fn export_state(&self) -> Result<TrackerState> {
+        self.state_portable()?;
+        let filter = self.filter.as_ref().and_then(|f| {
+            // A filter whose first sample failed has no clock yet and is started afresh.
+            let (time, start_time) = (f.time()?, f.start_time()?);
+            Some(FilterState { mean: f.state().mean.clone(), cov: f.state().cov.clone(), time, start_time })
+        });
+        Ok(TrackerState { samples_seen: self.samples_seen, filter, fruitless: self.fruitless.clone() })
+    }
+
+    /// Continues from `state`, exported by a tracker made with the same model, algorithm
+    /// and settings. Re-acquisitions not yet taken are dropped.
+    pub fn import_state(&mut self, state: &TrackerState) -> Result<()> {
+        self.state_portable()?;
+        let filter = state.filter.as_ref().map(|s| self.resumed_filter(s)).transpose()?;
+        let n = self.graph.chain().n_joints();
+        let channels = self.graph.chain().measurement_dim() / CHANNEL_DIM;
+        if let Some((joints, present)) = &state.fruitless {
+            if joints.iter().any(|&j| j >= n) || present.len() != channels {
+                return Err(Error::Input(format!(
+                    "tracker state: re-acquisition record for {} channels and joints {joints:?}, the model has {channels} channels and {n} joints",
+                    present.len()
+                )));
+            }
+        }
+        self.filter = filter;
+        self.samples_seen = state.samples_seen;
+        self.fruitless = state.fruitless.clone();
+        self.reacquisitions.clear();
+        Ok(())
+    }
+
+    /// Magnetometer headings keep references of their own, which a state does not carry.
+    fn state_portable(&self) -> Result<()> {
+        if self.heading.is_some() {
+            return Err(Error::Input(
+                "the state of a tracker reading magnetometers as headings cannot be exported or imported".into(),
+            ));
+        }
+        Ok(())
+    }
+
+    /// A filter in `state`. A filter sets its clocks only by processing samples, so it
+    /// processes two samples without readings, at the start time and at the last time, with
+    /// `state` put back after each temporal and each evidence update: all that is left of
+    /// them is the clocks.
+    fn resumed_filter(&self, state: &FilterState) -> Result<Filter<ImuGraph>> {
+        let dim = 3 * self.graph.n_blocks();
+        if state.mean.len() != dim || state.cov.shape() != (dim, dim) {
+            return Err(Error::Input(format!(
+                "tracker state: dimension {} for a tracker of dimension {dim} (another model, or bias states on in one and off in the other)",
+                state.mean.len()
+            )));
+        }
+        if !(state.start_time.is_finite() && state.time.is_finite() && state.start_time <= state.time) {
+            return Err(Error::Input(format!(
+                "tracker state: start time {} and last time {} are not finite and in order",
+                state.start_time, state.time
+            )));
+        }
+        let mut filter = Filter::new(
+            self.graph.clone(),
+            self.algorithm.clone(),
+            self.params.clone(),
+            Moment::new(state.mean.clone(), state.cov.clone()),
+        )?;
+        let missing = vec![f64::NAN; self.graph.chain().measurement_dim()];
+        let put_back = |filter: &mut Filter<ImuGraph>| {
+            let current = filter.state_mut();
+            current.mean.copy_from(&state.mean);
+            current.cov.copy_from(&state.cov);
+        };
+        let times = if state.time > state.start_time { vec![state.start_time, state.time] } else { vec![state.time] };
+        for t in times {
+            filter.advance(t)?;
+            put_back(&mut filter);
+            filter.correct(&missing)?;
+            put_back(&mut filter);
+        }
+        Ok(filter)
     }
 }

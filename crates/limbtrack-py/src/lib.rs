@@ -1,20 +1,26 @@
 //! Thin Python bindings of limbtrack-core: convert arrays, map errors, nothing else.
 
 use limbtrack_core::estimators::gating::Gating;
+use limbtrack_core::estimators::heading::DEFAULT_FIELD_TIME_CONSTANT;
 use limbtrack_core::estimators::{Algorithm, Reapply};
 use limbtrack_core::kinematics::{Channel, JointState};
 use limbtrack_core::measurement::MeasurementModel;
 use limbtrack_core::model::BUILTIN_MODELS;
-use limbtrack_core::simulate::{simulate as simulate_core, GyroBias, MagDistortion, Scenario, SimulationParams};
+use limbtrack_core::simulate::{
+    simulate as simulate_core, GyroBias, MagDistortion, MagDisturbance, Scenario, SimulationParams,
+};
 use limbtrack_core::tracker::{
-    csv_order, Init, InitStd, Outputs, Tracker, DEFAULT_BIAS_STD, DEFAULT_GYR_BIAS_WALK, DEFAULT_INIT_WINDOW,
+    csv_order, FilterState, Init, InitStd, Magnetometer, Outputs, Tracker, TrackerState, DEFAULT_BIAS_STD,
+    DEFAULT_GYR_BIAS_WALK, DEFAULT_INIT_WINDOW,
 };
 use limbtrack_core::{imu, Error, FilterParams, Model};
-use nalgebra::{DVector, Matrix3, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
+use std::cell::RefCell;
+use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::Arc;
 
 type Rows<'py> = Bound<'py, PyArray2<f64>>;
@@ -23,8 +29,78 @@ type Row<'py> = Bound<'py, PyArray1<f64>>;
 /// Default time before the gate closes [s]: enough for an initial posture error to settle.
 const DEFAULT_GATE_WARMUP: f64 = 1.0;
 
+pyo3::create_exception!(
+    _core,
+    TrackingError,
+    PyValueError,
+    "A sample the tracker could not process; `sample` is its 0-based index since the tracker's first."
+);
+
 fn value_error(e: Error) -> PyErr {
     PyValueError::new_err(e.to_string())
+}
+
+thread_local! {
+    /// Where the last panic on this thread happened, for the error that replaces it.
+    static PANIC_LOCATION: RefCell<Option<String>> = const { RefCell::new(None) };
+}
+
+/// Runs a core call, turning a panic into the library's error: a panic is a bug, but a
+/// Python caller (and the command line, which reports ValueError in one line) must get an
+/// exception it handles, not a PanicException that no `except Exception` catches.
+fn guarded<T>(call: impl FnOnce() -> Result<T, Error>) -> PyResult<T> {
+    match catch_unwind(AssertUnwindSafe(call)) {
+        Ok(result) => result.map_err(value_error),
+        Err(payload) => Err(panic_error(payload)),
+    }
+}
+
+fn panic_error(payload: Box<dyn std::any::Any + Send>) -> PyErr {
+    let message = payload
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| payload.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown panic".into());
+    let location = PANIC_LOCATION.with(|l| l.borrow_mut().take()).map(|l| format!(" at {l}")).unwrap_or_default();
+    PyValueError::new_err(format!(
+        "internal error in limbtrack's core{location}: {message}; this is a bug: please report it with the \
+         model and the recording that caused it"
+    ))
+}
+
+/// Keeps the panic's location for [`panic_error`] instead of printing it: the error carries
+/// it. RUST_BACKTRACE set keeps Rust's own report as well.
+fn install_panic_hook() {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let location = info.location().map(|l| format!("{}:{}", l.file(), l.line()));
+        PANIC_LOCATION.with(|l| *l.borrow_mut() = location);
+        if std::env::var_os("RUST_BACKTRACE").is_some() {
+            default(info);
+        }
+    }));
+}
+
+/// `value` as a C-contiguous float64 array (ints and lists converted), or a TypeError naming
+/// the parameter.
+fn float_array<'py>(value: &Bound<'py, PyAny>, name: &str, shape: &str) -> PyResult<Bound<'py, PyAny>> {
+    let py = value.py();
+    let described = || {
+        let kind = value.get_type().name().map(|n| n.to_string()).unwrap_or_else(|_| "?".into());
+        let dtype = value.getattr("dtype").map(|d| format!(" of dtype {d}")).unwrap_or_default();
+        format!("{kind}{dtype}")
+    };
+    let array = py
+        .import("numpy")?
+        .call_method1("ascontiguousarray", (value, "float64"))
+        .map_err(|e| PyTypeError::new_err(format!("parameter '{name}': expected {shape}, got {}: {e}", described())))?;
+    let ndim: usize = array.getattr("ndim")?.extract()?;
+    let want = if shape.starts_with("a 1-D") { 1 } else { 2 };
+    if ndim != want {
+        let got: Vec<usize> = array.getattr("shape")?.extract()?;
+        return Err(PyTypeError::new_err(format!("parameter '{name}': expected {shape}, got shape {got:?}")));
+    }
+    Ok(array)
 }
 
 fn input_error(message: String) -> PyErr {
@@ -57,7 +133,7 @@ impl PyModel {
 impl PyModel {
     #[staticmethod]
     fn builtin(name: &str) -> PyResult<Self> {
-        Ok(PyModel { inner: Arc::new(Model::builtin(name).map_err(value_error)?) })
+        Ok(PyModel { inner: Arc::new(guarded(|| Model::builtin(name))?) })
     }
 
     #[staticmethod]
@@ -67,11 +143,17 @@ impl PyModel {
 
     #[staticmethod]
     fn from_toml(text: &str) -> PyResult<Self> {
-        Ok(PyModel { inner: Arc::new(Model::from_toml(text).map_err(value_error)?) })
+        Ok(PyModel { inner: Arc::new(guarded(|| Model::from_toml(text))?) })
     }
 
     fn to_toml(&self) -> String {
         self.inner.to_toml()
+    }
+
+    /// Pickles as its TOML text, which is the whole model: batch workers and saved trackers
+    /// get it back exactly.
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
+        Ok((py.get_type::<PyModel>().getattr("from_toml")?, (self.inner.to_toml(),)))
     }
 
     #[getter]
@@ -121,12 +203,16 @@ impl PyModel {
     fn measure<'py>(
         &self,
         py: Python<'py>,
-        q: PyReadonlyArray2<'py, f64>,
-        dq: PyReadonlyArray2<'py, f64>,
-        ddq: PyReadonlyArray2<'py, f64>,
+        q: &Bound<'py, PyAny>,
+        dq: &Bound<'py, PyAny>,
+        ddq: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let chain = &self.inner.chain;
         let n = chain.n_joints();
+        let shape = "a 2-D array (N, n_joints)";
+        let q: PyReadonlyArray2<f64> = float_array(q, "q", shape)?.extract()?;
+        let dq: PyReadonlyArray2<f64> = float_array(dq, "dq", shape)?.extract()?;
+        let ddq: PyReadonlyArray2<f64> = float_array(ddq, "ddq", shape)?.extract()?;
         let (q, dq, ddq) = (q.as_array(), dq.as_array(), ddq.as_array());
         for (name, a) in [("q", &q), ("dq", &dq), ("ddq", &ddq)] {
             if a.ncols() != n || a.nrows() != q.nrows() {
@@ -135,18 +221,21 @@ impl PyModel {
         }
         let m = chain.measurement_dim();
         let mut out = vec![0.0; q.nrows() * m];
-        for k in 0..q.nrows() {
-            for s in 0..chain.n_sensors() {
-                let joints = chain.depends_on(s);
-                let offset = chain.measurement_offset(s);
-                imu::sensor_reading(
-                    chain,
-                    s,
-                    |i| JointState { q: q[(k, joints[i])], dq: dq[(k, joints[i])], ddq: ddq[(k, joints[i])] },
-                    &mut out[k * m + offset..k * m + offset + chain.sensor_dim(s)],
-                );
+        guarded(|| {
+            for k in 0..q.nrows() {
+                for s in 0..chain.n_sensors() {
+                    let joints = chain.depends_on(s);
+                    let offset = chain.measurement_offset(s);
+                    imu::sensor_reading(
+                        chain,
+                        s,
+                        |i| JointState { q: q[(k, joints[i])], dq: dq[(k, joints[i])], ddq: ddq[(k, joints[i])] },
+                        &mut out[k * m + offset..k * m + offset + chain.sensor_dim(s)],
+                    );
+                }
             }
-        }
+            Ok(())
+        })?;
         rows(py, out, m)
     }
 
@@ -189,8 +278,10 @@ fn get<'py, T: for<'a> FromPyObject<'a, 'py>>(options: Option<&Bound<'py, PyDict
     }
 }
 
-const TRACKER_PARAMS: [&str; 22] = [
+const TRACKER_PARAMS: [&str; 24] = [
     "x0",
+    "magnetometer",
+    "field_time_constant",
     "latency",
     "gate_modalities",
     "gyr_bias_walk",
@@ -300,15 +391,53 @@ fn tracker_params(model: &Model, params: Option<&Bound<'_, PyDict>>) -> PyResult
 #[pyclass(name = "Tracker", module = "limbtrack._core")]
 struct PyTracker {
     inner: Tracker,
+    /// What the tracker was made from, for pickling.
+    model: Py<PyModel>,
+    algorithm: String,
+    params: Option<Py<PyDict>>,
+    /// A panic left the core's state undefined; the tracker refuses further work.
+    broken: bool,
+}
+
+impl PyTracker {
+    fn usable(&self) -> PyResult<()> {
+        if self.broken {
+            return Err(PyValueError::new_err(
+                "this tracker stopped at an internal error and its state is undefined; make a new one",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The result of a core call: a sample the core refused becomes a TrackingError carrying
+    /// its index, a panic poisons the tracker.
+    fn settle(&mut self, py: Python<'_>, outcome: std::thread::Result<Result<(), Error>>) -> PyResult<()> {
+        match outcome {
+            Ok(Ok(())) => Ok(()),
+            Ok(Err(
+                e @ (Error::NotFinite { .. } | Error::NonIncreasingTime { .. } | Error::NotPositiveDefinite { .. }),
+            )) => {
+                let err = TrackingError::new_err(e.to_string());
+                // The samples before the refused one stay processed, so it is the next.
+                err.value(py).setattr("sample", self.inner.samples_seen())?;
+                Err(err)
+            }
+            Ok(Err(e)) => Err(value_error(e)),
+            Err(payload) => {
+                self.broken = true;
+                Err(panic_error(payload))
+            }
+        }
+    }
 }
 
 #[pymethods]
 impl PyTracker {
     #[new]
     #[pyo3(signature = (model, algorithm = "s2s1s2", params = None))]
-    fn new(model: &PyModel, algorithm: &str, params: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+    fn new(model: &Bound<'_, PyModel>, algorithm: &str, params: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
         reject_unknown(params, &TRACKER_PARAMS, "parameter")?;
-        let inner_model = model.inner.clone();
+        let inner_model = model.get().inner.clone();
         let filter = tracker_params(&inner_model, params)?;
         let schedule: Option<Vec<String>> = get(params, "schedule")?;
         let reapply = match get::<String>(params, "reapply")?.as_deref() {
@@ -319,8 +448,8 @@ impl PyTracker {
                 return Err(input_error(format!("parameter 'reapply': '{other}' is not 'add' or 'replace'")))
             }
         };
-        let algorithm =
-            Algorithm::named(algorithm, &inner_model.chain, schedule.as_deref(), reapply).map_err(value_error)?;
+        let algorithm_name = algorithm.to_string();
+        let algorithm = guarded(|| Algorithm::named(algorithm, &inner_model.chain, schedule.as_deref(), reapply))?;
         let n = inner_model.chain.n_joints();
         let window = get::<f64>(params, "init_window")?.unwrap_or(DEFAULT_INIT_WINDOW);
         let init = match get::<String>(params, "init")?.as_deref() {
@@ -349,16 +478,33 @@ impl PyTracker {
             init_std.bias = bias;
         }
         let init_std = Some(init_std);
-        let mut inner = Tracker::new(inner_model, algorithm, filter, init, init_std).map_err(value_error)?;
+        let mut inner = guarded(|| Tracker::new(inner_model, algorithm, filter, init, init_std))?;
         match get::<String>(params, "missing")?.as_deref() {
             None | Some("error") => {}
             Some("skip") => inner.set_skip_missing(true),
             Some(other) => return Err(input_error(format!("parameter 'missing': '{other}' is not 'error' or 'skip'"))),
         }
+        match get::<String>(params, "magnetometer")?.as_deref() {
+            None | Some("vector") => {}
+            Some("heading") => {
+                let field_time_constant =
+                    get::<f64>(params, "field_time_constant")?.unwrap_or(DEFAULT_FIELD_TIME_CONSTANT);
+                inner.set_magnetometer(Magnetometer::Heading { field_time_constant }).map_err(value_error)?
+            }
+            Some(other) => {
+                return Err(input_error(format!("parameter 'magnetometer': '{other}' is not 'vector' or 'heading'")))
+            }
+        }
         if let Some(latency) = get::<f64>(params, "latency")? {
             inner.set_latency(latency).map_err(|e| input_error(format!("parameter 'latency': {e}")))?;
         }
-        Ok(PyTracker { inner })
+        Ok(PyTracker {
+            inner,
+            model: model.clone().unbind(),
+            algorithm: algorithm_name,
+            params: params.map(|p| p.copy()).transpose()?.map(Bound::unbind),
+            broken: false,
+        })
     }
 
     /// Processes t (N,) and z (N, m); returns mean and std, each (N, 3 n_joints), CSV layout,
@@ -370,12 +516,15 @@ impl PyTracker {
     fn run<'py>(
         &mut self,
         py: Python<'py>,
-        t: PyReadonlyArray1<'py, f64>,
-        z: PyReadonlyArray2<'py, f64>,
+        t: &Bound<'py, PyAny>,
+        z: &Bound<'py, PyAny>,
         covariance: bool,
         rejected: bool,
         bias: bool,
     ) -> PyResult<Bound<'py, PyTuple>> {
+        self.usable()?;
+        let t: PyReadonlyArray1<f64> = float_array(t, "t", "a 1-D array (N,) of times")?.extract()?;
+        let z: PyReadonlyArray2<f64> = float_array(z, "z", "a 2-D array (N, m) of readings")?.extract()?;
         let m = self.inner.model().chain.measurement_dim();
         let n3 = 3 * self.inner.model().chain.n_joints();
         let t = t.as_slice().map_err(|_| input_error("t must be a contiguous array".into()))?.to_vec();
@@ -397,13 +546,15 @@ impl PyTracker {
         let b3 = 3 * self.inner.n_biases();
         let mut biases = if bias { vec![0.0; t.len() * b3] } else { Vec::new() };
         let inner = &mut self.inner;
-        py.detach(|| {
-            let cov = covariance.then_some(cov.as_mut_slice());
-            let rejected = rejected.then_some(flags.as_mut_slice());
-            let bias = bias.then_some(biases.as_mut_slice());
-            inner.run(&t, &z, Some(Outputs { mean: &mut mean, std: &mut std, cov, rejected, bias }))
-        })
-        .map_err(value_error)?;
+        let outcome = py.detach(|| {
+            catch_unwind(AssertUnwindSafe(|| {
+                let cov = covariance.then_some(cov.as_mut_slice());
+                let rejected = rejected.then_some(flags.as_mut_slice());
+                let bias = bias.then_some(biases.as_mut_slice());
+                inner.run(&t, &z, Some(Outputs { mean: &mut mean, std: &mut std, cov, rejected, bias }))
+            }))
+        });
+        self.settle(py, outcome)?;
         let count = t.len();
         let mut items = vec![rows(py, mean, n3)?.into_any(), rows(py, std, n3)?.into_any()];
         if covariance {
@@ -419,10 +570,14 @@ impl PyTracker {
     }
 
     /// Processes one sample; returns mean and std, each (3 n_joints,), CSV layout.
-    fn step<'py>(&mut self, py: Python<'py>, t: f64, z: PyReadonlyArray1<'py, f64>) -> PyResult<(Row<'py>, Row<'py>)> {
-        let z = z.as_slice().map_err(|_| input_error("z must be a contiguous array".into()))?;
-        let (mean, std) = self.inner.step(t, z).map_err(value_error)?;
-        Ok((mean.into_pyarray(py), std.into_pyarray(py)))
+    fn step<'py>(&mut self, py: Python<'py>, t: f64, z: &Bound<'py, PyAny>) -> PyResult<(Row<'py>, Row<'py>)> {
+        self.usable()?;
+        let z: PyReadonlyArray1<f64> = float_array(z, "z", "a 1-D array (m,) of readings")?.extract()?;
+        let z = z.as_slice()?;
+        let mut result = (Vec::new(), Vec::new());
+        let outcome = catch_unwind(AssertUnwindSafe(|| self.inner.step(t, z).map(|r| result = r)));
+        self.settle(py, outcome)?;
+        Ok((result.0.into_pyarray(py), result.1.into_pyarray(py)))
     }
 
     /// Current mean (3 n_joints,), CSV layout; None before the first sample.
@@ -447,6 +602,75 @@ impl PyTracker {
         self.inner.time()
     }
 
+    /// Everything the tracker carries from sample to sample, as a dict of plain values and
+    /// arrays (it pickles): a tracker made alike that is given it by `set_state` continues
+    /// bit for bit as this one would.
+    fn get_state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        self.usable()?;
+        let state = guarded(|| self.inner.export_state())?;
+        let out = PyDict::new(py);
+        out.set_item("samples_seen", state.samples_seen)?;
+        match &state.filter {
+            None => out.set_item("filter", py.None())?,
+            Some(f) => {
+                let filter = PyDict::new(py);
+                filter.set_item("mean", f.mean.as_slice().to_vec().into_pyarray(py))?;
+                let dim = f.mean.len();
+                // Row-major, as numpy reads it; nalgebra keeps columns.
+                let cov = (0..dim).flat_map(|r| (0..dim).map(move |c| f.cov[(r, c)])).collect();
+                filter.set_item("covariance", rows(py, cov, dim)?)?;
+                filter.set_item("time", f.time)?;
+                filter.set_item("start_time", f.start_time)?;
+                out.set_item("filter", filter)?;
+            }
+        }
+        out.set_item("fruitless", state.fruitless.clone())?;
+        Ok(out)
+    }
+
+    /// Continues from a state of `get_state`, taken from a tracker made with the same model,
+    /// algorithm and parameters.
+    fn set_state(&mut self, state: &Bound<'_, PyDict>) -> PyResult<()> {
+        self.usable()?;
+        fn item<'py>(d: &Bound<'py, PyDict>, key: &str) -> PyResult<Bound<'py, PyAny>> {
+            d.get_item(key)?
+                .ok_or_else(|| input_error(format!("tracker state: no '{key}'; give a dict from get_state")))
+        }
+        let samples_seen: usize = item(state, "samples_seen")?.extract()?;
+        let filter = item(state, "filter")?;
+        let filter = if filter.is_none() {
+            None
+        } else {
+            let filter = filter
+                .cast_into::<PyDict>()
+                .map_err(|_| input_error("tracker state: 'filter' must be a dict or None".into()))?;
+            let mean: PyReadonlyArray1<f64> = float_array(&item(&filter, "mean")?, "mean", "a 1-D array")?.extract()?;
+            let cov: PyReadonlyArray2<f64> =
+                float_array(&item(&filter, "covariance")?, "covariance", "a 2-D array")?.extract()?;
+            let cov = cov.as_array();
+            Some(FilterState {
+                mean: DVector::from_column_slice(mean.as_slice()?),
+                cov: DMatrix::from_fn(cov.nrows(), cov.ncols(), |r, c| cov[(r, c)]),
+                time: item(&filter, "time")?.extract()?,
+                start_time: item(&filter, "start_time")?.extract()?,
+            })
+        };
+        let fruitless: Option<(Vec<usize>, Vec<bool>)> = item(state, "fruitless")?.extract()?;
+        let state = TrackerState { samples_seen, filter, fruitless };
+        guarded(|| self.inner.import_state(&state))
+    }
+
+    /// Pickles as what it was made from, and its state.
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        let params = self.params.as_ref().map(|p| p.clone_ref(py));
+        let args = (self.model.clone_ref(py), self.algorithm.clone(), params).into_pyobject(py)?;
+        PyTuple::new(py, [py.get_type::<PyTracker>().into_any(), args.into_any(), self.get_state(py)?.into_any()])
+    }
+
+    fn __setstate__(&mut self, state: &Bound<'_, PyDict>) -> PyResult<()> {
+        self.set_state(state)
+    }
+
     #[getter]
     fn samples_seen(&self) -> usize {
         self.inner.samples_seen()
@@ -466,8 +690,19 @@ impl PyTracker {
     }
 }
 
-const SIMULATION_OPTIONS: [&str; 9] =
-    ["gamma", "gyr_noise", "acc_noise", "mag_noise", "gyr_bias", "pose", "bandwidth", "mag_soft_iron", "mag_hard_iron"];
+const SIMULATION_OPTIONS: [&str; 11] = [
+    "gamma",
+    "gyr_noise",
+    "acc_noise",
+    "mag_noise",
+    "gyr_bias",
+    "pose",
+    "bandwidth",
+    "mag_soft_iron",
+    "mag_hard_iron",
+    "sensor_fields",
+    "mag_disturbances",
+];
 
 /// Simulates a recording; returns t (N,), z (N, m) and truth (N, 3 n_joints).
 #[pyfunction]
@@ -513,6 +748,15 @@ fn simulate<'py>(
         soft_iron: soft.map_or_else(Matrix3::identity, |m| Matrix3::from_fn(|r, c| m[r][c])),
         hard_iron: Vector3::from(hard.unwrap_or([0.0; 3])),
     });
+    let sensor_fields: Vec<[f64; 3]> = get(options, "sensor_fields")?.unwrap_or_default();
+    let disturbances: Vec<(String, f64, f64, [f64; 3])> = get(options, "mag_disturbances")?.unwrap_or_default();
+    let mag_disturbances = disturbances
+        .into_iter()
+        .map(|(sensor, start, end, field)| {
+            let sensor = model.sensor(&sensor)?;
+            Ok(MagDisturbance { sensor, start, end, field: Vector3::from(field) })
+        })
+        .collect::<PyResult<_>>()?;
     let params = SimulationParams {
         duration,
         rate_hz,
@@ -521,9 +765,11 @@ fn simulate<'py>(
         gyr_bias,
         time_jitter,
         mag_distortion,
+        sensor_fields: sensor_fields.into_iter().map(Vector3::from).collect(),
+        mag_disturbances,
     };
     let inner = model.inner.clone();
-    let sim = py.detach(|| simulate_core(&inner, &scenario, &params)).map_err(value_error)?;
+    let sim = py.detach(|| guarded(|| simulate_core(&inner, &scenario, &params)))?;
     let m = inner.chain.measurement_dim();
     let n3 = 3 * inner.chain.n_joints();
     Ok((sim.t.into_pyarray(py), rows(py, sim.z, m)?, rows(py, sim.truth, n3)?))
@@ -533,6 +779,8 @@ fn simulate<'py>(
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyModel>()?;
     m.add_class::<PyTracker>()?;
+    m.add("TrackingError", m.py().get_type::<TrackingError>())?;
+    install_panic_hook();
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add("ALGORITHMS", limbtrack_core::estimators::ALGORITHMS.to_vec())?;
     m.add("SCENARIOS", limbtrack_core::simulate::SCENARIOS.to_vec())?;

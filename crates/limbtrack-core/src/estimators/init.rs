@@ -24,6 +24,9 @@ pub struct RestDirections {
     pub field: Option<Vector3<f64>>,
     pub up_std: f64,
     pub field_std: f64,
+    /// The field this sensor's magnetometer is in, base frame, when known to differ from the
+    /// model's (a local field measured earlier).
+    pub field_reference: Option<Vector3<f64>>,
 }
 
 /// A fitted posture: joint angles and the standard deviation of each from the fit's
@@ -32,6 +35,10 @@ pub struct RestDirections {
 pub struct Posture {
     pub q: Vec<f64>,
     pub std: Vec<f64>,
+    /// Sum of the squared noise-normalized magnetometer residuals at `q`: how far the
+    /// magnetometers disagree with one field, about chi-square with 2 degrees of freedom per
+    /// magnetometer when they agree.
+    pub field_misfit: f64,
 }
 
 /// Standard deviation of an angle uniform on the circle, pi / sqrt(3): a fit cannot know a
@@ -60,14 +67,19 @@ fn range_violation(chain: &Chain, q: &[f64]) -> f64 {
 fn residual(chain: &Chain, rest: &[RestDirections], q: &[f64], out: &mut Vec<f64>, frames: &mut Vec<Matrix3<f64>>) {
     out.clear();
     let g_norm = chain.gravity_base.norm();
-    let m_norm = chain.field_base.norm();
     chain.frame_orientations(q, frames);
     for (s, sensor) in chain.sensors.iter().enumerate() {
         let (acc, mag) = rest_reading(chain, s, &frames[sensor.frame]);
         for channel in &sensor.channels {
             let (predicted, seen, norm) = match channel {
                 Channel::Acc => (acc, rest[s].up, g_norm),
-                Channel::Mag => (mag, rest[s].field, m_norm),
+                Channel::Mag => match &rest[s].field_reference {
+                    Some(field) => {
+                        let base_from_sensor = frames[sensor.frame] * sensor.frame_from_sensor;
+                        (base_from_sensor.tr_mul(field), rest[s].field, field.norm())
+                    }
+                    None => (mag, rest[s].field, chain.field_base.norm()),
+                },
                 Channel::Gyr => continue,
             };
             let std = if *channel == Channel::Acc { rest[s].up_std } else { rest[s].field_std };
@@ -77,6 +89,22 @@ fn residual(chain: &Chain, rest: &[RestDirections], q: &[f64], out: &mut Vec<f64
         }
     }
     out.extend(q.iter().map(|v| REGULARIZATION * v));
+}
+
+/// The cost of the residuals at `q` without the field directions (`blind` is `rest` without
+/// them), and what the field directions add.
+fn parts(
+    chain: &Chain,
+    rest: &[RestDirections],
+    blind: &[RestDirections],
+    q: &[f64],
+    frames: &mut Vec<Matrix3<f64>>,
+) -> (f64, f64) {
+    let mut r = Vec::new();
+    residual(chain, blind, q, &mut r, frames);
+    let without = cost(&r);
+    residual(chain, rest, q, &mut r, frames);
+    (without, cost(&r) - without)
 }
 
 fn cost(r: &[f64]) -> f64 {
@@ -174,6 +202,7 @@ pub fn static_posture(chain: &Chain, rest: &[RestDirections]) -> Result<Posture>
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x1157);
     let mut candidates = Vec::with_capacity(STARTS + 1);
     let mut frames = Vec::with_capacity(chain.n_joints() + 1);
+    let blind: Vec<RestDirections> = rest.iter().map(|d| RestDirections { field: None, ..d.clone() }).collect();
     for k in 0..=STARTS {
         let start: Vec<f64> = if k == 0 {
             vec![0.0; n]
@@ -190,18 +219,21 @@ pub fn static_posture(chain: &Chain, rest: &[RestDirections]) -> Result<Posture>
         let (q, _) = levenberg_marquardt(chain, rest, start, &mut frames);
         let q: Vec<f64> = q.iter().zip(&chain.joints).map(|(v, j)| j.equivalent_angle(*v)).collect();
         // Re-evaluate after wrapping, since the regularization term is not periodic.
-        let mut r = Vec::new();
-        residual(chain, rest, &q, &mut r, &mut frames);
-        candidates.push((cost(&r), range_violation(chain, &q), q));
+        let (gravity, field) = parts(chain, rest, &blind, &q, &mut frames);
+        candidates.push(([gravity, field], range_violation(chain, &q), q));
     }
-    let best = candidates.iter().map(|c| c.0).fold(f64::INFINITY, f64::min);
-    let tolerance = 1e-6 + 0.05 * best;
+    // Equally good: as good as the best in the gravity and in the field residuals each, so
+    // that magnetometers weighted far below the accelerometers still decide what is theirs;
+    // the mirror postures match exactly.
+    let total = |c: &([f64; 2], f64, Vec<f64>)| c.0[0] + c.0[1];
+    let best = candidates.iter().min_by(|a, b| total(a).total_cmp(&total(b))).expect("at least one candidate").0;
     let chosen = candidates
         .into_iter()
-        .filter(|c| c.0 <= best + tolerance)
-        .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.total_cmp(&b.0)))
-        .expect("at least one candidate");
+        .filter(|c| c.0.iter().zip(&best).all(|(part, b)| *part <= b + 1e-6 + 0.05 * b))
+        .min_by(|a, b| a.1.total_cmp(&b.1).then(total(a).total_cmp(&total(b))))
+        .expect("the best candidate passes");
     let q = chosen.2;
+    let field_misfit = chosen.0[1];
     let mut r = Vec::new();
     residual(chain, rest, &q, &mut r, &mut frames);
     let jac = jacobian(chain, rest, &q, r.len(), &mut frames);
@@ -211,7 +243,7 @@ pub fn static_posture(chain: &Chain, rest: &[RestDirections]) -> Result<Posture>
     let std = (0..n)
         .map(|j| cov.as_ref().map_or(UNKNOWN_ANGLE_STD, |c| c[(j, j)].max(0.0).sqrt().min(UNKNOWN_ANGLE_STD)))
         .collect();
-    Ok(Posture { q, std })
+    Ok(Posture { q, std, field_misfit })
 }
 
 /// Mean rest directions of every sensor over the first `count` rows of `z` (row-major,
@@ -229,7 +261,8 @@ pub fn rest_directions(
     let mut offset = 0;
     let mut result = Vec::with_capacity(chain.sensors.len());
     for (s, sensor) in chain.sensors.iter().enumerate() {
-        let mut directions = RestDirections { up: None, field: None, up_std: 1.0, field_std: 1.0 };
+        let mut directions =
+            RestDirections { up: None, field: None, up_std: 1.0, field_std: 1.0, field_reference: None };
         for (c, channel) in sensor.channels.iter().enumerate() {
             let col = offset + 3 * c;
             let mut sum = Vector3::zeros();

@@ -3,6 +3,7 @@
 //! full-state UKF or Gaussian message passing along a schedule of sensors (seed eq. 14-23).
 
 pub mod gating;
+pub mod heading;
 pub mod init;
 pub mod message_passing;
 pub mod process;
@@ -199,6 +200,8 @@ pub struct Filter<M: MeasurementModel> {
     workspace: Workspace<M::Scratch>,
     /// The state before the current sample, restored if the sample fails.
     saved: Moment,
+    /// Time of the sample advanced to and not yet corrected.
+    pending: Option<f64>,
     start_time: Option<f64>,
     /// Per channel (3 rows of the stacked reading), whether the last sample's reading was left out.
     rejected: Vec<bool>,
@@ -239,6 +242,7 @@ impl<M: MeasurementModel> Filter<M> {
             time: None,
             workspace,
             saved,
+            pending: None,
             start_time: None,
             rejected,
         })
@@ -273,6 +277,11 @@ impl<M: MeasurementModel> Filter<M> {
         &self.rejected
     }
 
+    /// Time of the first processed sample.
+    pub fn start_time(&self) -> Option<f64> {
+        self.start_time
+    }
+
     /// Time of the last processed sample.
     pub fn time(&self) -> Option<f64> {
         self.time
@@ -288,29 +297,43 @@ impl<M: MeasurementModel> Filter<M> {
     /// first sample, whose time the initial state refers to), then the evidence update.
     /// `z` is the stacked measurement in model order. On error the state is left unchanged.
     pub fn step(&mut self, t: f64, z: &[f64]) -> Result<()> {
-        self.step_with(t, z, |_| {})
+        self.advance(t)?;
+        self.correct(z)
     }
 
-    /// [`Filter::step`], with `between` given the predicted state before the evidence update:
-    /// a caller that knows more than the prediction (a fresh fit after a gap) puts it there.
-    pub fn step_with(&mut self, t: f64, z: &[f64], between: impl FnOnce(&mut Moment)) -> Result<()> {
+    /// The first half of [`Filter::step`]: the temporal update to the sample at `t`. A caller
+    /// that knows more than the prediction (a fresh fit after a gap) or reads the readings
+    /// in its light (magnetometer headings) does so between this and [`Filter::correct`].
+    pub fn advance(&mut self, t: f64) -> Result<()> {
+        if let Some(previous) = self.time {
+            let dt = t - previous;
+            if !(dt > 0.0) {
+                return Err(Error::NonIncreasingTime { index: 0, previous, t });
+            }
+        }
+        self.saved.mean.copy_from(&self.state.mean);
+        self.saved.cov.copy_from(&self.state.cov);
+        if let Some(previous) = self.time {
+            self.predict(t - previous);
+        }
+        self.pending = Some(t);
+        Ok(())
+    }
+
+    /// The second half of [`Filter::step`]: the evidence update with the sample's readings.
+    /// On error the state is as before [`Filter::advance`].
+    pub fn correct(&mut self, z: &[f64]) -> Result<()> {
+        let Some(t) = self.pending.take() else {
+            return Err(Error::Input("a filter's correction needs its advance to the sample first".into()));
+        };
         if z.len() != self.model.measurement_dim() {
+            self.restore();
             return Err(Error::Input(format!(
                 "measurement: expected {} values, got {}",
                 self.model.measurement_dim(),
                 z.len()
             )));
         }
-        self.saved.mean.copy_from(&self.state.mean);
-        self.saved.cov.copy_from(&self.state.cov);
-        if let Some(previous) = self.time {
-            let dt = t - previous;
-            if !(dt > 0.0) {
-                return Err(Error::NonIncreasingTime { index: 0, previous, t });
-            }
-            self.predict(dt);
-        }
-        between(&mut self.state);
         let start = *self.start_time.get_or_insert(t);
         let warming_up = self.params.gating.is_some_and(|g| t - start < g.warmup);
         let (model, params, state, rejected) = (self.model.as_ref(), &self.params, &mut self.state, &mut self.rejected);
@@ -324,10 +347,14 @@ impl<M: MeasurementModel> Filter<M> {
                 Ok(())
             }
             Err(e) => {
-                self.state.mean.copy_from(&self.saved.mean);
-                self.state.cov.copy_from(&self.saved.cov);
+                self.restore();
                 Err(e)
             }
         }
+    }
+
+    fn restore(&mut self) {
+        self.state.mean.copy_from(&self.saved.mean);
+        self.state.cov.copy_from(&self.saved.cov);
     }
 }

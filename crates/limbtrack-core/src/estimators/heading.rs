@@ -1,0 +1,271 @@
+//! Magnetometers read as headings. Near a body the local field is seldom the earth's: iron in
+//! the room and on the body turns it by tens of degrees from sensor to sensor and changes its
+//! dip and strength. Read as a vector, every such error tilts the chain as well as turning it.
+//! Read as a heading, as VQF and qmt do, it can only turn it: each magnetometer reading is
+//! replaced by what the sensor would read at the predicted inclination in the model's field
+//! turned about the vertical by the heading the reading has from the sensor's own reference.
+//! Its innovation is then a turn about the vertical; the measured dip and strength never enter
+//! the update, and a reading whose dip or strength is implausible for its reference is taken
+//! for a disturbance and left out.
+//!
+//! Each sensor's reference is the field its magnetometer read in the start window, turned into
+//! the base frame by the starting posture: sensors in different local fields each keep their
+//! own, and a field of unknown dip needs no model value.
+
+use crate::kinematics::{Chain, Channel};
+use crate::measurement::{MeasurementModel, CHANNEL_DIM};
+use nalgebra::{DVector, Matrix3, Rotation3, Unit, Vector3};
+
+/// A sensor's magnetometer: its first row in the stacked reading, its noise standard
+/// deviation, and its reference field in the base frame, once known.
+#[derive(Debug, Clone)]
+struct Magnetometer {
+    sensor: usize,
+    row: usize,
+    std: f64,
+    reference: Option<Vector3<f64>>,
+}
+
+#[derive(Debug, Clone)]
+pub struct MagnetometerHeading {
+    magnetometers: Vec<Magnetometer>,
+    /// Up in the base frame.
+    up: Vector3<f64>,
+    /// Threshold of the squared, noise-normalized errors of a reading's strength and dip (a
+    /// chi-square quantile with 2 degrees of freedom).
+    threshold: f64,
+    /// Time constant with which a reference follows its magnetometer's heading [s].
+    time_constant: f64,
+    angles: Vec<f64>,
+    frames: Vec<Matrix3<f64>>,
+}
+
+/// Default time constant with which a reference field follows its magnetometer [s]: long
+/// against the seconds a gyroscope-only heading stays good, short against a recording. Chosen
+/// on two seeds of simulated arm5 recordings with per-sensor fields (3 s to infinity tried)
+/// and checked on three others (`benchmarks/magnetometer.py`).
+pub const DEFAULT_FIELD_TIME_CONSTANT: f64 = 10.0;
+
+/// Time from the first sample before the disturbance test starts [s], when no gate sets one:
+/// while the posture is still settling, the dip seen through it is off too.
+pub const HEADING_WARMUP: f64 = 1.0;
+
+/// Probability with which a reading of the reference field, with the channel's noise, passes
+/// the disturbance test.
+pub const DISTURBANCE_PROBABILITY: f64 = 0.9999;
+
+impl MagnetometerHeading {
+    /// For the magnetometers of `chain`, with the measurement noise `noise` per sensor
+    /// (`FilterParams::measurement_std`).
+    pub fn new(chain: &Chain, noise: &[DVector<f64>], time_constant: f64) -> Self {
+        let magnetometers = chain
+            .sensors
+            .iter()
+            .enumerate()
+            .filter_map(|(s, sensor)| {
+                let c = sensor.channels.iter().position(|c| *c == Channel::Mag)?;
+                Some(Magnetometer {
+                    sensor: s,
+                    row: chain.measurement_offset(s) + CHANNEL_DIM * c,
+                    std: noise[s][CHANNEL_DIM * c],
+                    reference: None,
+                })
+            })
+            .collect();
+        MagnetometerHeading {
+            magnetometers,
+            up: -chain.gravity_base.normalize(),
+            threshold: chi_square_even_quantile(2, DISTURBANCE_PROBABILITY),
+            time_constant,
+            angles: Vec::with_capacity(chain.n_joints()),
+            frames: Vec::with_capacity(chain.n_joints() + 1),
+        }
+    }
+
+    /// The reference of every magnetometer: its mean reading over the `count` rows of `z`
+    /// (row-major, model order) turned into the base frame at the posture `q` (angles only).
+    /// A magnetometer without a finite reading there takes the model's field.
+    pub fn set_references(&mut self, chain: &Chain, q: &[f64], z: &[f64], count: usize) {
+        let m = chain.measurement_dim();
+        chain.frame_orientations(q, &mut self.frames);
+        for mag in &mut self.magnetometers {
+            let mut sum = Vector3::zeros();
+            let mut seen = 0;
+            for row in z.chunks_exact(m).take(count) {
+                let v = Vector3::from_column_slice(&row[mag.row..mag.row + CHANNEL_DIM]);
+                if v.iter().all(|x| x.is_finite()) {
+                    sum += v;
+                    seen += 1;
+                }
+            }
+            let sensor = &chain.sensors[mag.sensor];
+            let base_from_sensor = self.frames[sensor.frame] * sensor.frame_from_sensor;
+            mag.reference = Some(if seen > 0 { base_from_sensor * (sum / seen as f64) } else { chain.field_base });
+        }
+    }
+
+    /// Whether the magnetometers seen in `rest` agree with one field, the model's, at a
+    /// posture fitted to them whose magnetometer residuals sum to `misfit` (see
+    /// [`crate::estimators::init::Posture`]): a chi-square test at the disturbance test's
+    /// probability, 2 degrees of freedom per magnetometer.
+    pub fn agree(&self, rest: &[crate::estimators::init::RestDirections], misfit: f64) -> bool {
+        let seen = rest.iter().filter(|r| r.field.is_some()).count();
+        seen == 0 || misfit <= chi_square_even_quantile(2 * seen, DISTURBANCE_PROBABILITY)
+    }
+
+    /// The reference field of sensor `s`'s magnetometer (base frame), once measured.
+    pub fn reference(&self, s: usize) -> Option<Vector3<f64>> {
+        self.magnetometers.iter().find(|m| m.sensor == s).and_then(|m| m.reference)
+    }
+
+    /// Writes into `out` the readings `z` with every magnetometer's replaced by its heading
+    /// reading at the posture of `mean` (per-joint blocks), or by NaN where the reading is
+    /// missing, its heading undefined (a field along the vertical), or, unless `warming_up`,
+    /// its strength or dip implausible for its reference.
+    pub fn readings(&mut self, chain: &Chain, mean: &DVector<f64>, z: &[f64], out: &mut [f64], warming_up: bool) {
+        out.copy_from_slice(z);
+        self.angles.clear();
+        self.angles.extend((0..chain.n_joints()).map(|j| mean[3 * j]));
+        chain.frame_orientations(&self.angles, &mut self.frames);
+        for mag in &self.magnetometers {
+            let rows = mag.row..mag.row + CHANNEL_DIM;
+            let Some(reference) = mag.reference else { continue };
+            let reading = Vector3::from_column_slice(&z[rows.clone()]);
+            let sensor = &chain.sensors[mag.sensor];
+            let base_from_sensor = self.frames[sensor.frame] * sensor.frame_from_sensor;
+            let pseudo = heading_reading(&base_from_sensor, &reading, &reference, &chain.field_base, &self.up)
+                .filter(|_| warming_up || !self.disturbed(&base_from_sensor, &reading, &reference, mag.std));
+            match pseudo {
+                Some(v) => out[rows].copy_from_slice(v.as_slice()),
+                None => out[rows].fill(f64::NAN),
+            }
+        }
+    }
+
+    /// Moves each reference field towards the field its magnetometer's reading `z` shows at
+    /// the posture of `mean` (after the update), in the base frame, by the fraction
+    /// `dt / time_constant` of the difference: a reference measured at a start posture whose
+    /// heading split between segments was wrong (an outstretched arm, where the field alone
+    /// decides it), or whose inclination was a little off, comes right once the motion shows
+    /// the geometry. Readings left out of the update (NaN in `used`, the readings used) leave
+    /// their reference alone.
+    pub fn follow(&mut self, chain: &Chain, mean: &DVector<f64>, z: &[f64], used: &[f64], dt: f64) {
+        let rate = (dt / self.time_constant).min(1.0);
+        self.angles.clear();
+        self.angles.extend((0..chain.n_joints()).map(|j| mean[3 * j]));
+        chain.frame_orientations(&self.angles, &mut self.frames);
+        for mag in &mut self.magnetometers {
+            let rows = mag.row..mag.row + CHANNEL_DIM;
+            let Some(reference) = &mut mag.reference else { continue };
+            if !used[rows.clone()].iter().all(|v| v.is_finite()) {
+                continue;
+            }
+            let sensor = &chain.sensors[mag.sensor];
+            let field = self.frames[sensor.frame] * sensor.frame_from_sensor * Vector3::from_column_slice(&z[rows]);
+            *reference += rate * (field - *reference);
+        }
+    }
+
+    /// Whether the reading's strength or dip differs from the reference's by more than its
+    /// noise explains.
+    fn disturbed(
+        &self,
+        base_from_sensor: &Matrix3<f64>,
+        reading: &Vector3<f64>,
+        reference: &Vector3<f64>,
+        std: f64,
+    ) -> bool {
+        let field = base_from_sensor * reading;
+        let strength = (field.norm() - reference.norm()) / std;
+        let dip = |v: &Vector3<f64>| (v.dot(&self.up) / v.norm()).clamp(-1.0, 1.0).asin();
+        let dip = (dip(&field) - dip(reference)) * reference.norm() / std;
+        strength * strength + dip * dip > self.threshold
+    }
+}
+
+/// Quantile of the chi-square distribution with an even number `dof` of degrees of freedom,
+/// whose CDF is 1 - exp(-x/2) sum_{i < dof/2} (x/2)^i / i!.
+fn chi_square_even_quantile(dof: usize, p: f64) -> f64 {
+    let cdf = |x: f64| {
+        let (mut term, mut sum) = (1.0, 1.0);
+        for i in 1..dof / 2 {
+            term *= x / 2.0 / i as f64;
+            sum += term;
+        }
+        1.0 - (-x / 2.0).exp() * sum
+    };
+    let (mut lo, mut hi) = (0.0, 1e4);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if cdf(mid) < p {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// What a magnetometer turned by `base_from_sensor` reads in the `model` field (base frame,
+/// the one the measurement model predicts) turned about `up` by the heading of the measured
+/// `reading` from that of the sensor's own `reference`; None if a NaN is read or a field is
+/// too close to the vertical to have a heading.
+fn heading_reading(
+    base_from_sensor: &Matrix3<f64>,
+    reading: &Vector3<f64>,
+    reference: &Vector3<f64>,
+    model: &Vector3<f64>,
+    up: &Vector3<f64>,
+) -> Option<Vector3<f64>> {
+    let turn = heading_turn(&(base_from_sensor * reading), reference, up)?;
+    heading_turn(model, model, up)?;
+    let turned = Rotation3::from_axis_angle(&Unit::new_unchecked(*up), turn) * model;
+    Some(base_from_sensor.tr_mul(&turned))
+}
+
+/// The angle about `up` from the heading of `reference` to that of `field` (both in the base
+/// frame); None if either is too close to the vertical to have a heading, or is NaN.
+fn heading_turn(field: &Vector3<f64>, reference: &Vector3<f64>, up: &Vector3<f64>) -> Option<f64> {
+    let horizontal = |v: &Vector3<f64>| v - up * v.dot(up);
+    let (seen, wanted) = (horizontal(field), horizontal(reference));
+    // A field within about half a degree of the vertical has no usable heading.
+    if !(seen.norm() > 1e-2 * field.norm() && wanted.norm() > 1e-2 * reference.norm()) {
+        return None;
+    }
+    Some(wanted.cross(&seen).dot(up).atan2(wanted.dot(&seen)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The heading reading is the model's field at the sensor's inclination, turned by the
+    /// heading the reading has from the sensor's own reference: whatever the reading's dip
+    /// and strength, only that turn reaches it.
+    #[test]
+    fn chi_square_quantiles_match_tables() {
+        for (dof, x) in [(2, 18.420680743952367), (4, 23.51274244), (6, 27.85634124)] {
+            let got = chi_square_even_quantile(dof, 0.9999);
+            assert!((got - x).abs() < 1e-6, "{dof} degrees of freedom: {got}");
+        }
+    }
+
+    #[test]
+    fn a_heading_reading_takes_only_the_heading_of_the_measurement() {
+        let up = Vector3::new(-1.0, 0.0, 0.0);
+        let reference = Vector3::new(0.8, 0.6, 0.0);
+        let sensor = Rotation3::from_euler_angles(0.3, -0.4, 1.1).into_inner();
+        let about = |axis: Vector3<f64>, angle: f64| Rotation3::from_axis_angle(&Unit::new_normalize(axis), angle);
+        // The sensor's own field, 40 degrees from the model's in heading and of another dip.
+        let model = about(up, -0.7) * about(up.cross(&reference), 0.2) * reference;
+        let turned = about(up, 0.3) * reference;
+        let expected = sensor.tr_mul(&(about(up, 0.3) * model));
+        let got = heading_reading(&sensor, &sensor.tr_mul(&turned), &reference, &model, &up).unwrap();
+        assert!((got - expected).amax() < 1e-12, "{got} against {expected}");
+        // Tilted about the horizontal axis that does not change its heading, and stronger.
+        let tilted = about(up.cross(&turned), 0.4) * turned * 1.5;
+        let got = heading_reading(&sensor, &sensor.tr_mul(&tilted), &reference, &model, &up).unwrap();
+        assert!((got - expected).amax() < 1e-12, "{got} against {expected}");
+        assert!(heading_reading(&sensor, &sensor.tr_mul(&up), &reference, &model, &up).is_none());
+    }
+}

@@ -1,0 +1,94 @@
+"""A tracker's state exported and imported: a recording tracked in two runs, with the state
+carried between them, equals one run bit for bit."""
+
+import pickle
+
+import numpy as np
+import pytest
+
+import limbtrack
+from limbtrack import Tracker, load_model
+from limbtrack.spec import without_channels
+
+
+@pytest.fixture(scope="module")
+def model():
+    return load_model("arm5")
+
+
+@pytest.fixture(scope="module")
+def recording(model):
+    return limbtrack.simulate(model, "paper", duration=6.0, seed=5)[0]
+
+
+def by_state(tracker):
+    made = Tracker(*tracker.__reduce__()[1])
+    made.set_state(tracker.get_state())
+    return made
+
+
+CASES = {
+    "s2s1s2": ("s2s1s2", None),
+    "ukf, gate still warming up": ("ukf", {"gate": 0.999}),
+    "replace, no bias, latency": ("s2s1s2-replace", {"gyr_bias_walk": 0.0, "latency": 0.02}),
+    "zero start": ("s2s1", {"init": "zero"}),
+}
+
+
+@pytest.mark.parametrize("case", CASES)
+@pytest.mark.parametrize("carry", [by_state, lambda t: pickle.loads(pickle.dumps(t))],
+                         ids=["get/set_state", "pickle"])
+# From 20 on: the start is fitted to the first call's first 0.1 s, whatever is carried.
+@pytest.mark.parametrize("split", [20, 37, 400])
+def test_two_runs_with_the_state_carried_equal_one(model, recording, case, carry, split):
+    algorithm, params = CASES[case]
+    outputs = dict(covariance=True, rejected=True)
+    whole = Tracker(model, algorithm, params).run(recording.t, recording.z, **outputs)
+    first = Tracker(model, algorithm, params)
+    head = first.run(recording.t[:split], recording.z[:split], **outputs)
+    tail = carry(first).run(recording.t[split:], recording.z[split:], **outputs)
+    for one, part, rest in zip(whole, head, tail, strict=True):
+        assert np.array_equal(one, np.concatenate([part, rest]))
+
+
+def test_a_dropout_and_its_reacquisitions_carry_over(model, recording):
+    # Without magnetometers the heading is lost in a dropout and cannot be re-fitted: the
+    # record of that fruitless fit is part of the state.
+    no_mag = without_channels(model, ["upperarm_mag", "forearm_mag"])
+    rec = recording.select(list(no_mag.measurement_columns()))
+    z = rec.z.copy()
+    z[200:400] = np.nan
+    params = {"missing": "skip"}
+    whole = Tracker(no_mag, "s2s1s2", params)
+    expected = whole.run(rec.t, z)
+    first = Tracker(no_mag, "s2s1s2", params)
+    head = first.run(rec.t[:300], z[:300])
+    state = first.get_state()
+    assert state["fruitless"] is not None
+    tail = by_state(first).run(rec.t[300:], z[300:])
+    for one, part, rest in zip(expected, head, tail, strict=True):
+        assert np.array_equal(one, np.concatenate([part, rest]))
+
+
+def test_a_state_before_the_first_sample_starts_afresh(model, recording):
+    fresh = Tracker(model)
+    state = fresh.get_state()
+    assert state == {"samples_seen": 0, "filter": None, "fruitless": None}
+    resumed = Tracker(model)
+    resumed.set_state(state)
+    expected = Tracker(model).run(recording.t, recording.z)
+    for a, b in zip(expected, resumed.run(recording.t, recording.z), strict=True):
+        assert np.array_equal(a, b)
+
+
+def test_a_state_of_another_layout_is_refused(model, recording):
+    tracker = Tracker(model)
+    tracker.run(recording.t[:10], recording.z[:10])
+    state = tracker.get_state()
+    without_bias = Tracker(model, "s2s1s2", {"gyr_bias_walk": 0.0})
+    with pytest.raises(ValueError, match="tracker state: dimension 21 for a tracker of "
+                       "dimension 15"):
+        without_bias.set_state(state)
+    with pytest.raises(ValueError, match="no 'filter'"):
+        without_bias.set_state({"samples_seen": 3})
+    assert tracker.samples_seen == 10
