@@ -33,6 +33,10 @@ def main() -> int:
     parser.add_argument(
         "--gyr-bias-std", type=float, help="initial std of the bias states (rad/s)"
     )
+    parser.add_argument(
+        "--magnetometer", choices=["vector", "heading"],
+        help="how the tracker reads the magnetometer (default: vector)"
+    )
     args = parser.parse_args()
     settings = BroadSettings(model=args.model)
     settings = replace(
@@ -42,6 +46,7 @@ def main() -> int:
             gate=args.gate,
             gyr_bias_walk=args.gyr_bias_walk,
             gyr_bias_std=args.gyr_bias_std,
+            magnetometer=args.magnetometer,
         ),
     )
     benchmark_and_report(trial_files(args.path), settings, args.plots, args.out)

@@ -38,7 +38,7 @@ def error_deg(estimate, truth):
 CASES = {
     "zero accelerometer": ("forearm_acc", lambda b: 0 * b, "reads zero on every sample"),
     "zero magnetometer": ("upperarm_mag", lambda b: 0 * b, "reads zero on every sample"),
-    "accelerometer in g": ("upperarm_acc", lambda b: b / 9.81, "has a norm of 1 (median), not near"),
+    "accelerometer in g": ("upperarm_acc", lambda b: b / 9.81, "has a norm of 1 (median)"),
     "stuck gyroscope": ("forearm_gyr", lambda b: 0 * b + 0.3, "reads the same value"),
 }
 

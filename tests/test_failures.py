@@ -154,8 +154,9 @@ def test_a_killed_worker_costs_no_file(model, batch, tmp_path):
     assert killed is not None
     assert sorted(r.source for r in results) == sorted(batch)
     assert all(r.ok for r in results), [r.error for r in results]
+    # The files the workers held, and any whose result the broken pool lost, went again.
     retried = [r for r in results if any("worker process died" in n for n in r.notes)]
-    assert 1 <= len(retried) <= 2
+    assert retried
     assert all(os.path.exists(o) for o in outputs)
 
 

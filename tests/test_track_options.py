@@ -258,3 +258,35 @@ def test_batch_reports_ignored_columns_and_gaps_per_file(session, tmp_path):
         "samples (of 400)",
     ])
     assert np.isfinite(load_estimate(tmp_path / "gaps.est.csv").mean).all()
+
+
+def test_magnetometer_headings_keep_a_disturbance_off_the_arm(tmp_path, capsys):
+    """A magnet near the forearm for 3 s: read as vectors the field drags the arm off by
+    degrees, read as headings (`--magnetometer heading`) the burst is left out."""
+    recording, truth = simulate(ARM5, "paper", duration=12.0, seed=4,
+                                mag_disturbances=[("forearm", 6.0, 9.0, [0.5, -0.3, 0.4])])
+    save_recording(tmp_path / "rec.csv", recording)
+    errors = {}
+    for mode in ("vector", "heading"):
+        out = tmp_path / f"{mode}.csv"
+        status, err = tracked(capsys, tmp_path / "rec.csv", "--magnetometer", mode, "-o", out)
+        assert status == 0, err
+        errors[mode] = evaluate(load_estimate(out), truth, skip=5.0).rmse_deg.mean()
+    assert errors["vector"] > 1.0 and errors["heading"] < 0.3, errors
+    status, err = tracked(capsys, tmp_path / "rec.csv", "--field-time-constant", "5")
+    assert status == 2 and "--magnetometer heading" in err
+
+
+def test_a_pause_is_re_acquired_and_said_with_its_line(tmp_path, capsys):
+    recording, truth = simulate(ARM5, "paper", duration=8.0, seed=2)
+    t = recording.t.copy()
+    t[300:] += 3.0
+    save_recording(tmp_path / "rec.csv", type(recording)(t, recording.z, recording.columns, ""))
+    status, err = tracked(capsys, tmp_path / "rec.csv", "-o", tmp_path / "est.csv")
+    assert status == 0, err
+    assert "line 302 (t = 6.000 s, 3.010 s after the previous sample)" in err, err
+    assert "posture re-fitted" in err
+    estimate = load_estimate(tmp_path / "est.csv")
+    after = estimate.t >= t[300] + 2.0
+    error = np.degrees(np.abs(estimate.q[after] - truth.q[after]))
+    assert np.sqrt(np.mean(error**2)) < 0.2

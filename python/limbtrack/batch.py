@@ -117,7 +117,8 @@ def track_files(
     makes the input checks' findings (:mod:`limbtrack.checks`) errors of their file.
 
     A worker process that dies (killed by the out-of-memory killer, say) takes down the
-    pool, and with it the files every worker held at the time. Those are tracked again,
+    pool, and with it the files every worker held at the time (and any result on its way
+    back). Those are tracked again,
     each in a worker of its own, so that a file that kills its worker again fails alone;
     the files not yet started go on in a fresh pool.
     """

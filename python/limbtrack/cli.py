@@ -67,6 +67,11 @@ def _positive(text: str) -> float:
     return value
 
 
+def _positive_or_inf(text: str) -> float:
+    """A positive number, or ``inf`` for a time constant that never lets go."""
+    return math.inf if text.strip().lower() in ("inf", "infinity") else _positive(text)
+
+
 def _probability(text: str) -> float:
     value = _number(text)
     if not 0 < value < 1:
@@ -290,6 +295,15 @@ def build_parser() -> argparse.ArgumentParser:
     trk.add_argument("--latency", type=float, metavar="S",
                      help="how long the readings lag the motion, s (sensor filtering, clock "
                      "offset): estimates are predicted this far ahead; default 0")
+    trk.add_argument("--magnetometer", choices=["vector", "heading"],
+                     help="read magnetometers as the model's field vector (default) or as a "
+                     "heading only, in each sensor's own field measured at the start, with "
+                     "readings of implausible strength or dip left out as disturbances: a "
+                     "disturbed or uneven field can then turn the chain but not tilt it")
+    trk.add_argument("--field-time-constant", type=_positive_or_inf, metavar="S",
+                     help="with --magnetometer heading: how fast each sensor's own field "
+                     "follows what its magnetometer reads at the tracked posture, s "
+                     "(default 10; inf keeps the start's)")
     trk.add_argument("-o", "--output", metavar="EST.csv|DIR",
                      help="where to write the estimate (default: standard output); for "
                      "several recordings, the folder for their estimates (created if needed; "
@@ -519,7 +533,10 @@ def _track(args: argparse.Namespace) -> int:
         init_std=[init_std[k] for k in ("q", "dq", "ddq")] if "q" in init_std else None,
         gyr_bias_std=init_std.get("bias"), gate=args.gate, missing=args.missing,
         gyr_bias_walk=args.gyr_bias_walk, latency=args.latency,
+        magnetometer=args.magnetometer, field_time_constant=args.field_time_constant,
     )
+    if args.field_time_constant is not None and args.magnetometer != "heading":
+        raise _UsageError("--field-time-constant goes with --magnetometer heading")
     # Before any recording is read: a mistake here would fail every file of a batch alike.
     params.check_model(model)
     if args.schedule is not None:
@@ -664,9 +681,8 @@ def _models_list(args: argparse.Namespace) -> int:
 
 
 def _models_show(args: argparse.Namespace) -> int:
-    from limbtrack.model import load_model
-
     from limbtrack.io import stdout_stream
+    from limbtrack.model import load_model
 
     stdout_stream().write(load_model(args.model).to_toml())
     return 0

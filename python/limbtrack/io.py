@@ -853,13 +853,17 @@ def signals_raise() -> Iterator[None]:
 def _write_table(
     path_or_file: PathOrFile, header: Sequence[str], t: np.ndarray, *blocks: np.ndarray
 ) -> None:
-    data = np.column_stack([np.asarray(t, dtype=np.float64), *blocks])
+    t = np.asarray(t, dtype=np.float64)
     with open_output(path_or_file) as f:
         # csv.writer formats floats with repr(), the shortest text that reads back to the
         # identical double.
         writer = csv.writer(f, lineterminator="\n")
         writer.writerow(header)
-        writer.writerows(data.tolist())
+        # By blocks of rows: a long recording as Python floats all at once would take some
+        # ten times its size in memory (an hour's estimate, 360,000 rows: 360 MB).
+        for start in range(0, len(t), _BLOCK_ROWS):
+            rows = slice(start, start + _BLOCK_ROWS)
+            writer.writerows(np.column_stack([t[rows], *(b[rows] for b in blocks)]).tolist())
 
 
 def save_recording(path_or_file: PathOrFile, recording: Recording) -> None:

@@ -40,7 +40,9 @@ def simulate(
     magnetic field in the base frame (one ``[x, y, z]`` per sensor, unit-free like the
     model's ``field``), in place of the model's; ``mag_disturbances`` adds bursts, each
     ``(sensor, start_s, end_s, [x, y, z])``, a field added to that sensor's in the base frame
-    over that time.
+    over that time. ``base_motion`` ``[amplitude_m, bandwidth_hz]`` translates the base (a
+    hand-held or walking root) smoothly along each axis, and every accelerometer reads its
+    acceleration.
 
     The same arguments and seed give the same recording.
     """

@@ -171,10 +171,7 @@ impl Model {
         ] {
             positive(v, what)?;
         }
-        // A reading's residual is weighted by 1 / std, squared and differentiated in the
-        // posture fit: a std of 1e-300, or of 1e308, turns the fit's costs into infinities
-        // or zeros. No sensor is that exact, and a channel that noisy tells nothing.
-        const NOISE_STD: (f64, f64) = (1e-9, 1e6);
+        const NOISE_STD: (f64, f64) = (crate::estimators::MIN_NOISE_STD, crate::estimators::MAX_NOISE_STD);
         let resolvable = |v: f64, what: &str| -> Result<f64> {
             if v >= NOISE_STD.0 && v <= NOISE_STD.1 {
                 return Ok(v);
@@ -193,7 +190,9 @@ impl Model {
             }
             Err(Error::Model(format!("{what} = {values:?}: lengths are in metres, at most {LENGTH:e}")))
         };
-        for (v, what) in [(default_noise.gyr, "noise.gyr"), (default_noise.acc, "noise.acc"), (default_noise.mag, "noise.mag")] {
+        for (v, what) in
+            [(default_noise.gyr, "noise.gyr"), (default_noise.acc, "noise.acc"), (default_noise.mag, "noise.mag")]
+        {
             v.map(|v| resolvable(v, what)).transpose()?;
         }
         let frame_of = |name: &str, known: &[JointSpec], whose: &str| -> Result<usize> {

@@ -187,6 +187,45 @@ pub struct SimulationParams {
     pub sensor_fields: Vec<nalgebra::Vector3<f64>>,
     /// Bursts of magnetic disturbance (a magnet or a steel tool passing by).
     pub mag_disturbances: Vec<MagDisturbance>,
+    /// Translation of the base (a hand-held or walking root), which every accelerometer
+    /// reads; none: the base stays put.
+    pub base_motion: Option<BaseMotion>,
+}
+
+/// Smooth random translation of the base along each axis: a sum of sines of random
+/// frequency up to `bandwidth` [Hz] and random phase, of peak displacement about `amplitude`
+/// [m].
+#[derive(Debug, Clone, PartialEq)]
+pub struct BaseMotion {
+    pub amplitude: f64,
+    pub bandwidth: f64,
+}
+
+/// Sines per axis of a [`BaseMotion`].
+const BASE_SINES: usize = 4;
+
+impl BaseMotion {
+    /// (amplitude, angular frequency, phase) of every sine, per axis.
+    fn sines(&self, rng: &mut ChaCha8Rng) -> Result<Vec<[(f64, f64, f64); BASE_SINES]>> {
+        if !(self.amplitude.is_finite() && self.amplitude >= 0.0 && self.bandwidth.is_finite() && self.bandwidth > 0.0)
+        {
+            return Err(Error::Input(format!("base motion needs amplitude >= 0 m and bandwidth > 0 Hz, got {self:?}")));
+        }
+        let each = self.amplitude / BASE_SINES as f64;
+        Ok((0..3)
+            .map(|_| {
+                std::array::from_fn(|_| {
+                    let f = rng.random_range(0.1 * self.bandwidth..self.bandwidth);
+                    (each, 2.0 * std::f64::consts::PI * f, rng.random_range(0.0..2.0 * std::f64::consts::PI))
+                })
+            })
+            .collect())
+    }
+}
+
+/// The base's acceleration at `t` [m/s^2], from [`BaseMotion::sines`].
+fn base_acceleration_at(sines: &[[(f64, f64, f64); BASE_SINES]], t: f64) -> nalgebra::Vector3<f64> {
+    nalgebra::Vector3::from_fn(|axis, _| sines[axis].iter().map(|(a, w, p)| -a * w * w * (w * t + p).sin()).sum())
 }
 
 /// A field added to one sensor's local field, in the base frame, from `start` to `end` [s].
@@ -217,6 +256,7 @@ impl Default for SimulationParams {
             mag_distortion: None,
             sensor_fields: Vec::new(),
             mag_disturbances: Vec::new(),
+            base_motion: None,
         }
     }
 }
@@ -230,6 +270,9 @@ pub struct Simulation {
     pub truth: Vec<f64>,
     /// Gyroscope bias applied to each sensor (zeros for sensors without a gyroscope).
     pub gyr_bias: Vec<[f64; 3]>,
+    /// The base's linear acceleration at each sample [m/s^2, base frame] (N x 3, row-major),
+    /// with a base motion; empty without.
+    pub base_acceleration: Vec<f64>,
 }
 
 pub fn simulate(model: &Model, scenario: &Scenario, params: &SimulationParams) -> Result<Simulation> {
@@ -262,6 +305,10 @@ pub fn simulate(model: &Model, scenario: &Scenario, params: &SimulationParams) -
     }
     let trajectories = scenario.trajectories(model, params.duration, params.seed)?;
     let mut angles = vec![0.0; n];
+    // Its own stream, so that a recording with a moving base has the same noise as without.
+    let mut base_rng = ChaCha8Rng::seed_from_u64(params.seed ^ 0xba5e);
+    let base_sines = params.base_motion.as_ref().map(|m| m.sines(&mut base_rng)).transpose()?;
+    let mut base_acceleration = Vec::new();
     let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
     let gyr_bias: Vec<[f64; 3]> = chain
         .sensors
@@ -314,6 +361,8 @@ pub fn simulate(model: &Model, scenario: &Scenario, params: &SimulationParams) -
             row[n + j] = states[j].dq;
             row[2 * n + j] = states[j].ddq;
         }
+        let base = base_sines.as_ref().map(|sines| base_acceleration_at(sines, tk));
+        base_acceleration.extend(base.iter().flat_map(|a| a.iter().copied()));
         let row = &mut z[k * m..(k + 1) * m];
         for (s, sensor) in chain.sensors.iter().enumerate() {
             let offset = chain.measurement_offset(s);
@@ -326,12 +375,18 @@ pub fn simulate(model: &Model, scenario: &Scenario, params: &SimulationParams) -
                 .iter()
                 .filter(|d| d.sensor == s && (d.start..d.end).contains(&tk))
                 .fold(local, |f, d| f + d.field);
-            if let (Some(c), true) =
-                (sensor.channels.iter().position(|c| *c == Channel::Mag), field != chain.field_base)
-            {
+            let mag = sensor.channels.iter().position(|c| *c == Channel::Mag).filter(|_| field != chain.field_base);
+            let acc = sensor.channels.iter().position(|c| *c == Channel::Acc).filter(|_| base.is_some());
+            if mag.is_some() || acc.is_some() {
                 angles.iter_mut().zip(&states).for_each(|(a, x)| *a = x.q);
-                let reading = chain.sensor_pose(s, &angles).rotation.inverse() * field;
-                out[3 * c..3 * c + 3].copy_from_slice(reading.as_slice());
+                let sensor_from_base = chain.sensor_pose(s, &angles).rotation.inverse();
+                if let Some(c) = mag {
+                    out[3 * c..3 * c + 3].copy_from_slice((sensor_from_base * field).as_slice());
+                }
+                if let (Some(c), Some(base)) = (acc, &base) {
+                    let a = sensor_from_base * base;
+                    out[3 * c..3 * c + 3].iter_mut().zip(a.iter()).for_each(|(v, a)| *v += a);
+                }
             }
             for (c, channel) in sensor.channels.iter().enumerate() {
                 if let (Channel::Mag, Some(d)) = (channel, &params.mag_distortion) {
@@ -349,5 +404,5 @@ pub fn simulate(model: &Model, scenario: &Scenario, params: &SimulationParams) -
             }
         }
     }
-    Ok(Simulation { t, z, truth, gyr_bias })
+    Ok(Simulation { t, z, truth, gyr_bias, base_acceleration })
 }

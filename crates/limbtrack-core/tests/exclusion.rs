@@ -2,7 +2,7 @@
 //! must count exactly as a channel that is not there. The reference is independent of the
 //! gating code: a model built without that channel, fed the recording without its columns,
 //! or (for a gyroscope, whose removal would also remove the sensor's bias state, and for the
-//! gate) the full model with that channel's noise at 1e8. Every estimator, with and without
+//! gate) the full model with that channel's noise at 1e6 (the largest the settings take). Every estimator, with and without
 //! bias states, in both linearization forms.
 
 use limbtrack_core::estimators::gating::Gating;
@@ -16,7 +16,7 @@ use std::sync::Arc;
 const ESTIMATORS: [&str; 4] = ["ukf", "s2s1", "s2s1s2", "s2s1s2-replace"];
 const WALK_PSD: f64 = 1e-6;
 /// Standard deviation that makes a channel's evidence negligible at the test's tolerance.
-const IGNORED: f64 = 1e8;
+const IGNORED: f64 = 1e6;
 const TOLERANCE: f64 = 1e-9;
 
 #[derive(Clone, Copy, Debug)]

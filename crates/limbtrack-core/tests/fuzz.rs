@@ -80,7 +80,8 @@ fn mutated_spec(rng: &mut impl Rng) -> ModelSpec {
             9 => {
                 let all = ["gyr", "acc", "mag", "acc", "x"];
                 let count = rng.random_range(0..4);
-                spec.sensors[s].channels = Some((0..count).map(|_| all[rng.random_range(0..all.len())].to_string()).collect());
+                spec.sensors[s].channels =
+                    Some((0..count).map(|_| all[rng.random_range(0..all.len())].to_string()).collect());
             }
             10 => spec.sensors[s].frame = ["base", "q1", "q9", "", "q5"][rng.random_range(0..5)].to_string(),
             _ => {
@@ -110,7 +111,8 @@ fn mangled_text(rng: &mut impl Rng, text: &str) -> String {
                 bytes.splice(a..a, copy);
             }
             _ => {
-                let junk: Vec<u8> = (0..rng.random_range(1..6)).map(|_| b"=[]\"'#.,0e-9\n nan"[rng.random_range(0..17)]).collect();
+                let junk: Vec<u8> =
+                    (0..rng.random_range(1..6)).map(|_| b"=[]\"'#.,0e-9\n nan"[rng.random_range(0..17)]).collect();
                 bytes.splice(a..b, junk);
             }
         }
@@ -138,7 +140,11 @@ fn tracked(model: &Arc<Model>, t: &[f64], z: &[f64], algorithm: &str, skip_missi
     }
     match mean.iter().chain(&std).position(|v| !v.is_finite()) {
         None => Ok(()),
-        Some(k) => Err(format!("estimate {k} of {} is {}", mean.len(), if k < mean.len() { mean[k] } else { std[k - mean.len()] })),
+        Some(k) => Err(format!(
+            "estimate {k} of {} is {}",
+            mean.len(),
+            if k < mean.len() { mean[k] } else { std[k - mean.len()] }
+        )),
     }
 }
 
@@ -161,7 +167,8 @@ fn random_models_load_or_are_refused_and_loaded_ones_track() {
             },
         };
         let Ok(model) = Model::from_toml(&text) else { return Ok(()) };
-        let again = Model::from_toml(&model.to_toml()).map_err(|e| format!("a loaded model does not read back: {e}"))?;
+        let again =
+            Model::from_toml(&model.to_toml()).map_err(|e| format!("a loaded model does not read back: {e}"))?;
         if again.chain != model.chain {
             return Err("a loaded model reads back as another chain".into());
         }
@@ -200,12 +207,9 @@ fn random_readings_are_refused_or_give_finite_estimates() {
     random_readings(1e150);
 }
 
-/// Readings up to f64::MAX: the filter's update squares them into infinities and reports NaN
-/// estimates as valid (seeds 11, 14, 16, ... of the default run), where it should refuse the
-/// sample. The Python front end refuses such readings before tracking (limbtrack.checks);
-/// this stays ignored until the core's update checks its result.
+/// Readings up to f64::MAX: the filter's update squares them into infinities; the update
+/// then refuses the sample rather than report a NaN estimate.
 #[test]
-#[ignore]
 fn random_readings_up_to_the_largest_double_are_refused_or_give_finite_estimates() {
     random_readings(f64::INFINITY);
 }

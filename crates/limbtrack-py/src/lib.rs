@@ -7,7 +7,7 @@ use limbtrack_core::kinematics::{Channel, JointState};
 use limbtrack_core::measurement::MeasurementModel;
 use limbtrack_core::model::BUILTIN_MODELS;
 use limbtrack_core::simulate::{
-    simulate as simulate_core, GyroBias, MagDistortion, MagDisturbance, Scenario, SimulationParams,
+    simulate as simulate_core, BaseMotion, GyroBias, MagDistortion, MagDisturbance, Scenario, SimulationParams,
 };
 use limbtrack_core::tracker::{
     csv_order, FilterState, Init, InitStd, Magnetometer, Outputs, Tracker, TrackerState, DEFAULT_BIAS_STD,
@@ -690,7 +690,7 @@ impl PyTracker {
     }
 }
 
-const SIMULATION_OPTIONS: [&str; 11] = [
+const SIMULATION_OPTIONS: [&str; 12] = [
     "gamma",
     "gyr_noise",
     "acc_noise",
@@ -702,6 +702,7 @@ const SIMULATION_OPTIONS: [&str; 11] = [
     "mag_hard_iron",
     "sensor_fields",
     "mag_disturbances",
+    "base_motion",
 ];
 
 /// Simulates a recording; returns t (N,), z (N, m) and truth (N, 3 n_joints).
@@ -767,6 +768,8 @@ fn simulate<'py>(
         mag_distortion,
         sensor_fields: sensor_fields.into_iter().map(Vector3::from).collect(),
         mag_disturbances,
+        base_motion: get::<[f64; 2]>(options, "base_motion")?
+            .map(|[amplitude, bandwidth]| BaseMotion { amplitude, bandwidth }),
     };
     let inner = model.inner.clone();
     let sim = py.detach(|| guarded(|| simulate_core(&inner, &scenario, &params)))?;

@@ -226,12 +226,19 @@ pub fn static_posture(chain: &Chain, rest: &[RestDirections]) -> Result<Posture>
     // that magnetometers weighted far below the accelerometers still decide what is theirs;
     // the mirror postures match exactly.
     let total = |c: &([f64; 2], f64, Vec<f64>)| c.0[0] + c.0[1];
-    let best = candidates.iter().min_by(|a, b| total(a).total_cmp(&total(b))).expect("at least one candidate").0;
+    candidates.retain(|c| total(c).is_finite());
+    let Some(best) = candidates.iter().min_by(|a, b| total(a).total_cmp(&total(b))).map(|c| c.0) else {
+        return Err(Error::Input(
+            "the start readings give no finite posture (readings beyond any physical value?); check the \
+             accelerometer and magnetometer columns or give the start with init 'state'"
+                .into(),
+        ));
+    };
     let chosen = candidates
         .into_iter()
         .filter(|c| c.0.iter().zip(&best).all(|(part, b)| *part <= b + 1e-6 + 0.05 * b))
         .min_by(|a, b| a.1.total_cmp(&b.1).then(total(a).total_cmp(&total(b))))
-        .expect("the best candidate passes");
+        .expect("the best candidate passes its own test");
     let q = chosen.2;
     let field_misfit = chosen.0[1];
     let mut r = Vec::new();

@@ -117,6 +117,13 @@ impl Algorithm {
     }
 }
 
+/// Range of a measurement noise standard deviation, in a model file or in the settings. A
+/// reading's residual is weighted by 1 / std, squared and differentiated in the posture fit: a
+/// std of 1e-300, or of 1e308, turns the fit's costs into infinities or zeros. No sensor is
+/// that exact, and a channel that noisy tells nothing.
+pub const MIN_NOISE_STD: f64 = 1e-9;
+pub const MAX_NOISE_STD: f64 = 1e6;
+
 /// Tunable settings of a filter, SI units, validated once by [`FilterParams::validate`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct FilterParams {
@@ -177,9 +184,9 @@ impl FilterParams {
                     std.len()
                 )));
             }
-            if let Some(v) = std.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
+            if let Some(v) = std.iter().find(|v| !(v.is_finite() && (MIN_NOISE_STD..=MAX_NOISE_STD).contains(*v))) {
                 return Err(Error::Input(format!(
-                    "measurement noise of sensor '{}' must be positive, got {v}",
+                    "measurement noise of sensor '{}' must be within [{MIN_NOISE_STD:e}, {MAX_NOISE_STD:e}], got {v:e}",
                     model.sensor_name(s)
                 )));
             }
@@ -341,6 +348,20 @@ impl<M: MeasurementModel> Filter<M> {
             Workspace::Ukf(ws) => ukf::update(model, params, ws, state, z, warming_up, rejected),
             Workspace::MessagePassing(ws) => message_passing::update(model, params, ws, state, z, warming_up, rejected),
         };
+        // Readings near the largest floats overflow the update into infinities and NaN, which
+        // must not leave as an estimate.
+        let n = self.state.dim();
+        let outcome = outcome.and_then(|()| {
+            let finite =
+                self.state.mean.iter().all(|v| v.is_finite()) && (0..n).all(|i| self.state.cov[(i, i)].is_finite());
+            if finite {
+                Ok(())
+            } else {
+                Err(Error::Input(
+                    "the update gave a non-finite estimate; a reading is beyond any physical value".into(),
+                ))
+            }
+        });
         match outcome {
             Ok(()) => {
                 self.time = Some(t);
