@@ -630,10 +630,7 @@ impl Tracker {
         Ok(())
     }
 
-    /// A filter in `state`. A filter sets its clocks only by processing samples, so it
-    /// processes two samples without readings, at the start time and at the last time, with
-    /// `state` put back after each temporal and each evidence update: all that is left of
-    /// them is the clocks.
+    /// A filter in `state`.
     fn resumed_filter(&self, state: &FilterState) -> Result<Filter<ImuGraph>> {
         let dim = 3 * self.graph.n_blocks();
         if state.mean.len() != dim || state.cov.shape() != (dim, dim) {
@@ -642,31 +639,14 @@ impl Tracker {
                 state.mean.len()
             )));
         }
-        if !(state.start_time.is_finite() && state.time.is_finite() && state.start_time <= state.time) {
-            return Err(Error::Input(format!(
-                "tracker state: start time {} and last time {} are not finite and in order",
-                state.start_time, state.time
-            )));
-        }
-        let mut filter = Filter::new(
+        Filter::resume(
             self.graph.clone(),
             self.algorithm.clone(),
             self.params.clone(),
             Moment::new(state.mean.clone(), state.cov.clone()),
-        )?;
-        let missing = vec![f64::NAN; self.graph.chain().measurement_dim()];
-        let put_back = |filter: &mut Filter<ImuGraph>| {
-            let current = filter.state_mut();
-            current.mean.copy_from(&state.mean);
-            current.cov.copy_from(&state.cov);
-        };
-        let times = if state.time > state.start_time { vec![state.start_time, state.time] } else { vec![state.time] };
-        for t in times {
-            filter.advance(t)?;
-            put_back(&mut filter);
-            filter.correct(&missing)?;
-            put_back(&mut filter);
-        }
-        Ok(filter)
+            state.start_time,
+            state.time,
+        )
+        .map_err(|e| Error::Input(format!("tracker state: {e}")))
     }
 }

@@ -255,6 +255,27 @@ impl<M: MeasurementModel> Filter<M> {
         })
     }
 
+    /// A filter that has processed samples from `start_time` to `time` and holds `state`
+    /// after the last: a run carried over from another filter made alike.
+    pub fn resume(
+        model: Arc<M>,
+        algorithm: Algorithm,
+        params: FilterParams,
+        state: Moment,
+        start_time: f64,
+        time: f64,
+    ) -> Result<Self> {
+        if !(start_time.is_finite() && time.is_finite() && start_time <= time) {
+            return Err(Error::Input(format!(
+                "a resumed filter's start time {start_time} and last time {time} must be finite and in order"
+            )));
+        }
+        let mut filter = Filter::new(model, algorithm, params, state)?;
+        filter.start_time = Some(start_time);
+        filter.time = Some(time);
+        Ok(filter)
+    }
+
     pub fn model(&self) -> &M {
         &self.model
     }
