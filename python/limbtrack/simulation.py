@@ -42,7 +42,9 @@ def simulate(
     ``(sensor, start_s, end_s, [x, y, z])``, a field added to that sensor's in the base frame
     over that time. ``base_motion`` ``[amplitude_m, bandwidth_hz]`` translates the base (a
     hand-held or walking root) smoothly along each axis, and every accelerometer reads its
-    acceleration.
+    acceleration. ``mount_wobble`` ``[amplitude_rad, bandwidth_hz]`` turns every sensor
+    against its segment by a small random angle (soft tissue under the mount): every channel
+    is read in the turned frame, and the gyroscope adds the turn's rate.
 
     The same arguments and seed give the same recording.
     """

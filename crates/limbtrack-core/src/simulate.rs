@@ -190,6 +190,8 @@ pub struct SimulationParams {
     /// Translation of the base (a hand-held or walking root), which every accelerometer
     /// reads; none: the base stays put.
     pub base_motion: Option<BaseMotion>,
+    /// Soft-tissue wobble of every sensor's mount; none: the sensors sit rigidly.
+    pub mount_wobble: Option<MountWobble>,
 }
 
 /// Smooth random translation of the base along each axis: a sum of sines of random
@@ -201,31 +203,58 @@ pub struct BaseMotion {
     pub bandwidth: f64,
 }
 
-/// Sines per axis of a [`BaseMotion`].
-const BASE_SINES: usize = 4;
-
-impl BaseMotion {
-    /// (amplitude, angular frequency, phase) of every sine, per axis.
-    fn sines(&self, rng: &mut ChaCha8Rng) -> Result<Vec<[(f64, f64, f64); BASE_SINES]>> {
-        if !(self.amplitude.is_finite() && self.amplitude >= 0.0 && self.bandwidth.is_finite() && self.bandwidth > 0.0)
-        {
-            return Err(Error::Input(format!("base motion needs amplitude >= 0 m and bandwidth > 0 Hz, got {self:?}")));
-        }
-        let each = self.amplitude / BASE_SINES as f64;
-        Ok((0..3)
-            .map(|_| {
-                std::array::from_fn(|_| {
-                    let f = rng.random_range(0.1 * self.bandwidth..self.bandwidth);
-                    (each, 2.0 * std::f64::consts::PI * f, rng.random_range(0.0..2.0 * std::f64::consts::PI))
-                })
-            })
-            .collect())
-    }
+/// Soft tissue under each sensor's mount: the sensor turns against its segment by a small
+/// random angle about each of its axes, a sum of sines of random frequency between
+/// `bandwidth / 2` and `bandwidth` [Hz], of peak angle about `amplitude` [rad]. The gyroscope
+/// reads the wobble's rate (`amplitude` 0.01 rad at 10 Hz is about 0.5 rad/s), and every
+/// channel is read in the turned frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MountWobble {
+    pub amplitude: f64,
+    pub bandwidth: f64,
 }
 
-/// The base's acceleration at `t` [m/s^2], from [`BaseMotion::sines`].
-fn base_acceleration_at(sines: &[[(f64, f64, f64); BASE_SINES]], t: f64) -> nalgebra::Vector3<f64> {
-    nalgebra::Vector3::from_fn(|axis, _| sines[axis].iter().map(|(a, w, p)| -a * w * w * (w * t + p).sin()).sum())
+/// Sines per axis of a [`Wave`].
+const SINES: usize = 4;
+
+/// A smooth random signal per axis: (amplitude, angular frequency, phase) of each sine.
+#[derive(Debug, Clone)]
+struct Wave([[(f64, f64, f64); SINES]; 3]);
+
+impl Wave {
+    /// Sines of random frequency in [`low`, `high`] Hz summing to a peak of about `amplitude`.
+    fn random(amplitude: f64, low: f64, high: f64, what: &str, rng: &mut ChaCha8Rng) -> Result<Self> {
+        if !(amplitude.is_finite() && amplitude >= 0.0 && high.is_finite() && high > 0.0) {
+            return Err(Error::Input(format!(
+                "{what} needs amplitude >= 0 and bandwidth > 0 Hz, got {amplitude}, {high}"
+            )));
+        }
+        let each = amplitude / SINES as f64;
+        Ok(Wave(std::array::from_fn(|_| {
+            std::array::from_fn(|_| {
+                let f = rng.random_range(low..high);
+                (each, 2.0 * std::f64::consts::PI * f, rng.random_range(0.0..2.0 * std::f64::consts::PI))
+            })
+        })))
+    }
+
+    /// The `derivative`-th time derivative at `t` (0, 1 or 2).
+    fn at(&self, t: f64, derivative: i32) -> nalgebra::Vector3<f64> {
+        nalgebra::Vector3::from_fn(|axis, _| {
+            self.0[axis]
+                .iter()
+                .map(|(a, w, p)| {
+                    let phase = w * t + p;
+                    let d = match derivative {
+                        0 => phase.sin(),
+                        1 => phase.cos(),
+                        _ => -phase.sin(),
+                    };
+                    a * w.powi(derivative) * d
+                })
+                .sum()
+        })
+    }
 }
 
 /// A field added to one sensor's local field, in the base frame, from `start` to `end` [s].
@@ -257,6 +286,7 @@ impl Default for SimulationParams {
             sensor_fields: Vec::new(),
             mag_disturbances: Vec::new(),
             base_motion: None,
+            mount_wobble: None,
         }
     }
 }
@@ -307,7 +337,16 @@ pub fn simulate(model: &Model, scenario: &Scenario, params: &SimulationParams) -
     let mut angles = vec![0.0; n];
     // Its own stream, so that a recording with a moving base has the same noise as without.
     let mut base_rng = ChaCha8Rng::seed_from_u64(params.seed ^ 0xba5e);
-    let base_sines = params.base_motion.as_ref().map(|m| m.sines(&mut base_rng)).transpose()?;
+    let base_wave = match &params.base_motion {
+        Some(b) => Some(Wave::random(b.amplitude, 0.1 * b.bandwidth, b.bandwidth, "base motion", &mut base_rng)?),
+        None => None,
+    };
+    let wobbles = match &params.mount_wobble {
+        Some(w) => (0..chain.sensors.len())
+            .map(|_| Wave::random(w.amplitude, 0.5 * w.bandwidth, w.bandwidth, "mount wobble", &mut base_rng))
+            .collect::<Result<Vec<_>>>()?,
+        None => Vec::new(),
+    };
     let mut base_acceleration = Vec::new();
     let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
     let gyr_bias: Vec<[f64; 3]> = chain
@@ -361,7 +400,7 @@ pub fn simulate(model: &Model, scenario: &Scenario, params: &SimulationParams) -
             row[n + j] = states[j].dq;
             row[2 * n + j] = states[j].ddq;
         }
-        let base = base_sines.as_ref().map(|sines| base_acceleration_at(sines, tk));
+        let base = base_wave.as_ref().map(|wave| wave.at(tk, 2));
         base_acceleration.extend(base.iter().flat_map(|a| a.iter().copied()));
         let row = &mut z[k * m..(k + 1) * m];
         for (s, sensor) in chain.sensors.iter().enumerate() {
@@ -386,6 +425,19 @@ pub fn simulate(model: &Model, scenario: &Scenario, params: &SimulationParams) -
                 if let (Some(c), Some(base)) = (acc, &base) {
                     let a = sensor_from_base * base;
                     out[3 * c..3 * c + 3].iter_mut().zip(a.iter()).for_each(|(v, a)| *v += a);
+                }
+            }
+            if let Some(wave) = wobbles.get(s) {
+                // The mount turned by the wobble angle: every vector is read in the turned
+                // frame, and the gyroscope adds the turn's own rate.
+                let turned = nalgebra::Rotation3::new(wave.at(tk, 0)).inverse();
+                let rate = wave.at(tk, 1);
+                for (c, channel) in sensor.channels.iter().enumerate() {
+                    let mut v = turned * nalgebra::Vector3::from_column_slice(&out[3 * c..3 * c + 3]);
+                    if *channel == Channel::Gyr {
+                        v += rate;
+                    }
+                    out[3 * c..3 * c + 3].copy_from_slice(v.as_slice());
                 }
             }
             for (c, channel) in sensor.channels.iter().enumerate() {

@@ -7,7 +7,8 @@ use limbtrack_core::kinematics::{Channel, JointState};
 use limbtrack_core::measurement::MeasurementModel;
 use limbtrack_core::model::BUILTIN_MODELS;
 use limbtrack_core::simulate::{
-    simulate as simulate_core, BaseMotion, GyroBias, MagDistortion, MagDisturbance, Scenario, SimulationParams,
+    simulate as simulate_core, BaseMotion, GyroBias, MagDistortion, MagDisturbance, MountWobble, Scenario,
+    SimulationParams,
 };
 use limbtrack_core::tracker::{
     csv_order, FilterState, Init, InitStd, Magnetometer, Outputs, Tracker, TrackerState, DEFAULT_BIAS_STD,
@@ -690,7 +691,7 @@ impl PyTracker {
     }
 }
 
-const SIMULATION_OPTIONS: [&str; 12] = [
+const SIMULATION_OPTIONS: [&str; 13] = [
     "gamma",
     "gyr_noise",
     "acc_noise",
@@ -703,6 +704,7 @@ const SIMULATION_OPTIONS: [&str; 12] = [
     "sensor_fields",
     "mag_disturbances",
     "base_motion",
+    "mount_wobble",
 ];
 
 /// Simulates a recording; returns t (N,), z (N, m) and truth (N, 3 n_joints).
@@ -770,6 +772,8 @@ fn simulate<'py>(
         mag_disturbances,
         base_motion: get::<[f64; 2]>(options, "base_motion")?
             .map(|[amplitude, bandwidth]| BaseMotion { amplitude, bandwidth }),
+        mount_wobble: get::<[f64; 2]>(options, "mount_wobble")?
+            .map(|[amplitude, bandwidth]| MountWobble { amplitude, bandwidth }),
     };
     let inner = model.inner.clone();
     let sim = py.detach(|| guarded(|| simulate_core(&inner, &scenario, &params)))?;

@@ -1,0 +1,114 @@
+"""The hard simulated benchmark: a 9-joint chain with 5 IMUs and what real recordings do.
+
+The chain (`benchmarks/models/chain9.toml`): a hand-held root whose orientation is three
+Euler-type DH joints on a static base, a spherical joint, then three hinges h1 (flexion), h2
+(a twist) and h3. Band-limited random motion (0.5 Hz), 40 Hz, 60 s, and per seed:
+
+- each sensor in a local magnetic field of its own: heading within 20 degrees either side of
+  the model's (so up to 40 degrees between sensors), dip 65-75 degrees, strength 0.9-1.1;
+- two 3 s magnetic disturbance bursts, at random sensors and times;
+- soft-tissue wobble of every mount (peak 0.015 rad up to 8 Hz, some 0.3-0.9 rad/s of
+  gyroscope disagreement between neighbouring segments);
+- the base translating by some 0.3 m (2-9 m/s^2), which the model's fixed base cannot explain.
+
+Each estimator runs with its defaults and with the magnetometers read as headings; the table
+gives the hinges' q RMSE after 5 s [deg], mean over seeds, and the runs that failed. The target
+of the real-recordings work is every hinge within 3 degrees and the twist within 5, with all
+channels on.
+
+    python benchmarks/robustness.py [--seeds 1,2,3] [--duration 60] [--save DIR]
+
+`--save DIR` also writes each seed's recording and truth as CSV (`seedN.csv`,
+`seedN.truth.csv`), so that another build can track the same recordings.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+import limbtrack
+
+MODEL = Path(__file__).parent / "models" / "chain9.toml"
+ESTIMATORS = ("ukf", "s2s1", "s2s1s2")
+SETTINGS = {"defaults": {}, "headings": {"magnetometer": "heading"}}
+HINGES = ("h1", "h2", "h3")
+RATE_HZ = 40.0
+ARTEFACTS = ("sensor_fields", "mag_disturbances", "mount_wobble", "base_motion")
+
+
+def field(heading_deg: float, dip_deg: float, strength: float) -> list[float]:
+    """A field in the base frame (x down) of that heading from the model's, dip and strength."""
+    h, d = math.radians(heading_deg), math.radians(dip_deg)
+    return [strength * math.sin(d), strength * math.cos(d) * math.cos(h),
+            strength * math.cos(d) * math.sin(h)]
+
+
+def artefacts(model, seed: int, duration: float) -> dict:
+    rng = np.random.default_rng(seed)
+    sensors = list(model.sensor_names)
+    fields = [field(rng.uniform(-20, 20), rng.uniform(65, 75), rng.uniform(0.9, 1.1))
+              for _ in sensors]
+    bursts = []
+    for _ in range(2):
+        start = float(rng.uniform(8.0, duration - 4.0))
+        offset = rng.normal(0.0, 0.4, 3).tolist()
+        bursts.append((sensors[int(rng.integers(len(sensors)))], start, start + 3.0, offset))
+    return {"sensor_fields": fields, "mag_disturbances": bursts,
+            "mount_wobble": [0.015, 8.0], "base_motion": [0.4, 1.2]}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--seeds", default="1,2,3")
+    parser.add_argument("--duration", type=float, default=60.0)
+    parser.add_argument("--save", type=Path, metavar="DIR")
+    parser.add_argument("--without", action="append", default=[], choices=ARTEFACTS,
+                        help="leave this artefact out (repeatable), to see what each costs")
+    args = parser.parse_args()
+    seeds = [int(s) for s in args.seeds.split(",")]
+    model = limbtrack.load_model(MODEL)
+    hinges = [list(model.joint_names).index(h) for h in HINGES]
+    errors: dict[tuple[str, str], list[np.ndarray]] = {}
+    failed: dict[tuple[str, str], int] = {}
+    for seed in seeds:
+        options = {k: v for k, v in artefacts(model, seed, args.duration).items()
+                   if k not in args.without}
+        rec, truth = limbtrack.simulate(model, "random", duration=args.duration,
+                                        rate_hz=RATE_HZ, seed=seed, **options)
+        if args.save is not None:
+            args.save.mkdir(parents=True, exist_ok=True)
+            limbtrack.save_recording(args.save / f"seed{seed}.csv", rec)
+            limbtrack.save_truth(args.save / f"seed{seed}.truth.csv", truth)
+        for name in ESTIMATORS:
+            for setting, params in SETTINGS.items():
+                key = (name, setting)
+                try:
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore")
+                        est = limbtrack.track(model, rec, name, params)
+                except ValueError as e:
+                    failed[key] = failed.get(key, 0) + 1
+                    print(f"seed {seed}, {name} {setting}: {e}")
+                    continue
+                rmse = limbtrack.evaluate(est, truth, skip=5.0).rmse_deg
+                errors.setdefault(key, []).append(rmse[hinges])
+    left_out = f", without {', '.join(args.without)}" if args.without else ""
+    print(f"\nchain9, random motion, {RATE_HZ:g} Hz, {args.duration:g} s, seeds {args.seeds}"
+          f"{left_out}; hinge q RMSE after 5 s [deg]\n")
+    print("| estimator | magnetometers | " + " | ".join(HINGES) + " | failed runs |")
+    print("|---|---|" + "---|" * (len(HINGES) + 1))
+    for name in ESTIMATORS:
+        for setting in SETTINGS:
+            key = (name, setting)
+            mean = np.mean(errors[key], axis=0) if key in errors else [np.nan] * len(HINGES)
+            cells = " | ".join(f"{v:.2f}" for v in mean)
+            print(f"| {name} | {setting} | {cells} | {failed.get(key, 0)} |")
+
+
+if __name__ == "__main__":
+    main()
