@@ -1,5 +1,7 @@
 //! Gating and missing readings: a disturbed or missing channel is left out and reported.
 
+mod common;
+use common::q_rmse_deg;
 use limbtrack_core::estimators::gating::Gating;
 use limbtrack_core::estimators::Algorithm;
 use limbtrack_core::simulate::{simulate, Scenario, Simulation, SimulationParams};
@@ -34,13 +36,6 @@ fn run(
     let out = Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: Some(&mut rejected), bias: None };
     tracker.run(&sim.t, &sim.z, Some(out)).unwrap();
     (mean, rejected)
-}
-
-fn q_rmse_deg(sim: &Simulation, mean: &[f64], from: f64) -> f64 {
-    let rows: Vec<usize> = (0..sim.t.len()).filter(|&k| sim.t[k] >= from).collect();
-    let sum: f64 =
-        rows.iter().map(|&k| (0..5).map(|j| (mean[k * 15 + j] - sim.truth[k * 15 + j]).powi(2)).sum::<f64>()).sum();
-    (sum / (5 * rows.len()) as f64).sqrt().to_degrees()
 }
 
 fn paper(seconds: f64) -> (Arc<Model>, Simulation) {

@@ -2,6 +2,8 @@
 //! MEMS), every estimator with bias states tracks within 0.3 degrees after 20 s, and the
 //! estimated biases converge to the simulated ones.
 
+mod common;
+use common::q_rmse_deg;
 use limbtrack_core::estimators::Algorithm;
 use limbtrack_core::simulate::{simulate, GyroBias, Scenario, Simulation, SimulationParams};
 use limbtrack_core::tracker::{Init, Outputs, Tracker};
@@ -29,13 +31,6 @@ fn track(model: &Arc<Model>, sim: &Simulation, name: &str, estimate_bias: bool) 
         )
         .unwrap();
     (mean, bias)
-}
-
-fn q_rmse_deg(sim: &Simulation, mean: &[f64], from: f64) -> f64 {
-    let rows: Vec<usize> = (0..sim.t.len()).filter(|&k| sim.t[k] >= from).collect();
-    let sum: f64 =
-        rows.iter().map(|&k| (0..5).map(|j| (mean[k * 15 + j] - sim.truth[k * 15 + j]).powi(2)).sum::<f64>()).sum();
-    (sum / (5 * rows.len()) as f64).sqrt().to_degrees()
 }
 
 #[test]

@@ -3,6 +3,8 @@
 //! detected by its strength and dip and left out, for every estimator; on an undisturbed
 //! recording the heading reading costs little.
 
+mod common;
+use common::q_rmse_deg;
 use limbtrack_core::estimators::heading::DEFAULT_FIELD_TIME_CONSTANT;
 use limbtrack_core::estimators::Algorithm;
 use limbtrack_core::simulate::{simulate, MagDisturbance, Scenario, Simulation, SimulationParams};
@@ -29,13 +31,6 @@ fn track(model: &Arc<Model>, sim: &Simulation, name: &str, mode: Magnetometer, b
     let out = Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: Some(&mut rejected), bias: None };
     tracker.run(&sim.t, &sim.z, Some(out)).unwrap();
     (mean, rejected)
-}
-
-fn q_rmse_deg(sim: &Simulation, mean: &[f64], from: f64) -> f64 {
-    let rows: Vec<usize> = (0..sim.t.len()).filter(|&k| sim.t[k] >= from).collect();
-    let sum: f64 =
-        rows.iter().map(|&k| (0..5).map(|j| (mean[k * 15 + j] - sim.truth[k * 15 + j]).powi(2)).sum::<f64>()).sum();
-    (sum / (5 * rows.len()) as f64).sqrt().to_degrees()
 }
 
 fn paper(disturbances: Vec<MagDisturbance>) -> (Arc<Model>, Simulation) {

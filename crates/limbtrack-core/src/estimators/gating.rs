@@ -73,17 +73,38 @@ fn erf(x: f64) -> f64 {
     }
 }
 
-fn chi_square_3_quantile(p: f64) -> f64 {
-    let (mut lo, mut hi) = (0.0, 1000.0);
+/// CDF of the chi-square distribution with an even number `dof` of degrees of freedom:
+/// 1 - exp(-x/2) sum_{i < dof/2} (x/2)^i / i!.
+fn chi_square_even_cdf(dof: usize, x: f64) -> f64 {
+    let (mut term, mut sum) = (1.0, 1.0);
+    for i in 1..dof / 2 {
+        term *= x / 2.0 / i as f64;
+        sum += term;
+    }
+    1.0 - (-x / 2.0).exp() * sum
+}
+
+/// The quantile of probability `p` of a CDF increasing on [0, 1e4], by bisection.
+fn quantile(cdf: impl Fn(f64) -> f64, p: f64) -> f64 {
+    let (mut lo, mut hi) = (0.0, 1e4);
     for _ in 0..200 {
         let mid = 0.5 * (lo + hi);
-        if chi_square_3_cdf(mid) < p {
+        if cdf(mid) < p {
             lo = mid;
         } else {
             hi = mid;
         }
     }
     0.5 * (lo + hi)
+}
+
+fn chi_square_3_quantile(p: f64) -> f64 {
+    quantile(chi_square_3_cdf, p)
+}
+
+/// Quantile of the chi-square distribution with an even number `dof` of degrees of freedom.
+pub fn chi_square_even_quantile(dof: usize, p: f64) -> f64 {
+    quantile(|x| chi_square_even_cdf(dof, x), p)
 }
 
 /// Whether the channel at rows `row..row + 3`, of modality `kind`, is missing or fails the
@@ -188,6 +209,10 @@ mod tests {
         // Standard table values for 3 degrees of freedom.
         for (p, x) in [(0.95, 7.814727903251178), (0.99, 11.344866730144373), (0.9999, 21.107513157605)] {
             assert!((chi_square_3_quantile(p) - x).abs() < 1e-6, "p = {p}: {}", chi_square_3_quantile(p));
+        }
+        for (dof, x) in [(2, 18.420680743952367), (4, 23.51274244), (6, 27.85634124)] {
+            let got = chi_square_even_quantile(dof, 0.9999);
+            assert!((got - x).abs() < 1e-6, "{dof} degrees of freedom: {got}");
         }
     }
 }

@@ -12,6 +12,7 @@
 //! the base frame by the starting posture: sensors in different local fields each keep their
 //! own, and a field of unknown dip needs no model value.
 
+use crate::estimators::gating::chi_square_even_quantile;
 use crate::kinematics::{Chain, Channel};
 use crate::measurement::{MeasurementModel, CHANNEL_DIM};
 use nalgebra::{DVector, Matrix3, Rotation3, Unit, Vector3};
@@ -183,29 +184,6 @@ impl MagnetometerHeading {
     }
 }
 
-/// Quantile of the chi-square distribution with an even number `dof` of degrees of freedom,
-/// whose CDF is 1 - exp(-x/2) sum_{i < dof/2} (x/2)^i / i!.
-fn chi_square_even_quantile(dof: usize, p: f64) -> f64 {
-    let cdf = |x: f64| {
-        let (mut term, mut sum) = (1.0, 1.0);
-        for i in 1..dof / 2 {
-            term *= x / 2.0 / i as f64;
-            sum += term;
-        }
-        1.0 - (-x / 2.0).exp() * sum
-    };
-    let (mut lo, mut hi) = (0.0, 1e4);
-    for _ in 0..200 {
-        let mid = 0.5 * (lo + hi);
-        if cdf(mid) < p {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    0.5 * (lo + hi)
-}
-
 /// What a magnetometer turned by `base_from_sensor` reads in the `model` field (base frame,
 /// the one the measurement model predicts) turned about `up` by the heading of the measured
 /// `reading` from that of the sensor's own `reference`; None if a NaN is read or a field is
@@ -242,14 +220,6 @@ mod tests {
     /// The heading reading is the model's field at the sensor's inclination, turned by the
     /// heading the reading has from the sensor's own reference: whatever the reading's dip
     /// and strength, only that turn reaches it.
-    #[test]
-    fn chi_square_quantiles_match_tables() {
-        for (dof, x) in [(2, 18.420680743952367), (4, 23.51274244), (6, 27.85634124)] {
-            let got = chi_square_even_quantile(dof, 0.9999);
-            assert!((got - x).abs() < 1e-6, "{dof} degrees of freedom: {got}");
-        }
-    }
-
     #[test]
     fn a_heading_reading_takes_only_the_heading_of_the_measurement() {
         let up = Vector3::new(-1.0, 0.0, 0.0);
