@@ -32,6 +32,7 @@ CASES = {
     "ukf, gate still warming up": ("ukf", {"gate": 0.999}),
     "replace, no bias, latency": ("s2s1s2-replace", {"gyr_bias_walk": 0.0, "latency": 0.02}),
     "zero start": ("s2s1", {"init": "zero"}),
+    "magnetometer headings": ("s2s1s2", {"magnetometer": "heading", "field_time_constant": 2.0}),
 }
 
 
@@ -73,9 +74,11 @@ def test_a_dropout_and_its_reacquisitions_carry_over(model, recording):
 def test_a_state_before_the_first_sample_starts_afresh(model, recording):
     fresh = Tracker(model)
     state = fresh.get_state()
-    assert state == {"samples_seen": 0, "filter": None, "fruitless": None}
+    assert state == {"samples_seen": 0, "filter": None, "fruitless": None,
+                     "field_references": None}
     resumed = Tracker(model)
-    resumed.set_state(state)
+    # A state saved before field references were carried has no such key.
+    resumed.set_state({k: v for k, v in state.items() if k != "field_references"})
     expected = Tracker(model).run(recording.t, recording.z)
     for a, b in zip(expected, resumed.run(recording.t, recording.z), strict=True):
         assert np.array_equal(a, b)
@@ -92,3 +95,15 @@ def test_a_state_of_another_layout_is_refused(model, recording):
     with pytest.raises(ValueError, match="no 'filter'"):
         without_bias.set_state({"samples_seen": 3})
     assert tracker.samples_seen == 10
+
+
+def test_a_state_with_headings_needs_a_tracker_with_headings(model, recording):
+    tracker = Tracker(model, "ukf", {"magnetometer": "heading"})
+    tracker.run(recording.t[:50], recording.z[:50])
+    state = tracker.get_state()
+    assert len(state["field_references"]) == 2
+    with pytest.raises(ValueError, match="reads them as vectors"):
+        Tracker(model, "ukf").set_state(state)
+    with pytest.raises(ValueError, match="no field references"):
+        Tracker(model, "ukf", {"magnetometer": "heading"}).set_state(
+            {**state, "field_references": None})

@@ -572,6 +572,9 @@ pub struct TrackerState {
     /// The joints and channels of the last fruitless re-acquisition, which decide whether the
     /// next sample fits the posture again.
     pub fruitless: Option<(Vec<usize>, Vec<bool>)>,
+    /// With magnetometers read as headings, each magnetometer's reference field (base frame);
+    /// None otherwise.
+    pub field_references: Option<Vec<Option<[f64; 3]>>>,
 }
 
 /// The filter's part of a [`TrackerState`].
@@ -589,19 +592,38 @@ pub struct FilterState {
 impl Tracker {
     /// The state to carry over to [`Tracker::import_state`].
     pub fn export_state(&self) -> Result<TrackerState> {
-        self.state_portable()?;
         let filter = self.filter.as_ref().and_then(|f| {
             // A filter whose first sample failed has no clock yet and is started afresh.
             let (time, start_time) = (f.time()?, f.start_time()?);
             Some(FilterState { mean: f.state().mean.clone(), cov: f.state().cov.clone(), time, start_time })
         });
-        Ok(TrackerState { samples_seen: self.samples_seen, filter, fruitless: self.fruitless.clone() })
+        Ok(TrackerState {
+            samples_seen: self.samples_seen,
+            filter,
+            fruitless: self.fruitless.clone(),
+            field_references: self.heading.as_ref().map(|h| h.references()),
+        })
     }
 
     /// Continues from `state`, exported by a tracker made with the same model, algorithm
     /// and settings. Re-acquisitions not yet taken are dropped.
     pub fn import_state(&mut self, state: &TrackerState) -> Result<()> {
-        self.state_portable()?;
+        match (&mut self.heading, &state.field_references) {
+            (Some(heading), Some(references)) => {
+                heading.restore_references(references).map_err(|e| Error::Input(format!("tracker state: {e}")))?
+            }
+            (None, None) => {}
+            (Some(_), None) => {
+                return Err(Error::Input(
+                    "tracker state: it has no field references, and this tracker reads magnetometers as headings".into(),
+                ))
+            }
+            (None, Some(_)) => {
+                return Err(Error::Input(
+                    "tracker state: it has field references of magnetometers read as headings, and this tracker reads them as vectors".into(),
+                ))
+            }
+        }
         let filter = state.filter.as_ref().map(|s| self.resumed_filter(s)).transpose()?;
         let n = self.graph.chain().n_joints();
         let channels = self.graph.chain().measurement_dim() / CHANNEL_DIM;
@@ -617,16 +639,6 @@ impl Tracker {
         self.samples_seen = state.samples_seen;
         self.fruitless = state.fruitless.clone();
         self.reacquisitions.clear();
-        Ok(())
-    }
-
-    /// Magnetometer headings keep references of their own, which a state does not carry.
-    fn state_portable(&self) -> Result<()> {
-        if self.heading.is_some() {
-            return Err(Error::Input(
-                "the state of a tracker reading magnetometers as headings cannot be exported or imported".into(),
-            ));
-        }
         Ok(())
     }
 

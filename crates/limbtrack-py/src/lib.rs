@@ -626,6 +626,7 @@ impl PyTracker {
             }
         }
         out.set_item("fruitless", state.fruitless.clone())?;
+        out.set_item("field_references", state.field_references.clone())?;
         Ok(out)
     }
 
@@ -657,7 +658,12 @@ impl PyTracker {
             })
         };
         let fruitless: Option<(Vec<usize>, Vec<bool>)> = item(state, "fruitless")?.extract()?;
-        let state = TrackerState { samples_seen, filter, fruitless };
+        // Absent from states of trackers that read magnetometers as vectors, older ones too.
+        let field_references: Option<Vec<Option<[f64; 3]>>> = match state.get_item("field_references")? {
+            Some(v) => v.extract()?,
+            None => None,
+        };
+        let state = TrackerState { samples_seen, filter, fruitless, field_references };
         guarded(|| self.inner.import_state(&state))
     }
 

@@ -114,6 +114,27 @@ impl MagnetometerHeading {
         seen == 0 || misfit <= chi_square_even_quantile(2 * seen, DISTURBANCE_PROBABILITY)
     }
 
+    /// Every magnetometer's reference field (base frame, in sensor order), once measured:
+    /// what a run carries from sample to sample besides the filter's state.
+    pub fn references(&self) -> Vec<Option<[f64; 3]>> {
+        self.magnetometers.iter().map(|m| m.reference.map(|v| [v.x, v.y, v.z])).collect()
+    }
+
+    /// Takes the references of [`MagnetometerHeading::references`] from a run made alike.
+    pub fn restore_references(&mut self, references: &[Option<[f64; 3]>]) -> crate::error::Result<()> {
+        if references.len() != self.magnetometers.len() {
+            return Err(crate::error::Error::Input(format!(
+                "field references: {} given for {} magnetometers",
+                references.len(),
+                self.magnetometers.len()
+            )));
+        }
+        for (mag, reference) in self.magnetometers.iter_mut().zip(references) {
+            mag.reference = reference.map(Vector3::from);
+        }
+        Ok(())
+    }
+
     /// The reference field of sensor `s`'s magnetometer (base frame), once measured.
     pub fn reference(&self, s: usize) -> Option<Vector3<f64>> {
         self.magnetometers.iter().find(|m| m.sensor == s).and_then(|m| m.reference)
