@@ -3,8 +3,8 @@
 //! project (all q, then all dq, then all ddq) rather than the filters' per-joint blocks.
 
 use crate::error::{Error, Result};
-use crate::estimators::heading::{MagnetometerHeading, HEADING_WARMUP};
-use crate::estimators::init::{rest_directions, static_posture, Posture};
+use crate::estimators::heading::{MagnetometerHeading, DISTURBANCE_PROBABILITY, HEADING_WARMUP};
+use crate::estimators::init::{fields_agree, rest_directions, static_posture, Posture};
 use crate::estimators::{process, Algorithm, Filter, FilterParams};
 use crate::gaussian::Moment;
 use crate::imu::ImuGraph;
@@ -284,14 +284,15 @@ impl Tracker {
                 // the first sigma points far into other basins.
                 let mut rest = rest_directions(chain, &self.params.measurement_std, z, count);
                 let mut posture = static_posture(chain, &rest)?;
-                if let Some(heading) = &self.heading {
-                    if !heading.agree(&rest, posture.field_misfit) {
-                        // The magnetometers are in fields of their own, which may differ by
-                        // tens of degrees: they then only set what the accelerometers leave
-                        // open (the chain's heading) and cannot twist it.
-                        rest.iter_mut().for_each(|r| r.field_std *= UNKNOWN_FIELD_WEIGHT);
-                        posture = static_posture(chain, &rest)?;
-                    }
+                // Read as headings, magnetometers that disagree are in fields of their own,
+                // which may differ by tens of degrees: they then only set what the
+                // accelerometers leave open (the chain's heading) and cannot twist it. Read
+                // as vectors they are not spared: the start would then disagree with the
+                // update that follows, which pulls towards the model's field (measured worse
+                // in benchmarks/robustness.py).
+                if self.heading.is_some() && !fields_agree(&rest, posture.field_misfit, DISTURBANCE_PROBABILITY) {
+                    rest.iter_mut().for_each(|r| r.field_std *= UNKNOWN_FIELD_WEIGHT);
+                    posture = static_posture(chain, &rest)?;
                 }
                 for (j, v) in posture.q.iter().enumerate() {
                     mean[3 * j] = *v;

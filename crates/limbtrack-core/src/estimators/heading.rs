@@ -105,15 +105,6 @@ impl MagnetometerHeading {
         }
     }
 
-    /// Whether the magnetometers seen in `rest` agree with one field, the model's, at a
-    /// posture fitted to them whose magnetometer residuals sum to `misfit` (see
-    /// [`crate::estimators::init::Posture`]): a chi-square test at the disturbance test's
-    /// probability, 2 degrees of freedom per magnetometer.
-    pub fn agree(&self, rest: &[crate::estimators::init::RestDirections], misfit: f64) -> bool {
-        let seen = rest.iter().filter(|r| r.field.is_some()).count();
-        seen == 0 || misfit <= chi_square_even_quantile(2 * seen, DISTURBANCE_PROBABILITY)
-    }
-
     /// Every magnetometer's reference field (base frame, in sensor order), once measured:
     /// what a run carries from sample to sample besides the filter's state.
     pub fn references(&self) -> Vec<Option<[f64; 3]>> {

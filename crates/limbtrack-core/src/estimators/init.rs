@@ -41,6 +41,14 @@ pub struct Posture {
     pub field_misfit: f64,
 }
 
+/// Whether the magnetometers seen in `rest` agree with one field, the model's, at a posture
+/// fitted to them whose magnetometer residuals sum to `misfit` ([`Posture::field_misfit`]): a
+/// chi-square test at `probability`, 2 degrees of freedom per magnetometer.
+pub fn fields_agree(rest: &[RestDirections], misfit: f64, probability: f64) -> bool {
+    let seen = rest.iter().filter(|r| r.field.is_some()).count();
+    seen == 0 || misfit <= crate::estimators::gating::chi_square_even_quantile(2 * seen, probability)
+}
+
 /// Standard deviation of an angle uniform on the circle, pi / sqrt(3): a fit cannot know a
 /// joint less than that.
 pub const UNKNOWN_ANGLE_STD: f64 = 1.813_799_364_234_217_8;
