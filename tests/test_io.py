@@ -272,9 +272,9 @@ def test_empty_cell(tmp_path, arm5, columns):
 
 
 def test_first_bad_cell_in_file_order_is_reported(tmp_path, arm5, columns, monkeypatch):
-    import limbtrack.io
+    import limbtrack.formats.csv
 
-    monkeypatch.setattr(limbtrack.io, "_BLOCK_ROWS", 4)
+    monkeypatch.setattr(limbtrack.formats.csv, "BLOCK_ROWS", 4)
     rows = valid_rows(12, len(columns))
     rows[9][18] = "x"
     rows[10][1] = "y"

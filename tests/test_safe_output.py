@@ -93,18 +93,17 @@ def test_what_is_not_a_regular_file_is_written_in_place(tmp_path):
 
 
 def _stopped_while_writing(recording, tmp_path, signum, output):
-    """Runs `track` in a child whose writing of each row is slowed down, and sends it
-    ``signum`` once the output has begun."""
+    """Runs `track` in a child whose writing of each block of 4 rows is slowed down, and
+    sends it ``signum`` once the output has begun."""
     script = (
-        "import sys, time, csv\n"
-        "real = csv.writer\n"
-        "class Slow:\n"
-        "    def __init__(self, w): self.w = w\n"
-        "    def writerow(self, r): self.w.writerow(r)\n"
-        "    def writerows(self, rows):\n"
-        "        for r in rows:\n"
-        "            self.w.writerow(r); time.sleep(0.001)\n"
-        "csv.writer = lambda f, **k: Slow(real(f, **k))\n"
+        "import sys, time\n"
+        "import pyarrow.csv\n"
+        "import limbtrack.formats.csv\n"
+        "real = pyarrow.csv.write_csv\n"
+        "def slow(*args, **kwargs):\n"
+        "    real(*args, **kwargs); time.sleep(0.004)\n"
+        "pyarrow.csv.write_csv = slow\n"
+        "limbtrack.formats.csv.BLOCK_ROWS = 4\n"
         "from limbtrack.cli import main\n"
         "sys.exit(main(sys.argv[1:]))\n"
     )

@@ -31,7 +31,8 @@ examples:
 
 Recordings are CSV files with a header 't,<sensor>_<gyr|acc|mag>_<x|y|z>,...' and one row
 per sample; estimates have 't', the joint states q, dq, ddq (rad, rad/s, rad/s^2) and their
-standard deviations '<column>_std'. '-' reads standard input or writes standard output.
+standard deviations '<column>_std'. '-' reads standard input or writes standard output. A
+file name ending in .parquet is read or written as Parquet, with the same columns.
 Run 'limbtrack COMMAND --help' for the options of a command.
 """
 

@@ -20,7 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from limbtrack.io import AXES, PathOrFile, Recording, RecordingError, _open_input, open_output
+from limbtrack.io import AXES, PathOrFile, Recording, RecordingError, open_output
+from limbtrack.streams import open_input
 
 __all__ = [
     "BroadTrial",
@@ -283,7 +284,7 @@ def load_reference(path: PathOrFile) -> Reference:
         return load_broad(path).reference
     import csv
 
-    with _open_input(path) as (f, source):
+    with open_input(path) as (f, source):
         reader = csv.reader(f)
         rows = [(reader.line_num, row) for row in reader if row and any(c.strip() for c in row)]
     if not rows:

@@ -1,0 +1,308 @@
+"""CSV tables: one header line and one row per sample, read and written through pyarrow's CSV
+reader and writer.
+
+pyarrow reads a well-formed file at a few µs per row; what it refuses or what holds a value
+that is not allowed is read again by the slow reader here, row by row, only to say which
+line and column are wrong and how to fix them, in the same words whichever reader met it.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import operator
+from collections.abc import Callable, Sequence
+from typing import IO
+
+import numpy as np
+
+from limbtrack.formats.table import (
+    BLOCK_ROWS,
+    Header,
+    RecordingError,
+    bad_value,
+    check_names,
+    from_arrow,
+    row_blocks,
+    to_arrow,
+)
+from limbtrack.streams import PathOrFile, open_output, open_seekable_input
+
+__all__ = ["read_table", "write_table"]
+
+
+def read_table(
+    path_or_file: PathOrFile,
+    example_header: str,
+    select: Callable[[Header], list[int]],
+    missing_ok: bool,
+    missing_fix: str,
+) -> tuple[Header, np.ndarray, np.ndarray]:
+    """Read a CSV file whose header ``select`` validates and maps to the columns to keep,
+    ``t`` first.
+
+    Returns the header, the kept columns of every row as floats (validated to be finite;
+    with ``missing_ok``, an empty or NaN cell outside ``t`` is a gap read as NaN) and the line
+    number of every row. ``missing_fix`` is the advice given for a gap that is not allowed.
+    """
+    with open_seekable_input(path_or_file) as (f, source):
+        fast = _read_fast(f, source, example_header, select, missing_ok)
+        if fast is not None:
+            return fast
+        f.seek(0)
+        text = io.TextIOWrapper(f, encoding="utf-8-sig", newline="")
+        try:
+            return _read_slow(text, source, example_header, select, missing_ok, missing_fix)
+        finally:
+            text.detach()
+
+
+def _header(
+    row: list[str], source: str, line: int, example_header: str,
+    select: Callable[[Header], list[int]],
+) -> tuple[Header, list[int]]:
+    names = [cell.strip().lstrip("\ufeff") for cell in row]
+    header = Header(source, names, line)
+    _check_header(header, example_header)
+    return header, select(header)
+
+
+def _read_fast(
+    f: IO[bytes], source: str, example_header: str,
+    select: Callable[[Header], list[int]], missing_ok: bool,
+) -> tuple[Header, np.ndarray, np.ndarray] | None:
+    """The table as pyarrow reads it, or None for the slow reader to read it, where the
+    file is not one plain header line over rows with one line each and every value allowed.
+    A header that is wrong is an error here already."""
+    try:
+        first = f.readline().decode("utf-8-sig")
+    except UnicodeDecodeError:
+        return None
+    row = next(csv.reader([first]), [])
+    # A quoted header may span lines, and blank lines may come before it: lines would not
+    # count rows.
+    if '"' in first or len(row) < 2 or not all(cell.strip() for cell in row):
+        return None
+    header, columns = _header(row, source, 1, example_header, select)
+    # pyarrow is imported here, not with limbtrack: it takes longer than the rest together.
+    import pyarrow as pa
+    import pyarrow.csv as pa_csv
+
+    keys = [str(i) for i in range(len(row))]
+    kept = [keys[i] for i in columns]
+    # Batch by batch into the result, sized by the lines, so that neither the text nor
+    # pyarrow's copy of the values is ever whole in memory beside it.
+    f.seek(0)
+    values = np.empty((sum(chunk.count(b"\n") for chunk in iter(lambda: f.read(1 << 20), b""))
+                       + 1, len(kept)))
+    rows = 0
+    f.seek(0)
+    try:
+        for batch in pa_csv.open_csv(
+            f,
+            read_options=pa_csv.ReadOptions(skip_rows=1, column_names=keys, use_threads=False),
+            # A blank line is then a row of the wrong width, which sends the file to the slow
+            # reader, so that the lines of the rows are 2, 3, ... when the fast path succeeds.
+            parse_options=pa_csv.ParseOptions(ignore_empty_lines=False),
+            convert_options=pa_csv.ConvertOptions(
+                include_columns=kept,
+                column_types={k: pa.float64() for k in kept},
+                null_values=[""],
+            ),
+        ):
+            columns_of_batch = [batch.column(k) for k in kept]
+            nulls = [column.null_count for column in columns_of_batch]
+            if nulls[0] or (any(nulls) and not missing_ok):
+                return None
+            part = from_arrow(columns_of_batch)
+            if bad_value(part, missing_ok, "") is not None:
+                return None
+            values[rows : rows + len(part)] = part
+            rows += len(part)
+    except pa.ArrowInvalid:
+        return None
+    if not rows:
+        return None
+    return header, values[:rows], np.arange(2, rows + 2)
+
+
+def _read_slow(
+    f: io.TextIOBase,
+    source: str,
+    example_header: str,
+    select: Callable[[Header], list[int]],
+    missing_ok: bool,
+    missing_fix: str,
+) -> tuple[Header, np.ndarray, np.ndarray]:
+    """:func:`read_table` with Python's csv module, row by row, converting a block of rows at
+    a time; where a row or a cell is wrong, says which and how to fix it."""
+    reader = csv.reader(f)
+    header: Header | None = None
+    columns: list[int] = []
+    width = 0
+    pick: Callable[[list[str]], Sequence[str]] = list
+    block: list[Sequence[str]] = []
+    block_lines: list[int] = []
+    values: list[np.ndarray] = []
+    lines: list[int] = []
+
+    def convert() -> None:
+        assert header is not None
+        values.append(
+            _convert_block(header, columns, block, block_lines, missing_ok, missing_fix)
+        )
+        lines.extend(block_lines)
+        block.clear()
+        block_lines.clear()
+
+    try:
+        for row in reader:
+            if not row or all(not cell.strip() for cell in row):
+                continue
+            if header is None:
+                header, columns = _header(row, source, reader.line_num, example_header, select)
+                pick = _picker(columns)
+                width = len(row)
+                continue
+            if len(row) != width:
+                raise header.error(
+                    f"{len(row)} field{'s' if len(row) != 1 else ''}, but the header "
+                    f"has {width} columns",
+                    line=reader.line_num,
+                    fix="every row needs one value per header column (look for a "
+                    "missing or extra comma)",
+                )
+            block.append(pick(row))
+            block_lines.append(reader.line_num)
+            if len(block) == BLOCK_ROWS:
+                convert()
+    except csv.Error as e:
+        raise RecordingError(
+            source, f"not a valid CSV file ({e})", line=reader.line_num or None
+        ) from None
+    except UnicodeDecodeError as e:
+        raise RecordingError(
+            source,
+            f"not a UTF-8 text file (undecodable byte at offset {e.start})",
+            fix="a recording must be a comma-separated text file",
+        ) from None
+    if header is None:
+        raise RecordingError(
+            source,
+            "the file is empty",
+            fix=f"expected a header line such as '{example_header}' and one row per sample",
+        )
+    if block:
+        convert()
+    if not lines:
+        raise header.error(
+            "the file has a header but no data rows",
+            fix="add one row per sample below the header",
+        )
+    return header, np.concatenate(values), np.asarray(lines)
+
+
+def _picker(columns: list[int]) -> Callable[[list[str]], Sequence[str]]:
+    if len(columns) == 1:
+        only = columns[0]
+        return lambda row: (row[only],)
+    return operator.itemgetter(*columns)  # type: ignore[return-value]
+
+
+def _convert_block(
+    header: Header,
+    columns: list[int],
+    block: list[Sequence[str]],
+    lines: list[int],
+    missing_ok: bool,
+    missing_fix: str,
+) -> np.ndarray:
+    try:
+        values = np.array(block, dtype=np.float64)
+    except ValueError:
+        # numpy reads no empty cell as a gap, nor says where a bad cell is: cell by cell.
+        values = np.array(
+            [
+                [
+                    _cell(header, text, line, columns[k], k > 0 and missing_ok, missing_fix)
+                    for k, text in enumerate(row)
+                ]
+                for row, line in zip(block, lines, strict=True)
+            ]
+        )
+    values = values.reshape(len(block), len(columns))
+    bad = bad_value(values, missing_ok, missing_fix)
+    if bad is not None:
+        r, k, fix = bad
+        raise header.error(
+            f"value {block[r][k].strip()!r} is not finite",
+            line=lines[r], col=columns[k], fix=fix,
+        )
+    return values
+
+
+def _cell(header: Header, text: str, line: int, col: int, gap_ok: bool, gap_fix: str) -> float:
+    """The value of one cell; an empty one is NaN where ``gap_ok``, else an error."""
+    if not text.strip():
+        if gap_ok:
+            return math.nan
+        fix = "every sample needs a time t" if header.names[col] == "t" else gap_fix
+        raise header.error("empty cell", line=line, col=col, fix=fix)
+    try:
+        return float(text)
+    except ValueError:
+        raise header.error(
+            f"{text!r} is not a number", line=line, col=col,
+            fix="every cell must be a decimal number such as 0.25 or -1.5e-3",
+        ) from None
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+#: Separators that spreadsheet programs write in place of commas, by their names.
+_OTHER_SEPARATORS = {";": "semicolons", "\t": "tabs", "|": "'|'"}
+
+
+def _check_header(header: Header, example_header: str) -> None:
+    names = header.names
+    for separator, what in _OTHER_SEPARATORS.items():
+        # Read with commas, such a header is a single column named after all of it.
+        if any(separator in name for name in names):
+            shown = names[0] if len(names[0]) <= 40 else names[0][:37] + "..."
+            raise header.error(
+                f"the header {shown!r} holds {what}: the separator looks wrong",
+                fix=f"a recording is comma-separated: replace the {what} by commas (from a "
+                "spreadsheet, save as CSV with ',' between values and '.' as the decimal "
+                "point)",
+            )
+    if all(_is_number(cell) for cell in names):
+        raise header.error(
+            "the first line holds numbers, not column names",
+            fix=f"the file needs a header line naming its columns, such as '{example_header}'",
+        )
+    check_names(header)
+
+
+def write_table(
+    path_or_file: PathOrFile, header: Sequence[str], t: np.ndarray, *blocks: np.ndarray
+) -> None:
+    import pyarrow as pa
+    import pyarrow.csv as pa_csv
+
+    keys = [str(i) for i in range(len(header))]
+    options = pa_csv.WriteOptions(include_header=False)
+    with open_output(path_or_file) as f:
+        csv.writer(f, lineterminator="\n").writerow(header)
+        for block in row_blocks(t, blocks, BLOCK_ROWS):
+            sink = pa.BufferOutputStream()
+            # pyarrow writes a double as the shortest text that reads back to the identical
+            # double, as repr() does (but 100.0 as 100 and -0.0 as -0).
+            pa_csv.write_csv(to_arrow(block, keys), sink, options)
+            f.write(sink.getvalue().to_pybytes().decode("ascii"))

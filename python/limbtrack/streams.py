@@ -1,0 +1,224 @@
+"""Opening inputs and outputs: ``"-"`` for standard input and output, open files as they are,
+and paths written safely (a temporary file replaces the path only once complete, signals clean
+it up).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import io as _io
+import os
+import signal
+import stat
+import sys
+import tempfile
+import threading
+from collections.abc import Iterator
+from typing import IO, Any, Union
+
+__all__ = [
+    "PathOrFile",
+    "open_input",
+    "open_seekable_input",
+    "open_output",
+    "file_identity",
+    "same_file",
+    "stdout_stream",
+    "Terminated",
+    "signals_raise",
+]
+
+PathOrFile = Union[str, "os.PathLike[str]", IO[str]]
+
+
+@contextlib.contextmanager
+def open_input(path_or_file: PathOrFile) -> Iterator[tuple[IO[str], str]]:
+    """A text stream of the input and its name for messages."""
+    if isinstance(path_or_file, str) and path_or_file == "-":
+        yield sys.stdin, "<stdin>"
+    elif isinstance(path_or_file, (str, os.PathLike)):
+        path = os.fspath(path_or_file)
+        # utf-8-sig drops the byte-order mark that spreadsheet programs put in front of the header.
+        with open(path, newline="", encoding="utf-8-sig") as f:
+            yield f, path
+    else:
+        stream = path_or_file
+        source = _stream_name(stream)
+        if isinstance(stream, (_io.RawIOBase, _io.BufferedIOBase)):
+            text = _io.TextIOWrapper(stream, encoding="utf-8-sig", newline="")
+            try:
+                yield text, source
+            finally:
+                # Hand the caller's binary stream back open.
+                text.detach()
+        else:
+            yield stream, source
+
+
+@contextlib.contextmanager
+def open_seekable_input(path_or_file: PathOrFile) -> Iterator[tuple[IO[bytes], str]]:
+    """A binary stream of the input that can be read more than once, and its name.
+
+    A regular file is opened as it is; standard input, a pipe or an open file is copied to a
+    temporary file first, so that a reader may go over it again to say where a problem is.
+    Text streams are copied as UTF-8.
+    """
+    if isinstance(path_or_file, str) and path_or_file == "-":
+        stream, source = getattr(sys.stdin, "buffer", sys.stdin), "<stdin>"
+    elif isinstance(path_or_file, (str, os.PathLike)):
+        path = os.fspath(path_or_file)
+        with open(path, "rb") as f:
+            if f.seekable():
+                yield f, path
+                return
+            with _copy(f) as copy:
+                yield copy, path
+        return
+    else:
+        stream, source = path_or_file, _stream_name(path_or_file)
+    with _copy(stream) as copy:
+        yield copy, source
+
+
+def _stream_name(stream: IO[str] | IO[bytes]) -> str:
+    name = getattr(stream, "name", None)
+    return name if isinstance(name, str) else "<stream>"
+
+
+@contextlib.contextmanager
+def _copy(stream: IO[str] | IO[bytes]) -> Iterator[IO[bytes]]:
+    with tempfile.TemporaryFile() as copy:
+        while chunk := stream.read(1 << 20):
+            copy.write(chunk.encode("utf-8") if isinstance(chunk, str) else chunk)
+        copy.seek(0)
+        yield copy
+
+
+def _default_mode() -> int:
+    # mkstemp creates files readable by the owner only; give the output the mode a plain
+    # open() would have.
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
+def file_identity(path: str | os.PathLike[str]) -> tuple[object, ...]:
+    """What tells files apart: the device and inode of a file that exists, so that a hard
+    link or another path to it is the same file; else the path with links and ``..``
+    resolved, which the file would get."""
+    try:
+        status = os.stat(path)
+    except OSError:
+        return ("path", os.path.realpath(path))
+    return ("inode", status.st_dev, status.st_ino)
+
+
+def same_file(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:
+    """Whether two paths name one file (see :func:`file_identity`)."""
+    return file_identity(a) == file_identity(b)
+
+
+def stdout_stream() -> IO[str]:
+    """Standard output, or an ``OSError`` saying what to do when it was closed (``>&-``),
+    where Python leaves ``sys.stdout`` None."""
+    if sys.stdout is None:
+        raise OSError(
+            errno.EBADF,
+            "standard output is closed; write to a file with -o FILE, or discard the output "
+            "with -o /dev/null",
+            "<stdout>",
+        )
+    return sys.stdout
+
+
+@contextlib.contextmanager
+def open_output(path_or_file: PathOrFile, binary: bool = False) -> Iterator[IO[Any]]:
+    """A text stream for writing a CSV file, or with ``binary`` a binary one (for a path).
+
+    ``"-"`` writes to standard output and an open file is written as is. A path is written
+    to a temporary file in the same directory that replaces the path only once everything
+    has been written, so a failure leaves any existing file untouched and no partial file.
+    A symbolic link is followed: the file it points to is replaced, and the link kept. What
+    is not a regular file (``/dev/null``, a named pipe) is written in place, as a shell's
+    ``>`` would: replacing it would turn a device into a plain file.
+    """
+    if isinstance(path_or_file, str) and path_or_file == "-":
+        stream = stdout_stream()
+        yield stream
+        stream.flush()
+        return
+    if not isinstance(path_or_file, (str, os.PathLike)):
+        yield path_or_file
+        return
+    path = os.path.realpath(path_or_file)
+    directory = os.path.dirname(path)
+    try:
+        status = os.stat(path)
+    except FileNotFoundError:
+        mode = _default_mode()
+    else:
+        if stat.S_ISDIR(status.st_mode):
+            raise IsADirectoryError(errno.EISDIR, "Is a directory", os.fspath(path_or_file))
+        if not stat.S_ISREG(status.st_mode):
+            with _opened(path, binary) as f:
+                yield f
+            return
+        mode = stat.S_IMODE(status.st_mode)
+    try:
+        fd, tmp = tempfile.mkstemp(
+            dir=directory, prefix=f".{os.path.basename(path)}.", suffix=".tmp"
+        )
+    except OSError as e:
+        raise type(e)(e.errno, e.strerror, os.fspath(path_or_file)) from None
+    try:
+        with _opened(fd, binary) as f:
+            yield f
+        os.chmod(tmp, mode)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def _opened(file: str | int, binary: bool) -> IO[Any]:
+    """``file`` (a path or a descriptor) opened for writing."""
+    return open(file, "wb") if binary else open(file, "w", newline="", encoding="utf-8")
+
+
+class Terminated(BaseException):
+    """SIGTERM or SIGHUP, raised where the program is (see :func:`signals_raise`), so that
+    what Ctrl-C cleans up (an unfinished output's temporary file) is cleaned up for these
+    too. Not an ``Exception``: no ``except Exception`` swallows it."""
+
+    def __init__(self, signum: int) -> None:
+        self.signum = signum
+        super().__init__(signal.Signals(signum).name)
+
+
+#: The signals that end a program and that :func:`signals_raise` turns into exceptions.
+_ENDING_SIGNALS = tuple(
+    getattr(signal, name) for name in ("SIGTERM", "SIGHUP") if hasattr(signal, name)
+)
+
+
+@contextlib.contextmanager
+def signals_raise() -> Iterator[None]:
+    """Inside, SIGTERM and SIGHUP raise :class:`Terminated` instead of ending the process
+    where it stands. Python can install signal handlers only in the main thread; elsewhere
+    this does nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: object) -> None:
+        raise Terminated(signum)
+
+    previous = {s: signal.signal(s, handler) for s in _ENDING_SIGNALS}
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+

@@ -1,0 +1,214 @@
+"""The formats by extension: CSV through pyarrow with the slow reader behind it for errors, and
+Parquet, checked with pyarrow's own reader."""
+
+import io
+import sys
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+import limbtrack.formats.csv
+from limbtrack import Model, simulate
+from limbtrack.cli import main
+from limbtrack.formats import format_of
+from limbtrack.io import (
+    Estimate,
+    Recording,
+    RecordingError,
+    load_estimate,
+    load_recording,
+    load_truth,
+    save_estimate,
+    save_recording,
+    save_truth,
+)
+
+
+@pytest.fixture(scope="module")
+def arm5():
+    return Model.builtin("arm5")
+
+
+@pytest.fixture(scope="module")
+def simulated(arm5):
+    recording, truth = simulate(arm5, "paper", duration=3.0, seed=4)
+    z = recording.z.copy()
+    # Awkward values and gaps: both formats must keep every bit of them.
+    z[3, 2], z[4, 5], z[5, 6], z[6, 7] = 1 / 3, -0.0, 5e-324, 100.0
+    z[10, 4] = np.nan
+    rng = np.random.default_rng(0)
+    n = len(truth)
+    estimate = Estimate(truth.t, truth.mean, rng.uniform(0, 1, (n, 15)), truth.columns)
+    return Recording(recording.t, z, recording.columns), truth, estimate
+
+
+@pytest.fixture
+def no_slow_reader(monkeypatch):
+    def refuse(*args, **kwargs):
+        raise AssertionError("the slow CSV reader was used")
+
+    monkeypatch.setattr(limbtrack.formats.csv, "_read_slow", refuse)
+
+
+def test_registry_by_extension():
+    assert format_of("a.parquet") is format_of("B.PARQUET") is limbtrack.formats.parquet
+    for name in ("a.csv", "a.est", "-", "noextension"):
+        assert format_of(name) is limbtrack.formats.csv
+
+
+def bits(array):
+    return np.ascontiguousarray(array).view(np.int64)
+
+
+@pytest.mark.parametrize("extension", [".csv", ".parquet"])
+def test_round_trips_are_exact(tmp_path, arm5, simulated, extension):
+    recording, truth, estimate = simulated
+    save_recording(tmp_path / f"rec{extension}", recording)
+    save_truth(tmp_path / f"truth{extension}", truth)
+    save_estimate(tmp_path / f"est{extension}", estimate)
+    rec = load_recording(tmp_path / f"rec{extension}", arm5, missing="skip")
+    np.testing.assert_array_equal(bits(rec.z), bits(recording.z))
+    np.testing.assert_array_equal(bits(rec.t), bits(recording.t))
+    back = load_truth(tmp_path / f"truth{extension}", arm5)
+    np.testing.assert_array_equal(bits(back.mean), bits(truth.mean))
+    est = load_estimate(tmp_path / f"est{extension}")
+    np.testing.assert_array_equal(bits(est.mean), bits(estimate.mean))
+    np.testing.assert_array_equal(bits(est.std), bits(estimate.std))
+
+
+def test_parquet_and_csv_round_trips_give_identical_arrays(tmp_path, arm5, simulated):
+    recording, truth, estimate = simulated
+    loaded = {}
+    for extension in (".csv", ".parquet"):
+        save_recording(tmp_path / f"rec{extension}", recording)
+        save_estimate(tmp_path / f"est{extension}", estimate)
+        loaded[extension] = (
+            load_recording(tmp_path / f"rec{extension}", arm5, missing="skip"),
+            load_estimate(tmp_path / f"est{extension}", arm5),
+        )
+    (csv_rec, csv_est), (pq_rec, pq_est) = loaded[".csv"], loaded[".parquet"]
+    assert csv_rec.columns == pq_rec.columns
+    for a, b in [(csv_rec.t, pq_rec.t), (csv_rec.z, pq_rec.z), (csv_est.mean, pq_est.mean),
+                 (csv_est.std, pq_est.std)]:
+        np.testing.assert_array_equal(bits(a), bits(b))
+
+
+def test_parquet_is_read_by_pyarrow(tmp_path, simulated):
+    recording, truth, estimate = simulated
+    save_recording(tmp_path / "rec.parquet", recording)
+    save_estimate(tmp_path / "est.parquet", estimate)
+    table = pq.read_table(tmp_path / "rec.parquet")
+    assert table.column_names == ["t", *recording.columns]
+    np.testing.assert_array_equal(bits(table.column("t").to_numpy()), bits(recording.t))
+    np.testing.assert_array_equal(
+        bits(np.column_stack([table.column(c).to_numpy() for c in recording.columns])),
+        bits(recording.z),
+    )
+    table = pq.read_table(tmp_path / "est.parquet")
+    assert table.column_names == [
+        "t", *estimate.columns, *(c + "_std" for c in estimate.columns)
+    ]
+    np.testing.assert_array_equal(table.column("dq3_std").to_numpy(), estimate.std[:, 7])
+
+
+def test_track_reads_and_writes_parquet_by_extension(tmp_path):
+    rec, truth, est = (str(tmp_path / n) for n in ("rec.parquet", "truth.parquet", "est.parquet"))
+    assert main(["simulate", "--duration", "2", "--seed", "3", "-o", rec, "--truth", truth]) == 0
+    assert main(["track", rec, "-o", est, "--algorithm", "ukf"]) == 0
+    assert pq.read_table(est).num_rows == pq.read_table(truth).num_rows == 200
+    assert main(["track", rec, "-o", str(tmp_path / "est.csv"), "--algorithm", "ukf"]) == 0
+    np.testing.assert_array_equal(
+        load_estimate(est).mean, load_estimate(tmp_path / "est.csv").mean
+    )
+
+
+def test_fast_path_reads_what_is_written_and_stdin(tmp_path, arm5, simulated, no_slow_reader,
+                                                   monkeypatch, capsys):
+    recording, _, estimate = simulated
+    save_recording(tmp_path / "rec.csv", recording)
+    loaded = load_recording(tmp_path / "rec.csv", arm5, missing="skip")
+    np.testing.assert_array_equal(loaded.lines, np.arange(2, len(recording) + 2))
+    save_estimate("-", estimate)
+    text = capsys.readouterr().out
+    monkeypatch.setattr(sys, "stdin", io.StringIO(text))
+    from_stdin = load_estimate("-", arm5)
+    assert from_stdin.source == "<stdin>"
+    np.testing.assert_array_equal(bits(from_stdin.std), bits(estimate.std))
+
+
+def test_writing_by_blocks_changes_no_byte(tmp_path, simulated, monkeypatch):
+    _, _, estimate = simulated
+    save_estimate(tmp_path / "whole.csv", estimate)
+    monkeypatch.setattr(limbtrack.formats.csv, "BLOCK_ROWS", 7)
+    save_estimate(tmp_path / "blocks.csv", estimate)
+    assert (tmp_path / "blocks.csv").read_bytes() == (tmp_path / "whole.csv").read_bytes()
+
+
+@pytest.mark.parametrize("bad, problem", [
+    ("abc", "'abc' is not a number"),
+    ("", "empty cell"),
+    ("inf", "value 'inf' is not finite"),
+])
+def test_a_bad_cell_is_located_after_the_fast_path(tmp_path, arm5, simulated, monkeypatch,
+                                                   bad, problem):
+    recording = simulated[0]
+    path = tmp_path / "rec.csv"
+    full = Recording(recording.t, np.nan_to_num(recording.z), recording.columns)
+    save_recording(path, full)
+    lines = path.read_text().splitlines()
+    cells = lines[250].split(",")
+    cells[13] = bad
+    lines[250] = ",".join(cells)
+    path.write_text("\n".join(lines) + "\n")
+    fast_results = []
+    fast = limbtrack.formats.csv._read_fast
+
+    def spy(*args):
+        fast_results.append(fast(*args))
+        return fast_results[-1]
+
+    monkeypatch.setattr(limbtrack.formats.csv, "_read_fast", spy)
+    with pytest.raises(RecordingError) as info:
+        load_recording(path, arm5)
+    assert fast_results == [None]
+    column = recording.columns[12]
+    assert (info.value.line, info.value.column) == (251, column)
+    assert str(info.value).startswith(f"{path}: line 251, column 14 {column!r}: {problem}")
+
+
+def test_parquet_errors_name_the_column(tmp_path, arm5, simulated):
+    recording, truth, _ = simulated
+    z = recording.z.copy()
+    z[7, 3] = np.inf
+    save_recording(tmp_path / "inf.parquet", Recording(recording.t, z, recording.columns))
+    with pytest.raises(RecordingError) as info:
+        load_recording(tmp_path / "inf.parquet", arm5, missing="skip")
+    assert str(info.value).startswith(
+        f"{tmp_path / 'inf.parquet'}: column 5 {recording.columns[3]!r}: value inf in row 8 "
+        "is not finite"
+    )
+    with pytest.raises(RecordingError, match="missing 15 columns: q1, q2"):
+        load_truth(tmp_path / "inf.parquet", arm5)
+    t = recording.t.copy()
+    t[5] = t[4]
+    save_recording(tmp_path / "t.parquet", Recording(t, recording.z, recording.columns))
+    with pytest.raises(RecordingError, match=r"in row 6 repeats the previous sample's t = "
+                       r"0.04 \(row 5\)"):
+        load_recording(tmp_path / "t.parquet", arm5, missing="skip")
+    (tmp_path / "text.parquet").write_text("t,x\n0,1\n")
+    with pytest.raises(RecordingError, match="not a Parquet file"):
+        load_recording(tmp_path / "text.parquet", arm5)
+
+
+def test_arrow_columns_keep_nulls_across_chunks_and_offsets():
+    import pyarrow as pa
+
+    from limbtrack.formats.table import from_arrow, to_arrow
+
+    values = pa.array(np.arange(20.0), mask=np.arange(20) % 7 == 3)
+    column = pa.chunked_array([values.slice(3, 10), values.slice(13, 7)])
+    expected = np.where(np.arange(3, 20) % 7 == 3, np.nan, np.arange(3, 20.0))
+    np.testing.assert_array_equal(from_arrow([column])[:, 0], expected)
+    block = np.random.default_rng(0).standard_normal((5, 3))
+    np.testing.assert_array_equal(bits(from_arrow(to_arrow(block, "abc").columns)), bits(block))
