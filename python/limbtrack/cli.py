@@ -555,6 +555,9 @@ def _track(args: argparse.Namespace) -> int:
         print(f"limbtrack: {note}", file=sys.stderr)
     estimate = track(model, recording, algorithm or "s2s1s2", params, progress=True,
                      strict=args.strict)
+    # The readings' memory goes back before the estimate is written: an hour's recording is
+    # a fifth of the peak.
+    del recording
     save_estimate(args.output or "-", estimate)
     return 0
 

@@ -101,7 +101,13 @@ def _read_fast(
     try:
         for batch in pa_csv.open_csv(
             f,
-            read_options=pa_csv.ReadOptions(skip_rows=1, column_names=keys, use_threads=False),
+            # Small blocks, one at a time, from the system's allocator, which hands freed
+            # blocks back: pyarrow's own pool and read-ahead keep some 80 MB of a long
+            # recording's batches alive beside the result.
+            read_options=pa_csv.ReadOptions(
+                skip_rows=1, column_names=keys, use_threads=False, block_size=1 << 18
+            ),
+            memory_pool=pa.system_memory_pool(),
             # A blank line is then a row of the wrong width, which sends the file to the slow
             # reader, so that the lines of the rows are 2, 3, ... when the fast path succeeds.
             parse_options=pa_csv.ParseOptions(ignore_empty_lines=False),
@@ -300,9 +306,12 @@ def write_table(
     options = pa_csv.WriteOptions(include_header=False)
     with open_output(path_or_file) as f:
         csv.writer(f, lineterminator="\n").writerow(header)
+        # The system's allocator hands each block's buffers back, where pyarrow's own pool
+        # keeps them: some 35 MB over an hour's estimate.
+        pool = pa.system_memory_pool()
         for block in row_blocks(t, blocks, BLOCK_ROWS):
-            sink = pa.BufferOutputStream()
+            sink = pa.BufferOutputStream(memory_pool=pool)
             # pyarrow writes a double as the shortest text that reads back to the identical
             # double, as repr() does (but 100.0 as 100 and -0.0 as -0).
-            pa_csv.write_csv(to_arrow(block, keys), sink, options)
+            pa_csv.write_csv(to_arrow(block, keys), sink, options, memory_pool=pool)
             f.write(sink.getvalue().to_pybytes().decode("ascii"))
