@@ -273,16 +273,16 @@ impl Tracker {
         let n = chain.n_joints();
         let dim = 3 * self.graph.n_blocks();
         let mut mean = DVector::zeros(dim);
+        let rows = self.window_rows(t, z);
         match &self.init {
             Init::Zero => {}
             Init::State(x) => mean.rows_mut(0, 3 * n).copy_from(x),
             Init::FromSamples { .. } => {
-                let count = self.window_rows(t, z);
                 // The start keeps the set spread even where the fit knows a joint less: a wide
                 // spread over the angles of a joint that no reading fixes (without
                 // magnetometers, the arm's heading is spread over the shoulder's three) sends
                 // the first sigma points far into other basins.
-                let mut rest = rest_directions(chain, &self.params.measurement_std, z, count);
+                let mut rest = rest_directions(chain, &self.params.measurement_std, z, rows);
                 let mut posture = static_posture(chain, &rest)?;
                 // Read as headings, magnetometers that disagree are in fields of their own,
                 // which may differ by tens of degrees: they then only set what the
@@ -299,7 +299,6 @@ impl Tracker {
                 }
             }
         }
-        let rows = self.window_rows(t, z);
         if let Some(heading) = &mut self.heading {
             let q: Vec<f64> = (0..n).map(|j| mean[3 * j]).collect();
             heading.set_references(chain, &q, z, rows);

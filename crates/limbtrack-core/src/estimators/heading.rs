@@ -99,8 +99,7 @@ impl MagnetometerHeading {
                     seen += 1;
                 }
             }
-            let sensor = &chain.sensors[mag.sensor];
-            let base_from_sensor = self.frames[sensor.frame] * sensor.frame_from_sensor;
+            let base_from_sensor = base_from_sensor(&self.frames, chain, mag.sensor);
             mag.reference = Some(if seen > 0 { base_from_sensor * (sum / seen as f64) } else { chain.field_base });
         }
     }
@@ -126,6 +125,13 @@ impl MagnetometerHeading {
         Ok(())
     }
 
+    /// The frames' orientations at the joint angles of `mean` (per-joint blocks).
+    fn turn_frames(&mut self, chain: &Chain, mean: &DVector<f64>) {
+        self.angles.clear();
+        self.angles.extend((0..chain.n_joints()).map(|j| mean[3 * j]));
+        chain.frame_orientations(&self.angles, &mut self.frames);
+    }
+
     /// The reference field of sensor `s`'s magnetometer (base frame), once measured.
     pub fn reference(&self, s: usize) -> Option<Vector3<f64>> {
         self.magnetometers.iter().find(|m| m.sensor == s).and_then(|m| m.reference)
@@ -137,15 +143,12 @@ impl MagnetometerHeading {
     /// its strength or dip implausible for its reference.
     pub fn readings(&mut self, chain: &Chain, mean: &DVector<f64>, z: &[f64], out: &mut [f64], warming_up: bool) {
         out.copy_from_slice(z);
-        self.angles.clear();
-        self.angles.extend((0..chain.n_joints()).map(|j| mean[3 * j]));
-        chain.frame_orientations(&self.angles, &mut self.frames);
+        self.turn_frames(chain, mean);
         for mag in &self.magnetometers {
             let rows = mag.row..mag.row + CHANNEL_DIM;
             let Some(reference) = mag.reference else { continue };
             let reading = Vector3::from_column_slice(&z[rows.clone()]);
-            let sensor = &chain.sensors[mag.sensor];
-            let base_from_sensor = self.frames[sensor.frame] * sensor.frame_from_sensor;
+            let base_from_sensor = base_from_sensor(&self.frames, chain, mag.sensor);
             let pseudo = heading_reading(&base_from_sensor, &reading, &reference, &chain.field_base, &self.up)
                 .filter(|_| warming_up || !self.disturbed(&base_from_sensor, &reading, &reference, mag.std));
             match pseudo {
@@ -164,17 +167,14 @@ impl MagnetometerHeading {
     /// their reference alone.
     pub fn follow(&mut self, chain: &Chain, mean: &DVector<f64>, z: &[f64], used: &[f64], dt: f64) {
         let rate = (dt / self.time_constant).min(1.0);
-        self.angles.clear();
-        self.angles.extend((0..chain.n_joints()).map(|j| mean[3 * j]));
-        chain.frame_orientations(&self.angles, &mut self.frames);
+        self.turn_frames(chain, mean);
         for mag in &mut self.magnetometers {
             let rows = mag.row..mag.row + CHANNEL_DIM;
             let Some(reference) = &mut mag.reference else { continue };
             if !used[rows.clone()].iter().all(|v| v.is_finite()) {
                 continue;
             }
-            let sensor = &chain.sensors[mag.sensor];
-            let field = self.frames[sensor.frame] * sensor.frame_from_sensor * Vector3::from_column_slice(&z[rows]);
+            let field = base_from_sensor(&self.frames, chain, mag.sensor) * Vector3::from_column_slice(&z[rows]);
             *reference += rate * (field - *reference);
         }
     }
@@ -194,6 +194,12 @@ impl MagnetometerHeading {
         let dip = (dip(&field) - dip(reference)) * reference.norm() / std;
         strength * strength + dip * dip > self.threshold
     }
+}
+
+/// Orientation of sensor `s` with its chain's frames turned to `frames`.
+fn base_from_sensor(frames: &[Matrix3<f64>], chain: &Chain, s: usize) -> Matrix3<f64> {
+    let sensor = &chain.sensors[s];
+    frames[sensor.frame] * sensor.frame_from_sensor
 }
 
 /// What a magnetometer turned by `base_from_sensor` reads in the `model` field (base frame,
