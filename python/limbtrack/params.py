@@ -111,9 +111,20 @@ class TrackerParams:
     #: (default 10; ``math.inf`` keeps the start's), so that a reference taken at a start
     #: whose heading split between segments was wrong comes right as the motion shows it.
     field_time_constant: float | None = None
+    #: Whether the chain's base translates (a hand-held or carried root): its translation is
+    #: then estimated with the joints, and the acceleration every accelerometer shares is
+    #: not read as a tilt. None (default): as the model file's ``[base] free`` says.
+    free_base: bool | None = None
+    #: With a free base: the standard deviation of its position about its mean, m, per
+    #: axis (default: the model file's, else 0.3).
+    base_excursion: float | None = None
+    #: With a free base: the standard deviation of its acceleration, m/s^2, per axis
+    #: (default: the model file's, else 3).
+    base_acceleration: float | None = None
 
     def __post_init__(self) -> None:
-        for name in ("gyr_noise", "acc_noise", "mag_noise", "gyr_bias_std"):
+        for name in ("gyr_noise", "acc_noise", "mag_noise", "gyr_bias_std", "base_excursion",
+                     "base_acceleration"):
             _check_positive(name, getattr(self, name))
         if self.latency is not None and not (math.isfinite(self.latency) and self.latency >= 0):
             raise ValueError(f"latency must be >= 0 s, not {self.latency!r}")

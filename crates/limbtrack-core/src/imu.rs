@@ -1,6 +1,7 @@
 //! IMU measurement model h(x) (seed eq. 2, 7-10): gyroscope, accelerometer and magnetometer
 //! readings of a sensor rigidly attached to a frame of the chain.
 
+use crate::estimators::process::BASE_BLOCKS;
 use crate::kinematics::{Chain, Channel, FrameMotion, FrameRates, JointState};
 use crate::measurement::MeasurementModel;
 use nalgebra::{Matrix3, Vector3};
@@ -200,17 +201,45 @@ impl MeasurementModel for Chain {
     }
 
     fn predict(&self, s: usize, sub_state: &[f64], out: &mut [f64], scratch: &mut ForwardScratch) {
+        self.predict_carried(s, sub_state, &Vector3::zeros(), out, scratch);
+    }
+
+    fn predict_all(&self, state: &[f64], out: &mut [f64], scratch: &mut ForwardScratch) {
+        self.predict_all_carried(state, &Vector3::zeros(), out, scratch);
+    }
+}
+
+impl Chain {
+    /// [`MeasurementModel::predict`] with the base accelerating by `base_accel` (base frame):
+    /// every frame then accelerates with it, and every accelerometer reads it.
+    pub fn predict_carried(
+        &self,
+        s: usize,
+        sub_state: &[f64],
+        base_accel: &Vector3<f64>,
+        out: &mut [f64],
+        scratch: &mut ForwardScratch,
+    ) {
         scratch.fit(self);
+        scratch.rates[0].accel = *base_accel;
         for (k, &j) in Chain::depends_on(self, s).iter().enumerate() {
             scratch.advance(self, j, joint_state(sub_state, k));
         }
         scratch.read(self, s, out);
     }
 
-    /// One forward pass over the whole tree, then every sensor reads its frame: joints shared
+    /// [`MeasurementModel::predict_all`] with the base accelerating by `base_accel`: one
+    /// forward pass over the whole tree, then every sensor reads its frame, so joints shared
     /// by several sensors (the shoulder, for both arm sensors) are evaluated once.
-    fn predict_all(&self, state: &[f64], out: &mut [f64], scratch: &mut ForwardScratch) {
+    pub fn predict_all_carried(
+        &self,
+        state: &[f64],
+        base_accel: &Vector3<f64>,
+        out: &mut [f64],
+        scratch: &mut ForwardScratch,
+    ) {
         scratch.fit(self);
+        scratch.rates[0].accel = *base_accel;
         for j in 0..self.joints.len() {
             scratch.advance(self, j, joint_state(state, j));
         }
@@ -224,33 +253,58 @@ impl MeasurementModel for Chain {
 }
 
 /// The chain as the estimators see it: its joints, plus, when asked for, one gyroscope-bias
-/// block per sensor with a gyroscope. A bias is local to its sensor in the graphical model:
-/// it is a neighbour of that sensor only, so message passing keeps the sensor's locality.
+/// block per sensor with a gyroscope and a free base's translation. A bias is local to its
+/// sensor in the graphical model: it is a neighbour of that sensor only, so message passing
+/// keeps the sensor's locality. The base's translation is a neighbour of every accelerometer,
+/// as the root joints are of every sensor.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ImuGraph {
     chain: Chain,
     /// Per sensor, its bias block, if it has one.
     bias_block: Vec<Option<usize>>,
+    /// The first of the base translation's blocks (x, y, z), for a free base.
+    base_block: Option<usize>,
     depends: Vec<Vec<usize>>,
 }
 
 impl ImuGraph {
-    pub fn new(chain: Chain, estimate_gyr_bias: bool) -> Self {
+    pub fn new(chain: Chain, estimate_gyr_bias: bool, free_base: bool) -> Self {
         let n = chain.n_joints();
         let mut next = n;
         let mut bias_block = Vec::with_capacity(chain.sensors.len());
-        let mut depends = Vec::with_capacity(chain.sensors.len());
-        for (s, sensor) in chain.sensors.iter().enumerate() {
-            let mut blocks = chain.depends_on(s).to_vec();
+        for sensor in &chain.sensors {
             let block = (estimate_gyr_bias && sensor.channels.contains(&Channel::Gyr)).then(|| {
                 next += 1;
                 next - 1
             });
-            blocks.extend(block);
             bias_block.push(block);
-            depends.push(blocks);
         }
-        ImuGraph { chain, bias_block, depends }
+        let base_block = free_base.then_some(next);
+        let depends = chain
+            .sensors
+            .iter()
+            .enumerate()
+            .map(|(s, sensor)| {
+                let mut blocks = chain.depends_on(s).to_vec();
+                blocks.extend(bias_block[s]);
+                if let Some(b) = base_block.filter(|_| sensor.channels.contains(&Channel::Acc)) {
+                    blocks.extend(b..b + BASE_BLOCKS);
+                }
+                blocks
+            })
+            .collect();
+        ImuGraph { chain, bias_block, base_block, depends }
+    }
+
+    /// Whether the base translates (its translation has state blocks).
+    pub fn free_base(&self) -> bool {
+        self.base_block.is_some()
+    }
+
+    /// The base's acceleration from the translation blocks' values laid out [p, dp, ddp] per
+    /// axis.
+    fn base_accel(blocks: &[f64]) -> Vector3<f64> {
+        Vector3::new(blocks[2], blocks[5], blocks[8])
     }
 
     pub fn chain(&self) -> &Chain {
@@ -277,7 +331,15 @@ impl MeasurementModel for ImuGraph {
     }
 
     fn n_blocks(&self) -> usize {
-        self.chain.n_joints() + self.n_biases()
+        self.chain.n_joints() + self.n_biases() + self.base_blocks()
+    }
+
+    fn base_blocks(&self) -> usize {
+        if self.free_base() {
+            BASE_BLOCKS
+        } else {
+            0
+        }
     }
 
     fn n_sensors(&self) -> usize {
@@ -302,14 +364,25 @@ impl MeasurementModel for ImuGraph {
 
     fn predict(&self, s: usize, sub_state: &[f64], out: &mut [f64], scratch: &mut ForwardScratch) {
         let joints = 3 * self.chain.depends_on(s).len();
-        self.chain.predict(s, &sub_state[..joints], out, scratch);
-        if self.bias_block[s].is_some() {
+        let biased = self.bias_block[s].is_some();
+        let carried = self.depends[s].len() > self.chain.depends_on(s).len() + usize::from(biased);
+        let base_accel = if carried {
+            ImuGraph::base_accel(&sub_state[sub_state.len() - 3 * BASE_BLOCKS..])
+        } else {
+            Vector3::zeros()
+        };
+        self.chain.predict_carried(s, &sub_state[..joints], &base_accel, out, scratch);
+        if biased {
             self.add_bias(s, &sub_state[joints..joints + 3], out);
         }
     }
 
     fn predict_all(&self, state: &[f64], out: &mut [f64], scratch: &mut ForwardScratch) {
-        self.chain.predict_all(state, out, scratch);
+        let base_accel = match self.base_block {
+            Some(b) => ImuGraph::base_accel(&state[3 * b..3 * (b + BASE_BLOCKS)]),
+            None => Vector3::zeros(),
+        };
+        self.chain.predict_all_carried(state, &base_accel, out, scratch);
         for (s, block) in self.bias_block.iter().enumerate() {
             if let Some(b) = block {
                 let offset = self.chain.measurement_offset(s);

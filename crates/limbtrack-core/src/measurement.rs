@@ -13,9 +13,14 @@ pub trait MeasurementModel {
 
     fn n_joints(&self) -> usize;
     /// State blocks of 3: the joints `0..n_joints`, then blocks that follow a random walk
-    /// (gyroscope biases). A sensor's `depends_on` may name either kind.
+    /// (gyroscope biases), then the last [`MeasurementModel::base_blocks`] blocks, a free
+    /// base's translation. A sensor's `depends_on` may name any kind.
     fn n_blocks(&self) -> usize {
         self.n_joints()
+    }
+    /// The blocks of a free base's translation (0 for a fixed base).
+    fn base_blocks(&self) -> usize {
+        0
     }
     fn n_sensors(&self) -> usize;
     fn sensor_name(&self, s: usize) -> &str;

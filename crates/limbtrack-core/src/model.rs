@@ -2,6 +2,7 @@
 //! noise. `ModelSpec` is that document; `Model` is the validated chain built from it.
 
 use crate::error::{Error, Result};
+use crate::estimators::process::{BaseProcess, DEFAULT_BASE};
 use crate::kinematics::{Chain, Channel, DhLink, Joint, Sensor};
 use crate::measurement::MeasurementModel;
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
@@ -66,12 +67,30 @@ pub struct SensorSpec {
     pub noise: Option<NoiseSpec>,
 }
 
+/// The base's motion. Without this table, or with `free = false`, the base stays put.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BaseSpec {
+    /// The base translates (a hand-held or carried root): its translation is estimated, and
+    /// the accelerometers' common acceleration is not read as a tilt.
+    #[serde(default)]
+    pub free: bool,
+    /// Standard deviation of the base's position about its mean, per axis [m].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub excursion: Option<f64>,
+    /// Standard deviation of the base's acceleration, per axis [m/s^2].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub acceleration: Option<f64>,
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ModelSpec {
     pub name: String,
     pub gravity: [f64; 3],
     pub field: [f64; 3],
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base: Option<BaseSpec>,
     pub noise: NoiseSpec,
     #[serde(rename = "joint")]
     pub joints: Vec<JointSpec>,
@@ -99,6 +118,8 @@ pub struct Model {
     pub sensor_noise: Vec<SensorNoise>,
     /// Default white-jerk spectral density per joint [rad^2/s^5].
     pub jerk: Vec<f64>,
+    /// The translation of a free base; `None` for a base that stays put.
+    pub base: Option<BaseProcess>,
 }
 
 fn positive(value: Option<f64>, what: &str) -> Result<Option<f64>> {
@@ -323,7 +344,24 @@ impl Model {
         }
         let chain = Chain::new(joints, sensors, Vector3::from(spec.gravity), Vector3::from(spec.field))
             .map_err(Error::Model)?;
-        Ok(Model { spec, chain, sensor_noise, jerk })
+        let base = match &spec.base {
+            Some(b) if b.free => {
+                let base = BaseProcess {
+                    excursion: positive(b.excursion, "base.excursion")?.unwrap_or(DEFAULT_BASE.excursion),
+                    acceleration: positive(b.acceleration, "base.acceleration")?.unwrap_or(DEFAULT_BASE.acceleration),
+                };
+                base.validate().map_err(|e| Error::Model(format!("[base]: {e}")))?;
+                Some(base)
+            }
+            Some(b) if b.excursion.is_some() || b.acceleration.is_some() => {
+                return Err(Error::Model(
+                    "[base]: excursion and acceleration describe a free base; add free = true, or leave them out"
+                        .into(),
+                ))
+            }
+            _ => None,
+        };
+        Ok(Model { spec, chain, sensor_noise, jerk, base })
     }
 
     pub fn name(&self) -> &str {

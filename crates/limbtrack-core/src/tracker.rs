@@ -74,6 +74,7 @@ impl FilterParams {
             linearization_error: true,
             gating: None,
             walk_psd: Vec::new(),
+            base: model.base,
         }
     }
 }
@@ -158,8 +159,9 @@ impl Tracker {
         init: Init,
         init_std: Option<InitStd>,
     ) -> Result<Self> {
-        // Bias states exist exactly when a random-walk density is given for them.
-        let graph = Arc::new(ImuGraph::new(model.chain.clone(), !params.walk_psd.is_empty()));
+        // Bias states exist exactly when a random-walk density is given for them, translation
+        // states when the base's process is.
+        let graph = Arc::new(ImuGraph::new(model.chain.clone(), !params.walk_psd.is_empty(), params.base.is_some()));
         params.validate(graph.as_ref())?;
         let chain = graph.chain();
         let init_std = init_std.unwrap_or_else(|| init.default_std());
@@ -305,7 +307,16 @@ impl Tracker {
         }
         let var = [self.init_std.q.powi(2), self.init_std.dq.powi(2), self.init_std.ddq.powi(2)];
         let bias_var = self.init_std.bias.powi(2);
-        let cov = DMatrix::from_diagonal(&DVector::from_fn(dim, |i, _| if i < 3 * n { var[i % 3] } else { bias_var }));
+        let mut cov =
+            DMatrix::from_diagonal(&DVector::from_fn(dim, |i, _| if i < 3 * n { var[i % 3] } else { bias_var }));
+        // Where the base is and how it moves, nobody knows better at the start than its
+        // process's stationary spread.
+        if let Some(base) = &self.params.base {
+            let first = self.graph.n_blocks() - process::BASE_BLOCKS;
+            for b in first..self.graph.n_blocks() {
+                cov.fixed_view_mut::<3, 3>(3 * b, 3 * b).copy_from(&base.stationary_covariance());
+            }
+        }
         Ok(Moment::new(mean, cov))
     }
 
@@ -465,11 +476,11 @@ impl Tracker {
                 let filter = self.filter.as_ref().expect("initialized");
                 let mut state = filter.state();
                 if self.latency > 0.0 {
-                    let (ahead, params) = (&mut self.ahead, filter.params());
+                    let (ahead, blocks) = (&mut self.ahead, filter.params().blocks());
                     ahead.mean.copy_from(&state.mean);
                     ahead.cov.copy_from(&state.cov);
-                    process::predict_mean(&mut ahead.mean, self.latency, n);
-                    process::predict_covariance(&mut ahead.cov, self.latency, &params.jerk_psd, &params.walk_psd);
+                    blocks.predict_mean(&mut ahead.mean, self.latency);
+                    blocks.predict_covariance(&mut ahead.cov, self.latency);
                     wrap_angles(self.graph.chain(), &mut ahead.mean);
                     state = &self.ahead;
                 }

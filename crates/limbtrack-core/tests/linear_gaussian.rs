@@ -1,8 +1,9 @@
 //! In a linear-Gaussian model every estimator must reproduce the Kalman filter to round-off:
 //! the UKF and S2S1 equal the KF with each reading used once; S2S1S2 in its adding form equals
 //! the KF that uses the leaf sensor's reading twice; the replacing form equals the plain KF.
+//! So too with a free base's translation blocks, which the leaf sensor sees as well.
 
-use limbtrack_core::estimators::process::{transition, white_jerk_covariance};
+use limbtrack_core::estimators::process::{transition, white_jerk_covariance, BaseProcess, BASE_BLOCKS};
 use limbtrack_core::estimators::{Algorithm, Filter, FilterParams};
 use limbtrack_core::gaussian::Moment;
 use limbtrack_core::unscented::UtParams;
@@ -12,8 +13,10 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::sync::Arc;
 
-/// Three joints; sensor "root" sees joints 0-1, sensor "leaf" sees joints 0-2, each linearly.
+/// Three joints; sensor "root" sees joints 0-1, sensor "leaf" sees joints 0-2, and the base's
+/// translation blocks when there are, each linearly.
 struct LinearModel {
+    base_blocks: usize,
     deps: [Vec<usize>; 2],
     h: [DMatrix<f64>; 2],
     c: [DVector<f64>; 2],
@@ -24,6 +27,12 @@ impl MeasurementModel for LinearModel {
 
     fn n_joints(&self) -> usize {
         3
+    }
+    fn n_blocks(&self) -> usize {
+        3 + self.base_blocks
+    }
+    fn base_blocks(&self) -> usize {
+        self.base_blocks
     }
     fn n_sensors(&self) -> usize {
         2
@@ -53,16 +62,21 @@ impl MeasurementModel for LinearModel {
 }
 
 impl LinearModel {
-    fn random(rng: &mut ChaCha8Rng) -> Self {
+    fn random(rng: &mut ChaCha8Rng, base_blocks: usize) -> Self {
         let mut random = |r: usize, c: usize| DMatrix::from_fn(r, c, |_, _| rng.random_range(-1.0..1.0));
-        let h = [random(6, 6), random(9, 9)];
+        let leaf: Vec<usize> = (0..3 + base_blocks).collect();
+        let h = [random(6, 6), random(9, 3 * leaf.len())];
         let c = [random(6, 1).column(0).into_owned(), random(9, 1).column(0).into_owned()];
-        LinearModel { deps: [vec![0, 1], vec![0, 1, 2]], h, c }
+        LinearModel { base_blocks, deps: [vec![0, 1], leaf], h, c }
     }
 
-    /// H of sensor `s` padded with zeros to the full 9-dimensional state.
+    fn dim(&self) -> usize {
+        3 * self.n_blocks()
+    }
+
+    /// H of sensor `s` padded with zeros to the full state.
     fn full_h(&self, s: usize) -> DMatrix<f64> {
-        let mut h = DMatrix::zeros(self.h[s].nrows(), 9);
+        let mut h = DMatrix::zeros(self.h[s].nrows(), self.dim());
         h.columns_mut(0, self.h[s].ncols()).copy_from(&self.h[s]);
         h
     }
@@ -72,23 +86,36 @@ fn kalman_update(x: &mut Moment, h: &DMatrix<f64>, c: &DVector<f64>, r: &DMatrix
     let s = h * &x.cov * h.transpose() + r;
     let k = &x.cov * h.transpose() * s.try_inverse().unwrap();
     x.mean = &x.mean + &k * (z - h * &x.mean - c);
-    x.cov = (DMatrix::identity(9, 9) - &k * h) * &x.cov;
+    x.cov = (DMatrix::identity(x.dim(), x.dim()) - &k * h) * &x.cov;
 }
 
-fn kalman_predict(x: &mut Moment, dt: f64, psd: &[f64]) {
-    let mut f = DMatrix::zeros(9, 9);
-    let mut q = DMatrix::zeros(9, 9);
+fn kalman_predict(x: &mut Moment, dt: f64, psd: &[f64], base: Option<&BaseProcess>) {
+    let n = x.dim();
+    let mut f = DMatrix::zeros(n, n);
+    let mut q = DMatrix::zeros(n, n);
     for j in 0..3 {
         f.fixed_view_mut::<3, 3>(3 * j, 3 * j).copy_from(&transition(dt));
         q.fixed_view_mut::<3, 3>(3 * j, 3 * j).copy_from(&white_jerk_covariance(dt, psd[j]));
+    }
+    for b in base.iter().flat_map(|_| 3..3 + BASE_BLOCKS) {
+        let base = base.unwrap();
+        f.fixed_view_mut::<3, 3>(3 * b, 3 * b).copy_from(&base.transition(dt));
+        q.fixed_view_mut::<3, 3>(3 * b, 3 * b).copy_from(&base.noise(dt));
     }
     x.mean = &f * &x.mean;
     x.cov = &f * &x.cov * f.transpose() + q;
 }
 
 fn check(name: &str, kf_sensor_sequence: &[usize], linearization_error: bool) {
+    check_with(name, kf_sensor_sequence, linearization_error, None);
+    let base = BaseProcess { excursion: 0.4, acceleration: 2.0 };
+    check_with(name, kf_sensor_sequence, linearization_error, Some(base));
+}
+
+fn check_with(name: &str, kf_sensor_sequence: &[usize], linearization_error: bool, base: Option<BaseProcess>) {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
-    let model = Arc::new(LinearModel::random(&mut rng));
+    let base_blocks = if base.is_some() { BASE_BLOCKS } else { 0 };
+    let model = Arc::new(LinearModel::random(&mut rng, base_blocks));
     let std = [DVector::from_element(6, 0.3), DVector::from_element(9, 0.2)];
     let params = FilterParams {
         jerk_psd: vec![2.0, 3.0, 5.0],
@@ -97,8 +124,10 @@ fn check(name: &str, kf_sensor_sequence: &[usize], linearization_error: bool) {
         linearization_error,
         gating: None,
         walk_psd: Vec::new(),
+        base,
     };
-    let initial = Moment::new(DVector::from_fn(9, |i, _| 0.1 * i as f64), DMatrix::identity(9, 9) * 0.5);
+    let n = model.dim();
+    let initial = Moment::new(DVector::from_fn(n, |i, _| 0.1 * i as f64), DMatrix::identity(n, n) * 0.5);
     let algorithm = Algorithm::named(name, model.as_ref(), None, None).unwrap();
     let mut filter = Filter::new(model.clone(), algorithm, params.clone(), initial.clone()).unwrap();
     let mut kf = initial;
@@ -108,7 +137,7 @@ fn check(name: &str, kf_sensor_sequence: &[usize], linearization_error: bool) {
         if k > 0 {
             let dt = rng.random_range(0.005..0.03);
             t += dt;
-            kalman_predict(&mut kf, dt, &params.jerk_psd);
+            kalman_predict(&mut kf, dt, &params.jerk_psd, base.as_ref());
         }
         let z: Vec<f64> = (0..15).map(|_| rng.random_range(-1.0..1.0)).collect();
         let z_sensor = [DVector::from_column_slice(&z[..6]), DVector::from_column_slice(&z[6..])];
@@ -119,6 +148,7 @@ fn check(name: &str, kf_sensor_sequence: &[usize], linearization_error: bool) {
         let state = filter.state();
         let mean_error = (&state.mean - &kf.mean).amax() / (1.0 + kf.mean.amax());
         let cov_error = (&state.cov - &kf.cov).amax() / kf.cov.amax();
+        let name = format!("{name}{}", if base.is_some() { ", free base" } else { "" });
         assert!(mean_error < 1e-9, "{name}, step {k}: mean differs from the Kalman filter by {mean_error:e}");
         assert!(cov_error < 1e-9, "{name}, step {k}: covariance differs from the Kalman filter by {cov_error:e}");
     }

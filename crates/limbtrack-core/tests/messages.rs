@@ -71,7 +71,7 @@ fn a_message_is_the_ukf_over_its_states_extended_by_regression() {
     let model = Model::builtin("arm5").unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(21);
     for bias in [false, true] {
-        let graph = Arc::new(limbtrack_core::imu::ImuGraph::new(model.chain.clone(), bias));
+        let graph = Arc::new(limbtrack_core::imu::ImuGraph::new(model.chain.clone(), bias, false));
         let mut params = FilterParams::from_model(&model);
         if bias {
             params.walk_psd = vec![1e-6; 2];

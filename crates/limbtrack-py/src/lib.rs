@@ -2,6 +2,7 @@
 
 use limbtrack_core::estimators::gating::Gating;
 use limbtrack_core::estimators::heading::DEFAULT_FIELD_TIME_CONSTANT;
+use limbtrack_core::estimators::process::DEFAULT_BASE;
 use limbtrack_core::estimators::{Algorithm, Reapply};
 use limbtrack_core::kinematics::{Channel, JointState};
 use limbtrack_core::measurement::MeasurementModel;
@@ -279,8 +280,11 @@ fn get<'py, T: for<'a> FromPyObject<'a, 'py>>(options: Option<&Bound<'py, PyDict
     }
 }
 
-const TRACKER_PARAMS: [&str; 24] = [
+const TRACKER_PARAMS: [&str; 27] = [
     "x0",
+    "free_base",
+    "base_excursion",
+    "base_acceleration",
     "magnetometer",
     "field_time_constant",
     "latency",
@@ -370,6 +374,20 @@ fn tracker_params(model: &Model, params: Option<&Bound<'_, PyDict>>) -> PyResult
     if walk > 0.0 {
         let gyroscopes = model.chain.sensors.iter().filter(|s| s.channels.contains(&Channel::Gyr)).count();
         filter.walk_psd = vec![walk * walk; gyroscopes];
+    }
+    // The model file says whether its base is free; a setting may free a fixed one or fix a
+    // free one, and size the motion.
+    let free = get::<bool>(params, "free_base")?.unwrap_or(model.base.is_some());
+    filter.base = free.then(|| model.base.unwrap_or(DEFAULT_BASE));
+    let (excursion, acceleration) = (get::<f64>(params, "base_excursion")?, get::<f64>(params, "base_acceleration")?);
+    if let Some(base) = &mut filter.base {
+        base.excursion = excursion.unwrap_or(base.excursion);
+        base.acceleration = acceleration.unwrap_or(base.acceleration);
+        base.validate().map_err(|e| input_error(format!("parameters 'base_excursion', 'base_acceleration': {e}")))?;
+    } else if excursion.is_some() || acceleration.is_some() {
+        return Err(input_error(
+            "parameters 'base_excursion' and 'base_acceleration' size a free base's motion; the model's base is fixed (set free_base=True)".into(),
+        ));
     }
     if let Some(probability) = get::<f64>(params, "gate")? {
         let warmup = get::<f64>(params, "gate_warmup")?.unwrap_or(DEFAULT_GATE_WARMUP);

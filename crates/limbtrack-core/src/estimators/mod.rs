@@ -141,9 +141,17 @@ pub struct FilterParams {
     /// Random-walk spectral density of each block after the joints (gyroscope biases),
     /// [(rad/s)^2/s]; empty when the model has no such blocks.
     pub walk_psd: Vec<f64>,
+    /// The translation of a free base, whose blocks follow the random-walk blocks; `None`
+    /// for a base that stays put.
+    pub base: Option<process::BaseProcess>,
 }
 
 impl FilterParams {
+    /// What the temporal update knows of the state's blocks.
+    pub fn blocks(&self) -> process::Blocks<'_> {
+        process::Blocks { jerk_psd: &self.jerk_psd, walk_psd: &self.walk_psd, base: self.base.as_ref() }
+    }
+
     pub fn validate(&self, model: &impl MeasurementModel) -> Result<()> {
         if self.jerk_psd.len() != model.n_joints() {
             return Err(Error::Input(format!(
@@ -155,10 +163,20 @@ impl FilterParams {
         if let Some(v) = self.jerk_psd.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
             return Err(Error::Input(format!("process noise must be positive, got {v}")));
         }
-        if self.walk_psd.len() != model.n_blocks() - model.n_joints() {
+        let base_blocks = if self.base.is_some() { process::BASE_BLOCKS } else { 0 };
+        if model.base_blocks() != base_blocks {
+            return Err(Error::Input(format!(
+                "base translation: the model has {} state blocks for it, the settings {base_blocks} (a free base in one, a fixed in the other)",
+                model.base_blocks()
+            )));
+        }
+        if let Some(base) = &self.base {
+            base.validate()?;
+        }
+        if self.walk_psd.len() != model.n_blocks() - model.n_joints() - base_blocks {
             return Err(Error::Input(format!(
                 "random-walk noise: expected {} values (one per bias state), got {}",
-                model.n_blocks() - model.n_joints(),
+                model.n_blocks() - model.n_joints() - base_blocks,
                 self.walk_psd.len()
             )));
         }
@@ -315,10 +333,11 @@ impl<M: MeasurementModel> Filter<M> {
         self.time
     }
 
-    /// Temporal update to time `t` (seed eq. 13).
+    /// Temporal update over `dt` (seed eq. 13).
     pub fn predict(&mut self, dt: f64) {
-        process::predict_mean(&mut self.state.mean, dt, self.params.jerk_psd.len());
-        process::predict_covariance(&mut self.state.cov, dt, &self.params.jerk_psd, &self.params.walk_psd);
+        let blocks = self.params.blocks();
+        blocks.predict_mean(&mut self.state.mean, dt);
+        blocks.predict_covariance(&mut self.state.cov, dt);
     }
 
     /// Processes one sample: temporal update from the previous sample's time (none for the
