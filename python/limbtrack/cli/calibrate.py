@@ -1,5 +1,4 @@
-"""Commands for real recordings: ``limbtrack calibrate ...``, ``limbtrack benchmark broad`` and
-``limbtrack evaluate EST --reference REF``; registered by :mod:`limbtrack.cli`."""
+"""``limbtrack calibrate``: what differs between real sensors and the model."""
 
 from __future__ import annotations
 
@@ -8,10 +7,14 @@ import math
 
 import numpy as np
 
-from limbtrack.cli import _check_output, _Formatter, _numbers, _positive, _UsageError, _wrap
-
-__all__ = ["add_commands", "evaluate_reference"]
-
+from limbtrack.cli.common import (
+    UsageError,
+    check_output,
+    choose_one,
+    command,
+    numbers,
+)
+from limbtrack.cli.evaluate import estimate_orientation, on_times
 
 #: Why -o may not name the recording a calibration reads.
 _REPLACES_INPUT = (
@@ -98,7 +101,7 @@ def _gyro_bias(args: argparse.Namespace) -> int:
     from limbtrack.io import save_recording
     from limbtrack.model import load_model
 
-    _check_output(args.output, args.recording, clash=_REPLACES_INPUT)
+    check_output(args.output, args.recording, clash=_REPLACES_INPUT)
     recording = _load(args.recording, load_model(args.model))
     biases = {}
     for sensor in _sensors_with(recording, "gyr"):
@@ -116,7 +119,7 @@ def _mag(args: argparse.Namespace) -> int:
     from limbtrack.io import save_recording
     from limbtrack.model import load_model
 
-    _check_output(args.output, args.recording, clash=_REPLACES_INPUT)
+    check_output(args.output, args.recording, clash=_REPLACES_INPUT)
     recording = _load(args.recording, load_model(args.model))
     sensors = _sensors_with(recording, "mag")
     if not sensors:
@@ -142,7 +145,7 @@ def _field(args: argparse.Namespace) -> int:
     from limbtrack.calibration import estimate_dip, with_dip
     from limbtrack.model import load_model
 
-    _check_output(args.write_model)
+    check_output(args.write_model)
     model = load_model(args.model)
     recording = _load(args.recording, model)
     sensors = _sensors_with(recording, "mag")
@@ -167,7 +170,7 @@ def _mounting(args: argparse.Namespace) -> int:
     from limbtrack.orientation import quat_angle
     from limbtrack.spec import with_sensor_rotation
 
-    _check_output(args.write_model)
+    check_output(args.write_model)
     model = load_model(args.model)
     if args.sensor not in model.sensor_names:
         raise ValueError(
@@ -180,11 +183,11 @@ def _mounting(args: argparse.Namespace) -> int:
     zero = [0.0] * n
     if args.npose is not None or args.tpose is not None:
         if args.npose is None or args.tpose is None:
-            raise _UsageError("the pose calibration needs both --npose and --tpose")
+            raise UsageError("the pose calibration needs both --npose and --tpose")
         t_pose = np.radians(args.tpose_q) if args.tpose_q is not None else None
         if t_pose is None:
             if n < 2:
-                raise _UsageError("give the T-pose's joint angles with --tpose-q")
+                raise UsageError("give the T-pose's joint angles with --tpose-q")
             t_pose = np.zeros(n)
             t_pose[1] = math.pi / 2
         rotation = mounting_from_poses(
@@ -208,7 +211,7 @@ def _mounting(args: argparse.Namespace) -> int:
             gyr[_in_span(recording, args.move, "--move")] - bias,
         )
     else:
-        raise _UsageError("give --npose and --tpose, or --rest, --move and --joint")
+        raise UsageError("give --npose and --tpose, or --rest, --move and --joint")
     quat = ", ".join(f"{v:.6f}" for v in rotation)
     print(
         f"{args.sensor}: rotation (frame_from_sensor) [{quat}], "
@@ -218,36 +221,6 @@ def _mounting(args: argparse.Namespace) -> int:
     return 0
 
 
-def _estimate_orientation(path: str, model):  # type: ignore[no-untyped-def]
-    from limbtrack.io import load_truth
-    from limbtrack.orientation import earth_from_base, quat_mul, sensor_orientation
-
-    estimate = load_truth(path, model)
-    if len(model.sensor_names) != 1:
-        raise ValueError(
-            f"model {model.name!r} has several sensors; orientation is scored for one-sensor "
-            "models such as segment3"
-        )
-    quat = quat_mul(earth_from_base(model), sensor_orientation(model, estimate.q))
-    return estimate, quat
-
-
-def _on_times(quat: np.ndarray, t: np.ndarray, reference) -> np.ndarray:  # type: ignore[no-untyped-def]
-    if len(t) == len(reference) and np.allclose(
-        t, reference.t, rtol=0, atol=1e-9 * max(1.0, abs(t[-1]))
-    ):
-        return quat
-    raise ValueError(
-        f"the estimate has {len(t)} samples from t = {t[0]:g} s, the reference{_from(reference)} "
-        f"{len(reference)} from t = {reference.t[0]:g} s; orientation is scored at the "
-        "reference's own sample times"
-    )
-
-
-def _from(reference) -> str:  # type: ignore[no-untyped-def]
-    return f" ({reference.source})" if reference.source else ""
-
-
 def _heading(args: argparse.Namespace) -> int:
     from limbtrack.calibration import heading_offset
     from limbtrack.model import load_model
@@ -255,83 +228,20 @@ def _heading(args: argparse.Namespace) -> int:
 
     model = load_model(args.model)
     reference = load_reference(args.reference)
-    estimate, quat = _estimate_orientation(args.estimate, model)
-    quat = _on_times(quat, estimate.t, reference)
+    estimate, quat = estimate_orientation(args.estimate, model)
+    quat = on_times(quat, estimate.t, reference)
     psi = heading_offset(quat, reference.quat, reference.valid)
     print(f"heading offset {math.degrees(psi):.3f} deg: reference = Rz(offset) * estimate")
     return 0
 
 
-def _is_orientation_reference(path: str) -> bool:
-    if path.lower().endswith((".hdf5", ".h5")):
-        return True
-    if path == "-":
-        return False
-    with open(path, encoding="utf-8-sig") as f:
-        header = f.readline()
-    return "qw" in [c.strip() for c in header.split(",")]
-
-
-def evaluate_reference(args: argparse.Namespace) -> int:
-    """``limbtrack evaluate EST --reference REF``: orientation error as BROAD scores it when REF
-    is an orientation (a BROAD trial or a t,qw,qx,qy,qz CSV), joint-angle RMSE and correlation
-    after time alignment when REF is a joint trajectory."""
-    if _is_orientation_reference(args.reference):
-        return _evaluate_orientation(args)
-    return _evaluate_joint_angles(args)
-
-
-def _evaluate_orientation(args: argparse.Namespace) -> int:
-    from limbtrack.broad import score_orientation
-    from limbtrack.model import load_model
-    from limbtrack.readers import load_reference
-
-    model = load_model(args.model or "segment3")
-    reference = load_reference(args.reference)
-    estimate, quat = _estimate_orientation(args.estimate, model)
-    quat = _on_times(quat, estimate.t, reference)
-    magnetometer = "mag" in model.channels(model.sensor_names[0])
-    align = args.align_heading or not magnetometer
-    print(score_orientation(quat, reference, align_heading_first=align))
-    return 0
-
-
-def _evaluate_joint_angles(args: argparse.Namespace) -> int:
-    from limbtrack.alignment import evaluate_aligned
-    from limbtrack.io import load_truth
-    from limbtrack.model import load_model
-
-    model = load_model(args.model) if args.model else None
-    estimate = load_truth(args.estimate, model)
-    reference = load_truth(args.reference, model)
-    evaluation, offset = evaluate_aligned(estimate, reference, max_lag=args.max_lag, skip=args.skip)
-    print(f"time offset {offset * 1e3:.1f} ms (estimate behind reference)")
-    print(evaluation)
-    return 0
-
-
-def _benchmark_broad(args: argparse.Namespace) -> int:
-    from limbtrack.broad import BroadSettings, benchmark_and_report, trial_files
-
-    _check_output(args.out)
-    settings = BroadSettings(model=args.model)
-    benchmark_and_report(trial_files(args.path), settings, args.plots, args.out)
-    return 0
-
-
-def _missing(name: str, choices: str):  # type: ignore[no-untyped-def]
-    def run(args: argparse.Namespace) -> int:
-        raise _UsageError(f"{name}: choose one: {choices}")
-
-    return run
-
-
-def add_commands(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    """Register ``calibrate`` and ``benchmark``."""
-    cal = commands.add_parser(
+def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Register ``calibrate``."""
+    cal = command(
+        commands,
         "calibrate",
         help="calibrate real sensors: gyroscope bias, magnetometer, field, mounting, heading",
-        description=_wrap(
+        description=(
             "Estimate what differs between real sensors and the model. Recordings "
             "are CSV files, BROAD trials (.hdf5) or qmt .mat files; times are "
             "the recording's own, in seconds."
@@ -345,15 +255,12 @@ def add_commands(commands: argparse._SubParsersAction) -> None:  # type: ignore[
         "  limbtrack calibrate mounting rec.csv --sensor forearm --rest 0:1 --move 16:20 "
         "--joint q4\n"
         "  limbtrack calibrate heading est.csv --reference trial.hdf5 --model segment3-nomag",
-        formatter_class=_Formatter,
     )
-    cal.set_defaults(run=_missing("calibrate", "gyro-bias, mag, field, mounting, heading"))
+    cal.set_defaults(run=choose_one("calibrate", "gyro-bias, mag, field, mounting, heading"))
     steps = cal.add_subparsers(dest="calibrate_command", metavar="STEP")
 
     def step(name: str, help_text: str, run) -> argparse.ArgumentParser:  # type: ignore[no-untyped-def]
-        p = steps.add_parser(
-            name, help=help_text, description=_wrap(help_text + "."), formatter_class=_Formatter
-        )
+        p = command(steps, name, help=help_text, description=help_text + ".")
         p.set_defaults(run=run)
         return p
 
@@ -417,7 +324,7 @@ def add_commands(commands: argparse._SubParsersAction) -> None:  # type: ignore[
     mt.add_argument("--tpose", type=_span, metavar="START:STOP", help="still in the T-pose")
     mt.add_argument(
         "--tpose-q",
-        type=_numbers,
+        type=numbers,
         metavar="DEG,...",
         help="joint angles of the T-pose, degrees (default: 90 on the second joint, "
         "arm5's abduction, 0 elsewhere)",
@@ -452,57 +359,4 @@ def add_commands(commands: argparse._SubParsersAction) -> None:  # type: ignore[
         default="segment3-nomag",
         metavar="NAME|FILE.toml",
         help="model of the estimate (default: segment3-nomag)",
-    )
-
-    bench = commands.add_parser(
-        "benchmark",
-        help="run limbtrack and VQF side by side on BROAD",
-        description=_wrap(
-            "Benchmarks on real recordings. 'broad' runs limbtrack and VQF on "
-            "every BROAD trial (*.hdf5) in PATH and prints the orientation RMSE of "
-            "both per trial (needs h5py and vqf: pip install "
-            "'limbtrack[data,benchmark]')."
-        ),
-        epilog="example:\n  limbtrack benchmark broad data_hdf5 --out broad.csv --plots plots",
-        formatter_class=_Formatter,
-    )
-    bench.set_defaults(run=_missing("benchmark", "broad"))
-    benches = bench.add_subparsers(dest="benchmark_command", metavar="broad")
-    br = benches.add_parser(
-        "broad",
-        help="BROAD orientation benchmark",
-        description=_wrap("limbtrack and VQF on every BROAD trial in PATH."),
-        formatter_class=_Formatter,
-    )
-    br.add_argument("path", metavar="PATH", help="folder with the BROAD trials (*.hdf5)")
-    br.add_argument("--out", metavar="FILE.csv", help="write one row per trial")
-    br.add_argument("--plots", metavar="DIR", help="write one error-over-time plot per trial")
-    br.add_argument(
-        "--model",
-        default="segment3",
-        help="segment3 (with magnetometer, default) or segment3-nomag",
-    )
-    br.set_defaults(run=_benchmark_broad)
-
-
-def add_reference_options(parser: argparse.ArgumentParser) -> None:
-    """The options ``evaluate`` takes for ``--reference``."""
-    parser.add_argument(
-        "--reference",
-        metavar="REF",
-        help="orientation reference (BROAD .hdf5, or t,qw,qx,qy,qz CSV) or joint "
-        "trajectory on another clock (aligned by cross-correlation)",
-    )
-    parser.add_argument(
-        "--max-lag",
-        type=_positive,
-        default=1.0,
-        metavar="S",
-        help="with a joint --reference: largest clock offset searched (default: 1)",
-    )
-    parser.add_argument(
-        "--align-heading",
-        action="store_true",
-        help="with an orientation --reference: align the heading first (done "
-        "anyway for a model without magnetometer)",
     )

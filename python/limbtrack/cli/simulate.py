@@ -1,0 +1,79 @@
+"""``limbtrack simulate``: a synthetic recording and its ground truth."""
+
+from __future__ import annotations
+
+import argparse
+
+from limbtrack.cli.common import (
+    add_model,
+    check_output,
+    command,
+    gyr_bias,
+    non_negative,
+    numbers,
+    positive,
+)
+
+
+def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Register ``simulate``."""
+    sim = command(
+        commands,
+        "simulate",
+        help="make a synthetic recording and its ground truth",
+        description=("Simulate arm motion and the IMU readings it produces. The recording "
+        "goes to standard output unless -o is given; the true joint state goes to --truth."),
+        epilog="example:\n  limbtrack simulate --scenario functional --duration 120 "
+        "--gyr-bias 0.01 -o rec.csv --truth truth.csv",
+    )
+    add_model(sim)
+    sim.add_argument(
+        "--scenario", default="paper", choices=["paper", "static", "functional", "random"],
+        help="motion to simulate (default: paper)",
+    )
+    sim.add_argument("--duration", type=positive, default=60.0, metavar="S",
+                     help="length of the recording, s (default: 60)")
+    sim.add_argument("--rate", type=positive, default=100.0, metavar="HZ",
+                     help="sampling rate, Hz (default: 100)")
+    sim.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    sim.add_argument("--gamma", type=positive, metavar="RAD_S",
+                     help="speed of the paper scenario's motion, rad/s")
+    sim.add_argument("--gyr-noise", type=non_negative, metavar="STD",
+                     help="gyroscope noise std, rad/s")
+    sim.add_argument("--acc-noise", type=non_negative, metavar="STD",
+                     help="accelerometer noise std, m/s^2")
+    sim.add_argument("--mag-noise", type=non_negative, metavar="STD",
+                     help="magnetometer noise std (unit-free)")
+    sim.add_argument("--gyr-bias", type=gyr_bias, metavar="STD|BX,BY,BZ",
+                     help="constant gyroscope bias, rad/s: the std of a random bias per sensor, "
+                     "or the bias x,y,z itself")
+    sim.add_argument("--bandwidth", type=positive, metavar="HZ",
+                     help="highest frequency of the random scenario's motion, Hz")
+    sim.add_argument("--time-jitter", type=non_negative, default=0.0, metavar="FRACTION",
+                     help="move each time stamp at random by up to this fraction of the "
+                     "sampling step (below 0.5; default: 0)")
+    sim.add_argument("--pose", type=numbers, metavar="Q1,...",
+                     help="joint angles held in the static scenario, rad")
+    sim.add_argument("-o", "--output", default="-", metavar="REC.csv",
+                     help="where to write the recording (default: standard output)")
+    sim.add_argument("--truth", metavar="TRUTH.csv", help="where to write the true joint state")
+    sim.set_defaults(run=_simulate)
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from limbtrack.io import save_recording, save_truth
+    from limbtrack.simulation import simulate
+
+    check_output(args.output)
+    check_output(args.truth, args.output, clash="the recording (-o) and its --truth would "
+                  "overwrite each other; give them different names")
+    recording, truth = simulate(
+        args.model, args.scenario, args.duration, args.rate, args.seed,
+        time_jitter=args.time_jitter, bandwidth=args.bandwidth, gamma=args.gamma,
+        gyr_noise=args.gyr_noise, acc_noise=args.acc_noise, mag_noise=args.mag_noise,
+        gyr_bias=args.gyr_bias, pose=args.pose,
+    )
+    if args.truth:
+        save_truth(args.truth, truth)
+    save_recording(args.output, recording)
+    return 0

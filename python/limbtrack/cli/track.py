@@ -1,0 +1,311 @@
+"""``limbtrack track``: estimates of one recording, or of many in parallel."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from limbtrack._core import Model
+    from limbtrack.params import TrackerParams
+from limbtrack.cli.common import (
+    UsageError,
+    add_model,
+    check_output,
+    command,
+    count,
+    names,
+    numbers,
+    one_or_list,
+    positive,
+    positive_or_inf,
+    probability,
+)
+
+#: What `track` puts in place of a recording's .csv to name its estimate.
+_ESTIMATE_SUFFIX = ".est.csv"
+
+
+def _sensor_noise(text: str) -> tuple[str, str, float]:
+    from limbtrack.io import CHANNELS
+
+    where, _, value = text.partition("=")
+    sensor, _, channel = where.strip().rpartition(".")
+    if not value or not sensor or channel not in CHANNELS:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: expected SENSOR.CHANNEL=STD with CHANNEL gyr, acc or mag, e.g. "
+            "forearm.mag=0.5"
+        )
+    return sensor, channel, positive(value.strip())
+
+
+_INIT_STD_KEYS = ("q", "dq", "ddq", "bias")
+
+
+def _init_std(text: str) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for part in text.split(","):
+        key, _, value = (p.strip() for p in part.partition("="))
+        if key not in _INIT_STD_KEYS or not value:
+            raise argparse.ArgumentTypeError(
+                f"{part.strip()!r}: expected KEY=STD with KEY one of {', '.join(_INIT_STD_KEYS)}"
+            )
+        if key in out:
+            raise argparse.ArgumentTypeError(f"{text!r}: {key} is given twice")
+        out[key] = positive(value)
+    given = [k for k in _INIT_STD_KEYS[:3] if k in out]
+    if given and len(given) != 3:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: give q, dq and ddq together (the tracker replaces all three)"
+        )
+    return out
+
+
+def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Register ``track``."""
+    trk = command(
+        commands,
+        "track",
+        help="estimate joint angles from a recording",
+        description=("Estimate the joint state (angle, velocity, acceleration and their "
+        "standard deviations) at every sample of a recording. Noise levels left out take "
+        "the tracker's defaults. A progress bar is shown on standard error when it is a "
+        "terminal. Several recordings, or a folder of them (its *.csv files, less those "
+        "ending in the suffix: earlier estimates), are tracked in parallel, each into a file "
+        "<name><suffix> of its own in the folder -o or beside "
+        "the recording, with a line per file; a file that fails is reported and the others "
+        "go on, and the exit status is then 2."),
+        epilog="examples:\n  limbtrack track rec.csv -o est.csv\n"
+        "  limbtrack track rec.csv --algorithm ukf --acc-noise 0.5 -o est.csv\n"
+        "  limbtrack track rec.csv --schedule forearm,upperarm,forearm --reapply add\n"
+        "  limbtrack track rec.csv --missing skip --no-mag --noise forearm.acc=0.5\n"
+        "  limbtrack track rec.csv --init-state 0,0.3,0,1.2,0 --init-std q=0.05,dq=0.5,ddq=5\n"
+        "  cat rec.csv | limbtrack track - > est.csv\n"
+        "  limbtrack track recordings/ -o estimates/\n"
+        "  limbtrack track day1/*.csv day2/*.csv --suffix .ukf.csv --algorithm ukf",
+    )
+    trk.add_argument("recordings", nargs="+", metavar="REC.csv",
+                     help="recording to track ('-' for stdin), or several, or folders of them")
+    add_model(trk)
+    trk.add_argument(
+        "--algorithm", choices=["ukf", "s2s1", "s2s1s2", "s2s1s2-replace", "schedule"],
+        help="estimator (default: s2s1s2, or schedule when --schedule is given)",
+    )
+    trk.add_argument("--schedule", type=names, metavar="SENSOR,...",
+                     help="sensors to update with in turn at each sample, e.g. "
+                     "forearm,upperarm,forearm")
+    trk.add_argument("--reapply", choices=["add", "replace"],
+                     help="a sensor met again in the schedule adds its information once more "
+                     "or replaces its earlier update")
+    trk.add_argument("--init", choices=["samples", "zero"],
+                     help="start from the first samples or from the zero pose")
+    trk.add_argument("--init-window", type=positive, metavar="S",
+                     help="length of the start used by --init samples, s")
+    trk.add_argument("--init-state", type=numbers, metavar="Q1,...,QN",
+                     help="start from these joint angles, rad, at rest (dq = ddq = 0), in "
+                     "place of --init")
+    trk.add_argument("--init-std", type=_init_std, metavar="q=STD,dq=STD,ddq=STD,bias=STD",
+                     help="standard deviations of the starting state: joint angle, velocity "
+                     "and acceleration (rad, rad/s, rad/s^2; the three together) and "
+                     "gyroscope bias (rad/s); either group alone")
+    trk.add_argument("--process-noise", type=one_or_list(positive), metavar="PSD[,...]",
+                     help="white-jerk spectral density driving the joints, rad^2/s^5: one "
+                     "for all joints or one per joint")
+    trk.add_argument("--gyr-noise", type=positive, metavar="STD",
+                     help="gyroscope noise std, rad/s")
+    trk.add_argument("--acc-noise", type=positive, metavar="STD",
+                     help="accelerometer noise std, m/s^2")
+    trk.add_argument("--mag-noise", type=positive, metavar="STD",
+                     help="magnetometer noise std (unit-free)")
+    trk.add_argument("--noise", type=_sensor_noise, action="append", default=[],
+                     metavar="SENSOR.CHANNEL=STD",
+                     help="noise std of one sensor's channel (gyr, acc or mag), over "
+                     "--gyr/acc/mag-noise, e.g. forearm.mag=0.5; repeatable")
+    trk.add_argument("--ignore", type=names, action="extend", metavar="SENSOR_CHANNEL,...",
+                     help="track without these channels, e.g. forearm_mag,upperarm_acc: their "
+                     "columns are left out of the recording, with a warning")
+    trk.add_argument("--no-acc", action="store_true",
+                     help="track without any accelerometer (as --ignore of each)")
+    trk.add_argument("--no-mag", action="store_true",
+                     help="track without any magnetometer (as --ignore of each)")
+    trk.add_argument("--missing", choices=["error", "skip"], default="error",
+                     help="an empty or NaN reading is an error (default), or its channel "
+                     "(3 axes) is left out of that sample's update (skip); the number of "
+                     "readings left out is reported")
+    trk.add_argument("--gate", type=probability, metavar="P",
+                     help="leave out an accelerometer or magnetometer reading whose innovation "
+                     "fails a chi-square test passed by a consistent reading with probability P "
+                     "(e.g. 0.9999); default: every reading is used")
+    trk.add_argument("--gyr-bias-walk", type=float, metavar="RATE",
+                     help="random walk of the gyroscope bias estimated per sensor, "
+                     "rad/s/sqrt(s) (default 1e-4); 0: no bias states, as in the paper")
+    trk.add_argument("--latency", type=float, metavar="S",
+                     help="how long the readings lag the motion, s (sensor filtering, clock "
+                     "offset): estimates are predicted this far ahead; default 0")
+    trk.add_argument("--magnetometer", choices=["vector", "heading"],
+                     help="read magnetometers as the model's field vector (default) or as a "
+                     "heading only, in each sensor's own field measured at the start, with "
+                     "readings of implausible strength or dip left out as disturbances: a "
+                     "disturbed or uneven field can then turn the chain but not tilt it")
+    trk.add_argument("--field-time-constant", type=positive_or_inf, metavar="S",
+                     help="with --magnetometer heading: how fast each sensor's own field "
+                     "follows what its magnetometer reads at the tracked posture, s "
+                     "(default 10; inf keeps the start's)")
+    trk.add_argument("-o", "--output", metavar="EST.csv|DIR",
+                     help="where to write the estimate (default: standard output); for "
+                     "several recordings, the folder for their estimates (created if needed; "
+                     "default: beside each recording)")
+    trk.add_argument("--suffix", metavar="SUFFIX",
+                     help="name of each estimate: the recording's name with .csv replaced by "
+                     f"SUFFIX (default: {_ESTIMATE_SUFFIX}); also for a single recording")
+    trk.add_argument("--jobs", type=count, metavar="N",
+                     help="recordings tracked at once (default: one per core)")
+    trk.add_argument("--strict", action="store_true",
+                     help="a channel the input checks find implausible (an accelerometer or "
+                     "magnetometer reading zeros or far from gravity or the field, a stuck "
+                     "or clipped sensor) is an error; by default it is left out with a "
+                     "warning")
+    trk.set_defaults(run=_track)
+
+
+def _track(args: argparse.Namespace) -> int:
+    from limbtrack.io import load_recording, save_estimate
+    from limbtrack.model import load_model
+    from limbtrack.params import TrackerParams
+    from limbtrack.tracking import missing_note, track
+
+    batch = many(args)
+    if not batch:
+        check_output(args.output, args.recordings[0], clash="the estimate would replace the "
+                      "recording being tracked; choose another output name")
+    algorithm = args.algorithm
+    if args.schedule is not None:
+        if algorithm not in (None, "schedule"):
+            raise UsageError(f"--schedule needs --algorithm schedule, not {algorithm}")
+        algorithm = "schedule"
+    elif algorithm == "schedule":
+        raise UsageError("--algorithm schedule needs --schedule SENSOR,...")
+    if args.init_state is not None and args.init is not None:
+        raise UsageError("--init-state is the starting state; leave out --init")
+    init_std = args.init_std or {}
+    if "bias" in init_std and args.gyr_bias_walk == 0:
+        raise UsageError("--init-std bias: --gyr-bias-walk 0 leaves out the bias states")
+    model = _tracked_model(args, load_model(args.model))
+    params = TrackerParams(
+        process_noise=args.process_noise, gyr_noise=args.gyr_noise,
+        acc_noise=args.acc_noise, mag_noise=args.mag_noise,
+        sensor_noise=_noise_table(args.noise), schedule=args.schedule,
+        reapply=args.reapply, init=args.init, init_window=args.init_window,
+        x0=_start(model, args.init_state),
+        init_std=[init_std[k] for k in ("q", "dq", "ddq")] if "q" in init_std else None,
+        gyr_bias_std=init_std.get("bias"), gate=args.gate, missing=args.missing,
+        gyr_bias_walk=args.gyr_bias_walk, latency=args.latency,
+        magnetometer=args.magnetometer, field_time_constant=args.field_time_constant,
+    )
+    if args.field_time_constant is not None and args.magnetometer != "heading":
+        raise UsageError("--field-time-constant goes with --magnetometer heading")
+    # Before any recording is read: a mistake here would fail every file of a batch alike.
+    params.check_model(model)
+    if args.schedule is not None:
+        unknown = [s for s in args.schedule if s not in model.sensor_names]
+        if unknown:
+            raise ValueError(
+                f"--schedule: model {model.name!r} has no sensor {', '.join(unknown)}; its "
+                f"sensors are {', '.join(model.sensor_names)}"
+            )
+    if batch:
+        return _track_many(args, model, algorithm or "s2s1s2", params)
+    recording = load_recording(args.recordings[0], model, missing=args.missing)
+    note = missing_note(recording)
+    if note:
+        print(f"limbtrack: {note}", file=sys.stderr)
+    estimate = track(model, recording, algorithm or "s2s1s2", params, progress=True,
+                     strict=args.strict)
+    # The readings' memory goes back before the estimate is written: an hour's recording is
+    # a fifth of the peak.
+    del recording
+    save_estimate(args.output or "-", estimate)
+    return 0
+
+
+def many(args: argparse.Namespace) -> bool:
+    """Whether ``track`` is given a batch: estimates into files of their own, one per
+    recording, never to standard output."""
+    return len(args.recordings) > 1 or os.path.isdir(args.recordings[0]) or args.suffix is not None
+
+
+def _tracked_model(args: argparse.Namespace, model: Model) -> Model:
+    """The model less the channels --ignore, --no-acc and --no-mag leave out."""
+    from limbtrack.spec import without_channels
+
+    ignore = list(args.ignore or [])
+    for flag, channel in ((args.no_acc, "acc"), (args.no_mag, "mag")):
+        if flag:
+            ignore += [f"{s}_{channel}" for s in model.sensor_names if channel in model.channels(s)]
+    return without_channels(model, ignore) if ignore else model
+
+
+def _noise_table(entries: list[tuple[str, str, float]]) -> dict[str, dict[str, float]] | None:
+    table: dict[str, dict[str, float]] = {}
+    for sensor, channel, std in entries:
+        if channel in table.setdefault(sensor, {}):
+            raise UsageError(f"--noise {sensor}.{channel} is given twice")
+        table[sensor][channel] = std
+    return table or None
+
+
+def _start(model: Model, angles: list[float] | None) -> list[float] | None:
+    """The state --init-state gives: the joint angles, at rest."""
+    if angles is None:
+        return None
+    n = model.n_joints
+    if len(angles) != n:
+        raise ValueError(
+            f"--init-state: model {model.name!r} has {n} joints ({', '.join(model.joint_names)}), "
+            f"got {len(angles)} angles"
+        )
+    return [*angles, *[0.0] * (2 * n)]
+
+
+def _track_many(
+    args: argparse.Namespace, model: Model, algorithm: str, params: TrackerParams
+) -> int:
+    from tqdm import tqdm
+
+    from limbtrack.batch import expand_inputs, output_paths, track_files
+
+    if "-" in args.recordings:
+        raise UsageError("standard input ('-') is tracked only on its own, without --suffix")
+    suffix = _ESTIMATE_SUFFIX if args.suffix is None else args.suffix
+    if not suffix or os.sep in suffix or (os.altsep and os.altsep in suffix):
+        raise UsageError(f"--suffix {suffix!r} is not a file name ending")
+    if args.output == "-":
+        raise UsageError("several estimates cannot go to standard output; give -o DIR")
+    sources = expand_inputs(args.recordings, suffix)
+    outputs = output_paths(sources, args.output, suffix)
+    if args.output is not None:
+        if os.path.exists(args.output) and not os.path.isdir(args.output):
+            raise NotADirectoryError(20, "Not a directory (several estimates need a folder)",
+                                     args.output)
+        os.makedirs(args.output, exist_ok=True)
+    failed = []
+    # disable=None: the bar shows only when standard error is a terminal.
+    with tqdm(total=len(sources), unit="file", desc="tracking", disable=None,
+              file=sys.stderr, leave=False) as bar:
+        for result in track_files(sources, outputs, model, algorithm, params, args.jobs,
+                                  strict=args.strict):
+            for note in result.notes:
+                bar.write(f"limbtrack: {note}", sys.stderr)
+            if result.ok:
+                bar.write(f"{result.source} -> {result.output}: {result.samples} samples "
+                          f"({result.duration:.1f} s) in {result.seconds:.2f} s", sys.stdout)
+            else:
+                failed.append(result.source)
+                bar.write(f"limbtrack: error: {result.error}", sys.stderr)
+            bar.update()
+    tracked = len(sources) - len(failed)
+    print(f"{tracked} of {len(sources)} recordings tracked"
+          + (f"; failed: {', '.join(failed)}" if failed else ""))
+    return 2 if failed else 0
