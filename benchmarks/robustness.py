@@ -1,7 +1,7 @@
 """The hard simulated benchmark: a 9-joint chain with 5 IMUs and what real recordings do.
 
 The chain (`benchmarks/models/chain9.toml`): a hand-held root whose orientation is three
-Euler-type DH joints on a static base, a spherical joint, then three hinges h1 (flexion), h2
+Euler-type DH joints on a free base, a spherical joint, then three hinges h1 (flexion), h2
 (a twist) and h3. Band-limited random motion (0.5 Hz), 40 Hz, 60 s, and per seed:
 
 - each sensor in a local magnetic field of its own: heading within 20 degrees either side of
@@ -9,9 +9,11 @@ Euler-type DH joints on a static base, a spherical joint, then three hinges h1 (
 - two 3 s magnetic disturbance bursts, at random sensors and times;
 - soft-tissue wobble of every mount (peak 0.015 rad up to 8 Hz, some 0.3-0.9 rad/s of
   gyroscope disagreement between neighbouring segments);
-- the base translating by some 0.3 m (2-9 m/s^2), which the model's fixed base cannot explain.
+- the base translating by some 0.3 m (2-9 m/s^2).
 
-Each estimator runs with its defaults and with the magnetometers read as headings; the table
+Each estimator runs with its defaults (the model's free base), with the magnetometers read as
+headings, with the gate at 0.9999, and with the base held fixed (`free_base=False`, what a
+static-base model does); the table
 gives the hinges' q RMSE after 5 s [deg], mean over seeds, and the runs that failed. The target
 of the real-recordings work is every hinge within 3 degrees and the twist within 5, with all
 channels on.
@@ -35,7 +37,8 @@ import limbtrack
 
 MODEL = Path(__file__).parent / "models" / "chain9.toml"
 ESTIMATORS = ("ukf", "s2s1", "s2s1s2")
-SETTINGS = {"defaults": {}, "headings": {"magnetometer": "heading"}}
+SETTINGS = {"defaults": {}, "headings": {"magnetometer": "heading"},
+            "gate 0.9999": {"gate": 0.9999}, "fixed base": {"free_base": False}}
 HINGES = ("h1", "h2", "h3")
 RATE_HZ = 40.0
 ARTEFACTS = ("sensor_fields", "mag_disturbances", "mount_wobble", "base_motion")
@@ -100,7 +103,7 @@ def main() -> None:
     left_out = f", without {', '.join(args.without)}" if args.without else ""
     print(f"\nchain9, random motion, {RATE_HZ:g} Hz, {args.duration:g} s, seeds {args.seeds}"
           f"{left_out}; hinge q RMSE after 5 s [deg]\n")
-    print("| estimator | magnetometers | " + " | ".join(HINGES) + " | failed runs |")
+    print("| estimator | setting | " + " | ".join(HINGES) + " | failed runs |")
     print("|---|---|" + "---|" * (len(HINGES) + 1))
     for name in ESTIMATORS:
         for setting in SETTINGS:

@@ -44,6 +44,10 @@ class Model:
         """Number of joints n; the state has 3n entries."""
 
     @property
+    def free_base(self) -> bool:
+        """Whether the base translates (``[base] free = true`` in the model file)."""
+
+    @property
     def joint_names(self) -> list[str]:
         """Joint names in chain order, e.g. ``["q1", ..., "q5"]``."""
 

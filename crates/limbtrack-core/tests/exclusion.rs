@@ -1,11 +1,16 @@
 //! A channel left out of an update, because its reading is missing or the gate rejects it,
 //! must count exactly as a channel that is not there. The reference is independent of the
 //! gating code: a model built without that channel, fed the recording without its columns,
-//! or (for a gyroscope, whose removal would also remove the sensor's bias state, and for the
-//! gate) the full model with that channel's noise at 1e6 (the largest the settings take). Every estimator, with and without
-//! bias states, in both linearization forms.
+//! or (for a gyroscope, whose removal would also remove the sensor's bias state, for an
+//! accelerometer on a free base, whose removal would take the base's translation out of the
+//! sensor's message, and for the gate) the full model with that channel's noise at 1e6 (the
+//! largest the settings take): a message's unscented transform spreads its sigma points by
+//! the square root of its dimension, so a message over fewer blocks is linearized otherwise.
+//! Every estimator, with and without bias states, in both linearization forms, on a fixed
+//! and on a free base.
 
 use limbtrack_core::estimators::gating::Gating;
+use limbtrack_core::estimators::process::DEFAULT_BASE;
 use limbtrack_core::estimators::Algorithm;
 use limbtrack_core::simulate::{simulate, Scenario, Simulation, SimulationParams};
 use limbtrack_core::tracker::{Init, Outputs, Tracker};
@@ -23,14 +28,18 @@ const TOLERANCE: f64 = 1e-9;
 struct Setting {
     bias: bool,
     linearization_error: bool,
+    free_base: bool,
 }
 
-const SETTINGS: [Setting; 4] = [
-    Setting { bias: false, linearization_error: true },
-    Setting { bias: true, linearization_error: true },
-    Setting { bias: false, linearization_error: false },
-    Setting { bias: true, linearization_error: false },
-];
+const SETTINGS: [Setting; 8] = {
+    let mut all = [Setting { bias: false, linearization_error: false, free_base: false }; 8];
+    let mut k = 0;
+    while k < 8 {
+        all[k] = Setting { bias: k & 1 != 0, linearization_error: k & 2 == 0, free_base: k & 4 != 0 };
+        k += 1;
+    }
+    all
+};
 
 struct Run {
     mean: Vec<f64>,
@@ -71,6 +80,7 @@ fn track(
     if setting.bias {
         params.walk_psd = vec![WALK_PSD; model.chain.sensors.len()];
     }
+    params.base = setting.free_base.then_some(DEFAULT_BASE);
     if let Some((s, rows, std)) = noise {
         params.measurement_std[s].rows_mut(rows.start, rows.len()).fill(std);
     }
@@ -133,7 +143,12 @@ fn a_missing_accelerometer_or_magnetometer_counts_as_a_channel_the_model_lacks()
         for estimator in ESTIMATORS {
             for setting in SETTINGS {
                 let missing = track(&model, &sim.t, &z_missing, &init, estimator, setting, None, None);
-                let reference = track(&reduced, &sim.t, &z_reduced, &init, estimator, setting, None, None);
+                let reference = if setting.free_base && name == "acc" {
+                    let noise = Some((sensor, rows(&model, sensor, channel).1, IGNORED));
+                    track(&model, &sim.t, &sim.z, &init, estimator, setting, None, noise)
+                } else {
+                    track(&reduced, &sim.t, &z_reduced, &init, estimator, setting, None, None)
+                };
                 let what = format!("{estimator} {setting:?}, {} {name} missing", model.chain.sensors[sensor].name);
                 assert_same(&what, &missing, &reference);
             }

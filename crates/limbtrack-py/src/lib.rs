@@ -168,6 +168,12 @@ impl PyModel {
         self.inner.chain.n_joints()
     }
 
+    /// Whether the model's base translates (`[base] free = true`).
+    #[getter]
+    fn free_base(&self) -> bool {
+        self.inner.base.is_some()
+    }
+
     #[getter]
     fn joint_names(&self) -> Vec<String> {
         self.inner.chain.joints.iter().map(|j| j.name.clone()).collect()

@@ -153,6 +153,19 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
                      help="with --magnetometer heading: how fast each sensor's own field "
                      "follows what its magnetometer reads at the tracked posture, s "
                      "(default 10; inf keeps the start's)")
+    base = trk.add_mutually_exclusive_group()
+    base.add_argument("--free-base", action="store_true", default=None,
+                      help="the chain's base translates (a hand-held or carried root): its "
+                      "translation is estimated, and the acceleration all accelerometers "
+                      "share is not read as a tilt (default: as the model's [base] free says)")
+    base.add_argument("--fixed-base", action="store_false", dest="free_base",
+                      help="hold the base still, whatever the model says")
+    trk.add_argument("--base-excursion", type=positive, metavar="M",
+                     help="with a free base: std of its position about its mean, m (default: "
+                     "the model's, else 0.3)")
+    trk.add_argument("--base-acceleration", type=positive, metavar="M_S2",
+                     help="with a free base: std of its acceleration, m/s^2 (default: the "
+                     "model's, else 3)")
     trk.add_argument("-o", "--output", metavar="EST.csv|DIR",
                      help="where to write the estimate (default: standard output); for "
                      "several recordings, the folder for their estimates (created if needed; "
@@ -203,7 +216,13 @@ def _track(args: argparse.Namespace) -> int:
         gyr_bias_std=init_std.get("bias"), gate=args.gate, missing=args.missing,
         gyr_bias_walk=args.gyr_bias_walk, latency=args.latency,
         magnetometer=args.magnetometer, field_time_constant=args.field_time_constant,
+        free_base=args.free_base, base_excursion=args.base_excursion,
+        base_acceleration=args.base_acceleration,
     )
+    sized = args.base_excursion is not None or args.base_acceleration is not None
+    if sized and not (args.free_base or (args.free_base is None and model.free_base)):
+        raise UsageError("--base-excursion and --base-acceleration size a free base: add "
+                         f"--free-base (model {model.name!r} holds its base still)")
     if args.field_time_constant is not None and args.magnetometer != "heading":
         raise UsageError("--field-time-constant goes with --magnetometer heading")
     # Before any recording is read: a mistake here would fail every file of a batch alike.
