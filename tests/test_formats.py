@@ -9,6 +9,8 @@ import pyarrow.parquet as pq
 import pytest
 
 import limbtrack.formats.csv
+import limbtrack.formats.mot
+import limbtrack.formats.sto
 from limbtrack import Model, simulate
 from limbtrack.cli import main
 from limbtrack.formats import format_of
@@ -18,6 +20,7 @@ from limbtrack.io import (
     RecordingError,
     load_estimate,
     load_recording,
+    load_trajectory,
     load_truth,
     save_estimate,
     save_recording,
@@ -53,6 +56,8 @@ def no_slow_reader(monkeypatch):
 
 def test_registry_by_extension():
     assert format_of("a.parquet") is format_of("B.PARQUET") is limbtrack.formats.parquet
+    assert format_of("a.mot") is format_of("A.MOT") is limbtrack.formats.mot
+    assert format_of("a.sto") is limbtrack.formats.sto
     for name in ("a.csv", "a.est", "-", "noextension"):
         assert format_of(name) is limbtrack.formats.csv
 
@@ -212,3 +217,22 @@ def test_arrow_columns_keep_nulls_across_chunks_and_offsets():
     np.testing.assert_array_equal(from_arrow([column])[:, 0], expected)
     block = np.random.default_rng(0).standard_normal((5, 3))
     np.testing.assert_array_equal(bits(from_arrow(to_arrow(block, "abc").columns)), bits(block))
+
+
+def test_opensim_files_are_not_read_back_nor_written_from_other_tables(tmp_path, arm5,
+                                                                         simulated):
+    """.mot and .sto are written for OpenSim (tests/test_opensim.py reads them with it);
+    read back they would lack the rates and standard deviations."""
+    recording, _, estimate = simulated
+    path = str(tmp_path / "est.mot")
+    save_estimate(path, estimate, model=arm5)
+    for load in (load_estimate, load_truth, load_trajectory):
+        with pytest.raises(RecordingError, match=r"est\.mot: a \.mot file is written for "
+                           r"OpenSim and not read back.*\.csv or \.parquet"):
+            load(path)
+    with pytest.raises(ValueError, match=r"rec\.sto: .*write this table as \.csv or \.parquet"):
+        save_recording(str(tmp_path / "rec.sto"), recording)
+    with pytest.raises(ValueError, match=r"pass the model"):
+        save_truth(str(tmp_path / "truth.sto"), estimate)
+    assert not list(tmp_path.glob("*.sto"))
+    assert main(["evaluate", path, "--truth", path]) == 2

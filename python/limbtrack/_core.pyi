@@ -52,6 +52,11 @@ class Model:
         """Human-readable joint descriptions, in chain order."""
 
     @property
+    def opensim_coordinates(self) -> list[str]:
+        """The OpenSim coordinate of each joint, in chain order, which names its column in a
+        ``.mot`` file: the joint's ``opensim_coordinate`` key in the model file, or its name."""
+
+    @property
     def sensor_names(self) -> list[str]:
         """Sensor names in model order, e.g. ``["upperarm", "forearm"]``."""
 

@@ -262,7 +262,7 @@ def _track_file(
                 result.notes.append(note)
             estimate = track(model, recording, algorithm, params, strict=strict)
         result.notes += [f"warning: {w.message}" for w in caught]
-        save_estimate(output, estimate)
+        save_estimate(output, estimate, model=model)
     except OSError as e:
         result.error = f"{e.filename}: {e.strerror}" if e.filename and e.strerror else str(e)
     except ValueError as e:

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from limbtrack._core import Model
-from limbtrack.io import Estimate
+from limbtrack.io import Estimate, angles_of
 from limbtrack.orientation import orientation_errors, sensor_orientation, vertical
 
 __all__ = [
@@ -183,7 +183,7 @@ def evaluate(estimate: Estimate, truth: Estimate, skip: float = 0.0) -> Evaluati
     an optical reference) are left out and counted. Each angle error is wrapped to
     (-pi, pi] before the RMSE, so that an estimate of 179 deg against 181 deg is 2 deg off.
     """
-    ref_q = _angles(truth, estimate.joint_names, "reference", f"the estimate{_from(estimate)}")
+    ref_q = angles_of(truth, estimate.joint_names, "reference", f"the estimate{_from(estimate)}")
     keep, n_missing = _compared_samples(estimate, truth, ref_q, skip)
     est_q, ref_q = estimate.q[keep], ref_q[keep]
     return Evaluation(
@@ -208,8 +208,8 @@ def evaluate_orientation(
     """
     joints = list(model.joint_names)
     whose = f"model {model.name!r}"
-    est_q = _angles(estimate, joints, "estimate", whose)
-    ref_q = _angles(truth, joints, "reference", whose)
+    est_q = angles_of(estimate, joints, "estimate", whose)
+    ref_q = angles_of(truth, joints, "reference", whose)
     keep, n_missing = _compared_samples(estimate, truth, ref_q, skip)
     up = vertical(model)
     errors = [
@@ -229,16 +229,6 @@ def evaluate_orientation(
         skip=float(skip),
         n_missing=n_missing,
     )
-
-
-def _angles(trajectory: Estimate, joints: Sequence[str], what: str, whose: str) -> np.ndarray:
-    """The angles of ``joints`` in ``trajectory``, (N, len(joints))."""
-    missing = [j for j in joints if j not in trajectory.joint_names]
-    if missing:
-        raise ValueError(
-            f"the {what}{_from(trajectory)} lacks the joints {', '.join(missing)} of {whose}"
-        )
-    return trajectory.q[:, [trajectory.joint_names.index(j) for j in joints]]
 
 
 def _compared_samples(

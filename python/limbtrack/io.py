@@ -1,5 +1,6 @@
 """Reading and writing recordings, estimates and ground-truth trajectories as CSV, or as
-Parquet for a path ending in ``.parquet`` (:mod:`limbtrack.formats`, by extension).
+Parquet for a path ending in ``.parquet`` (:mod:`limbtrack.formats`, by extension); estimates
+and truths are also written for OpenSim (``.mot``, ``.sto``).
 
 A recording has one header line and one row per sample::
 
@@ -15,6 +16,7 @@ read and written as CSV.
 
 from __future__ import annotations
 
+import os
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -48,6 +50,7 @@ __all__ = [
     "load_recording",
     "save_recording",
     "load_estimate",
+    "load_trajectory",
     "save_estimate",
     "load_truth",
     "save_truth",
@@ -393,11 +396,15 @@ def _state_columns_from_header(header: Header) -> list[str]:
 
 
 def _load_states(
-    path_or_file: PathOrFile, model: Model | None, with_std: bool, missing: str = "error"
+    path_or_file: PathOrFile, model: Model | None, with_std: bool | None, missing: str = "error"
 ) -> Estimate:
+    """The trajectory in the file, with its standard deviations if ``with_std``, without
+    them if False, and with them if the file has any when None."""
     _check_missing(missing)
-    what = "an estimate" if with_std else "a state trajectory"
+    what = {True: "an estimate", False: "a state trajectory", None: "an estimate or a truth"}[
+        with_std]
     state: list[str] = []
+    has_std = [bool(with_std)]
 
     def select(header: Header) -> list[int]:
         _check_required(header, ["t"], what)
@@ -405,7 +412,9 @@ def _load_states(
             model.state_columns() if model is not None else _state_columns_from_header(header)
         )
         required = ["t", *state]
-        if with_std:
+        if with_std is None:
+            has_std[0] = any(c + STD_SUFFIX in header.names for c in state)
+        if has_std[0]:
             _check_required(header, required, what)
             required += [c + STD_SUFFIX for c in state]
             if not any(c + STD_SUFFIX in header.names for c in state):
@@ -426,7 +435,7 @@ def _load_states(
     t = values[:, 0]
     _check_time(header, t, lines, header.names.index("t"))
     n = len(state)
-    std = values[:, 1 + n :] if with_std else None
+    std = values[:, 1 + n :] if has_std[0] else None
     return Estimate(t, values[:, 1 : 1 + n], std, state, header.source)
 
 
@@ -438,6 +447,13 @@ def load_estimate(path_or_file: PathOrFile, model: Model | None = None) -> Estim
     ignored.
     """
     return _load_states(path_or_file, model, with_std=True)
+
+
+def load_trajectory(path_or_file: PathOrFile, model: Model | None = None) -> Estimate:
+    """Read an estimate or a ground truth: as :func:`load_estimate` when the file has
+    ``<col>_std`` columns (then it needs one per state column), else as :func:`load_truth`
+    (``std`` None)."""
+    return _load_states(path_or_file, model, with_std=None)
 
 
 def load_truth(
@@ -464,21 +480,58 @@ def _write_table(
     format_of(path_or_file).write_table(path_or_file, header, t, *blocks)
 
 
+def _write_states(
+    path_or_file: PathOrFile, trajectory: Estimate, model: Model | None,
+    header: Sequence[str], *blocks: np.ndarray,
+) -> None:
+    """A joint-state trajectory as a table, or its joint angles in a format written from
+    them and the model (OpenSim's ``.mot`` and ``.sto``)."""
+    form = format_of(path_or_file)
+    if not hasattr(form, "write_angles"):
+        _write_table(path_or_file, header, trajectory.t, *blocks)
+        return
+    if model is None:
+        raise ValueError(
+            f"{path_or_file}: a {os.path.splitext(os.fspath(path_or_file))[1]} file is written "
+            "from the model's joints and sensors: pass the model (model=...)"
+        )
+    q = angles_of(trajectory, model.joint_names, "trajectory", f"model {model.name!r}")
+    form.write_angles(path_or_file, trajectory.t, q, model)
+
+
+def angles_of(trajectory: Estimate, joints: Sequence[str], what: str, whose: str) -> np.ndarray:
+    """The angles of ``joints`` in ``trajectory``, (N, len(joints)); a ``ValueError`` naming
+    the ``what`` and ``whose`` joints are missing."""
+    missing = [j for j in joints if j not in trajectory.joint_names]
+    if missing:
+        source = f" ({trajectory.source})" if trajectory.source else ""
+        raise ValueError(f"the {what}{source} lacks the joints {', '.join(missing)} of {whose}")
+    return trajectory.q[:, [trajectory.joint_names.index(j) for j in joints]]
+
+
 def save_recording(path_or_file: PathOrFile, recording: Recording) -> None:
     """Write a recording (CSV; Parquet for a ``.parquet`` path); the values read back bit
     for bit."""
     _write_table(path_or_file, ["t", *recording.columns], recording.t, recording.z)
 
 
-def save_estimate(path_or_file: PathOrFile, estimate: Estimate) -> None:
+def save_estimate(
+    path_or_file: PathOrFile, estimate: Estimate, model: Model | None = None
+) -> None:
     """Write an estimate: ``t``, the state columns, then one ``<col>_std`` each (CSV;
-    Parquet for a ``.parquet`` path)."""
+    Parquet for a ``.parquet`` path).
+
+    A ``.mot`` path gets the joint angles of ``model`` in degrees (OpenSim's motion file), a
+    ``.sto`` path the orientations of its sensors (OpenSense's quaternion table); both need
+    the model, and keep neither the rates nor the standard deviations.
+    """
     if estimate.std is None:
         raise ValueError("this trajectory has no standard deviations; write it with save_truth")
     header = ["t", *estimate.columns, *(c + STD_SUFFIX for c in estimate.columns)]
-    _write_table(path_or_file, header, estimate.t, estimate.mean, estimate.std)
+    _write_states(path_or_file, estimate, model, header, estimate.mean, estimate.std)
 
 
-def save_truth(path_or_file: PathOrFile, truth: Estimate) -> None:
-    """Write a state trajectory: ``t`` and the state columns (any std is left out)."""
-    _write_table(path_or_file, ["t", *truth.columns], truth.t, truth.mean)
+def save_truth(path_or_file: PathOrFile, truth: Estimate, model: Model | None = None) -> None:
+    """Write a state trajectory: ``t`` and the state columns (any std is left out); to a
+    ``.mot`` or ``.sto`` path as :func:`save_estimate` does, with the model."""
+    _write_states(path_or_file, truth, model, ["t", *truth.columns], truth.mean)

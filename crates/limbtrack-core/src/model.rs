@@ -48,6 +48,10 @@ pub struct JointSpec {
     pub range_deg: Option<[f64; 2]>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub jerk: Option<f64>,
+    /// The name of the joint's coordinate in an OpenSim model, which names its column in a
+    /// `.mot` file; default: the joint's name.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub opensim_coordinate: Option<String>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -259,6 +263,24 @@ impl Model {
                 Some([lo, hi]) => Some((lo.to_radians(), hi.to_radians())),
                 None => None,
             };
+            if let Some(coordinate) = &js.opensim_coordinate {
+                // It heads a column of a tab-separated file that OpenSim splits at white space.
+                if coordinate.is_empty() || coordinate.chars().any(char::is_whitespace) || coordinate == "time" {
+                    return Err(Error::Model(format!(
+                        "{whose}: opensim_coordinate {coordinate:?} must be a non-empty name without spaces, other than \"time\""
+                    )));
+                }
+            }
+            let coordinate = js.opensim_coordinate.as_deref().unwrap_or(&js.name);
+            if let Some(other) = spec.joints[..j]
+                .iter()
+                .find(|other| other.opensim_coordinate.as_deref().unwrap_or(&other.name) == coordinate)
+            {
+                return Err(Error::Model(format!(
+                    "{whose}: OpenSim coordinate '{coordinate}' is joint '{}''s too; give each joint its own opensim_coordinate",
+                    other.name
+                )));
+            }
             jerk.push(
                 positive(js.jerk, &format!("{whose}: jerk"))?
                     .or(default_noise.jerk)
@@ -379,6 +401,12 @@ impl Model {
             }
         }
         columns
+    }
+
+    /// The OpenSim coordinate of each joint, in chain order: its `opensim_coordinate`, or its
+    /// name.
+    pub fn opensim_coordinates(&self) -> Vec<String> {
+        self.spec.joints.iter().map(|j| j.opensim_coordinate.clone().unwrap_or_else(|| j.name.clone())).collect()
     }
 
     /// CSV column names of a state: all q, then all dq, then all ddq.

@@ -43,3 +43,17 @@ fn semantic_errors_name_the_joint_or_sensor() {
     let message = Model::builtin("arm7").unwrap_err().to_string();
     assert!(message.contains("arm5"), "{message}");
 }
+
+#[test]
+fn opensim_coordinates_default_to_joint_names_and_must_be_distinct() {
+    let base = Model::builtin("arm5").unwrap().to_toml();
+    assert_eq!(Model::builtin("arm5").unwrap().opensim_coordinates()[0], "q1");
+    let named = base.replacen("name = \"q4\"", "name = \"q4\"\nopensim_coordinate = \"elbow_flexion\"", 1);
+    let model = Model::from_toml(&named).unwrap();
+    assert_eq!(model.opensim_coordinates(), ["q1", "q2", "q3", "elbow_flexion", "q5"]);
+    assert_eq!(Model::from_toml(&model.to_toml()).unwrap(), model);
+    let message = error_of(&base.replacen("name = \"q4\"", "name = \"q4\"\nopensim_coordinate = \"q1\"", 1));
+    assert!(message.contains("joint 'q4'") && message.contains("'q1'"), "{message}");
+    let message = error_of(&base.replacen("name = \"q4\"", "name = \"q4\"\nopensim_coordinate = \"elbow flexion\"", 1));
+    assert!(message.contains("without spaces"), "{message}");
+}

@@ -178,6 +178,11 @@ impl PyModel {
         self.inner.chain.joints.iter().map(|j| j.label.clone()).collect()
     }
 
+    #[getter]
+    fn opensim_coordinates(&self) -> Vec<String> {
+        self.inner.opensim_coordinates()
+    }
+
     #[getter(sensor_names)]
     fn py_sensor_names(&self) -> Vec<String> {
         self.sensor_names()

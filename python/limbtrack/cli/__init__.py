@@ -20,6 +20,7 @@ examples:
   limbtrack simulate --duration 30 -o rec.csv --truth truth.csv
   limbtrack track rec.csv -o est.csv
   limbtrack evaluate est.csv --truth truth.csv --skip 5
+  limbtrack track rec.csv -o est.mot
   limbtrack simulate --seed 3 | limbtrack track - > est.csv
   limbtrack track rec.csv --schedule forearm,upperarm,forearm --reapply replace
   limbtrack models show arm5 > my_arm.toml
@@ -29,7 +30,9 @@ examples:
 Recordings are CSV files with a header 't,<sensor>_<gyr|acc|mag>_<x|y|z>,...' and one row
 per sample; estimates have 't', the joint states q, dq, ddq (rad, rad/s, rad/s^2) and their
 standard deviations '<column>_std'. '-' reads standard input or writes standard output. A
-file name ending in .parquet is read or written as Parquet, with the same columns.
+file name ending in .parquet is read or written as Parquet, with the same columns. An
+estimate or a truth written to .mot is OpenSim's motion file of the joint angles (degrees),
+to .sto OpenSense's table of the sensors' orientations (quaternions).
 Run 'limbtrack COMMAND --help' for the options of a command.
 """
 

@@ -56,24 +56,28 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
                      help="joint angles held in the static scenario, rad")
     sim.add_argument("-o", "--output", default="-", metavar="REC.csv",
                      help="where to write the recording (default: standard output)")
-    sim.add_argument("--truth", metavar="TRUTH.csv", help="where to write the true joint state")
+    sim.add_argument("--truth", metavar="TRUTH.csv",
+                     help="where to write the true joint state (as track's -o: CSV, .parquet, "
+                     "or for OpenSim .mot or .sto)")
     sim.set_defaults(run=_simulate)
 
 
 def _simulate(args: argparse.Namespace) -> int:
     from limbtrack.io import save_recording, save_truth
+    from limbtrack.model import load_model
     from limbtrack.simulation import simulate
 
     check_output(args.output)
     check_output(args.truth, args.output, clash="the recording (-o) and its --truth would "
                   "overwrite each other; give them different names")
+    model = load_model(args.model)
     recording, truth = simulate(
-        args.model, args.scenario, args.duration, args.rate, args.seed,
+        model, args.scenario, args.duration, args.rate, args.seed,
         time_jitter=args.time_jitter, bandwidth=args.bandwidth, gamma=args.gamma,
         gyr_noise=args.gyr_noise, acc_noise=args.acc_noise, mag_noise=args.mag_noise,
         gyr_bias=args.gyr_bias, pose=args.pose,
     )
     if args.truth:
-        save_truth(args.truth, truth)
+        save_truth(args.truth, truth, model=model)
     save_recording(args.output, recording)
     return 0

@@ -78,6 +78,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "the recording, with a line per file; a file that fails is reported and the others "
         "go on, and the exit status is then 2."),
         epilog="examples:\n  limbtrack track rec.csv -o est.csv\n"
+        "  limbtrack track rec.csv -o est.mot\n"
         "  limbtrack track rec.csv --algorithm ukf --acc-noise 0.5 -o est.csv\n"
         "  limbtrack track rec.csv --schedule forearm,upperarm,forearm --reapply add\n"
         "  limbtrack track rec.csv --missing skip --no-mag --noise forearm.acc=0.5\n"
@@ -154,7 +155,9 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
                      "follows what its magnetometer reads at the tracked posture, s "
                      "(default 10; inf keeps the start's)")
     trk.add_argument("-o", "--output", metavar="EST.csv|DIR",
-                     help="where to write the estimate (default: standard output); for "
+                     help="where to write the estimate (default: standard output): CSV, or "
+                     "by the extension Parquet (.parquet), OpenSim's joint angles in degrees "
+                     "(.mot) or OpenSense's sensor orientations (.sto); for "
                      "several recordings, the folder for their estimates (created if needed; "
                      "default: beside each recording)")
     trk.add_argument("--suffix", metavar="SUFFIX",
@@ -226,7 +229,7 @@ def _track(args: argparse.Namespace) -> int:
     # The readings' memory goes back before the estimate is written: an hour's recording is
     # a fifth of the peak.
     del recording
-    save_estimate(args.output or "-", estimate)
+    save_estimate(args.output or "-", estimate, model=model)
     return 0
 
 

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["BLOCK_ROWS", "Header", "RecordingError", "bad_value", "check_names", "from_arrow",
-           "row_blocks", "to_arrow"]
+__all__ = ["BLOCK_ROWS", "Header", "RecordingError", "bad_value", "check_names", "float_arrays",
+           "from_arrow", "row_blocks", "to_arrow"]
 
 #: Rows converted or written at a time: a long recording never sits in memory as text or as
 #: Python floats (an hour's estimate, 360,000 rows, would take some 360 MB as floats).
@@ -129,13 +129,19 @@ def row_blocks(t: np.ndarray, blocks: tuple[np.ndarray, ...], size: int) -> Iter
 # installed, most of a second of every command; these go through the buffers instead.
 
 
+def float_arrays(block: np.ndarray) -> list:  # type: ignore[type-arg]
+    """The columns of a float block as pyarrow arrays."""
+    import pyarrow as pa
+
+    columns = [np.ascontiguousarray(block[:, j], dtype=np.float64) for j in range(block.shape[1])]
+    return [pa.Array.from_buffers(pa.float64(), len(c), [None, pa.py_buffer(c)]) for c in columns]
+
+
 def to_arrow(block: np.ndarray, names: Sequence[str]):  # type: ignore[no-untyped-def]
     """The columns of a float block as a pyarrow table."""
     import pyarrow as pa
 
-    columns = [np.ascontiguousarray(block[:, j], dtype=np.float64) for j in range(block.shape[1])]
-    arrays = [pa.Array.from_buffers(pa.float64(), len(c), [None, pa.py_buffer(c)]) for c in columns]
-    return pa.Table.from_arrays(arrays, names=list(names))
+    return pa.Table.from_arrays(float_arrays(block), names=list(names))
 
 
 def from_arrow(columns: Sequence) -> np.ndarray:  # type: ignore[type-arg]
