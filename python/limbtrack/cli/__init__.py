@@ -1,5 +1,5 @@
-"""The ``limbtrack`` command, one module per command group: simulate, track, evaluate, models,
-experiment, calibrate, benchmark."""
+"""The ``limbtrack`` command, one module per command group: simulate, track, evaluate, angles,
+models, experiment, calibrate, benchmark."""
 
 from __future__ import annotations
 
@@ -10,7 +10,16 @@ import sys
 import warnings
 from collections.abc import Sequence
 
-from limbtrack.cli import benchmark, calibrate, evaluate, experiment, models, simulate, track
+from limbtrack.cli import (
+    angles,
+    benchmark,
+    calibrate,
+    evaluate,
+    experiment,
+    models,
+    simulate,
+    track,
+)
 from limbtrack.cli.common import Formatter, UsageError, wrap
 
 __all__ = ["main", "build_parser"]
@@ -21,6 +30,7 @@ examples:
   limbtrack track rec.csv -o est.csv
   limbtrack evaluate est.csv --truth truth.csv --skip 5
   limbtrack track rec.csv -o est.mot
+  limbtrack angles est.csv --convention isb -o angles.csv
   limbtrack simulate --seed 3 | limbtrack track - > est.csv
   limbtrack track rec.csv --schedule forearm,upperarm,forearm --reapply replace
   limbtrack models show arm5 > my_arm.toml
@@ -56,7 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"limbtrack {_version()}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for group in (simulate, track, evaluate, models, experiment, calibrate, benchmark):
+    for group in (simulate, track, evaluate, angles, models, experiment, calibrate, benchmark):
         group.add_parser(commands)
     return parser
 

@@ -1,0 +1,49 @@
+"""``limbtrack angles``: an estimate's or a truth's joint angles as clinical angles."""
+
+from __future__ import annotations
+
+import argparse
+
+from limbtrack.cli.common import add_model, check_output, command
+
+
+def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Register ``angles``."""
+    ang = command(
+        commands,
+        "angles",
+        help="convert joint angles into clinical angles (ISB)",
+        description=("Convert the joint angles of an estimate or a ground truth into the ISB "
+        "recommendation (Wu et al. 2005), in degrees: humerothoracic Y-X-Y plane of "
+        "elevation, elevation (from the downward vertical) and axial rotation, elbow "
+        "flexion and forearm pronation, the model's base frame standing in for the thorax. "
+        "An estimate's standard deviations are propagated by the unscented transform into "
+        "'<angle>_std' columns, its joint angles' errors taken as independent. The model "
+        "must be a chain whose segments the conversion knows (arm5's)."),
+        epilog="examples:\n  limbtrack angles est.csv --convention isb -o est.isb.csv\n"
+        "  limbtrack angles truth.csv -o truth.isb.csv",
+    )
+    ang.add_argument("trajectory", metavar="FILE",
+                     help="estimate or ground truth (.csv or .parquet; '-' for stdin)")
+    add_model(ang)
+    ang.add_argument("--convention", choices=["isb"], default="isb",
+                     help="the angles to give (default: isb)")
+    ang.add_argument("-o", "--output", default="-", metavar="OUT.csv",
+                     help="where to write the angles, CSV or .parquet (default: standard "
+                     "output)")
+    ang.set_defaults(run=_angles)
+
+
+def _angles(args: argparse.Namespace) -> int:
+    from limbtrack.clinical import clinical_angles, isb_chain, save_angles
+    from limbtrack.io import load_trajectory
+    from limbtrack.model import load_model
+
+    check_output(args.output, args.trajectory, clash="the angles would replace the file they "
+                 "are converted from; choose another output name")
+    model = load_model(args.model)
+    # Before the file is read: a model the conversion does not know fails any file.
+    isb_chain(model)
+    trajectory = load_trajectory(args.trajectory, model)
+    save_angles(args.output, clinical_angles(model, trajectory, args.convention))
+    return 0
