@@ -161,3 +161,7 @@ def test_truths_and_the_command_line_write_them_by_extension(tmp_path, model):
     assert list(table.getColumnLabels())[3] == "arm_flex_r" and table.getNumRows() == 100
     assert main(["track", rec, "--model", str(model_file), "-o", sto]) == 0
     assert opensim.TimeSeriesTableQuaternion(sto).getNumRows() == 100
+    # A batch's workers write each estimate with the model too.
+    assert main(["track", rec, "--model", str(model_file), "--suffix", ".mot", "--jobs", "1"]) == 0
+    assert list(opensim.TimeSeriesTable(str(tmp_path / "rec.mot")).getColumnLabels())[0] == (
+        "shoulder_flex_r")
