@@ -26,6 +26,22 @@ def test_toml_file_round_trip(tmp_path):
     assert load_model(str(path)).measurement_columns() == model.measurement_columns()
 
 
+def test_opensim_coordinates_name_the_joints_in_opensim(tmp_path):
+    text = Model.builtin("arm5").to_toml()
+    assert Model.builtin("arm5").opensim_coordinates == ["q1", "q2", "q3", "q4", "q5"]
+    path = tmp_path / "arm.toml"
+    named = 'name = "q4"\nopensim_coordinate = "arm_flex_r"\n'
+    path.write_text(text.replace('name = "q4"\n', named))
+    model = load_model(path)
+    assert model.opensim_coordinates == ["q1", "q2", "q3", "arm_flex_r", "q5"]
+    # Named in the state columns as before: the key names the .mot column only.
+    assert model.joint_names == ["q1", "q2", "q3", "q4", "q5"]
+    assert Model.from_toml(model.to_toml()).opensim_coordinates == model.opensim_coordinates
+    path.write_text(text.replace('name = "q4"\n', 'name = "q4"\nopensim_coordinate = "time"\n'))
+    with pytest.raises(ValueError, match=rf"{path}: joint 'q4': opensim_coordinate \"time\""):
+        load_model(path)
+
+
 def test_malformed_toml_names_the_file_and_position(tmp_path):
     path = tmp_path / "model.toml"
     path.write_text(Model.builtin("arm5").to_toml() + "\n[[[oops\n")

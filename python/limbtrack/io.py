@@ -492,7 +492,7 @@ def _write_states(
         return
     if model is None:
         raise ValueError(
-            f"{path_or_file}: a {os.path.splitext(os.fspath(path_or_file))[1]} file is written "
+            f"{path_or_file}: a {os.path.splitext(str(path_or_file))[1]} file is written "
             "from the model's joints and sensors: pass the model (model=...)"
         )
     q = angles_of(trajectory, model.joint_names, "trajectory", f"model {model.name!r}")
