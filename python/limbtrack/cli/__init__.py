@@ -1,5 +1,5 @@
-"""The ``limbtrack`` command, one module per command group: simulate, track, evaluate, models,
-experiment, calibrate, benchmark."""
+"""The ``limbtrack`` command, one module per command group: simulate, track, evaluate, angles,
+models, experiment, calibrate, benchmark."""
 
 from __future__ import annotations
 
@@ -10,7 +10,16 @@ import sys
 import warnings
 from collections.abc import Sequence
 
-from limbtrack.cli import benchmark, calibrate, evaluate, experiment, models, simulate, track
+from limbtrack.cli import (
+    angles,
+    benchmark,
+    calibrate,
+    evaluate,
+    experiment,
+    models,
+    simulate,
+    track,
+)
 from limbtrack.cli.common import Formatter, UsageError, wrap
 
 __all__ = ["main", "build_parser"]
@@ -20,6 +29,8 @@ examples:
   limbtrack simulate --duration 30 -o rec.csv --truth truth.csv
   limbtrack track rec.csv -o est.csv
   limbtrack evaluate est.csv --truth truth.csv --skip 5
+  limbtrack track rec.csv -o est.mot
+  limbtrack angles est.csv --convention isb -o angles.csv
   limbtrack simulate --seed 3 | limbtrack track - > est.csv
   limbtrack track rec.csv --schedule forearm,upperarm,forearm --reapply replace
   limbtrack models show arm5 > my_arm.toml
@@ -29,7 +40,9 @@ examples:
 Recordings are CSV files with a header 't,<sensor>_<gyr|acc|mag>_<x|y|z>,...' and one row
 per sample; estimates have 't', the joint states q, dq, ddq (rad, rad/s, rad/s^2) and their
 standard deviations '<column>_std'. '-' reads standard input or writes standard output. A
-file name ending in .parquet is read or written as Parquet, with the same columns.
+file name ending in .parquet is read or written as Parquet, with the same columns. An
+estimate or a truth written to .mot is OpenSim's motion file of the joint angles (degrees),
+to .sto OpenSense's table of the sensors' orientations (quaternions).
 Run 'limbtrack COMMAND --help' for the options of a command.
 """
 
@@ -53,7 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"limbtrack {_version()}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for group in (simulate, track, evaluate, models, experiment, calibrate, benchmark):
+    for group in (simulate, track, evaluate, angles, models, experiment, calibrate, benchmark):
         group.add_parser(commands)
     return parser
 
