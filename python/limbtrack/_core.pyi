@@ -192,3 +192,6 @@ def simulate(
 ALGORITHMS: list[str]
 #: Names accepted as ``simulate(model, scenario)``.
 SCENARIOS: list[str]
+#: Length of the start whose readings ``init="samples"`` fits the initial posture to, s, when
+#: ``init_window`` is not given.
+DEFAULT_INIT_WINDOW: float

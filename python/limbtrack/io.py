@@ -330,6 +330,17 @@ def _check_missing(missing: str) -> None:
         raise ValueError(f"missing must be one of {', '.join(_MISSING)}, not {missing!r}")
 
 
+def measurement_indices(header: Header, model: Model) -> tuple[list[int], list[str]]:
+    """The positions in ``header`` of ``t`` and of the model's measurement columns (in
+    ``model.measurement_columns()`` order), and the columns of the model's sensors in
+    channels it does not use; any other column, or one missing, is a
+    :class:`RecordingError` saying which and how to fix it. For tables that are not files,
+    such as the channels of a stream."""
+    unused: list[str] = []
+    indices = _check_measurement_header(header, model, list(model.measurement_columns()), unused)
+    return indices, unused
+
+
 def _check_measurement_header(
     header: Header, model: Model, wanted: list[str], unused: list[str]
 ) -> list[int]:

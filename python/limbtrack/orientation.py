@@ -1,5 +1,5 @@
-"""Orientations: quaternion arithmetic, forward kinematics of a model's chain, and the earth
-frame a model's base frame is tied to.
+"""Orientations: quaternion arithmetic, forward kinematics of a model's chain (its frames'
+rotations and origins), and the earth frame a model's base frame is tied to.
 
 Quaternions are [w, x, y, z] arrays of shape (4,) or (N, 4); ``a_from_b`` rotates vectors
 given in frame b into frame a, so products read right to left:
@@ -8,13 +8,21 @@ given in frame b into frame a, so products read right to left:
 
 from __future__ import annotations
 
+import functools
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from limbtrack._core import Model
 from limbtrack.spec import model_spec
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
 
 __all__ = [
     "quat_mul",
@@ -26,6 +34,11 @@ __all__ = [
     "quat_angle",
     "rotate",
     "sensor_orientation",
+    "sensor_pose",
+    "sensor_poses",
+    "sensor_positions",
+    "frame_parents",
+    "frame_poses",
     "frame_rotations",
     "joint_axis",
     "earth_from_base",
@@ -185,30 +198,54 @@ def _dh_rotation(theta: np.ndarray, alpha: float) -> np.ndarray:
     )
 
 
-def frame_rotations(model: Model, q: np.ndarray) -> dict[str, np.ndarray]:
-    """``base_from_frame`` rotation matrices (N, 3, 3) of every frame of the chain ("base" and
-    one per joint, by joint name) at joint angles ``q`` (N, n), by forward kinematics (standard
-    DH, ``Rz(q + offset) Tz(d) Tx(a) Rx(alpha)``)."""
-    spec = model_spec(model)
+def frame_poses(model: Model, q: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """``base_from_frame`` rotation matrices (N, 3, 3) and origins (N, 3), m, in the base
+    frame, of every frame of the chain ("base" and one per joint, by joint name) at joint
+    angles ``q`` (N, n), by forward kinematics (standard DH,
+    ``Rz(q + offset) Tz(d) Tx(a) Rx(alpha)``)."""
     q = np.atleast_2d(np.asarray(q, dtype=np.float64))
-    joints = spec["joint"]
+    joints = _chain_spec(model)["joint"]
     if q.shape[1] != len(joints):
         raise ValueError(
             f"model {model.name!r} has {len(joints)} joints, got joint angles of shape {q.shape}"
         )
-    frames: dict[str, np.ndarray] = {"base": np.broadcast_to(np.eye(3), (len(q), 3, 3))}
+    frames: dict[str, tuple[np.ndarray, np.ndarray]] = {
+        "base": (np.broadcast_to(np.eye(3), (len(q), 3, 3)), np.zeros((len(q), 3)))
+    }
     previous = "base"
     for k, joint in enumerate(joints):
-        parent = joint.get("parent", previous)
+        rotation, origin = frames[joint.get("parent", previous)]
         theta = q[:, k] + np.radians(joint.get("offset_deg", 0.0))
         link = _dh_rotation(theta, np.radians(joint.get("alpha_deg", 0.0)))
-        frames[joint["name"]] = frames[parent] @ link
+        # The child's origin: d along the parent's z, then a along the child's x.
+        offset = joint.get("d", 0.0) * rotation[:, :, 2] + joint.get("a", 0.0) * (
+            np.cos(theta)[:, None] * rotation[:, :, 0] + np.sin(theta)[:, None] * rotation[:, :, 1]
+        )
+        frames[joint["name"]] = (rotation @ link, origin + offset)
         previous = joint["name"]
     return frames
 
 
+def frame_rotations(model: Model, q: np.ndarray) -> dict[str, np.ndarray]:
+    """``base_from_frame`` rotation matrices (N, 3, 3) of every frame of the chain ("base" and
+    one per joint, by joint name) at joint angles ``q`` (N, n): the rotations of
+    :func:`frame_poses`."""
+    return {name: rotation for name, (rotation, _) in frame_poses(model, q).items()}
+
+
+def _chain_spec(model: Model) -> dict[str, Any]:
+    """The model's document, parsed once per model text: forward kinematics runs per block
+    of a live stream, and parsing the TOML would cost more than the kinematics. Read only."""
+    return _parsed(model.to_toml())
+
+
+@functools.lru_cache(maxsize=8)
+def _parsed(toml: str) -> dict[str, Any]:
+    return tomllib.loads(toml)
+
+
 def _sensor_entry(model: Model, sensor: str | None) -> dict:  # type: ignore[type-arg]
-    sensors = {s["name"]: s for s in model_spec(model)["sensor"]}
+    sensors = {s["name"]: s for s in _chain_spec(model)["sensor"]}
     if sensor is None:
         if len(sensors) != 1:
             raise ValueError(
@@ -227,10 +264,50 @@ def sensor_orientation(model: Model, q: np.ndarray, sensor: str | None = None) -
     kinematics of the chain and the sensor's mounting rotation. ``sensor`` defaults to the
     model's only sensor.
     """
-    entry = _sensor_entry(model, sensor)
-    base_from_frame = frame_rotations(model, q)[entry["frame"]]
-    frame_from_sensor = quat_to_matrix(np.asarray(entry.get("rotation", [1.0, 0.0, 0.0, 0.0])))
-    return quat_from_matrix(base_from_frame @ frame_from_sensor)
+    return sensor_pose(model, q, sensor)[1]
+
+
+def sensor_pose(
+    model: Model, q: np.ndarray, sensor: str | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The sensor's origin in the base frame (N, 3), m, and its ``base_from_sensor``
+    quaternions (N, 4) at joint angles ``q`` (N, n); ``sensor`` defaults to the model's only
+    sensor."""
+    return sensor_poses(model, q)[_sensor_entry(model, sensor)["name"]]
+
+
+def sensor_poses(model: Model, q: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """:func:`sensor_pose` of every sensor, by name, from one pass of forward kinematics."""
+    frames = frame_poses(model, q)
+    poses = {}
+    for entry in _chain_spec(model)["sensor"]:
+        base_from_frame = frames[entry["frame"]][0]
+        frame_from_sensor = quat_to_matrix(np.asarray(entry.get("rotation", [1.0, 0, 0, 0])))
+        poses[entry["name"]] = (_sensor_origin(entry, frames),
+                                quat_from_matrix(base_from_frame @ frame_from_sensor))
+    return poses
+
+
+def sensor_positions(model: Model, q: np.ndarray) -> dict[str, np.ndarray]:
+    """The origins of :func:`sensor_poses` alone, (N, 3) per sensor, m."""
+    frames = frame_poses(model, q)
+    return {entry["name"]: _sensor_origin(entry, frames)
+            for entry in _chain_spec(model)["sensor"]}
+
+
+def _sensor_origin(entry: dict[str, Any],
+                   frames: dict[str, tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+    base_from_frame, origin = frames[entry["frame"]]
+    return origin + base_from_frame @ np.asarray(entry.get("position", [0.0, 0.0, 0.0]))
+
+
+def frame_parents(model: Model) -> dict[str, str]:
+    """The frame each joint's frame hangs from, by joint name ("base" for the root)."""
+    parents, previous = {}, "base"
+    for joint in _chain_spec(model)["joint"]:
+        parents[joint["name"]] = joint.get("parent", previous)
+        previous = joint["name"]
+    return parents
 
 
 def joint_axis(model: Model, joint: str, sensor: str, q: np.ndarray) -> np.ndarray:

@@ -22,6 +22,7 @@ __all__ = [
     "open_input",
     "open_seekable_input",
     "open_output",
+    "output_path",
     "file_identity",
     "same_file",
     "stdout_stream",
@@ -137,11 +138,7 @@ def open_output(path_or_file: PathOrFile, binary: bool = False) -> Iterator[IO[A
     """A text stream for writing a CSV file, or with ``binary`` a binary one (for a path).
 
     ``"-"`` writes to standard output and an open file is written as is. A path is written
-    to a temporary file in the same directory that replaces the path only once everything
-    has been written, so a failure leaves any existing file untouched and no partial file.
-    A symbolic link is followed: the file it points to is replaced, and the link kept. What
-    is not a regular file (``/dev/null``, a named pipe) is written in place, as a shell's
-    ``>`` would: replacing it would turn a device into a plain file.
+    as :func:`output_path` says: whole or not at all.
     """
     if isinstance(path_or_file, str) and path_or_file == "-":
         stream = stdout_stream()
@@ -151,39 +148,51 @@ def open_output(path_or_file: PathOrFile, binary: bool = False) -> Iterator[IO[A
     if not isinstance(path_or_file, (str, os.PathLike)):
         yield path_or_file
         return
-    path = os.path.realpath(path_or_file)
-    directory = os.path.dirname(path)
+    with output_path(path_or_file) as path, _opened(path, binary) as f:
+        yield f
+
+
+@contextlib.contextmanager
+def output_path(path: str | os.PathLike[str]) -> Iterator[str]:
+    """Where to write the file ``path`` for a writer that takes a path (rerun's ``save``):
+    a temporary file in the same directory that replaces ``path`` only once the block has
+    ended without an exception, so a failure leaves any existing file untouched and no
+    partial file. A symbolic link is followed: the file it points to is replaced, and the
+    link kept. What is not a regular file (``/dev/null``, a named pipe) is written in place,
+    as a shell's ``>`` would: replacing it would turn a device into a plain file.
+    """
+    target = os.path.realpath(path)
+    directory = os.path.dirname(target)
     try:
-        status = os.stat(path)
+        status = os.stat(target)
     except FileNotFoundError:
         mode = _default_mode()
     else:
         if stat.S_ISDIR(status.st_mode):
-            raise IsADirectoryError(errno.EISDIR, "Is a directory", os.fspath(path_or_file))
+            raise IsADirectoryError(errno.EISDIR, "Is a directory", os.fspath(path))
         if not stat.S_ISREG(status.st_mode):
-            with _opened(path, binary) as f:
-                yield f
+            yield target
             return
         mode = stat.S_IMODE(status.st_mode)
     try:
         fd, tmp = tempfile.mkstemp(
-            dir=directory, prefix=f".{os.path.basename(path)}.", suffix=".tmp"
+            dir=directory, prefix=f".{os.path.basename(target)}.", suffix=".tmp"
         )
     except OSError as e:
-        raise type(e)(e.errno, e.strerror, os.fspath(path_or_file)) from None
+        raise type(e)(e.errno, e.strerror, os.fspath(path)) from None
+    os.close(fd)
     try:
-        with _opened(fd, binary) as f:
-            yield f
+        yield tmp
         os.chmod(tmp, mode)
-        os.replace(tmp, path)
+        os.replace(tmp, target)
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
 
 
-def _opened(file: str | int, binary: bool) -> IO[Any]:
-    """``file`` (a path or a descriptor) opened for writing."""
+def _opened(file: str, binary: bool) -> IO[Any]:
+    """``file`` opened for writing."""
     return open(file, "wb") if binary else open(file, "w", newline="", encoding="utf-8")
 
 

@@ -815,5 +815,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add("ALGORITHMS", limbtrack_core::estimators::ALGORITHMS.to_vec())?;
     m.add("SCENARIOS", limbtrack_core::simulate::SCENARIOS.to_vec())?;
+    m.add("DEFAULT_INIT_WINDOW", DEFAULT_INIT_WINDOW)?;
     Ok(())
 }

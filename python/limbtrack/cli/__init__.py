@@ -1,5 +1,5 @@
 """The ``limbtrack`` command, one module per command group: simulate, track, evaluate, models,
-experiment, calibrate, benchmark."""
+experiment, calibrate, benchmark, live, replay, view."""
 
 from __future__ import annotations
 
@@ -10,7 +10,18 @@ import sys
 import warnings
 from collections.abc import Sequence
 
-from limbtrack.cli import benchmark, calibrate, evaluate, experiment, models, simulate, track
+from limbtrack.cli import (
+    benchmark,
+    calibrate,
+    evaluate,
+    experiment,
+    live,
+    models,
+    replay,
+    simulate,
+    track,
+    view,
+)
 from limbtrack.cli.common import Formatter, UsageError, wrap
 
 __all__ = ["main", "build_parser"]
@@ -25,6 +36,8 @@ examples:
   limbtrack models show arm5 > my_arm.toml
   limbtrack track rec.csv --model my_arm.toml -o est.csv
   limbtrack experiment synthetic --figures figures
+  limbtrack view est.csv --truth truth.csv --save est.rrd
+  limbtrack replay rec.csv --lsl imu & limbtrack live --lsl-in imu --lsl-out arm
 
 Recordings are CSV files with a header 't,<sensor>_<gyr|acc|mag>_<x|y|z>,...' and one row
 per sample; estimates have 't', the joint states q, dq, ddq (rad, rad/s, rad/s^2) and their
@@ -53,7 +66,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"limbtrack {_version()}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for group in (simulate, track, evaluate, models, experiment, calibrate, benchmark):
+    for group in (simulate, track, evaluate, models, experiment, calibrate, benchmark, live,
+                  replay, view):
         group.add_parser(commands)
     return parser
 

@@ -89,70 +89,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
     trk.add_argument("recordings", nargs="+", metavar="REC.csv",
                      help="recording to track ('-' for stdin), or several, or folders of them")
     add_model(trk)
-    trk.add_argument(
-        "--algorithm", choices=["ukf", "s2s1", "s2s1s2", "s2s1s2-replace", "schedule"],
-        help="estimator (default: s2s1s2, or schedule when --schedule is given)",
-    )
-    trk.add_argument("--schedule", type=names, metavar="SENSOR,...",
-                     help="sensors to update with in turn at each sample, e.g. "
-                     "forearm,upperarm,forearm")
-    trk.add_argument("--reapply", choices=["add", "replace"],
-                     help="a sensor met again in the schedule adds its information once more "
-                     "or replaces its earlier update")
-    trk.add_argument("--init", choices=["samples", "zero"],
-                     help="start from the first samples or from the zero pose")
-    trk.add_argument("--init-window", type=positive, metavar="S",
-                     help="length of the start used by --init samples, s")
-    trk.add_argument("--init-state", type=numbers, metavar="Q1,...,QN",
-                     help="start from these joint angles, rad, at rest (dq = ddq = 0), in "
-                     "place of --init")
-    trk.add_argument("--init-std", type=_init_std, metavar="q=STD,dq=STD,ddq=STD,bias=STD",
-                     help="standard deviations of the starting state: joint angle, velocity "
-                     "and acceleration (rad, rad/s, rad/s^2; the three together) and "
-                     "gyroscope bias (rad/s); either group alone")
-    trk.add_argument("--process-noise", type=one_or_list(positive), metavar="PSD[,...]",
-                     help="white-jerk spectral density driving the joints, rad^2/s^5: one "
-                     "for all joints or one per joint")
-    trk.add_argument("--gyr-noise", type=positive, metavar="STD",
-                     help="gyroscope noise std, rad/s")
-    trk.add_argument("--acc-noise", type=positive, metavar="STD",
-                     help="accelerometer noise std, m/s^2")
-    trk.add_argument("--mag-noise", type=positive, metavar="STD",
-                     help="magnetometer noise std (unit-free)")
-    trk.add_argument("--noise", type=_sensor_noise, action="append", default=[],
-                     metavar="SENSOR.CHANNEL=STD",
-                     help="noise std of one sensor's channel (gyr, acc or mag), over "
-                     "--gyr/acc/mag-noise, e.g. forearm.mag=0.5; repeatable")
-    trk.add_argument("--ignore", type=names, action="extend", metavar="SENSOR_CHANNEL,...",
-                     help="track without these channels, e.g. forearm_mag,upperarm_acc: their "
-                     "columns are left out of the recording, with a warning")
-    trk.add_argument("--no-acc", action="store_true",
-                     help="track without any accelerometer (as --ignore of each)")
-    trk.add_argument("--no-mag", action="store_true",
-                     help="track without any magnetometer (as --ignore of each)")
-    trk.add_argument("--missing", choices=["error", "skip"], default="error",
-                     help="an empty or NaN reading is an error (default), or its channel "
-                     "(3 axes) is left out of that sample's update (skip); the number of "
-                     "readings left out is reported")
-    trk.add_argument("--gate", type=probability, metavar="P",
-                     help="leave out an accelerometer or magnetometer reading whose innovation "
-                     "fails a chi-square test passed by a consistent reading with probability P "
-                     "(e.g. 0.9999); default: every reading is used")
-    trk.add_argument("--gyr-bias-walk", type=float, metavar="RATE",
-                     help="random walk of the gyroscope bias estimated per sensor, "
-                     "rad/s/sqrt(s) (default 1e-4); 0: no bias states, as in the paper")
-    trk.add_argument("--latency", type=float, metavar="S",
-                     help="how long the readings lag the motion, s (sensor filtering, clock "
-                     "offset): estimates are predicted this far ahead; default 0")
-    trk.add_argument("--magnetometer", choices=["vector", "heading"],
-                     help="read magnetometers as the model's field vector (default) or as a "
-                     "heading only, in each sensor's own field measured at the start, with "
-                     "readings of implausible strength or dip left out as disturbances: a "
-                     "disturbed or uneven field can then turn the chain but not tilt it")
-    trk.add_argument("--field-time-constant", type=positive_or_inf, metavar="S",
-                     help="with --magnetometer heading: how fast each sensor's own field "
-                     "follows what its magnetometer reads at the tracked posture, s "
-                     "(default 10; inf keeps the start's)")
+    add_tracker_options(trk)
     trk.add_argument("-o", "--output", metavar="EST.csv|DIR",
                      help="where to write the estimate (default: standard output); for "
                      "several recordings, the folder for their estimates (created if needed; "
@@ -170,16 +107,106 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
     trk.set_defaults(run=_track)
 
 
+def add_tracker_options(parser: argparse.ArgumentParser) -> None:
+    """The tracker's options, which ``track`` and ``live`` share (read by
+    :func:`tracker_settings`)."""
+    parser.add_argument(
+        "--algorithm", choices=["ukf", "s2s1", "s2s1s2", "s2s1s2-replace", "schedule"],
+        help="estimator (default: s2s1s2, or schedule when --schedule is given)",
+    )
+    parser.add_argument("--schedule", type=names, metavar="SENSOR,...",
+                     help="sensors to update with in turn at each sample, e.g. "
+                     "forearm,upperarm,forearm")
+    parser.add_argument("--reapply", choices=["add", "replace"],
+                     help="a sensor met again in the schedule adds its information once more "
+                     "or replaces its earlier update")
+    parser.add_argument("--init", choices=["samples", "zero"],
+                     help="start from the first samples or from the zero pose")
+    parser.add_argument("--init-window", type=positive, metavar="S",
+                     help="length of the start used by --init samples, s")
+    parser.add_argument("--init-state", type=numbers, metavar="Q1,...,QN",
+                     help="start from these joint angles, rad, at rest (dq = ddq = 0), in "
+                     "place of --init")
+    parser.add_argument("--init-std", type=_init_std, metavar="q=STD,dq=STD,ddq=STD,bias=STD",
+                     help="standard deviations of the starting state: joint angle, velocity "
+                     "and acceleration (rad, rad/s, rad/s^2; the three together) and "
+                     "gyroscope bias (rad/s); either group alone")
+    parser.add_argument("--process-noise", type=one_or_list(positive), metavar="PSD[,...]",
+                     help="white-jerk spectral density driving the joints, rad^2/s^5: one "
+                     "for all joints or one per joint")
+    parser.add_argument("--gyr-noise", type=positive, metavar="STD",
+                     help="gyroscope noise std, rad/s")
+    parser.add_argument("--acc-noise", type=positive, metavar="STD",
+                     help="accelerometer noise std, m/s^2")
+    parser.add_argument("--mag-noise", type=positive, metavar="STD",
+                     help="magnetometer noise std (unit-free)")
+    parser.add_argument("--noise", type=_sensor_noise, action="append", default=[],
+                     metavar="SENSOR.CHANNEL=STD",
+                     help="noise std of one sensor's channel (gyr, acc or mag), over "
+                     "--gyr/acc/mag-noise, e.g. forearm.mag=0.5; repeatable")
+    parser.add_argument("--ignore", type=names, action="extend", metavar="SENSOR_CHANNEL,...",
+                     help="track without these channels, e.g. forearm_mag,upperarm_acc: their "
+                     "columns are left out of the recording, with a warning")
+    parser.add_argument("--no-acc", action="store_true",
+                     help="track without any accelerometer (as --ignore of each)")
+    parser.add_argument("--no-mag", action="store_true",
+                     help="track without any magnetometer (as --ignore of each)")
+    parser.add_argument("--missing", choices=["error", "skip"], default="error",
+                     help="an empty or NaN reading is an error (default), or its channel "
+                     "(3 axes) is left out of that sample's update (skip); track reports the "
+                     "number of readings left out")
+    parser.add_argument("--gate", type=probability, metavar="P",
+                     help="leave out an accelerometer or magnetometer reading whose innovation "
+                     "fails a chi-square test passed by a consistent reading with probability P "
+                     "(e.g. 0.9999); default: every reading is used")
+    parser.add_argument("--gyr-bias-walk", type=float, metavar="RATE",
+                     help="random walk of the gyroscope bias estimated per sensor, "
+                     "rad/s/sqrt(s) (default 1e-4); 0: no bias states, as in the paper")
+    parser.add_argument("--latency", type=float, metavar="S",
+                     help="how long the readings lag the motion, s (sensor filtering, clock "
+                     "offset): estimates are predicted this far ahead; default 0")
+    parser.add_argument("--magnetometer", choices=["vector", "heading"],
+                     help="read magnetometers as the model's field vector (default) or as a "
+                     "heading only, in each sensor's own field measured at the start, with "
+                     "readings of implausible strength or dip left out as disturbances: a "
+                     "disturbed or uneven field can then turn the chain but not tilt it")
+    parser.add_argument("--field-time-constant", type=positive_or_inf, metavar="S",
+                     help="with --magnetometer heading: how fast each sensor's own field "
+                     "follows what its magnetometer reads at the tracked posture, s "
+                     "(default 10; inf keeps the start's)")
+
+
 def _track(args: argparse.Namespace) -> int:
     from limbtrack.io import load_recording, save_estimate
-    from limbtrack.model import load_model
-    from limbtrack.params import TrackerParams
     from limbtrack.tracking import missing_note, track
 
     batch = many(args)
     if not batch:
         check_output(args.output, args.recordings[0], clash="the estimate would replace the "
                       "recording being tracked; choose another output name")
+    model, algorithm, params = tracker_settings(args)
+    if batch:
+        return _track_many(args, model, algorithm, params)
+    recording = load_recording(args.recordings[0], model, missing=args.missing)
+    note = missing_note(recording)
+    if note:
+        print(f"limbtrack: {note}", file=sys.stderr)
+    estimate = track(model, recording, algorithm, params, progress=True,
+                     strict=args.strict)
+    # The readings' memory goes back before the estimate is written: an hour's recording is
+    # a fifth of the peak.
+    del recording
+    save_estimate(args.output or "-", estimate)
+    return 0
+
+
+def tracker_settings(args: argparse.Namespace) -> tuple[Model, str, TrackerParams]:
+    """The model (less the channels left out), the algorithm and the settings that the
+    options of :func:`add_tracker_options` give; a mistake in them is an error here, before
+    any recording is read."""
+    from limbtrack.model import load_model
+    from limbtrack.params import TrackerParams
+
     algorithm = args.algorithm
     if args.schedule is not None:
         if algorithm not in (None, "schedule"):
@@ -215,19 +242,7 @@ def _track(args: argparse.Namespace) -> int:
                 f"--schedule: model {model.name!r} has no sensor {', '.join(unknown)}; its "
                 f"sensors are {', '.join(model.sensor_names)}"
             )
-    if batch:
-        return _track_many(args, model, algorithm or "s2s1s2", params)
-    recording = load_recording(args.recordings[0], model, missing=args.missing)
-    note = missing_note(recording)
-    if note:
-        print(f"limbtrack: {note}", file=sys.stderr)
-    estimate = track(model, recording, algorithm or "s2s1s2", params, progress=True,
-                     strict=args.strict)
-    # The readings' memory goes back before the estimate is written: an hour's recording is
-    # a fifth of the peak.
-    del recording
-    save_estimate(args.output or "-", estimate)
-    return 0
+    return model, algorithm or "s2s1s2", params
 
 
 def many(args: argparse.Namespace) -> bool:
