@@ -94,7 +94,9 @@ def main() -> None:
           + (", with the 3D view written" if args.view_save else ""))
     print(f"came back: {len(latency)} of {len(recording)}")
     print(f"end to end (replay's time stamp to arrival here): median {np.median(latency):.2f} "
-          f"ms, 95th percentile {np.percentile(latency, 95):.2f} ms, max {latency.max():.2f} ms")
+          f"ms, 95th percentile {np.percentile(latency, 95):.2f} ms, max {latency.max():.2f} ms "
+          f"(estimate {int(latency.argmax())}); after the start's first second: max "
+          f"{latency[100:].max():.2f} ms")
     print(live_err.strip().splitlines()[-1])
     print(f"{describe()}; {load()}")
 

@@ -27,8 +27,9 @@ from __future__ import annotations
 
 import contextlib
 import os
+import queue
 import sys
-import time
+import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -404,52 +405,65 @@ def plot_chain(
         figure.savefig(f, format="png")
 
 
-@dataclass
-class _Pending:
-    t: list[float]
-    mean: list[np.ndarray]
-    std: list[np.ndarray]
-
-
 class LiveView:
     """The view of estimates as they come (``limbtrack live --view``), a context manager: a
     rerun viewer spawned for them, or a ``.rrd`` file ``save`` written whole when the block
-    ends. Samples are sent in blocks, one every ``interval`` s of the wall clock: forward
-    kinematics and rerun cost much the same for one sample as for a block."""
+    ends. A thread of its own draws what has come every ``interval`` s, as one block:
+    forward kinematics and rerun cost much the same for one sample as for many, and the
+    tracking does not wait while a block is drawn (the core and liblsl let go of the
+    interpreter while they work)."""
 
     def __init__(self, model: Model, save: str | os.PathLike[str] | None = None,
                  interval: float = 0.1) -> None:
         self.rr = require_rerun()
         self.model = model
         self.interval = interval
-        self._sent = time.monotonic()
         self.save = save
         self.rec = _recording_stream(self.rr, model)
-        self._pending = _Pending([], [], [])
+        self._queue: queue.SimpleQueue[tuple[float, np.ndarray, np.ndarray]] = (
+            queue.SimpleQueue())
+        self._stop = threading.Event()
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._draw, name="limbtrack view", daemon=True)
         self._stack = contextlib.ExitStack()
 
     def __enter__(self) -> LiveView:
         self._stack.enter_context(_sink(self.rec, self.save))
         _setup(self.rr, self.rec, self.model, truth=False)
+        self._thread.start()
         return self
 
-    def __exit__(self, *exc: Any) -> None:
-        if exc[0] is None:
-            self.flush()
-        self._stack.__exit__(*exc)
+    def __exit__(self, kind: Any, value: Any, traceback: Any) -> None:
+        self._stop.set()
+        self._thread.join()
+        if kind is None and self._error is not None:
+            failure = self._failed()
+            self._stack.__exit__(ValueError, failure, None)  # no partial file left
+            raise failure
+        self._stack.__exit__(kind, value, traceback)
+
+    def _failed(self) -> ValueError:
+        return ValueError(f"the 3D view stopped: {self._error}")
 
     def add(self, t: float, mean: np.ndarray, std: np.ndarray) -> None:
-        """One estimate; drawn with its block."""
-        self._pending.t.append(t)
-        self._pending.mean.append(mean)
-        self._pending.std.append(std)
-        if time.monotonic() - self._sent >= self.interval:
-            self.flush()
+        """One estimate, drawn with the next block."""
+        if self._error is not None:
+            raise self._failed()
+        self._queue.put((t, mean, std))
 
-    def flush(self) -> None:
-        """Draw the estimates added since the last block."""
-        pending, self._pending = self._pending, _Pending([], [], [])
-        self._sent = time.monotonic()
-        if pending.t:
-            _send_trajectory(self.rr, self.rec, self.model, np.array(pending.t),
-                             np.stack(pending.mean), np.stack(pending.std), "estimate")
+    def _draw(self) -> None:
+        try:
+            while not self._stop.wait(self.interval):
+                self._send()
+            self._send()
+        except Exception as e:  # said by the next add, or on leaving
+            self._error = e
+
+    def _send(self) -> None:
+        block = []
+        while not self._queue.empty():
+            block.append(self._queue.get())
+        if block:
+            t, mean, std = zip(*block, strict=True)
+            _send_trajectory(self.rr, self.rec, self.model, np.array(t), np.stack(mean),
+                             np.stack(std), "estimate")
