@@ -350,7 +350,7 @@ class _Live:
                        f"after its time stamp (more than --max-delay {self.max_delay:g} s)")
             return
         if self.tracker.samples_seen == 0 and self.window is not None:
-            self._hold(sample)
+            self._hold(sample, self.window)
         else:
             self._track([sample])
 
@@ -369,12 +369,12 @@ class _Live:
             self.note("gap", f"{self.source}: about {missing} {samples} missing between t = "
                       f"{t - step!r} s and t = {t!r} s; the tracker predicts across the gap")
 
-    def _hold(self, sample: _Sample) -> None:
-        """The start's samples wait until its window is complete: the initial posture is
+    def _hold(self, sample: _Sample, window: float) -> None:
+        """The start's samples wait until its ``window`` is complete: the initial posture is
         fitted to all of them at once, as ``limbtrack track`` fits it."""
         self.start.append(sample)
         self.last_t = sample.t
-        if sample.t - self.start[0].t > self.window:
+        if sample.t - self.start[0].t > window:
             held, self.start = self.start, []
             self._track(held)
 
@@ -418,7 +418,7 @@ class _Live:
         self._restart()
         for sample in samples:
             if self.window is not None:
-                self._hold(sample)
+                self._hold(sample, self.window)
             else:
                 self._track([sample])
 

@@ -178,7 +178,7 @@ def _setup(rr: Any, rec: rerun.RecordingStream, model: Model, truth: bool) -> No
                     static=True)
         for j in model.joint_names:
             names = [f"{j} {role}"]
-            colors = [COLORS[role]]
+            colors: list[tuple[int, ...]] = [COLORS[role]]
             if role == "estimate":
                 names += [f"{j} {sign}{SIGMAS:g} std" for sign in ("-", "+")]
                 colors += [(*COLORS["estimate"], 90)] * 2
