@@ -517,11 +517,11 @@ def track_live(
         # one the estimates are stamped and timed on.
         inlet = pylsl.StreamInlet(info, recover=True, processing_flags=pylsl.proc_clocksync)
         info = inlet.info(timeout)
+        columns = _input_columns(pylsl, info, model, source)
         # The first clock offset takes liblsl a fraction of a second: measured before the
         # data flow (which starts a replay), it does not hold up the first samples.
         inlet.time_correction(timeout)
         inlet.open_stream(timeout)
-        columns = _input_columns(pylsl, info, model, source)
         live = _Live(model, algorithm, params, outlet, pylsl.local_clock, notes, source,
                      max_delay, view, report)
         report.stopped = _pull(pylsl, inlet, info.uid(), live, columns, timeout)
