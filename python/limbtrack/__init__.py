@@ -29,7 +29,7 @@ from limbtrack.io import (
 from limbtrack.model import load_model
 from limbtrack.params import ALGORITHMS, TrackerParams
 from limbtrack.simulation import SCENARIOS, simulate
-from limbtrack.tracking import track
+from limbtrack.tracking import track, track_arrays
 
 try:
     __version__ = _version("limbtrack")
@@ -59,4 +59,5 @@ __all__ = [
     "save_truth",
     "simulate",
     "track",
+    "track_arrays",
 ]

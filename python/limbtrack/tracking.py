@@ -6,7 +6,7 @@ import dataclasses
 import re
 import sys
 import warnings
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -16,7 +16,7 @@ from limbtrack.checks import InputWarning, check_readings, leave_out
 from limbtrack.io import Estimate, Recording, RecordingError
 from limbtrack.params import TrackerParams
 
-__all__ = ["Estimate", "ReacquisitionWarning", "Tracker", "track"]
+__all__ = ["Estimate", "ReacquisitionWarning", "Tracker", "track", "track_arrays"]
 
 #: Samples handed to the core per call: large enough that the call overhead vanishes, small
 #: enough that a progress bar moves a few times a second.
@@ -75,6 +75,36 @@ def track(
                 warnings.warn(note, ReacquisitionWarning, stacklevel=2)
             bar.update(stop - start)
     return Estimate(recording.t.copy(), mean, std, columns, recording.source)
+
+
+def track_arrays(
+    model: Model,
+    t: Any,
+    z: Any,
+    algorithm: str = "s2s1s2",
+    params: TrackerParams | Mapping[str, Any] | None = None,
+    columns: Sequence[str] | None = None,
+    strict: bool = False,
+) -> dict[str, np.ndarray]:
+    """:func:`track` for arrays: the loop body of a cohort on Dask, Ray or Spark.
+
+    ``t`` holds the sample times [s], shape (N,); ``z`` the readings, shape (N, m), one
+    column per name of ``columns`` (default: ``model.measurement_columns()``; NaN is a gap
+    where ``params`` has ``missing="skip"``). Returns the estimate as an estimate file's
+    columns, name -> array of shape (N,): ``t``, the state columns, then ``<column>_std``,
+    ready for ``pandas.DataFrame(...)``. Everything in and out pickles (a :class:`Model`
+    through its TOML text), so the call can run in any worker; the numbers are those
+    :func:`track` gives for the same recording.
+    """
+    names = list(model.measurement_columns()) if columns is None else list(columns)
+    estimate = track(model, Recording(t, z, names, "<arrays>"), algorithm, params,
+                     strict=strict)
+    out = {"t": estimate.t}
+    assert estimate.std is not None
+    for block, suffix in ((estimate.mean, ""), (estimate.std, "_std")):
+        for j, column in enumerate(estimate.columns):
+            out[column + suffix] = np.ascontiguousarray(block[:, j])
+    return out
 
 
 def _check_types(model: object, recording: object, params: object) -> None:

@@ -1,5 +1,5 @@
 """The ``limbtrack`` command, one module per command group: simulate, track, evaluate, models,
-experiment, calibrate, benchmark."""
+experiment, calibrate, benchmark, convert."""
 
 from __future__ import annotations
 
@@ -10,7 +10,16 @@ import sys
 import warnings
 from collections.abc import Sequence
 
-from limbtrack.cli import benchmark, calibrate, evaluate, experiment, models, simulate, track
+from limbtrack.cli import (
+    benchmark,
+    calibrate,
+    convert,
+    evaluate,
+    experiment,
+    models,
+    simulate,
+    track,
+)
 from limbtrack.cli.common import Formatter, UsageError, wrap
 
 __all__ = ["main", "build_parser"]
@@ -25,6 +34,7 @@ examples:
   limbtrack models show arm5 > my_arm.toml
   limbtrack track rec.csv --model my_arm.toml -o est.csv
   limbtrack experiment synthetic --figures figures
+  limbtrack convert upperarm=MT_01_00B421E6.txt forearm=MT_01_00B421ED.txt -o rec.csv
 
 Recordings are CSV files with a header 't,<sensor>_<gyr|acc|mag>_<x|y|z>,...' and one row
 per sample; estimates have 't', the joint states q, dq, ddq (rad, rad/s, rad/s^2) and their
@@ -53,7 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"limbtrack {_version()}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for group in (simulate, track, evaluate, models, experiment, calibrate, benchmark):
+    for group in (simulate, track, evaluate, models, experiment, calibrate, benchmark, convert):
         group.add_parser(commands)
     return parser
 
@@ -81,6 +91,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return 2
     from limbtrack.checks import InputWarning
+    from limbtrack.formats.sources import ConvertWarning
     from limbtrack.io import IgnoredColumnsWarning, Terminated, signals_raise
 
     try:
@@ -89,6 +100,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             # Every file's ignored columns, not only the first file's of a process.
             warnings.simplefilter("always", IgnoredColumnsWarning)
             warnings.simplefilter("always", InputWarning)
+            warnings.simplefilter("always", ConvertWarning)
             return int(args.run(args))
     except UsageError as e:
         parser.print_usage(sys.stderr)

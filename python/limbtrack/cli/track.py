@@ -84,7 +84,8 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "  limbtrack track rec.csv --init-state 0,0.3,0,1.2,0 --init-std q=0.05,dq=0.5,ddq=5\n"
         "  cat rec.csv | limbtrack track - > est.csv\n"
         "  limbtrack track recordings/ -o estimates/\n"
-        "  limbtrack track day1/*.csv day2/*.csv --suffix .ukf.csv --algorithm ukf",
+        "  limbtrack track day1/*.csv day2/*.csv --suffix .ukf.csv --algorithm ukf\n"
+        "  limbtrack track recordings/ -o estimates/ --scheduler tcp://10.0.0.5:8786",
     )
     trk.add_argument("recordings", nargs="+", metavar="REC.csv",
                      help="recording to track ('-' for stdin), or several, or folders of them")
@@ -162,6 +163,11 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
                      f"SUFFIX (default: {_ESTIMATE_SUFFIX}); also for a single recording")
     trk.add_argument("--jobs", type=count, metavar="N",
                      help="recordings tracked at once (default: one per core)")
+    trk.add_argument("--scheduler", metavar="ADDRESS",
+                     help="track the recordings on the Dask cluster of this scheduler (e.g. "
+                     "tcp://10.0.0.5:8786; needs limbtrack[cluster]), one task per file, in "
+                     "place of local worker processes; the workers must see the files under "
+                     "the same absolute paths")
     trk.add_argument("--strict", action="store_true",
                      help="a channel the input checks find implausible (an accelerometer or "
                      "magnetometer reading zeros or far from gravity or the field, a stuck "
@@ -217,6 +223,9 @@ def _track(args: argparse.Namespace) -> int:
             )
     if batch:
         return _track_many(args, model, algorithm or "s2s1s2", params)
+    if args.scheduler is not None:
+        raise UsageError("--scheduler runs a batch: give a folder or several recordings (or "
+                         "--suffix)")
     recording = load_recording(args.recordings[0], model, missing=args.missing)
     note = missing_note(recording)
     if note:
@@ -290,12 +299,22 @@ def _track_many(
             raise NotADirectoryError(20, "Not a directory (several estimates need a folder)",
                                      args.output)
         os.makedirs(args.output, exist_ok=True)
+    if args.scheduler is not None:
+        if args.jobs is not None:
+            raise UsageError("--jobs sets local worker processes; with --scheduler the "
+                             "cluster's workers track the files")
+        from limbtrack.cluster import track_files_on_cluster
+
+        results = track_files_on_cluster(sources, outputs, model, algorithm, params,
+                                         args.scheduler, strict=args.strict)
+    else:
+        results = track_files(sources, outputs, model, algorithm, params, args.jobs,
+                              strict=args.strict)
     failed = []
     # disable=None: the bar shows only when standard error is a terminal.
     with tqdm(total=len(sources), unit="file", desc="tracking", disable=None,
               file=sys.stderr, leave=False) as bar:
-        for result in track_files(sources, outputs, model, algorithm, params, args.jobs,
-                                  strict=args.strict):
+        for result in results:
             for note in result.notes:
                 bar.write(f"limbtrack: {note}", sys.stderr)
             if result.ok:

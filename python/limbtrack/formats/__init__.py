@@ -1,9 +1,13 @@
 """File formats of recordings, estimates and ground truths, one module per format, chosen by
-the file's extension.
+the file's extension; and the formats of other tools' recordings, which ``limbtrack
+convert`` reads.
 
-Each module reads and writes a table of float columns under a header (see
+Each table module reads and writes a table of float columns under a header (see
 :mod:`limbtrack.formats.table`); what the columns must be is :mod:`limbtrack.io`'s business,
-the same for every format.
+the same for every format. Each source module (:data:`SOURCES`) has a ``NAME``, a
+``DESCRIPTION``, ``detect(path, head)``, whether a file's first characters look like its
+format, and ``read(path, options)``, the file's sensors as
+:class:`~limbtrack.formats.sources.SensorStream` objects.
 """
 
 from __future__ import annotations
@@ -11,10 +15,11 @@ from __future__ import annotations
 import os
 from types import ModuleType
 
-from limbtrack.formats import csv, parquet
+from limbtrack.formats import apdm, csv, mapping, parquet, xsens_dot, xsens_mt
+from limbtrack.formats.table import RecordingError
 from limbtrack.streams import PathOrFile
 
-__all__ = ["BY_EXTENSION", "format_of"]
+__all__ = ["BY_EXTENSION", "SOURCES", "format_of", "source_format_of"]
 
 #: The format of a path by its extension, in lower case.
 BY_EXTENSION: dict[str, ModuleType] = {".csv": csv, ".parquet": parquet}
@@ -27,3 +32,22 @@ def format_of(path_or_file: PathOrFile) -> ModuleType:
         extension = os.path.splitext(os.fspath(path_or_file))[1].lower()
         return BY_EXTENSION.get(extension, csv)
     return csv
+
+
+#: Other tools' recordings by format name, in the order :func:`source_format_of` tries them.
+SOURCES: dict[str, ModuleType] = {m.NAME: m for m in (apdm, xsens_mt, xsens_dot, mapping)}
+
+
+def source_format_of(path: str) -> ModuleType:
+    """The source module whose format the file's first bytes show; an error naming the
+    formats otherwise."""
+    with open(path, "rb") as f:
+        head = f.read(1 << 14).decode("utf-8", errors="replace")
+    for module in SOURCES.values():
+        if module.detect(path, head):
+            return module
+    raise RecordingError(
+        path, "not a recording of a known tool",
+        fix="give its format with --format ("
+        + "; ".join(f"{m.NAME}: {m.DESCRIPTION}" for m in SOURCES.values()) + ")",
+    )

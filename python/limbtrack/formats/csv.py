@@ -24,6 +24,7 @@ from limbtrack.formats.table import (
     bad_value,
     check_names,
     from_arrow,
+    is_number,
     row_blocks,
     to_arrow,
 )
@@ -264,14 +265,6 @@ def _cell(header: Header, text: str, line: int, col: int, gap_ok: bool, gap_fix:
         ) from None
 
 
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
-
-
 #: Separators that spreadsheet programs write in place of commas, by their names.
 _OTHER_SEPARATORS = {";": "semicolons", "\t": "tabs", "|": "'|'"}
 
@@ -288,7 +281,7 @@ def _check_header(header: Header, example_header: str) -> None:
                 "spreadsheet, save as CSV with ',' between values and '.' as the decimal "
                 "point)",
             )
-    if all(_is_number(cell) for cell in names):
+    if all(is_number(cell) for cell in names):
         raise header.error(
             "the first line holds numbers, not column names",
             fix=f"the file needs a header line naming its columns, such as '{example_header}'",

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["BLOCK_ROWS", "Header", "RecordingError", "bad_value", "check_names", "from_arrow",
-           "row_blocks", "to_arrow"]
+           "is_number", "row_blocks", "to_arrow"]
 
 #: Rows converted or written at a time: a long recording never sits in memory as text or as
 #: Python floats (an hour's estimate, 360,000 rows, would take some 360 MB as floats).
@@ -95,6 +95,15 @@ def check_names(header: Header) -> None:
                 fix="each column must appear once; remove or rename one of them",
             )
         first[name] = i
+
+
+def is_number(text: str) -> bool:
+    """Whether a cell's text reads as a float."""
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def bad_value(
