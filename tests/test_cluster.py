@@ -12,11 +12,10 @@ import numpy as np
 import pytest
 
 import limbtrack
+from conftest import SEEDS
 from limbtrack import Model, simulate
-from limbtrack.io import save_recording
 
 LIMBTRACK = [sys.executable, "-m", "limbtrack"]
-SEEDS = (1, 2, 3)
 DOCS = Path(__file__).resolve().parent.parent / "docs" / "cohorts.md"
 
 
@@ -59,6 +58,30 @@ def test_track_arrays_is_track_on_arrays():
     assert np.array_equal(shuffled["q1"], out["q1"])
 
 
+def _unaligned(values):
+    """A copy of ``values`` that starts one byte into its buffer, as a Dask worker is
+    handed small arrays."""
+    values = np.ascontiguousarray(values, dtype=np.float64)
+    buffer = np.zeros(values.nbytes + 1, dtype=np.uint8)
+    copy = np.frombuffer(buffer.data, np.float64, values.size, offset=1).reshape(values.shape)
+    copy[...] = values
+    assert not copy.flags["ALIGNED"]
+    return copy
+
+
+def test_arrays_that_start_at_any_byte_are_tracked():
+    model = Model.builtin("arm5")
+    recording, truth = simulate(model, "paper", duration=1.0, seed=8)
+    out = limbtrack.track_arrays(model, _unaligned(recording.t), _unaligned(recording.z))
+    assert np.array_equal(out["q1"], limbtrack.track(model, recording).q[:, 0])
+    tracker = limbtrack.Tracker(model, "ukf")
+    mean, _ = tracker.run(_unaligned(recording.t), _unaligned(recording.z))
+    again, _ = limbtrack.Tracker(model, "ukf").run(recording.t, recording.z)
+    assert np.array_equal(mean, again)
+    readings = model.measure(_unaligned(truth.q), _unaligned(truth.dq), _unaligned(truth.ddq))
+    assert np.array_equal(readings, model.measure(truth.q, truth.dq, truth.ddq))
+
+
 @pytest.fixture(scope="module")
 def cluster():
     distributed = pytest.importorskip("distributed", reason="the cluster tests need "
@@ -67,22 +90,6 @@ def cluster():
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   host="127.0.0.1", dashboard_address=None) as local:
         yield local
-
-
-@pytest.fixture(scope="module")
-def recordings(tmp_path_factory):
-    """A folder of short recordings, one with a cell that is not a number on line 6."""
-    folder = tmp_path_factory.mktemp("cohort")
-    arm5 = Model.builtin("arm5")
-    for seed in SEEDS:
-        recording, _ = simulate(arm5, "paper", duration=2.0, seed=seed)
-        save_recording(folder / f"walk{seed}.csv", recording)
-    lines = (folder / "walk2.csv").read_text().splitlines()
-    fields = lines[5].split(",")
-    fields[3] = "oops"
-    lines[5] = ",".join(fields)
-    (folder / "broken.csv").write_text("\n".join(lines) + "\n")
-    return folder
 
 
 def _lines(text):
@@ -123,6 +130,24 @@ def test_a_scheduler_that_does_not_answer_is_an_error(recordings, tmp_path):
     result = run("track", recordings / "walk1.csv", "--scheduler", "tcp://127.0.0.1:9")
     assert result.returncode == 2
     assert "--scheduler runs a batch" in result.stderr
+
+
+def test_a_recording_that_fails_raises_its_error_where_its_result_is_collected(cluster):
+    distributed = pytest.importorskip("distributed")
+    model = Model.builtin("arm5")
+    recording, _ = simulate(model, "paper", duration=1.0, seed=9)
+    z = recording.z.copy()
+    z[40, 3] = 1e9
+    error = pickle.loads(pickle.dumps(limbtrack.RecordingError("f.csv", "bad", line=3, fix="x")))
+    assert (str(error), error.line, error.fix) == ("f.csv: line 3: bad; x", 3, "x")
+    with pytest.raises(limbtrack.RecordingError) as here:
+        limbtrack.track_arrays(model, recording.t, z)
+    with distributed.Client(cluster) as client:
+        future = client.submit(limbtrack.track_arrays, model, recording.t, z)
+        with pytest.raises(limbtrack.RecordingError) as there:
+            future.result()
+    assert str(there.value) == str(here.value)
+    assert there.value.column == "upperarm_acc_x"
 
 
 def test_the_documented_dask_recipe_runs(cluster, recordings, tmp_path, monkeypatch):

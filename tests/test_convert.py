@@ -14,11 +14,10 @@ import limbtrack
 from limbtrack.convert import ConvertWarning, convert
 from limbtrack.formats.units import STANDARD_GRAVITY, channel_factor, field_scale, unwrap
 from limbtrack.io import RecordingError
-from vendor_exports import cell, write_apdm, write_xsens_dot, write_xsens_mt
+from vendor_exports import SENSORS, apdm_file, block, cell, dot_files, mt_files, write_xsens_dot
 
 LIMBTRACK = [sys.executable, "-m", "limbtrack"]
 ARM5 = limbtrack.Model.builtin("arm5")
-SENSORS = {"upperarm": "00B421E6", "forearm": "00B421ED"}
 
 
 def run(*args, cwd=None):
@@ -30,10 +29,6 @@ def run(*args, cwd=None):
 def simulated():
     recording, _ = limbtrack.simulate(ARM5, "paper", duration=3.0, seed=4)
     return recording
-
-
-def block(recording, sensor, channel):
-    return recording.z[:, [recording.columns.index(f"{sensor}_{channel}_{a}") for a in "xyz"]]
 
 
 def test_units_convert_by_their_definitions():
@@ -55,26 +50,6 @@ def test_a_counter_unwraps_and_a_step_back_is_found():
     assert unwrap(raw, 65536)[1] is None
     assert unwrap(np.array([5, 6, 6, 7]), 65536)[1] == 2
     assert unwrap(np.array([5, 6, 4, 7]), 65536)[1] == 2
-
-
-def mt_files(folder, recording, start=65400, clock0=2**32 - 5000, drop=(), **options):
-    """The two sensors as MT Manager exports sharing the Awinda counter, which wraps during
-    the recording, as does SampleTimeFine; ``drop`` are samples the forearm lost."""
-    n = len(recording)
-    counter = (start + np.arange(n)) % 65536
-    # 100 ticks of 100 µs: the 100 Hz of the simulation, whose t is k / 100.
-    clock = None if clock0 is None else (clock0 + 100 * np.arange(n)) % 2**32
-    paths = {}
-    for sensor, device in SENSORS.items():
-        keep = np.ones(n, dtype=bool)
-        if sensor == "forearm":
-            keep[list(drop)] = False
-        path = folder / f"MT_012005D6_009-001_{device}.txt"
-        write_xsens_mt(path, counter[keep], None if clock is None else clock[keep],
-                       block(recording, sensor, "acc")[keep], block(recording, sensor, "gyr")[keep],
-                       1.2 * block(recording, sensor, "mag")[keep], device_id=device, **options)
-        paths[sensor] = path
-    return paths
 
 
 def test_xsens_mt_exports_give_back_the_recording_they_were_made_from(simulated, tmp_path):
@@ -162,26 +137,6 @@ def test_opensim_reads_the_same_xsens_exports(simulated, tmp_path):
             np.testing.assert_array_equal(values, block(ours, sensor, channel))
 
 
-def dot_files(folder, recording, offset_us=(0, 3), jitter_us=2, mag=True):
-    """The two sensors as DOT app exports at 100 Hz whose clocks the DOT sync set alike (a
-    few µs apart) and which wrap at 2^32 µs during the recording; the forearm starts 5
-    samples later."""
-    rng = np.random.default_rng(7)
-    paths = {}
-    for (sensor, tag), offset in zip((("upperarm", "ua"), ("forearm", "fa")), offset_us,
-                                     strict=True):
-        start = 5 if sensor == "forearm" else 0
-        k = np.arange(start, len(recording))
-        clock = (2**32 - 1_000_000 + 10_000 * k + offset
-                 + rng.integers(-jitter_us, jitter_us + 1, len(k))) % 2**32
-        path = folder / f"{tag}_D4CA6EF1786{len(paths)}_20240502_101500.csv"
-        write_xsens_dot(path, tag, clock, block(recording, sensor, "acc")[k],
-                        np.degrees(block(recording, sensor, "gyr")[k]),
-                        0.8 * block(recording, sensor, "mag")[k] if mag else None)
-        paths[sensor] = path
-    return paths
-
-
 def test_xsens_dot_exports_are_matched_by_their_synchronized_clocks(simulated, tmp_path):
     paths = dot_files(tmp_path, simulated)
     out = tmp_path / "rec.parquet"
@@ -218,21 +173,6 @@ def test_xsens_dot_free_acceleration_is_not_a_reading(simulated, tmp_path):
         "accelerometer reads; export the calibrated inertial data (Acc, Gyr and Mag) in the DOT "
         "app"
     )
-
-
-def apdm_file(path, recording, labels=("Right Upper Arm", "Right Wrist"), field_ut=48.0):
-    """The two sensors, and a lumbar one the model has not, in one APDM file at 100 Hz:
-    Time in µs since 1970, Magnetometer in µT."""
-    start = 1_714_640_100_000_000
-    time = start + 10_000 * np.arange(len(recording))
-    sensors = {}
-    for sid, (sensor, label) in zip(("SI-000646", "SI-000650"), zip(SENSORS, labels,
-                                                                    strict=True), strict=True):
-        sensors[sid] = (label, time, block(recording, sensor, "acc"),
-                        block(recording, sensor, "gyr"), field_ut * block(recording, sensor, "mag"))
-    zeros = np.zeros((len(recording), 3))
-    sensors["SI-000700"] = ("Lumbar", time, zeros + [0, 0, 9.81], zeros, zeros + [0, 0, 48.0])
-    write_apdm(path, sensors)
 
 
 def test_apdm_sensors_are_read_by_label_and_the_field_in_ut_normalized(simulated, tmp_path):

@@ -5,34 +5,16 @@ import sys
 
 import pytest
 
-from limbtrack import Model, load_estimate, simulate
+from conftest import SEEDS
+from limbtrack import load_estimate
 from limbtrack.batch import expand_inputs, output_paths
-from limbtrack.io import save_recording
 
 LIMBTRACK = [sys.executable, "-m", "limbtrack"]
-SEEDS = (1, 2, 3)
 
 
 def run(*args):
     return subprocess.run([*LIMBTRACK, *map(str, args)], capture_output=True, text=True,
                           timeout=300)
-
-
-@pytest.fixture(scope="module")
-def recordings(tmp_path_factory):
-    """A folder of short recordings, one with a cell that is not a number on line 6."""
-    folder = tmp_path_factory.mktemp("recordings")
-    arm5 = Model.builtin("arm5")
-    for seed in SEEDS:
-        recording, _ = simulate(arm5, "paper", duration=2.0, seed=seed)
-        save_recording(folder / f"walk{seed}.csv", recording)
-    lines = (folder / "walk2.csv").read_text().splitlines()
-    fields = lines[5].split(",")
-    fields[3] = "oops"
-    lines[5] = ",".join(fields)
-    (folder / "broken.csv").write_text("\n".join(lines) + "\n")
-    (folder / "notes.txt").write_text("not a recording\n")
-    return folder
 
 
 @pytest.fixture(scope="module")

@@ -92,3 +92,69 @@ def write_apdm(path, sensors):
             config = sensor.create_group("Configuration")
             config.attrs["Label 0"] = np.bytes_(label)
             config.attrs["Sample Rate"] = np.uint16(128)
+
+
+# Recordings of the arm5 sensors in these formats.
+
+#: The MT device id of each arm5 sensor.
+SENSORS = {"upperarm": "00B421E6", "forearm": "00B421ED"}
+#: The DOT tag and Bluetooth address of each arm5 sensor.
+DOT_TAGS = {"upperarm": ("ua", "D4CA6EF17860"), "forearm": ("fa", "D4CA6EF177E4")}
+
+
+def block(recording, sensor, channel):
+    return recording.z[:, [recording.columns.index(f"{sensor}_{channel}_{a}") for a in "xyz"]]
+
+
+def mt_files(folder, recording, start=65400, clock0=2**32 - 5000, drop=(), **options):
+    """The two sensors as MT Manager exports sharing the Awinda counter, which wraps during
+    the recording, as does SampleTimeFine; ``drop`` are samples the forearm lost."""
+    n = len(recording)
+    counter = (start + np.arange(n)) % 65536
+    # 100 ticks of 100 µs: the 100 Hz of the simulation, whose t is k / 100.
+    clock = None if clock0 is None else (clock0 + 100 * np.arange(n)) % 2**32
+    paths = {}
+    for sensor, device in SENSORS.items():
+        keep = np.ones(n, dtype=bool)
+        if sensor == "forearm":
+            keep[list(drop)] = False
+        path = folder / f"MT_012005D6_009-001_{device}.txt"
+        write_xsens_mt(path, counter[keep], None if clock is None else clock[keep],
+                       block(recording, sensor, "acc")[keep], block(recording, sensor, "gyr")[keep],
+                       1.2 * block(recording, sensor, "mag")[keep], device_id=device, **options)
+        paths[sensor] = path
+    return paths
+
+
+def dot_files(folder, recording, offset_us=(0, 3), jitter_us=2, mag=True):
+    """The two sensors as DOT app exports at 100 Hz whose clocks the DOT sync set alike (a
+    few µs apart) and which wrap at 2^32 µs during the recording; the forearm starts 5
+    samples later."""
+    rng = np.random.default_rng(7)
+    paths = {}
+    for (sensor, (tag, address)), offset in zip(DOT_TAGS.items(), offset_us, strict=True):
+        start = 5 if sensor == "forearm" else 0
+        k = np.arange(start, len(recording))
+        clock = (2**32 - 1_000_000 + 10_000 * k + offset
+                 + rng.integers(-jitter_us, jitter_us + 1, len(k))) % 2**32
+        path = folder / f"{tag}_{address}_20240502_101500.csv"
+        write_xsens_dot(path, tag, clock, block(recording, sensor, "acc")[k],
+                        np.degrees(block(recording, sensor, "gyr")[k]),
+                        0.8 * block(recording, sensor, "mag")[k] if mag else None)
+        paths[sensor] = path
+    return paths
+
+
+def apdm_file(path, recording, labels=("Right Upper Arm", "Right Wrist"), field_ut=48.0):
+    """The two sensors, and a lumbar one the model has not, in one APDM file at 100 Hz:
+    Time in µs since 1970, Magnetometer in µT."""
+    start = 1_714_640_100_000_000
+    time = start + 10_000 * np.arange(len(recording))
+    sensors = {}
+    for sid, (sensor, label) in zip(("SI-000646", "SI-000650"), zip(SENSORS, labels,
+                                                                    strict=True), strict=True):
+        sensors[sid] = (label, time, block(recording, sensor, "acc"),
+                        block(recording, sensor, "gyr"), field_ut * block(recording, sensor, "mag"))
+    zeros = np.zeros((len(recording), 3))
+    sensors["SI-000700"] = ("Lumbar", time, zeros + [0, 0, 9.81], zeros, zeros + [0, 0, 48.0])
+    write_apdm(path, sensors)

@@ -92,9 +92,11 @@ fn float_array<'py>(value: &Bound<'py, PyAny>, name: &str, shape: &str) -> PyRes
         let dtype = value.getattr("dtype").map(|d| format!(" of dtype {d}")).unwrap_or_default();
         format!("{kind}{dtype}")
     };
+    // Contiguous and aligned: arrays that arrive in a message (a Dask worker's arguments)
+    // can start at any byte, and a slice of them could not be read in place.
     let array = py
         .import("numpy")?
-        .call_method1("ascontiguousarray", (value, "float64"))
+        .call_method1("require", (value, "float64", ("C", "A")))
         .map_err(|e| PyTypeError::new_err(format!("parameter '{name}': expected {shape}, got {}: {e}", described())))?;
     let ndim: usize = array.getattr("ndim")?.extract()?;
     let want = if shape.starts_with("a 1-D") { 1 } else { 2 };

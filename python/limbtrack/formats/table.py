@@ -10,6 +10,7 @@ blocks under ``header``, a block of rows at a time.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
@@ -58,6 +59,13 @@ class RecordingError(ValueError):
         if fix:
             message += f"; {fix}"
         super().__init__(message)
+
+    def __reduce__(self):  # type: ignore[no-untyped-def]
+        # Pickled whole, as a worker of a cluster sends it back: Exception's own pickling
+        # would call __init__ with the message alone.
+        where = {"line": self.line, "column": self.column, "column_number": self.column_number,
+                 "fix": self.fix}
+        return functools.partial(RecordingError, **where), (self.source, self.problem)
 
 
 @dataclass
