@@ -121,7 +121,40 @@ def test_the_cluster_batch_is_the_local_batch(cluster, recordings, tmp_path):
         f"walk{s}.est.csv" for s in SEEDS]
 
 
-def test_a_scheduler_that_does_not_answer_is_an_error(recordings, tmp_path):
+def test_track_files_on_cluster_takes_a_client_and_names_the_files_as_given(
+        cluster, recordings, tmp_path, monkeypatch):
+    distributed = pytest.importorskip("distributed")
+    from limbtrack.batch import track_files
+    from limbtrack.cluster import track_files_on_cluster
+
+    monkeypatch.chdir(recordings)
+    sources = ["walk1.csv", "broken.csv"]
+    outputs = [str(tmp_path / "far1.csv"), "../far_broken.csv"]
+    model = Model.builtin("arm5")
+    with distributed.Client(cluster) as client:
+        far = {r.source: r for r in track_files_on_cluster(sources, outputs, model,
+                                                           scheduler=client)}
+        assert client.status == "running"
+    near = {r.source: r for r in track_files(sources, outputs, model, jobs=1)}
+    assert far["broken.csv"].error == near["broken.csv"].error
+    assert far["broken.csv"].error.startswith("broken.csv: line 6, column 4 'upperarm_gyr_z'")
+    assert far["walk1.csv"].ok and far["walk1.csv"].output == str(tmp_path / "far1.csv")
+    assert far["walk1.csv"].samples == near["walk1.csv"].samples == 200
+
+
+def test_a_scheduler_that_does_not_answer_is_an_error(recordings, tmp_path, monkeypatch):
+    pytest.importorskip("distributed", reason="needs dask.distributed")
+    # Port 9 (discard) has no scheduler; Dask's connect timeout, read from the environment.
+    monkeypatch.setenv("DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT", "2s")
+    result = run("track", recordings, "-o", tmp_path / "out", "--scheduler", "tcp://127.0.0.1:9")
+    assert result.returncode == 2
+    assert result.stderr.strip() == (
+        "limbtrack: error: --scheduler tcp://127.0.0.1:9: Timed out trying to connect to "
+        "tcp://127.0.0.1:9 after 2 s"
+    )
+
+
+def test_scheduler_with_jobs_or_one_recording_is_a_usage_error(recordings, tmp_path):
     pytest.importorskip("distributed", reason="needs dask.distributed")
     result = run("track", recordings, "-o", tmp_path / "out", "--scheduler",
                  "tcp://127.0.0.1:9", "--jobs", 2)
