@@ -216,7 +216,16 @@ def _start_worker(started: multiprocessing.queues.SimpleQueue) -> None:  # type:
         signal.signal(signum, _raise_terminated)
 
 
+#: In a worker, whether it is tracking a file now.
+_tracking = False
+
+
 def _raise_terminated(signum: int, frame: object) -> None:
+    if not _tracking:
+        # Between files there is no output to remove, and an orderly exit would wait for the
+        # result queue's feeder thread, which blocks for ever on the queue's lock where a
+        # killed sibling held it (the pool's SIGTERM after that kill would never end it).
+        os._exit(128 + signum)
     raise Terminated(signum)
 
 
@@ -224,7 +233,9 @@ def _track_one(
     index: int, source: str, output: str, model_toml: str, algorithm: str,
     params: TrackerParams | None, strict: bool,
 ) -> FileResult:
+    global _tracking
     try:
+        _tracking = True
         if _started is not None:
             _started.put(index)
         return _track_file(source, output, model_toml, algorithm, params, strict)
@@ -232,6 +243,8 @@ def _track_one(
         # The output's temporary file went while unwinding. The pool's worker loop would
         # take the next file after any exception; a stopped worker must stop.
         os._exit(128 + (e.signum if isinstance(e, Terminated) else signal.SIGINT))
+    finally:
+        _tracking = False
 
 
 def _track_file(

@@ -128,7 +128,7 @@ def _interrupted(args: argparse.Namespace, how: str) -> None:
     """Say that a result going to standard output is cut short: redirected to a file, it
     ends at a row boundary and would otherwise pass for complete. Outputs named by -o are
     written whole or not at all, and need no word."""
-    to_stdout = args.command in ("simulate", "track") and args.output in (None, "-")
+    to_stdout = args.command in ("simulate", "track", "convert") and args.output in (None, "-")
     if args.command == "track" and track.many(args):
         to_stdout = False
     note = "; the output on standard output is incomplete" if to_stdout else ""

@@ -244,7 +244,6 @@ def read(path: str, options: ReadOptions) -> list[SensorStream]:
             label=sensor or os.path.splitext(os.path.basename(path))[0], source=path,
             key=key, exact=exact, t=t, wrap=mapping.wrap,
             readings=in_si(table.blocks(channels), units), mag_unit=units.get("mag"),
-            lines=table.lines,
         ))
     return streams
 

@@ -26,8 +26,7 @@ from limbtrack.formats.table import Header, RecordingError
 from limbtrack.formats.units import channel_factor, field_scale, unwrap
 
 __all__ = ["ConvertWarning", "Input", "ReadOptions", "SensorStream", "assemble", "in_si",
-           "triples", "xsens_channels",
-           "unwrapped"]
+           "triples", "unwrapped", "xsens_channels"]
 
 CHANNELS = ("gyr", "acc", "mag")
 
@@ -85,7 +84,6 @@ class SensorStream:
     readings: dict[str, np.ndarray]
     mag_unit: str | None = None
     sensor: str | None = None
-    lines: np.ndarray | None = field(default=None, repr=False)
 
     def __len__(self) -> int:
         return len(self.t)

@@ -61,7 +61,6 @@ def read(path: str, options: ReadOptions) -> list[SensorStream]:
         label=_label(path, table.preamble), source=header.source, key=ticks, exact=False,
         t=(ticks - ticks[0]) / TICKS_PER_SECOND, wrap=CLOCK_WRAP,
         readings=in_si(table.blocks(channels), units), mag_unit=check_mag_unit(units["mag"]),
-        lines=table.lines,
     )]
 
 

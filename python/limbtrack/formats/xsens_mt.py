@@ -91,7 +91,7 @@ def read(path: str, options: ReadOptions) -> list[SensorStream]:
     return [SensorStream(
         label=_label(path, comments), source=header.source, key=key, exact=exact, t=t,
         wrap=wrap, readings=in_si(table.blocks(channels), units),
-        mag_unit=check_mag_unit(units["mag"]), lines=lines,
+        mag_unit=check_mag_unit(units["mag"]),
     )]
 
 
