@@ -1,5 +1,5 @@
 """The ``limbtrack`` command, one module per command group: simulate, track, evaluate, angles,
-models, experiment, calibrate, benchmark, live, replay, view."""
+models, experiment, calibrate, benchmark, live, replay, view, convert."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ from limbtrack.cli import (
     angles,
     benchmark,
     calibrate,
+    convert,
     evaluate,
     experiment,
     live,
@@ -41,6 +42,7 @@ examples:
   limbtrack experiment synthetic --figures figures
   limbtrack view est.csv --truth truth.csv --save est.rrd
   limbtrack replay rec.csv --lsl imu & limbtrack live --lsl-in imu --lsl-out arm
+  limbtrack convert upperarm=MT_01_00B421E6.txt forearm=MT_01_00B421ED.txt -o rec.csv
 
 Recordings are CSV files with a header 't,<sensor>_<gyr|acc|mag>_<x|y|z>,...' and one row
 per sample; estimates have 't', the joint states q, dq, ddq (rad, rad/s, rad/s^2) and their
@@ -72,7 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"limbtrack {_version()}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND")
     for group in (simulate, track, evaluate, angles, models, experiment, calibrate, benchmark,
-                  live, replay, view):
+                  live, replay, view, convert):
         group.add_parser(commands)
     return parser
 
@@ -100,6 +102,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return 2
     from limbtrack.checks import InputWarning
+    from limbtrack.formats.sources import ConvertWarning
     from limbtrack.io import IgnoredColumnsWarning, Terminated, signals_raise
 
     try:
@@ -108,6 +111,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             # Every file's ignored columns, not only the first file's of a process.
             warnings.simplefilter("always", IgnoredColumnsWarning)
             warnings.simplefilter("always", InputWarning)
+            warnings.simplefilter("always", ConvertWarning)
             return int(args.run(args))
     except UsageError as e:
         parser.print_usage(sys.stderr)
@@ -135,7 +139,7 @@ def _interrupted(args: argparse.Namespace, how: str) -> None:
     """Say that a result going to standard output is cut short: redirected to a file, it
     ends at a row boundary and would otherwise pass for complete. Outputs named by -o are
     written whole or not at all, and need no word."""
-    to_stdout = args.command in ("simulate", "track") and args.output in (None, "-")
+    to_stdout = args.command in ("simulate", "track", "convert") and args.output in (None, "-")
     if args.command == "track" and track.many(args):
         to_stdout = False
     note = "; the output on standard output is incomplete" if to_stdout else ""

@@ -10,13 +10,14 @@ blocks under ``header``, a block of rows at a time.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 __all__ = ["BLOCK_ROWS", "Header", "RecordingError", "bad_value", "check_names", "float_arrays",
-           "from_arrow", "row_blocks", "to_arrow"]
+           "from_arrow", "is_number", "row_blocks", "to_arrow"]
 
 #: Rows converted or written at a time: a long recording never sits in memory as text or as
 #: Python floats (an hour's estimate, 360,000 rows, would take some 360 MB as floats).
@@ -59,6 +60,13 @@ class RecordingError(ValueError):
             message += f"; {fix}"
         super().__init__(message)
 
+    def __reduce__(self):  # type: ignore[no-untyped-def]
+        # Pickled whole, as a worker of a cluster sends it back: Exception's own pickling
+        # would call __init__ with the message alone.
+        where = {"line": self.line, "column": self.column, "column_number": self.column_number,
+                 "fix": self.fix}
+        return functools.partial(RecordingError, **where), (self.source, self.problem)
+
 
 @dataclass
 class Header:
@@ -95,6 +103,15 @@ def check_names(header: Header) -> None:
                 fix="each column must appear once; remove or rename one of them",
             )
         first[name] = i
+
+
+def is_number(text: str) -> bool:
+    """Whether a cell's text reads as a float."""
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def bad_value(
