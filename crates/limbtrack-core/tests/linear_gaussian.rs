@@ -1,9 +1,13 @@
 //! In a linear-Gaussian model every estimator must reproduce the Kalman filter to round-off:
 //! the UKF and S2S1 equal the KF with each reading used once; S2S1S2 in its adding form equals
 //! the KF that uses the leaf sensor's reading twice; the replacing form equals the plain KF.
-//! So too with a free base's translation blocks, which the leaf sensor sees as well.
+//! So too with a free base's translation blocks, which the leaf sensor sees as well. Over
+//! every estimator's moments the backward pass then equals the Rauch-Tung-Striebel smoother of
+//! that Kalman filter, and with joints started afresh mid-way, the joint Gaussian of all the
+//! states conditioned on all the readings.
 
-use limbtrack_core::estimators::process::{transition, white_jerk_covariance, BaseProcess, BASE_BLOCKS};
+use limbtrack_core::estimators::process::{transition, white_jerk_covariance, BaseProcess, Blocks, BASE_BLOCKS};
+use limbtrack_core::estimators::smoother::{Backward, Interval, StepMoments};
 use limbtrack_core::estimators::{Algorithm, Filter, FilterParams};
 use limbtrack_core::gaussian::Moment;
 use limbtrack_core::unscented::UtParams;
@@ -89,8 +93,8 @@ fn kalman_update(x: &mut Moment, h: &DMatrix<f64>, c: &DVector<f64>, r: &DMatrix
     x.cov = (DMatrix::identity(x.dim(), x.dim()) - &k * h) * &x.cov;
 }
 
-fn kalman_predict(x: &mut Moment, dt: f64, psd: &[f64], base: Option<&BaseProcess>) {
-    let n = x.dim();
+/// The transition F(dt) and noise Q(dt) of the whole state, as dense matrices.
+fn dense_process(n: usize, dt: f64, psd: &[f64], base: Option<&BaseProcess>) -> (DMatrix<f64>, DMatrix<f64>) {
     let mut f = DMatrix::zeros(n, n);
     let mut q = DMatrix::zeros(n, n);
     for j in 0..3 {
@@ -102,8 +106,62 @@ fn kalman_predict(x: &mut Moment, dt: f64, psd: &[f64], base: Option<&BaseProces
         f.fixed_view_mut::<3, 3>(3 * b, 3 * b).copy_from(&base.transition(dt));
         q.fixed_view_mut::<3, 3>(3 * b, 3 * b).copy_from(&base.noise(dt));
     }
+    (f, q)
+}
+
+fn kalman_predict(x: &mut Moment, dt: f64, psd: &[f64], base: Option<&BaseProcess>) {
+    let (f, q) = dense_process(x.dim(), dt, psd, base);
     x.mean = &f * &x.mean;
     x.cov = &f * &x.cov * f.transpose() + q;
+}
+
+/// The core's backward pass over `records`, one smoothed moment per record.
+fn smooth(blocks: &Blocks, records: &[StepMoments]) -> Vec<Moment> {
+    let n = records[0].filtered.dim();
+    let (mut backward, mut interval) = (Backward::new(n), Interval::zeros(n));
+    let mut smoothed = vec![records.last().unwrap().filtered.clone()];
+    for k in (0..records.len() - 1).rev() {
+        let mut out = Moment::zeros(n);
+        backward.interval(blocks, &records[k], &records[k + 1], &mut interval).unwrap();
+        backward.smooth(&interval, &records[k], &records[k + 1], smoothed.last().unwrap(), &mut out);
+        smoothed.push(out);
+    }
+    smoothed.reverse();
+    smoothed
+}
+
+/// The Kalman filter's moments at one sample: the prediction it started from, its result.
+struct KalmanStep {
+    t: f64,
+    predicted: Moment,
+    filtered: Moment,
+}
+
+/// The Rauch-Tung-Striebel smoother of a Kalman filter, from dense F: G = P F^T P'^-1 by a
+/// Cholesky solve, x^s = x + G (x^s' - x'), P^s = P + G (P^s' - P') G^T.
+fn dense_rts(steps: &[KalmanStep], psd: &[f64], base: Option<&BaseProcess>) -> Vec<Moment> {
+    let mut smoothed = vec![steps.last().unwrap().filtered.clone()];
+    for k in (0..steps.len() - 1).rev() {
+        let (now, next) = (&steps[k], &steps[k + 1]);
+        let (f, _) = dense_process(now.filtered.dim(), next.t - now.t, psd, base);
+        let gain_t = next.predicted.cov.clone().cholesky().unwrap().solve(&(&f * &now.filtered.cov));
+        let gain = gain_t.transpose();
+        let later = smoothed.last().unwrap();
+        let mean = &now.filtered.mean + &gain * (&later.mean - &next.predicted.mean);
+        let cov = &now.filtered.cov + &gain * (&later.cov - &next.predicted.cov) * &gain_t;
+        smoothed.push(Moment::new(mean, cov));
+    }
+    smoothed.reverse();
+    smoothed
+}
+
+fn assert_moments_close(got: &[Moment], want: &[Moment], what: &str) {
+    for (k, (got, want)) in got.iter().zip(want).enumerate() {
+        let mean_error = (&got.mean - &want.mean).amax() / (1.0 + want.mean.amax());
+        let cov_error = (&got.cov - &want.cov).amax() / want.cov.amax();
+        assert!(mean_error < 1e-9, "{what}, step {k}: smoothed mean differs by {mean_error:e}");
+        assert!(cov_error < 1e-9, "{what}, step {k}: smoothed covariance differs by {cov_error:e}");
+    }
 }
 
 fn check(name: &str, kf_sensor_sequence: &[usize], linearization_error: bool) {
@@ -133,18 +191,24 @@ fn check_with(name: &str, kf_sensor_sequence: &[usize], linearization_error: boo
     let mut kf = initial;
     let r = [DMatrix::from_diagonal(&std[0].map(|v| v * v)), DMatrix::from_diagonal(&std[1].map(|v| v * v))];
     let mut t = 0.0;
+    let (mut records, mut kalman) = (Vec::new(), Vec::new());
     for k in 0..60 {
         if k > 0 {
             let dt = rng.random_range(0.005..0.03);
             t += dt;
             kalman_predict(&mut kf, dt, &params.jerk_psd, base.as_ref());
         }
+        let predicted = kf.clone();
         let z: Vec<f64> = (0..15).map(|_| rng.random_range(-1.0..1.0)).collect();
         let z_sensor = [DVector::from_column_slice(&z[..6]), DVector::from_column_slice(&z[6..])];
         for &s in kf_sensor_sequence {
             kalman_update(&mut kf, &model.full_h(s), &model.c[s], &r[s], &z_sensor[s]);
         }
-        filter.step(t, &z).unwrap();
+        kalman.push(KalmanStep { t, predicted, filtered: kf.clone() });
+        filter.advance(t).unwrap();
+        let predicted_mean = filter.state().mean.clone();
+        filter.correct(&z).unwrap();
+        records.push(StepMoments { t, predicted_mean, filtered: filter.state().clone(), fresh: Vec::new() });
         let state = filter.state();
         let mean_error = (&state.mean - &kf.mean).amax() / (1.0 + kf.mean.amax());
         let cov_error = (&state.cov - &kf.cov).amax() / kf.cov.amax();
@@ -152,6 +216,9 @@ fn check_with(name: &str, kf_sensor_sequence: &[usize], linearization_error: boo
         assert!(mean_error < 1e-9, "{name}, step {k}: mean differs from the Kalman filter by {mean_error:e}");
         assert!(cov_error < 1e-9, "{name}, step {k}: covariance differs from the Kalman filter by {cov_error:e}");
     }
+    let name = format!("{name}{}, smoothed", if base.is_some() { ", free base" } else { "" });
+    let want = dense_rts(&kalman, &params.jerk_psd, base.as_ref());
+    assert_moments_close(&smooth(&params.blocks(), &records), &want, &name);
 }
 
 #[test]
@@ -174,4 +241,104 @@ fn s2s1s2_equals_the_kalman_filter_that_counts_the_leaf_twice() {
 fn s2s1s2_replace_equals_the_kalman_filter() {
     check("s2s1s2-replace", &[1, 0], true);
     check("s2s1s2-replace", &[1, 0], false);
+}
+
+/// A re-acquisition's fresh start of joint 1 at step `RESTART`: its block of the prediction
+/// replaced by a prior of its own, uncorrelated with everything. The smoothed moments must be
+/// the marginals of the joint Gaussian of all the states given all the readings, under the
+/// model the filter then follows: x_k = S (F x_{k-1} + w) + (I - S) f, f ~ N(m_f, D). The
+/// steps are long enough that the information form, which inverts the process noise, keeps
+/// its precision.
+fn check_fresh_start(name: &str, kf_sensor_sequence: &[usize]) {
+    const STEPS: usize = 30;
+    const RESTART: usize = 18;
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let model = Arc::new(LinearModel::random(&mut rng, 0));
+    let std = [DVector::from_element(6, 0.3), DVector::from_element(9, 0.2)];
+    let r = [DMatrix::from_diagonal(&std[0].map(|v| v * v)), DMatrix::from_diagonal(&std[1].map(|v| v * v))];
+    let params = FilterParams {
+        jerk_psd: vec![2.0, 3.0, 5.0],
+        measurement_std: std.to_vec(),
+        ut: UtParams::default(),
+        linearization_error: true,
+        gating: None,
+        walk_psd: Vec::new(),
+        base: None,
+    };
+    let n = model.dim();
+    let initial = Moment::new(DVector::from_fn(n, |i, _| 0.1 * i as f64), DMatrix::identity(n, n) * 0.5);
+    let algorithm = Algorithm::named(name, model.as_ref(), None, None).unwrap();
+    let mut filter = Filter::new(model.clone(), algorithm, params.clone(), initial.clone()).unwrap();
+    let fresh: Vec<(usize, f64, f64)> = vec![(3, 0.4, 0.2), (4, 0.0, 1.0), (5, 0.0, 4.0)];
+    // The joint Gaussian in information form over all STEPS states.
+    let big = n * STEPS;
+    let mut information = DMatrix::zeros(big, big);
+    let mut vector = DVector::zeros(big);
+    let p0_inv = initial.cov.clone().try_inverse().unwrap();
+    information.view_mut((0, 0), (n, n)).copy_from(&p0_inv);
+    vector.rows_mut(0, n).copy_from(&(&p0_inv * &initial.mean));
+    let (mut t, mut records) = (0.0, Vec::new());
+    for k in 0..STEPS {
+        if k > 0 {
+            let dt = rng.random_range(0.05..0.2);
+            t += dt;
+            let (f, q) = dense_process(n, dt, &params.jerk_psd, None);
+            let (mut keep, mut offset, mut sigma) = (DMatrix::identity(n, n), DVector::zeros(n), q.clone());
+            if k == RESTART {
+                for &(i, mean, _) in &fresh {
+                    keep[(i, i)] = 0.0;
+                    offset[i] = mean;
+                }
+                sigma = &keep * &q * &keep;
+                for &(i, _, variance) in &fresh {
+                    sigma[(i, i)] = variance;
+                }
+            }
+            // The residual x_k - M x_{k-1} - b with M = S F, b = (I - S) m_f, covariance Sigma.
+            let mut jacobian = DMatrix::zeros(n, big);
+            jacobian.view_mut((0, (k - 1) * n), (n, n)).copy_from(&(-(&keep * &f)));
+            jacobian.view_mut((0, k * n), (n, n)).fill_with_identity();
+            let sigma_inv = sigma.try_inverse().unwrap();
+            information += jacobian.transpose() * &sigma_inv * &jacobian;
+            vector += jacobian.transpose() * &sigma_inv * offset;
+        }
+        let z: Vec<f64> = (0..15).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let z_sensor = [DVector::from_column_slice(&z[..6]), DVector::from_column_slice(&z[6..])];
+        for &s in kf_sensor_sequence {
+            let (h, r_inv) = (model.full_h(s), r[s].clone().try_inverse().unwrap());
+            let mut block = information.view_mut((k * n, k * n), (n, n));
+            block += h.transpose() * &r_inv * &h;
+            let mut rows = vector.rows_mut(k * n, n);
+            rows += h.transpose() * &r_inv * (&z_sensor[s] - &model.c[s]);
+        }
+        filter.advance(t).unwrap();
+        let mut record_fresh = Vec::new();
+        if k == RESTART {
+            let state = filter.state_mut();
+            for &(i, mean, variance) in &fresh {
+                state.cov.row_mut(i).fill(0.0);
+                state.cov.column_mut(i).fill(0.0);
+                state.cov[(i, i)] = variance;
+                state.mean[i] = mean;
+                record_fresh.push((i, variance));
+            }
+        }
+        let predicted_mean = filter.state().mean.clone();
+        filter.correct(&z).unwrap();
+        records.push(StepMoments { t, predicted_mean, filtered: filter.state().clone(), fresh: record_fresh });
+    }
+    let joint_cov = information.cholesky().unwrap().inverse();
+    let joint_mean = &joint_cov * &vector;
+    let want: Vec<Moment> = (0..STEPS)
+        .map(|k| Moment::new(joint_mean.rows(k * n, n).into_owned(), joint_cov.view((k * n, k * n), (n, n)).into_owned()))
+        .collect();
+    assert_moments_close(&smooth(&params.blocks(), &records), &want, &format!("{name}, fresh start"));
+}
+
+#[test]
+fn a_fresh_start_is_smoothed_as_the_joint_gaussian_of_all_states() {
+    check_fresh_start("ukf", &[0, 1]);
+    check_fresh_start("s2s1", &[1, 0]);
+    check_fresh_start("s2s1s2", &[1, 0, 1]);
+    check_fresh_start("s2s1s2-replace", &[1, 0]);
 }

@@ -7,6 +7,7 @@ pub mod heading;
 pub mod init;
 pub mod message_passing;
 pub mod process;
+pub mod smoother;
 pub mod ukf;
 
 use crate::error::{Error, Result};

@@ -117,39 +117,51 @@ impl Blocks<'_> {
 
     /// Temporal update of the mean (seed eq. 24); random-walk blocks keep their value.
     pub fn predict_mean(&self, mean: &mut DVector<f64>, dt: f64) {
-        let a = transition(dt);
-        for i in 0..self.jerk_psd.len() {
-            let x = a * mean.fixed_rows::<3>(3 * i);
-            mean.fixed_rows_mut::<3>(3 * i).copy_from(&x);
-        }
-        if let Some(base) = self.base {
-            let f = base.transition(dt);
-            for i in self.first_base_block()..self.first_base_block() + BASE_BLOCKS {
-                let x = f * mean.fixed_rows::<3>(3 * i);
-                mean.fixed_rows_mut::<3>(3 * i).copy_from(&x);
-            }
-        }
+        let n = mean.len();
+        self.transition_rows(mean.as_mut_slice(), n, dt);
     }
 
-    /// Temporal update of the full covariance (seed eq. 25), P <- A P A^T + R, exploiting
-    /// that A is block diagonal. A joint's block adds to its angle dt times its rate and dt^2/2
-    /// times its acceleration, and to its rate dt times its acceleration: those row operations
-    /// give A P, the same on the columns gives A P A^T. The base's few blocks take their 3 x 3
-    /// transition whole.
+    /// Temporal update of the full covariance (seed eq. 25), P <- A P A^T + R: A's rows, then
+    /// its columns, then the noise.
     pub fn predict_covariance(&self, cov: &mut DMatrix<f64>, dt: f64) {
         let n = cov.nrows();
+        self.transition_rows(cov.as_mut_slice(), n, dt);
+        self.transition_columns(cov, dt);
+        self.add_noise(cov, dt);
+    }
+
+    /// M <- A M for the whole state's transition A over `dt`, M column-major with `dim` rows
+    /// (the state's dimension), exploiting that A is block diagonal. A joint's block adds to
+    /// its angle dt times its rate and dt^2/2 times its acceleration, and to its rate dt times
+    /// its acceleration; random-walk blocks keep their rows; the base's few blocks take their
+    /// 3 x 3 transition whole. The backward pass of a smoother needs A P alone (the cross
+    /// covariance of consecutive states), the prediction A P A^T.
+    pub fn transition_rows(&self, m: &mut [f64], dim: usize, dt: f64) {
         let (h, g) = (dt, 0.5 * dt * dt);
         let joints = self.jerk_psd.len();
-        for c in 0..n {
-            let column = &mut cov.as_mut_slice()[c * n..(c + 1) * n];
+        let base = self.base.map(|b| b.transition(dt));
+        for column in m.chunks_exact_mut(dim) {
             for block in column.chunks_exact_mut(3).take(joints) {
                 let (q, dq, ddq) = (block[0], block[1], block[2]);
                 block[0] = q + h * dq + g * ddq;
                 block[1] = dq + h * ddq;
             }
+            if let Some(f) = &base {
+                let first = 3 * self.first_base_block();
+                for block in column[first..first + 3 * BASE_BLOCKS].chunks_exact_mut(3) {
+                    let x = f * nalgebra::Vector3::new(block[0], block[1], block[2]);
+                    block.copy_from_slice(x.as_slice());
+                }
+            }
         }
-        for i in 0..joints {
-            let (before, rest) = cov.as_mut_slice().split_at_mut((3 * i + 1) * n);
+    }
+
+    /// M <- M A^T for a square M over the state: [`Blocks::transition_rows`] on the columns.
+    pub fn transition_columns(&self, m: &mut DMatrix<f64>, dt: f64) {
+        let n = m.nrows();
+        let (h, g) = (dt, 0.5 * dt * dt);
+        for i in 0..self.jerk_psd.len() {
+            let (before, rest) = m.as_mut_slice().split_at_mut((3 * i + 1) * n);
             let (rate, acceleration) = rest.split_at_mut(n);
             let angle = &mut before[3 * i * n..];
             for ((p, v), a) in angle.iter_mut().zip(rate.iter_mut()).zip(&acceleration[..n]) {
@@ -160,12 +172,15 @@ impl Blocks<'_> {
         if let Some(base) = self.base {
             let f = base.transition(dt);
             for i in self.first_base_block()..self.first_base_block() + BASE_BLOCKS {
-                let rows = f * cov.rows(3 * i, 3);
-                cov.rows_mut(3 * i, 3).copy_from(&rows);
-                let columns = cov.columns(3 * i, 3) * f.transpose();
-                cov.columns_mut(3 * i, 3).copy_from(&columns);
+                let columns = m.columns(3 * i, 3) * f.transpose();
+                m.columns_mut(3 * i, 3).copy_from(&columns);
             }
         }
+    }
+
+    /// P <- P + R(dt), the noise of every block over `dt`, then symmetrized.
+    pub fn add_noise(&self, cov: &mut DMatrix<f64>, dt: f64) {
+        let joints = self.jerk_psd.len();
         for i in 0..joints {
             let mut d = cov.fixed_view_mut::<3, 3>(3 * i, 3 * i);
             d += white_jerk_covariance(dt, self.jerk_psd[i]);

@@ -1,0 +1,168 @@
+//! Rauch-Tung-Striebel backward pass over the moments of a forward pass. The temporal update
+//! is linear (every block's transition A(dt) and noise R(dt) are exact), so the moments each
+//! correction started from and ended with are all the backward pass needs: the measurement
+//! model, whichever estimator linearized it, is not evaluated again. Derivation and the map
+//! from equations to code: `docs/estimators.md`, "Smoothing".
+
+use crate::error::Result;
+use crate::estimators::process::Blocks;
+use crate::gaussian::Moment;
+use crate::linalg::{factor, mul_add, solve, symmetrize, tr_mul};
+use nalgebra::{DMatrix, DVector};
+
+/// What the backward pass keeps of one sample of the forward pass.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepMoments {
+    pub t: f64,
+    /// The mean the correction started from: the prediction from the sample before, as the
+    /// caller left it (a re-acquisition replaces joints of it).
+    pub predicted_mean: DVector<f64>,
+    /// The correction's result, its mean before any 2 pi wrap of the angles, so that it
+    /// differs from `predicted_mean` by the correction alone.
+    pub filtered: Moment,
+    /// State components whose prediction the caller replaced by a fresh start, uncorrelated
+    /// with every other component and with the past, and the variance it gave each.
+    pub fresh: Vec<(usize, f64)>,
+}
+
+impl StepMoments {
+    pub fn zeros(dim: usize) -> Self {
+        StepMoments { t: 0.0, predicted_mean: DVector::zeros(dim), filtered: Moment::zeros(dim), fresh: Vec::new() }
+    }
+}
+
+/// The step from one sample to the next as the backward pass sees it. Readings after the
+/// step do not change it, so a fixed-lag smoother computes it once.
+#[derive(Debug, Clone)]
+pub struct Interval {
+    /// P' = A P A^T + R over the step, as the next correction started from it.
+    pub predicted_cov: DMatrix<f64>,
+    /// The smoothing gain G = C P'^-1 transposed, C = P A^T S being the covariance of the
+    /// state at the earlier sample with the prediction at the later one (S zeroes the
+    /// components started afresh).
+    pub gain_t: DMatrix<f64>,
+}
+
+impl Interval {
+    pub fn zeros(dim: usize) -> Self {
+        Interval { predicted_cov: DMatrix::zeros(dim, dim), gain_t: DMatrix::zeros(dim, dim) }
+    }
+}
+
+/// Storage of the backward pass.
+#[derive(Debug, Clone)]
+pub struct Backward {
+    factor: DMatrix<f64>,
+    correction: Correction,
+    /// The prediction to a time between two samples, and its gain.
+    between: Moment,
+    between_gain_t: DMatrix<f64>,
+}
+
+#[derive(Debug, Clone)]
+struct Correction {
+    innovation: DVector<f64>,
+    difference: DMatrix<f64>,
+    product: DMatrix<f64>,
+}
+
+impl Backward {
+    pub fn new(dim: usize) -> Self {
+        let square = || DMatrix::zeros(dim, dim);
+        Backward {
+            factor: square(),
+            correction: Correction { innovation: DVector::zeros(dim), difference: square(), product: square() },
+            between: Moment::zeros(dim),
+            between_gain_t: square(),
+        }
+    }
+
+    /// The step from `from` to `next`: P' and the gain G^T = P'^-1 S A P, by a Cholesky
+    /// factor of P' and two triangular solves.
+    pub fn interval(&mut self, blocks: &Blocks, from: &StepMoments, next: &StepMoments, out: &mut Interval) -> Result<()> {
+        let dt = next.t - from.t;
+        let dim = from.filtered.dim();
+        out.gain_t.copy_from(&from.filtered.cov);
+        blocks.transition_rows(out.gain_t.as_mut_slice(), dim, dt);
+        // The prediction is completed from A P exactly as the forward pass computed it.
+        out.predicted_cov.copy_from(&out.gain_t);
+        blocks.transition_columns(&mut out.predicted_cov, dt);
+        blocks.add_noise(&mut out.predicted_cov, dt);
+        start_afresh(&next.fresh, &mut out.predicted_cov, &mut out.gain_t);
+        factor(&out.predicted_cov, &mut self.factor, "predicted covariance")?;
+        solve(&self.factor, &mut out.gain_t);
+        Ok(())
+    }
+
+    /// The smoothed moment at `from`'s sample from the smoothed moment at `next`'s:
+    /// x^s = x + G (x^s' - x'), P^s = P + G (P^s' - P') G^T.
+    pub fn smooth(&mut self, interval: &Interval, from: &StepMoments, next: &StepMoments, next_smoothed: &Moment, out: &mut Moment) {
+        self.correction.apply(&interval.gain_t, &from.filtered, &interval.predicted_cov, next, next_smoothed, out);
+    }
+
+    /// The smoothed moment at a time `at` strictly between `from`'s sample and `next`'s: the
+    /// prediction to `at`, N(A(a) x, A(a) P A(a)^T + R(a)) with a = at - from.t, corrected as
+    /// a sample's is, with P(at) A(b)^T S, the covariance of x(at) with the prediction at
+    /// `next`, b = next.t - at. Since A(b) A(a) = A(dt) and A(b) R(a) A(b)^T + R(b) = R(dt),
+    /// `interval`'s P' is the prediction from `at` as well.
+    pub fn interpolate(
+        &mut self,
+        blocks: &Blocks,
+        interval: &Interval,
+        from: &StepMoments,
+        next: &StepMoments,
+        next_smoothed: &Moment,
+        at: f64,
+        out: &mut Moment,
+    ) -> Result<()> {
+        let dim = from.filtered.dim();
+        self.between.mean.copy_from(&from.filtered.mean);
+        self.between.cov.copy_from(&from.filtered.cov);
+        blocks.predict_mean(&mut self.between.mean, at - from.t);
+        blocks.predict_covariance(&mut self.between.cov, at - from.t);
+        self.between_gain_t.copy_from(&self.between.cov);
+        blocks.transition_rows(self.between_gain_t.as_mut_slice(), dim, next.t - at);
+        for &(i, _) in &next.fresh {
+            self.between_gain_t.row_mut(i).fill(0.0);
+        }
+        factor(&interval.predicted_cov, &mut self.factor, "predicted covariance")?;
+        solve(&self.factor, &mut self.between_gain_t);
+        self.correction.apply(&self.between_gain_t, &self.between, &interval.predicted_cov, next, next_smoothed, out);
+        Ok(())
+    }
+}
+
+impl Correction {
+    /// out = prior + G (x^s' - x'), prior's P + G (P^s' - P') G^T.
+    fn apply(
+        &mut self,
+        gain_t: &DMatrix<f64>,
+        prior: &Moment,
+        predicted_cov: &DMatrix<f64>,
+        next: &StepMoments,
+        next_smoothed: &Moment,
+        out: &mut Moment,
+    ) {
+        self.innovation.copy_from(&next_smoothed.mean);
+        self.innovation -= &next.predicted_mean;
+        out.mean.copy_from(&prior.mean);
+        out.mean.gemv_tr(1.0, gain_t, &self.innovation, 1.0);
+        self.difference.copy_from(&next_smoothed.cov);
+        self.difference -= predicted_cov;
+        mul_add(&mut self.product, 1.0, &self.difference, gain_t, 0.0);
+        tr_mul(&mut out.cov, gain_t, &self.product);
+        out.cov += &prior.cov;
+        symmetrize(&mut out.cov);
+    }
+}
+
+/// The prediction of a re-acquired component is a fresh start: its row and column of P' hold
+/// only its variance, and its row of S A P (the covariance with the earlier state) is zero.
+fn start_afresh(fresh: &[(usize, f64)], predicted_cov: &mut DMatrix<f64>, cross_t: &mut DMatrix<f64>) {
+    for &(i, variance) in fresh {
+        predicted_cov.row_mut(i).fill(0.0);
+        predicted_cov.column_mut(i).fill(0.0);
+        predicted_cov[(i, i)] = variance;
+        cross_t.row_mut(i).fill(0.0);
+    }
+}
