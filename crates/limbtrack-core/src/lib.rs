@@ -16,6 +16,7 @@ pub mod linalg;
 pub mod measurement;
 pub mod model;
 pub mod simulate;
+pub mod smoothing;
 pub mod tracker;
 pub mod unscented;
 
@@ -23,4 +24,5 @@ pub use error::{Error, Result};
 pub use estimators::{Algorithm, Filter, FilterParams, Reapply, Schedule};
 pub use measurement::MeasurementModel;
 pub use model::Model;
+pub use smoothing::Smoothing;
 pub use tracker::{Init, InitStd, Tracker};

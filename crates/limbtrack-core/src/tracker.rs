@@ -5,12 +5,14 @@
 use crate::error::{Error, Result};
 use crate::estimators::heading::{MagnetometerHeading, DISTURBANCE_PROBABILITY, HEADING_WARMUP};
 use crate::estimators::init::{fields_agree, rest_directions, static_posture, Posture};
+use crate::estimators::smoother::StepMoments;
 use crate::estimators::{process, Algorithm, Filter, FilterParams};
 use crate::gaussian::Moment;
 use crate::imu::ImuGraph;
 use crate::kinematics::Chain;
 use crate::measurement::{MeasurementModel, CHANNEL_DIM};
 use crate::model::Model;
+use crate::smoothing::{Context, Ready, Smoother, Smoothing};
 use crate::unscented::UtParams;
 use nalgebra::{DMatrix, DVector};
 use std::sync::Arc;
@@ -139,6 +141,8 @@ pub struct Tracker {
     /// Magnetometers read as headings, when so set; `reading` holds a sample's readings so read.
     heading: Option<MagnetometerHeading>,
     reading: Vec<f64>,
+    /// Smoothed estimates, when so set: the backward pass and what it keeps of the forward.
+    smoother: Option<Smoother>,
 }
 
 /// How magnetometer readings enter the update.
@@ -200,6 +204,7 @@ impl Tracker {
             fruitless: None,
             heading: None,
             reading: Vec::new(),
+            smoother: None,
         })
     }
 
@@ -420,6 +425,19 @@ impl Tracker {
     }
 }
 
+/// Refuses readings `z` that are not one row of `m` values per time in `t`.
+fn check_rows(t: &[f64], z: &[f64], m: usize) -> Result<()> {
+    if z.len() != t.len() * m {
+        return Err(Error::Input(format!(
+            "readings: expected {} rows of {m} values ({} values), got {} values",
+            t.len(),
+            t.len() * m,
+            z.len()
+        )));
+    }
+    Ok(())
+}
+
 /// Puts the absolute sample index into errors raised by a filter step.
 fn with_index(e: Error, index: usize) -> Error {
     match e {
@@ -440,14 +458,7 @@ impl Tracker {
         let (m, n) = (chain.measurement_dim(), chain.n_joints());
         let n3 = 3 * n;
         let b3 = 3 * self.graph.n_biases();
-        if z.len() != t.len() * m {
-            return Err(Error::Input(format!(
-                "readings: expected {} rows of {m} values ({} values), got {} values",
-                t.len(),
-                t.len() * m,
-                z.len()
-            )));
-        }
+        check_rows(t, z, m)?;
         if let Some(out) = &out {
             let cov_ok = out.cov.as_ref().is_none_or(|c| c.len() == t.len() * n3 * n3);
             let rejected_ok = out.rejected.as_ref().is_none_or(|r| r.len() == t.len() * m / CHANNEL_DIM);
@@ -456,22 +467,13 @@ impl Tracker {
                 return Err(Error::Input("output buffers do not match the number of samples".into()));
             }
         }
-        for (k, &tk) in t.iter().enumerate() {
-            let index = self.samples_seen;
-            let zk = &z[k * m..(k + 1) * m];
-            self.check_finite(index, tk, zk)?;
-            if self.filter.is_none() {
-                let initial = self.initial_state(&t[k..], &z[k * m..])?;
-                self.filter =
-                    Some(Filter::new(self.graph.clone(), self.algorithm.clone(), self.params.clone(), initial)?);
-            }
-            let mut filter = self.filter.take().expect("initialized above");
-            let outcome = self.step_filter(&mut filter, index, tk, zk);
-            self.filter = Some(filter);
-            outcome.map_err(|e| with_index(e, index))?;
-            let filter = self.filter.as_mut().expect("put back above");
-            wrap_angles(self.graph.chain(), &mut filter.state_mut().mean);
-            self.samples_seen += 1;
+        if self.smoother.is_some() {
+            return Err(Error::Input(
+                "this tracker smooths: its estimates come from run_smoothed and finish, not run".into(),
+            ));
+        }
+        for k in 0..t.len() {
+            self.process(t, z, k, None)?;
             if let Some(out) = &mut out {
                 let filter = self.filter.as_ref().expect("initialized");
                 let mut state = filter.state();
@@ -500,13 +502,50 @@ impl Tracker {
         Ok(())
     }
 
+    /// Processes sample `k` of `t`, `z` (the rest of the batch, from which a start is fitted),
+    /// keeping in `record`, when given, what a backward pass needs of it.
+    pub(crate) fn process(&mut self, t: &[f64], z: &[f64], k: usize, record: Option<&mut StepMoments>) -> Result<()> {
+        let m = self.graph.chain().measurement_dim();
+        let index = self.samples_seen;
+        let zk = &z[k * m..(k + 1) * m];
+        self.check_finite(index, t[k], zk)?;
+        if self.filter.is_none() {
+            let initial = self.initial_state(&t[k..], &z[k * m..])?;
+            self.filter = Some(Filter::new(self.graph.clone(), self.algorithm.clone(), self.params.clone(), initial)?);
+        }
+        let mut filter = self.filter.take().expect("initialized above");
+        let outcome = self.step_filter(&mut filter, index, t[k], zk, record);
+        self.filter = Some(filter);
+        outcome.map_err(|e| with_index(e, index))?;
+        let filter = self.filter.as_mut().expect("put back above");
+        wrap_angles(self.graph.chain(), &mut filter.state_mut().mean);
+        self.samples_seen += 1;
+        Ok(())
+    }
+
     /// Advances `filter` to the sample, re-acquires what the prediction lost, reads the
-    /// magnetometers as headings if so set, and corrects.
-    fn step_filter(&mut self, filter: &mut Filter<ImuGraph>, index: usize, t: f64, z_raw: &[f64]) -> Result<()> {
+    /// magnetometers as headings if so set, and corrects; `record` receives the prediction
+    /// the correction started from and its result, before the angles are wrapped.
+    fn step_filter(
+        &mut self,
+        filter: &mut Filter<ImuGraph>,
+        index: usize,
+        t: f64,
+        z_raw: &[f64],
+        mut record: Option<&mut StepMoments>,
+    ) -> Result<()> {
         let z = z_raw;
         let previous = filter.time();
         filter.advance(t)?;
         let replaced = self.reacquire(filter.state_mut(), z);
+        if let Some(record) = record.as_deref_mut() {
+            let state = filter.state();
+            record.predicted_mean.copy_from(&state.mean);
+            record.fresh.clear();
+            for i in replaced.iter().flatten().flat_map(|&j| 3 * j..3 * j + 3) {
+                record.fresh.push((i, state.cov[(i, i)]));
+            }
+        }
         let z = match &mut self.heading {
             Some(heading) => {
                 let warmup = self.params.gating.map_or(HEADING_WARMUP, |g| g.warmup);
@@ -517,6 +556,10 @@ impl Tracker {
             None => z,
         };
         filter.correct(z)?;
+        if let Some(record) = record {
+            record.t = t;
+            record.filtered.clone_from(filter.state());
+        }
         if let (Some(heading), Some(previous)) = (&mut self.heading, previous) {
             heading.follow(self.graph.chain(), &filter.state().mean, z_raw, &self.reading, t - previous);
         }
@@ -536,9 +579,78 @@ impl Tracker {
     }
 }
 
+impl Tracker {
+    /// Whether each estimate uses the readings after its sample, and how; [`Smoothing::Off`]
+    /// unless set. A change waits for what the current smoothing holds: call
+    /// [`Tracker::finish`] first.
+    pub fn set_smoothing(&mut self, smoothing: Smoothing) -> Result<()> {
+        if self.smoother.as_ref().is_some_and(Smoother::pending) {
+            return Err(Error::Input(
+                "the smoothing holds estimates not yet reported; finish it before changing it".into(),
+            ));
+        }
+        let channels = self.graph.chain().measurement_dim() / CHANNEL_DIM;
+        self.smoother = match smoothing {
+            Smoothing::Off => None,
+            mode => Some(Smoother::new(mode, 3 * self.graph.n_blocks(), channels)?),
+        };
+        Ok(())
+    }
+
+    pub fn smoothing(&self) -> Smoothing {
+        self.smoother.as_ref().map_or(Smoothing::Off, Smoother::mode)
+    }
+
+    /// As [`Tracker::run`] for a smoothing tracker: processes samples `t` with readings `z`
+    /// and appends to `ready` the estimates that are now final, in sample order from the
+    /// first not yet reported. With a lag, those of the samples at least the lag before the
+    /// last processed one; for a whole recording, none until [`Tracker::finish`]. At a bad
+    /// sample it stops with the error, the samples before it processed and what they made
+    /// ready in `ready`.
+    pub fn run_smoothed(&mut self, t: &[f64], z: &[f64], ready: &mut Ready) -> Result<()> {
+        let m = self.graph.chain().measurement_dim();
+        check_rows(t, z, m)?;
+        let Some(mut smoother) = self.smoother.take() else {
+            return Err(Error::Input("this tracker does not smooth; set a smoothing first".into()));
+        };
+        let dim = 3 * self.graph.n_blocks();
+        let outcome = (0..t.len()).try_for_each(|k| {
+            let mut record = StepMoments::zeros(dim);
+            self.process(t, z, k, Some(&mut record))?;
+            let rejected = self.filter.as_ref().expect("processed").rejected();
+            smoother.push(self, &self.smoothing_context(), record, &z[k * m..(k + 1) * m], rejected, ready)
+        });
+        self.smoother = Some(smoother);
+        outcome
+    }
+
+    /// Appends to `ready` the estimates of every sample processed and not yet reported: with
+    /// a lag, from the readings up to the last sample; for a whole recording, the backward
+    /// pass over it. The smoothing then starts afresh at the next sample, from the filter's
+    /// state.
+    pub fn finish(&mut self, ready: &mut Ready) -> Result<()> {
+        let Some(mut smoother) = self.smoother.take() else {
+            return Err(Error::Input("this tracker does not smooth; set a smoothing first".into()));
+        };
+        let outcome = smoother.finish(self, &self.smoothing_context(), ready);
+        self.smoother = Some(smoother);
+        outcome
+    }
+
+    fn smoothing_context(&self) -> Context<'_> {
+        Context {
+            blocks: self.params.blocks(),
+            chain: self.graph.chain(),
+            latency: self.latency,
+            biases: self.graph.n_biases(),
+            channels: self.graph.chain().measurement_dim() / CHANNEL_DIM,
+        }
+    }
+}
+
 /// Replaces each joint angle of a per-joint-block state by its 2 pi-equivalent inside the
 /// joint's range: readings are 2 pi-periodic in every angle, so no prediction changes.
-fn wrap_angles(chain: &Chain, mean: &mut DVector<f64>) {
+pub(crate) fn wrap_angles(chain: &Chain, mean: &mut DVector<f64>) {
     for (j, joint) in chain.joints.iter().enumerate() {
         mean[3 * j] = joint.equivalent_angle(mean[3 * j]);
     }
@@ -603,6 +715,11 @@ pub struct FilterState {
 impl Tracker {
     /// The state to carry over to [`Tracker::import_state`].
     pub fn export_state(&self) -> Result<TrackerState> {
+        if self.smoother.as_ref().is_some_and(Smoother::pending) {
+            return Err(Error::Input(
+                "a smoothing tracker holds estimates not yet reported; finish it before exporting its state".into(),
+            ));
+        }
         let filter = self.filter.as_ref().and_then(|f| {
             // A filter whose first sample failed has no clock yet and is started afresh.
             let (time, start_time) = (f.time()?, f.start_time()?);

@@ -7,7 +7,7 @@
 //! states conditioned on all the readings.
 
 use limbtrack_core::estimators::process::{transition, white_jerk_covariance, BaseProcess, Blocks, BASE_BLOCKS};
-use limbtrack_core::estimators::smoother::{Backward, Interval, StepMoments};
+use limbtrack_core::estimators::smoother::{BackStep, Backward, Interval, StepMoments};
 use limbtrack_core::estimators::{Algorithm, Filter, FilterParams};
 use limbtrack_core::gaussian::Moment;
 use limbtrack_core::unscented::UtParams;
@@ -123,7 +123,9 @@ fn smooth(blocks: &Blocks, records: &[StepMoments]) -> Vec<Moment> {
     for k in (0..records.len() - 1).rev() {
         let mut out = Moment::zeros(n);
         backward.interval(blocks, &records[k], &records[k + 1], &mut interval).unwrap();
-        backward.smooth(&interval, &records[k], &records[k + 1], smoothed.last().unwrap(), &mut out);
+        let next_smoothed = smoothed.last().unwrap();
+        let step = BackStep { interval: &interval, from: &records[k], next: &records[k + 1], next_smoothed };
+        backward.smooth(&step, &mut out);
         smoothed.push(out);
     }
     smoothed.reverse();
@@ -330,7 +332,9 @@ fn check_fresh_start(name: &str, kf_sensor_sequence: &[usize]) {
     let joint_cov = information.cholesky().unwrap().inverse();
     let joint_mean = &joint_cov * &vector;
     let want: Vec<Moment> = (0..STEPS)
-        .map(|k| Moment::new(joint_mean.rows(k * n, n).into_owned(), joint_cov.view((k * n, k * n), (n, n)).into_owned()))
+        .map(|k| {
+            Moment::new(joint_mean.rows(k * n, n).into_owned(), joint_cov.view((k * n, k * n), (n, n)).into_owned())
+        })
         .collect();
     assert_moments_close(&smooth(&params.blocks(), &records), &want, &format!("{name}, fresh start"));
 }

@@ -49,6 +49,15 @@ impl Interval {
     }
 }
 
+/// One step of the backward pass: from a sample to the next, whose smoothed moment is known.
+#[derive(Debug, Clone, Copy)]
+pub struct BackStep<'a> {
+    pub interval: &'a Interval,
+    pub from: &'a StepMoments,
+    pub next: &'a StepMoments,
+    pub next_smoothed: &'a Moment,
+}
+
 /// Storage of the backward pass.
 #[derive(Debug, Clone)]
 pub struct Backward {
@@ -79,7 +88,13 @@ impl Backward {
 
     /// The step from `from` to `next`: P' and the gain G^T = P'^-1 S A P, by a Cholesky
     /// factor of P' and two triangular solves.
-    pub fn interval(&mut self, blocks: &Blocks, from: &StepMoments, next: &StepMoments, out: &mut Interval) -> Result<()> {
+    pub fn interval(
+        &mut self,
+        blocks: &Blocks,
+        from: &StepMoments,
+        next: &StepMoments,
+        out: &mut Interval,
+    ) -> Result<()> {
         let dt = next.t - from.t;
         let dim = from.filtered.dim();
         out.gain_t.copy_from(&from.filtered.cov);
@@ -94,10 +109,10 @@ impl Backward {
         Ok(())
     }
 
-    /// The smoothed moment at `from`'s sample from the smoothed moment at `next`'s:
+    /// The smoothed moment at the step's earlier sample from the smoothed moment at the later:
     /// x^s = x + G (x^s' - x'), P^s = P + G (P^s' - P') G^T.
-    pub fn smooth(&mut self, interval: &Interval, from: &StepMoments, next: &StepMoments, next_smoothed: &Moment, out: &mut Moment) {
-        self.correction.apply(&interval.gain_t, &from.filtered, &interval.predicted_cov, next, next_smoothed, out);
+    pub fn smooth(&mut self, step: &BackStep<'_>, out: &mut Moment) {
+        self.correction.apply(&step.interval.gain_t, &step.from.filtered, step, out);
     }
 
     /// The smoothed moment at a time `at` strictly between `from`'s sample and `next`'s: the
@@ -105,16 +120,8 @@ impl Backward {
     /// a sample's is, with P(at) A(b)^T S, the covariance of x(at) with the prediction at
     /// `next`, b = next.t - at. Since A(b) A(a) = A(dt) and A(b) R(a) A(b)^T + R(b) = R(dt),
     /// `interval`'s P' is the prediction from `at` as well.
-    pub fn interpolate(
-        &mut self,
-        blocks: &Blocks,
-        interval: &Interval,
-        from: &StepMoments,
-        next: &StepMoments,
-        next_smoothed: &Moment,
-        at: f64,
-        out: &mut Moment,
-    ) -> Result<()> {
+    pub fn interpolate(&mut self, blocks: &Blocks, step: &BackStep<'_>, at: f64, out: &mut Moment) -> Result<()> {
+        let BackStep { interval, from, next, .. } = *step;
         let dim = from.filtered.dim();
         self.between.mean.copy_from(&from.filtered.mean);
         self.between.cov.copy_from(&from.filtered.cov);
@@ -127,28 +134,21 @@ impl Backward {
         }
         factor(&interval.predicted_cov, &mut self.factor, "predicted covariance")?;
         solve(&self.factor, &mut self.between_gain_t);
-        self.correction.apply(&self.between_gain_t, &self.between, &interval.predicted_cov, next, next_smoothed, out);
+        self.correction.apply(&self.between_gain_t, &self.between, step, out);
         Ok(())
     }
 }
 
 impl Correction {
     /// out = prior + G (x^s' - x'), prior's P + G (P^s' - P') G^T.
-    fn apply(
-        &mut self,
-        gain_t: &DMatrix<f64>,
-        prior: &Moment,
-        predicted_cov: &DMatrix<f64>,
-        next: &StepMoments,
-        next_smoothed: &Moment,
-        out: &mut Moment,
-    ) {
+    fn apply(&mut self, gain_t: &DMatrix<f64>, prior: &Moment, step: &BackStep<'_>, out: &mut Moment) {
+        let BackStep { interval, next, next_smoothed, .. } = *step;
         self.innovation.copy_from(&next_smoothed.mean);
         self.innovation -= &next.predicted_mean;
         out.mean.copy_from(&prior.mean);
         out.mean.gemv_tr(1.0, gain_t, &self.innovation, 1.0);
         self.difference.copy_from(&next_smoothed.cov);
-        self.difference -= predicted_cov;
+        self.difference -= &interval.predicted_cov;
         mul_add(&mut self.product, 1.0, &self.difference, gain_t, 0.0);
         tr_mul(&mut out.cov, gain_t, &self.product);
         out.cov += &prior.cov;
