@@ -218,12 +218,19 @@ pub fn unwhiten_columns(l: &DMatrix<f64>, c: &mut DMatrix<f64>) {
 /// c <- c - w w^T (c symmetric n x n, w n x m) on the lower triangle, then mirrored, so the
 /// result is exactly symmetric; `row` is storage for m values.
 pub fn sub_outer(c: &mut DMatrix<f64>, w: &DMatrix<f64>, row: &mut [f64]) {
+    add_outer(c, w, w, row, -1.0);
+}
+
+/// c <- c + alpha y w^T for y, w (n x m) whose product is known to be symmetric (y = w, or
+/// y = G D and w = G with D symmetric): the lower triangle, then mirrored, so the result is
+/// exactly symmetric; `row` is storage for m values.
+pub fn add_outer(c: &mut DMatrix<f64>, y: &DMatrix<f64>, w: &DMatrix<f64>, row: &mut [f64], alpha: f64) {
     let n = c.nrows();
     for j in 0..n {
         for (k, v) in row.iter_mut().enumerate() {
             *v = w[(j, k)];
         }
-        gemv(&mut c.as_mut_slice()[j * n + j..(j + 1) * n], w.as_slice(), j, n, row, -1.0);
+        gemv(&mut c.as_mut_slice()[j * n + j..(j + 1) * n], y.as_slice(), j, n, row, alpha);
     }
     mirror_lower(c);
 }

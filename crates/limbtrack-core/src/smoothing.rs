@@ -28,6 +28,11 @@ pub enum Smoothing {
     Whole { segment: usize },
 }
 
+/// Default memory for a whole recording's moments [bytes]: on arm5 with bias states, some
+/// 26,000 samples (4 minutes at 100 Hz) are smoothed without recomputing; a longer recording
+/// is recomputed segment by segment in the backward pass.
+pub const DEFAULT_SMOOTH_MEMORY: f64 = 100e6;
+
 /// Bytes the forward pass keeps per sample of a segment for a state of dimension `dim`: the
 /// filtered covariance and two means.
 pub fn record_bytes(dim: usize) -> usize {

@@ -260,6 +260,11 @@ impl Tracker {
         self.filter.as_ref().and_then(|f| f.time())
     }
 
+    /// Dimension of the filters' state: the joints' blocks, then the biases' and the base's.
+    pub fn state_dim(&self) -> usize {
+        3 * self.graph.n_blocks()
+    }
+
     /// Number of gyroscope-bias states (0 when biases are not estimated).
     pub fn n_biases(&self) -> usize {
         self.graph.n_biases()

@@ -11,6 +11,7 @@ use limbtrack_core::simulate::{
     simulate as simulate_core, BaseMotion, GyroBias, MagDistortion, MagDisturbance, MountWobble, Scenario,
     SimulationParams,
 };
+use limbtrack_core::smoothing::{segment_within, Ready, Smoothing, DEFAULT_SMOOTH_MEMORY};
 use limbtrack_core::tracker::{
     csv_order, FilterState, Init, InitStd, Magnetometer, Outputs, Tracker, TrackerState, DEFAULT_BIAS_STD,
     DEFAULT_GYR_BIAS_WALK, DEFAULT_INIT_WINDOW,
@@ -280,8 +281,11 @@ fn get<'py, T: for<'a> FromPyObject<'a, 'py>>(options: Option<&Bound<'py, PyDict
     }
 }
 
-const TRACKER_PARAMS: [&str; 27] = [
+const TRACKER_PARAMS: [&str; 30] = [
     "x0",
+    "smooth",
+    "lag",
+    "smooth_memory",
     "free_base",
     "base_excursion",
     "base_acceleration",
@@ -406,6 +410,36 @@ fn tracker_params(model: &Model, params: Option<&Bound<'_, PyDict>>) -> PyResult
     Ok(filter)
 }
 
+/// The smoothing that the parameters `smooth`, `lag` and `smooth_memory` ask for, for a state
+/// of dimension `dim`.
+fn smoothing(params: Option<&Bound<'_, PyDict>>, dim: usize) -> PyResult<Smoothing> {
+    let smooth = get::<bool>(params, "smooth")?.unwrap_or(false);
+    let lag = get::<f64>(params, "lag")?;
+    let memory = get::<f64>(params, "smooth_memory")?;
+    if let Some(lag) = lag.filter(|l| !(l.is_finite() && *l >= 0.0)) {
+        return Err(input_error(format!("parameter 'lag': expected a time >= 0 s (0: no smoothing), got {lag}")));
+    }
+    if let Some(megabytes) = memory.filter(|m| !(m.is_finite() && *m > 0.0)) {
+        return Err(input_error(format!("parameter 'smooth_memory': expected a size > 0 MB, got {megabytes}")));
+    }
+    let lag = lag.filter(|l| *l > 0.0);
+    match (smooth, lag) {
+        (true, Some(lag)) => Err(input_error(format!(
+            "parameters 'smooth' and 'lag': smooth=True uses the whole recording for every estimate, a lag of {lag} s \
+             the readings that far after it; give one of them"
+        ))),
+        (false, _) if memory.is_some() => Err(input_error(
+            "parameter 'smooth_memory' sizes what smooth=True keeps of the recording; set smooth=True with it".into(),
+        )),
+        (true, None) => {
+            let bytes = memory.map_or(DEFAULT_SMOOTH_MEMORY, |megabytes| megabytes * 1e6);
+            Ok(Smoothing::Whole { segment: segment_within(bytes, dim) })
+        }
+        (false, Some(lag)) => Ok(Smoothing::Lag(lag)),
+        (false, None) => Ok(Smoothing::Off),
+    }
+}
+
 /// A streaming estimator over a model; `run` processes a batch and continues the state.
 #[pyclass(name = "Tracker", module = "limbtrack._core")]
 struct PyTracker {
@@ -416,6 +450,8 @@ struct PyTracker {
     params: Option<Py<PyDict>>,
     /// A panic left the core's state undefined; the tracker refuses further work.
     broken: bool,
+    /// Smoothed estimates made final before a refused sample, returned by the next call.
+    held: Option<Ready>,
 }
 
 impl PyTracker {
@@ -426,6 +462,62 @@ impl PyTracker {
             ));
         }
         Ok(())
+    }
+
+    /// `run` (given the samples) or `finish` of a smoothing tracker: the estimates made final,
+    /// with those held since a refused sample first.
+    fn smoothed<'py>(
+        &mut self,
+        py: Python<'py>,
+        samples: Option<(&[f64], &[f64])>,
+        covariance: bool,
+        rejected: bool,
+        bias: bool,
+    ) -> PyResult<Bound<'py, PyTuple>> {
+        let wanted = Ready::wanting(covariance, rejected, bias);
+        let mut ready = match self.held.take() {
+            Some(held)
+                if (held.cov.is_some(), held.rejected.is_some(), held.bias.is_some())
+                    != (covariance, rejected, bias) =>
+            {
+                self.held = Some(held);
+                return Err(input_error(
+                    "estimates held since a refused sample were made with other outputs (covariance, rejected, bias); ask for those again".into(),
+                ));
+            }
+            Some(held) => held,
+            None => wanted,
+        };
+        let inner = &mut self.inner;
+        let outcome = py.detach(|| {
+            catch_unwind(AssertUnwindSafe(|| match samples {
+                Some((t, z)) => inner.run_smoothed(t, z, &mut ready),
+                None => inner.finish(&mut ready),
+            }))
+        });
+        if matches!(&outcome, Ok(Err(_))) && ready.rows > 0 {
+            self.held = Some(std::mem::take(&mut ready));
+        }
+        self.settle(py, outcome)?;
+        self.estimates(py, ready)
+    }
+
+    /// Estimates as the tuple `run` returns.
+    fn estimates<'py>(&self, py: Python<'py>, out: Ready) -> PyResult<Bound<'py, PyTuple>> {
+        let chain = &self.inner.model().chain;
+        let (n3, channels, b3) = (3 * chain.n_joints(), chain.measurement_dim() / 3, 3 * self.inner.n_biases());
+        let count = out.rows;
+        let mut items = vec![rows(py, out.mean, n3)?.into_any(), rows(py, out.std, n3)?.into_any()];
+        if let Some(cov) = out.cov {
+            items.push(cov.into_pyarray(py).reshape([count, n3, n3])?.into_any());
+        }
+        if let Some(flags) = out.rejected {
+            items.push(flags.into_pyarray(py).reshape([count, channels])?.into_any());
+        }
+        if let Some(biases) = out.bias {
+            items.push(biases.into_pyarray(py).reshape([count, b3])?.into_any());
+        }
+        PyTuple::new(py, items)
     }
 
     /// The result of a core call: a sample the core refused becomes a TrackingError carrying
@@ -517,12 +609,14 @@ impl PyTracker {
         if let Some(latency) = get::<f64>(params, "latency")? {
             inner.set_latency(latency).map_err(|e| input_error(format!("parameter 'latency': {e}")))?;
         }
+        inner.set_smoothing(smoothing(params, inner.state_dim())?).map_err(value_error)?;
         Ok(PyTracker {
             inner,
             model: model.clone().unbind(),
             algorithm: algorithm_name,
             params: params.map(|p| p.copy()).transpose()?.map(Bound::unbind),
             broken: false,
+            held: None,
         })
     }
 
@@ -530,6 +624,7 @@ impl PyTracker {
     /// then with `covariance=True` the full covariances (N, 3 n_joints, 3 n_joints), then with
     /// `rejected=True` the per-channel rejection flags (N, m / 3) as booleans, then with
     /// `bias=True` the estimated gyroscope biases (N, 3 b) of the sensors with a bias state.
+    /// A smoothing tracker returns the rows of the samples whose estimates are final instead.
     #[pyo3(signature = (t, z, covariance = false, rejected = false, bias = false))]
     #[allow(clippy::too_many_arguments)]
     fn run<'py>(
@@ -557,40 +652,65 @@ impl PyTracker {
             )));
         }
         let z: Vec<f64> = z_view.iter().copied().collect();
-        let mut mean = vec![0.0; t.len() * n3];
-        let mut std = vec![0.0; t.len() * n3];
-        let mut cov = if covariance { vec![0.0; t.len() * n3 * n3] } else { Vec::new() };
-        let channels = m / 3;
-        let mut flags = if rejected { vec![false; t.len() * channels] } else { Vec::new() };
+        if self.inner.smoothing() != Smoothing::Off {
+            return self.smoothed(py, Some((&t, &z)), covariance, rejected, bias);
+        }
         let b3 = 3 * self.inner.n_biases();
-        let mut biases = if bias { vec![0.0; t.len() * b3] } else { Vec::new() };
+        let count = t.len();
+        let mut out = Ready {
+            rows: count,
+            mean: vec![0.0; count * n3],
+            std: vec![0.0; count * n3],
+            cov: covariance.then(|| vec![0.0; count * n3 * n3]),
+            rejected: rejected.then(|| vec![false; count * m / 3]),
+            bias: bias.then(|| vec![0.0; count * b3]),
+        };
         let inner = &mut self.inner;
         let outcome = py.detach(|| {
             catch_unwind(AssertUnwindSafe(|| {
-                let cov = covariance.then_some(cov.as_mut_slice());
-                let rejected = rejected.then_some(flags.as_mut_slice());
-                let bias = bias.then_some(biases.as_mut_slice());
-                inner.run(&t, &z, Some(Outputs { mean: &mut mean, std: &mut std, cov, rejected, bias }))
+                let Ready { mean, std, cov, rejected, bias, .. } = &mut out;
+                let outputs = Outputs {
+                    mean,
+                    std,
+                    cov: cov.as_deref_mut(),
+                    rejected: rejected.as_deref_mut(),
+                    bias: bias.as_deref_mut(),
+                };
+                inner.run(&t, &z, Some(outputs))
             }))
         });
         self.settle(py, outcome)?;
-        let count = t.len();
-        let mut items = vec![rows(py, mean, n3)?.into_any(), rows(py, std, n3)?.into_any()];
-        if covariance {
-            items.push(cov.into_pyarray(py).reshape([count, n3, n3])?.into_any());
+        self.estimates(py, out)
+    }
+
+    /// The estimates of a smoothing tracker not yet returned by `run`, as `run` returns them:
+    /// with a lag, from the readings up to the last sample; with `smooth`, every sample's,
+    /// from the whole recording. The next `run` starts a new smoothing from the filter's state.
+    #[pyo3(signature = (covariance = false, rejected = false, bias = false))]
+    fn finish<'py>(
+        &mut self,
+        py: Python<'py>,
+        covariance: bool,
+        rejected: bool,
+        bias: bool,
+    ) -> PyResult<Bound<'py, PyTuple>> {
+        self.usable()?;
+        if self.inner.smoothing() == Smoothing::Off {
+            return Err(input_error(
+                "finish ends a smoothing; this tracker does not smooth (params 'smooth' or 'lag')".into(),
+            ));
         }
-        if rejected {
-            items.push(flags.into_pyarray(py).reshape([count, channels])?.into_any());
-        }
-        if bias {
-            items.push(biases.into_pyarray(py).reshape([count, b3])?.into_any());
-        }
-        PyTuple::new(py, items)
+        self.smoothed(py, None, covariance, rejected, bias)
     }
 
     /// Processes one sample; returns mean and std, each (3 n_joints,), CSV layout.
     fn step<'py>(&mut self, py: Python<'py>, t: f64, z: &Bound<'py, PyAny>) -> PyResult<(Row<'py>, Row<'py>)> {
         self.usable()?;
+        if self.inner.smoothing() != Smoothing::Off {
+            return Err(input_error(
+                "step returns each sample's filtered estimate; a smoothing tracker (params 'smooth' or 'lag') reports through run and finish".into(),
+            ));
+        }
         let z: PyReadonlyArray1<f64> = float_array(z, "z", "a 1-D array (m,) of readings")?.extract()?;
         let z = z.as_slice()?;
         let mut result = (Vec::new(), Vec::new());

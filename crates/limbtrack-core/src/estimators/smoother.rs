@@ -7,7 +7,7 @@
 use crate::error::Result;
 use crate::estimators::process::Blocks;
 use crate::gaussian::Moment;
-use crate::linalg::{factor, mul_add, solve, symmetrize, tr_mul};
+use crate::linalg::{add_outer, factor, gemv, unwhiten_columns, whiten_columns};
 use nalgebra::{DMatrix, DVector};
 
 /// What the backward pass keeps of one sample of the forward pass.
@@ -37,15 +37,15 @@ impl StepMoments {
 pub struct Interval {
     /// P' = A P A^T + R over the step, as the next correction started from it.
     pub predicted_cov: DMatrix<f64>,
-    /// The smoothing gain G = C P'^-1 transposed, C = P A^T S being the covariance of the
-    /// state at the earlier sample with the prediction at the later one (S zeroes the
-    /// components started afresh).
-    pub gain_t: DMatrix<f64>,
+    /// The smoothing gain G = C P'^-1, C = P A^T S being the covariance of the state at the
+    /// earlier sample with the prediction at the later one (S zeroes the components started
+    /// afresh).
+    pub gain: DMatrix<f64>,
 }
 
 impl Interval {
     pub fn zeros(dim: usize) -> Self {
-        Interval { predicted_cov: DMatrix::zeros(dim, dim), gain_t: DMatrix::zeros(dim, dim) }
+        Interval { predicted_cov: DMatrix::zeros(dim, dim), gain: DMatrix::zeros(dim, dim) }
     }
 }
 
@@ -65,7 +65,7 @@ pub struct Backward {
     correction: Correction,
     /// The prediction to a time between two samples, and its gain.
     between: Moment,
-    between_gain_t: DMatrix<f64>,
+    between_gain: DMatrix<f64>,
 }
 
 #[derive(Debug, Clone)]
@@ -73,6 +73,7 @@ struct Correction {
     innovation: DVector<f64>,
     difference: DMatrix<f64>,
     product: DMatrix<f64>,
+    row: Vec<f64>,
 }
 
 impl Backward {
@@ -80,14 +81,19 @@ impl Backward {
         let square = || DMatrix::zeros(dim, dim);
         Backward {
             factor: square(),
-            correction: Correction { innovation: DVector::zeros(dim), difference: square(), product: square() },
+            correction: Correction {
+                innovation: DVector::zeros(dim),
+                difference: square(),
+                product: square(),
+                row: vec![0.0; dim],
+            },
             between: Moment::zeros(dim),
-            between_gain_t: square(),
+            between_gain: square(),
         }
     }
 
-    /// The step from `from` to `next`: P' and the gain G^T = P'^-1 S A P, by a Cholesky
-    /// factor of P' and two triangular solves.
+    /// The step from `from` to `next`: P' and the gain G = P A^T S P'^-1, by a Cholesky factor
+    /// L of P' and two triangular solves, G = (C L^-T) L^-1.
     pub fn interval(
         &mut self,
         blocks: &Blocks,
@@ -97,22 +103,25 @@ impl Backward {
     ) -> Result<()> {
         let dt = next.t - from.t;
         let dim = from.filtered.dim();
-        out.gain_t.copy_from(&from.filtered.cov);
-        blocks.transition_rows(out.gain_t.as_mut_slice(), dim, dt);
-        // The prediction is completed from A P exactly as the forward pass computed it.
-        out.predicted_cov.copy_from(&out.gain_t);
-        blocks.transition_columns(&mut out.predicted_cov, dt);
+        out.gain.copy_from(&from.filtered.cov);
+        blocks.transition_columns(&mut out.gain, dt);
+        out.predicted_cov.copy_from(&out.gain);
+        blocks.transition_rows(out.predicted_cov.as_mut_slice(), dim, dt);
         blocks.add_noise(&mut out.predicted_cov, dt);
-        start_afresh(&next.fresh, &mut out.predicted_cov, &mut out.gain_t);
-        factor(&out.predicted_cov, &mut self.factor, "predicted covariance")?;
-        solve(&self.factor, &mut out.gain_t);
-        Ok(())
+        for &(i, variance) in &next.fresh {
+            // A fresh start: its row and column of P' hold only its variance, and its column
+            // of C (its covariance with the earlier state) is zero.
+            out.predicted_cov.row_mut(i).fill(0.0);
+            out.predicted_cov.column_mut(i).fill(0.0);
+            out.predicted_cov[(i, i)] = variance;
+        }
+        gain(&mut self.factor, &out.predicted_cov, &next.fresh, &mut out.gain)
     }
 
     /// The smoothed moment at the step's earlier sample from the smoothed moment at the later:
     /// x^s = x + G (x^s' - x'), P^s = P + G (P^s' - P') G^T.
     pub fn smooth(&mut self, step: &BackStep<'_>, out: &mut Moment) {
-        self.correction.apply(&step.interval.gain_t, &step.from.filtered, step, out);
+        self.correction.apply(&step.interval.gain, &step.from.filtered, step, out);
     }
 
     /// The smoothed moment at a time `at` strictly between `from`'s sample and `next`'s: the
@@ -122,47 +131,53 @@ impl Backward {
     /// `interval`'s P' is the prediction from `at` as well.
     pub fn interpolate(&mut self, blocks: &Blocks, step: &BackStep<'_>, at: f64, out: &mut Moment) -> Result<()> {
         let BackStep { interval, from, next, .. } = *step;
-        let dim = from.filtered.dim();
         self.between.mean.copy_from(&from.filtered.mean);
         self.between.cov.copy_from(&from.filtered.cov);
         blocks.predict_mean(&mut self.between.mean, at - from.t);
         blocks.predict_covariance(&mut self.between.cov, at - from.t);
-        self.between_gain_t.copy_from(&self.between.cov);
-        blocks.transition_rows(self.between_gain_t.as_mut_slice(), dim, next.t - at);
-        for &(i, _) in &next.fresh {
-            self.between_gain_t.row_mut(i).fill(0.0);
-        }
-        factor(&interval.predicted_cov, &mut self.factor, "predicted covariance")?;
-        solve(&self.factor, &mut self.between_gain_t);
-        self.correction.apply(&self.between_gain_t, &self.between, step, out);
+        self.between_gain.copy_from(&self.between.cov);
+        blocks.transition_columns(&mut self.between_gain, next.t - at);
+        gain(&mut self.factor, &interval.predicted_cov, &next.fresh, &mut self.between_gain)?;
+        self.correction.apply(&self.between_gain, &self.between, step, out);
         Ok(())
     }
 }
 
+/// C <- C S P'^-1, with `factor_storage` for the Cholesky factor of P'.
+fn gain(
+    factor_storage: &mut DMatrix<f64>,
+    predicted_cov: &DMatrix<f64>,
+    fresh: &[(usize, f64)],
+    cross: &mut DMatrix<f64>,
+) -> Result<()> {
+    for &(i, _) in fresh {
+        cross.column_mut(i).fill(0.0);
+    }
+    factor(predicted_cov, factor_storage, "predicted covariance")?;
+    whiten_columns(factor_storage, cross);
+    unwhiten_columns(factor_storage, cross);
+    Ok(())
+}
+
 impl Correction {
     /// out = prior + G (x^s' - x'), prior's P + G (P^s' - P') G^T.
-    fn apply(&mut self, gain_t: &DMatrix<f64>, prior: &Moment, step: &BackStep<'_>, out: &mut Moment) {
+    fn apply(&mut self, gain: &DMatrix<f64>, prior: &Moment, step: &BackStep<'_>, out: &mut Moment) {
         let BackStep { interval, next, next_smoothed, .. } = *step;
+        let dim = prior.dim();
         self.innovation.copy_from(&next_smoothed.mean);
         self.innovation -= &next.predicted_mean;
         out.mean.copy_from(&prior.mean);
-        out.mean.gemv_tr(1.0, gain_t, &self.innovation, 1.0);
+        gemv(out.mean.as_mut_slice(), gain.as_slice(), 0, dim, self.innovation.as_slice(), 1.0);
         self.difference.copy_from(&next_smoothed.cov);
         self.difference -= &interval.predicted_cov;
-        mul_add(&mut self.product, 1.0, &self.difference, gain_t, 0.0);
-        tr_mul(&mut out.cov, gain_t, &self.product);
-        out.cov += &prior.cov;
-        symmetrize(&mut out.cov);
-    }
-}
-
-/// The prediction of a re-acquired component is a fresh start: its row and column of P' hold
-/// only its variance, and its row of S A P (the covariance with the earlier state) is zero.
-fn start_afresh(fresh: &[(usize, f64)], predicted_cov: &mut DMatrix<f64>, cross_t: &mut DMatrix<f64>) {
-    for &(i, variance) in fresh {
-        predicted_cov.row_mut(i).fill(0.0);
-        predicted_cov.column_mut(i).fill(0.0);
-        predicted_cov[(i, i)] = variance;
-        cross_t.row_mut(i).fill(0.0);
+        self.product.fill(0.0);
+        for (column, d) in
+            self.product.as_mut_slice().chunks_exact_mut(dim).zip(self.difference.as_slice().chunks_exact(dim))
+        {
+            gemv(column, gain.as_slice(), 0, dim, d, 1.0);
+        }
+        // G D G^T is symmetric, and so, exactly, is its sum with the prior's.
+        out.cov.copy_from(&prior.cov);
+        add_outer(&mut out.cov, &self.product, gain, &mut self.row, 1.0);
     }
 }
