@@ -99,8 +99,11 @@ class Tracker:
             ``["acc", "mag"]``), ``gyr_bias_walk`` (rad/s/sqrt(s) of the gyroscope-bias
             states, default 1e-4; 0 leaves them out), ``gyr_bias_std`` (rad/s), ``latency``
             (s, estimates reported this far ahead), ``missing`` (``"error"`` or
-            ``"skip"``). An unknown key is a ``ValueError``
-            naming it. :class:`limbtrack.TrackerParams` documents each.
+            ``"skip"``), ``smooth`` (bool: every estimate from the whole recording),
+            ``lag`` (s: every estimate from the readings up to this long after its
+            sample), ``smooth_memory`` (MB kept of the moments with ``smooth``). An unknown
+            key is a ``ValueError`` naming it. :class:`limbtrack.TrackerParams` documents
+            each.
     """
 
     def __init__(
@@ -128,10 +131,25 @@ class Tracker:
         biases (N, 3b) of the b sensors with a bias state (``gyr_bias_walk``). Running
         consecutive chunks gives the same result as one call on all. The GIL is released
         while it runs.
+
+        A smoothing tracker (``smooth`` or ``lag``) returns instead the rows that have become
+        final, those of the samples not yet returned, in order: with ``lag``, the samples at
+        least the lag before the last one processed; with ``smooth``, none (:meth:`finish`
+        returns them). Rows made final before a refused sample come with the next call.
+        """
+
+    def finish(
+        self, covariance: bool = False, rejected: bool = False, bias: bool = False
+    ) -> tuple[_Array, ...]:
+        """The rows of a smoothing tracker not yet returned by :meth:`run`, as it returns
+        them: with ``lag``, from the readings up to the last sample; with ``smooth``, every
+        sample's from the whole recording (the backward pass). The next :meth:`run` starts
+        a new smoothing from the filter's state. A tracker that does not smooth refuses it.
         """
 
     def step(self, t: float, z: _ArrayLike) -> tuple[_Array, _Array]:
-        """Process one sample (readings of shape (m,)); returns mean and std, each (3n,)."""
+        """Process one sample (readings of shape (m,)); returns mean and std, each (3n,).
+        The filter's estimate: a smoothing tracker refuses it."""
 
     @property
     def mean(self) -> _Array | None:

@@ -121,6 +121,18 @@ class TrackerParams:
     #: With a free base: the standard deviation of its acceleration, m/s^2, per axis
     #: (default: the model file's, else 3).
     base_acceleration: float | None = None
+    #: Offline smoothing: every estimate uses the whole recording, the readings after its
+    #: sample as well as before (a Rauch-Tung-Striebel backward pass over the filter's
+    #: moments, the gyroscope biases and the base smoothed too). Same columns, smoothed means
+    #: and standard deviations. None or False (default): the causal filter.
+    smooth: bool | None = None
+    #: Fixed-lag smoothing for live use, s: each estimate uses the readings up to this long
+    #: after its sample and is reported then. None or 0 (default): no lag.
+    lag: float | None = None
+    #: With ``smooth``: memory for the filter's moments, MB (default 100). A recording whose
+    #: moments need more is smoothed in segments, each recomputed from a checkpoint in the
+    #: backward pass: the same estimates, at the cost of a second forward pass.
+    smooth_memory: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("gyr_noise", "acc_noise", "mag_noise", "gyr_bias_std", "base_excursion",
@@ -128,6 +140,7 @@ class TrackerParams:
             _check_positive(name, getattr(self, name))
         if self.latency is not None and not (math.isfinite(self.latency) and self.latency >= 0):
             raise ValueError(f"latency must be >= 0 s, not {self.latency!r}")
+        self._check_smoothing()
         walk = self.gyr_bias_walk
         if walk is not None and not (math.isfinite(walk) and walk >= 0):
             raise ValueError(
@@ -172,6 +185,28 @@ class TrackerParams:
                 _check_positive(f"init_std ({what})", std)
         if isinstance(self.schedule, str):
             raise ValueError("schedule is a list of sensor names, e.g. ['forearm', 'upperarm']")
+
+    def _check_smoothing(self) -> None:
+        if self.smooth is not None and not isinstance(self.smooth, bool):
+            raise TypeError(f"parameter 'smooth' must be True or False, not {self.smooth!r}")
+        if self.lag is not None:
+            if isinstance(self.lag, bool) or not isinstance(self.lag, numbers.Real):
+                raise TypeError(f"parameter 'lag' must be a number of seconds, not {self.lag!r}")
+            if not (math.isfinite(self.lag) and self.lag >= 0):
+                raise ValueError(f"lag must be >= 0 s (0: no smoothing), not {self.lag!r}")
+        if self.smooth and self.lag:
+            raise ValueError(
+                "smooth and lag: smooth=True uses the whole recording for every estimate, lag "
+                "the readings up to that long after it; give one of them"
+            )
+        _check_positive("smooth_memory", self.smooth_memory, "size in MB")
+        if self.smooth_memory is not None and not self.smooth:
+            raise ValueError("smooth_memory sizes what smooth=True keeps; set smooth=True with it")
+
+    @property
+    def smoothing(self) -> bool:
+        """Whether estimates use readings after their sample (``smooth`` or ``lag``)."""
+        return bool(self.smooth or self.lag)
 
     @classmethod
     def from_dict(cls, params: Mapping[str, Any]) -> TrackerParams:
@@ -223,8 +258,8 @@ class TrackerParams:
         return out
 
 
-def _check_positive(name: str, value: float | None) -> None:
+def _check_positive(name: str, value: float | None, what: str = "standard deviation") -> None:
     if value is not None and (isinstance(value, bool) or not isinstance(value, numbers.Real)):
         raise TypeError(f"parameter {name!r} must be a number, not {type(value).__name__}")
     if value is not None and not (math.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be a positive standard deviation, not {value!r}")
+        raise ValueError(f"{name} must be a positive {what}, not {value!r}")

@@ -37,7 +37,10 @@ def track(
 
     ``params`` is a :class:`TrackerParams` or the equivalent dictionary. With ``progress``
     a progress bar is drawn on standard error, when that is a terminal. The result has one
-    row per sample with the state's mean and marginal standard deviation.
+    row per sample with the state's mean and marginal standard deviation: the causal
+    filter's, or with ``params.smooth`` the whole recording's smoother's, or with
+    ``params.lag`` the fixed-lag smoother's (each row from the readings up to that long
+    after its sample).
 
     Before tracking, each channel is checked once (``check``; :mod:`limbtrack.checks`): a
     channel that cannot be physical (all zeros, a norm far from gravity or the field, stuck,
@@ -63,17 +66,24 @@ def track(
     n = len(recording)
     mean = np.empty((n, len(columns)))
     std = np.empty((n, len(columns)))
+    # A smoothing tracker returns the rows that are final, the rest at its finish.
+    done = 0
     with _progress_bar(n, progress) as bar:
         for start, stop in _chunks(recording.t, chunk_size, params):
             try:
                 m, s = tracker.run(recording.t[start:stop], recording.z[start:stop])
             except TrackingError as e:
                 raise _at_sample(model, recording, e) from None
-            mean[start:stop] = m
-            std[start:stop] = s
+            mean[done : done + len(m)] = m
+            std[done : done + len(m)] = s
+            done += len(m)
             for note in reacquisition_notes(tracker, recording.source):
                 warnings.warn(note, ReacquisitionWarning, stacklevel=2)
             bar.update(stop - start)
+    if params is not None and params.smoothing:
+        m, s = tracker.finish()
+        mean[done:] = m
+        std[done:] = s
     return Estimate(recording.t.copy(), mean, std, columns, recording.source)
 
 
