@@ -17,6 +17,7 @@ from limbtrack.cli.common import (
     command,
     count,
     names,
+    non_negative,
     numbers,
     one_or_list,
     positive,
@@ -82,6 +83,8 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "  limbtrack track rec.csv --schedule forearm,upperarm,forearm --reapply add\n"
         "  limbtrack track rec.csv --missing skip --no-mag --noise forearm.acc=0.5\n"
         "  limbtrack track rec.csv --init-state 0,0.3,0,1.2,0 --init-std q=0.05,dq=0.5,ddq=5\n"
+        "  limbtrack track rec.csv --smooth -o est.csv\n"
+        "  limbtrack track rec.csv --lag 0.1 -o est.csv\n"
         "  cat rec.csv | limbtrack track - > est.csv\n"
         "  limbtrack track recordings/ -o estimates/\n"
         "  limbtrack track day1/*.csv day2/*.csv --suffix .ukf.csv --algorithm ukf",
@@ -153,6 +156,17 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
                      help="with --magnetometer heading: how fast each sensor's own field "
                      "follows what its magnetometer reads at the tracked posture, s "
                      "(default 10; inf keeps the start's)")
+    smoothing = trk.add_mutually_exclusive_group()
+    smoothing.add_argument("--smooth", action="store_true",
+                           help="offline smoothing: every estimate from the whole recording, "
+                           "the readings after its sample as well as before (same columns)")
+    smoothing.add_argument("--lag", type=non_negative, metavar="S",
+                           help="fixed-lag smoothing, as live use allows: every estimate from "
+                           "the readings up to S seconds after its sample; default 0 (none)")
+    trk.add_argument("--smooth-memory", type=positive, metavar="MB",
+                     help="with --smooth: memory for the filter's moments (default 100); a "
+                     "longer recording is smoothed in segments, each recomputed in the "
+                     "backward pass, with the same result")
     trk.add_argument("-o", "--output", metavar="EST.csv|DIR",
                      help="where to write the estimate (default: standard output); for "
                      "several recordings, the folder for their estimates (created if needed; "
@@ -189,6 +203,8 @@ def _track(args: argparse.Namespace) -> int:
         raise UsageError("--algorithm schedule needs --schedule SENSOR,...")
     if args.init_state is not None and args.init is not None:
         raise UsageError("--init-state is the starting state; leave out --init")
+    if args.smooth_memory is not None and not args.smooth:
+        raise UsageError("--smooth-memory sizes what --smooth keeps; give --smooth with it")
     init_std = args.init_std or {}
     if "bias" in init_std and args.gyr_bias_walk == 0:
         raise UsageError("--init-std bias: --gyr-bias-walk 0 leaves out the bias states")
@@ -203,6 +219,7 @@ def _track(args: argparse.Namespace) -> int:
         gyr_bias_std=init_std.get("bias"), gate=args.gate, missing=args.missing,
         gyr_bias_walk=args.gyr_bias_walk, latency=args.latency,
         magnetometer=args.magnetometer, field_time_constant=args.field_time_constant,
+        smooth=args.smooth or None, lag=args.lag, smooth_memory=args.smooth_memory,
     )
     if args.field_time_constant is not None and args.magnetometer != "heading":
         raise UsageError("--field-time-constant goes with --magnetometer heading")
