@@ -9,6 +9,7 @@ from limbtrack import Model
 from limbtrack.cli import main
 from limbtrack.experiment import (
     ESTIMATORS,
+    SMOOTHED,
     TWICE,
     Condition,
     nees,
@@ -18,6 +19,7 @@ from limbtrack.experiment import (
     run_sweep,
     run_synthetic,
     runs_table,
+    smoothed,
     spread,
     sweep_tables,
     table_one,
@@ -113,6 +115,20 @@ def test_the_twice_counting_control_tracks_like_s2s1s2():
     # plain UKF differs by more.
     np.testing.assert_allclose(twice[1:], s2s1s2[1:], rtol=0.01)
     assert abs(ukf[2] / s2s1s2[2] - 1) > 0.05
+
+
+def test_smoothed_rows_beside_their_filters():
+    estimators = smoothed(["ukf", "s2s1"])
+    assert estimators == ["ukf", "ukf" + SMOOTHED, "s2s1", "s2s1" + SMOOTHED]
+    result = run_synthetic(Condition(duration=8.0), runs=2, estimators=estimators, skip=3.0)
+    for e in ("ukf", "s2s1"):
+        q, q_smoothed = (result.joint_mean_rmse(name)[:, 0].mean() for name in (e, e + SMOOTHED))
+        assert q_smoothed < 0.8 * q
+    table = nees_table(result)
+    assert [row[0] for row in table.rows] == estimators
+    assert "inside" in table.rows[1][1]
+    with pytest.raises(ValueError, match="-smoothed for its smoothed"):
+        run_synthetic(SHORT, runs=1, estimators=("ukf-smooth",))
 
 
 def test_nees_of_errors_drawn_from_the_reported_covariance():

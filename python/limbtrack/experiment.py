@@ -35,6 +35,7 @@ from limbtrack.tracking import _progress_bar
 
 __all__ = [
     "ESTIMATORS",
+    "SMOOTHED",
     "SWEEPS",
     "Condition",
     "Example",
@@ -47,6 +48,7 @@ __all__ = [
     "TWICE",
     "Table",
     "model_defaults",
+    "smoothed",
     "nees",
     "nees_band",
     "nees_table",
@@ -71,6 +73,23 @@ ESTIMATORS = ("s2s1", "s2s1s2", "ukf", "s2s1s2-replace")
 #: linear-Gaussian model this equals ``s2s1s2`` exactly (docs/estimators.md); numbers that
 #: match on arm5 say that counting the reading twice is what makes ``s2s1s2`` differ.
 TWICE = "ukf-twice"
+
+#: What an estimator's name ends with for its estimates smoothed over the whole recording
+#: (``"ukf-smoothed"``): the filter's forward pass, then the backward pass over its moments.
+SMOOTHED = "-smoothed"
+
+
+def smoothed(estimators: Sequence[str]) -> list[str]:
+    """Each of ``estimators`` followed by its smoothed twin."""
+    return [name for e in estimators for name in (e, e + SMOOTHED)]
+
+
+def _filter_of(estimator: str) -> tuple[str, bool]:
+    """The filter an estimator runs and whether its estimates are smoothed."""
+    if estimator.endswith(SMOOTHED):
+        return estimator[: -len(SMOOTHED)], True
+    return estimator, False
+
 
 #: State derivatives reported, with their units.
 QUANTITIES = (("q", "rad"), ("dq", "rad/s"), ("ddq", "rad/s^2"))
@@ -422,9 +441,13 @@ def _run_one(
         model, condition.scenario, condition.duration, condition.rate_hz, seed,
         **_simulation_options(condition, noise),
     )
-    params = _tracker_params(model, condition, estimator, noise, truth.mean[0], seed)
-    tracker = Tracker(model, "ukf" if estimator == TWICE else estimator, params.to_dict())
+    name, smooth = _filter_of(estimator)
+    params = _tracker_params(model, condition, name, noise, truth.mean[0], seed)
+    params = dataclasses.replace(params, smooth=smooth or None)
+    tracker = Tracker(model, "ukf" if name == TWICE else name, params.to_dict())
     mean, std, covariance = tracker.run(recording.t, recording.z, covariance=True)
+    if smooth:
+        mean, std, covariance = tracker.finish(covariance=True)
     n = model.n_joints
     keep = recording.t >= recording.t[0] + skip
     if not keep.any():
@@ -469,11 +492,11 @@ def _run_conditions(
         raise ValueError(f"skip must not be negative, not {skip!r} s")
     if not estimators:
         raise ValueError("no estimators to compare")
-    unknown = [e for e in estimators if e not in (*ESTIMATORS, TWICE)]
+    unknown = [e for e in estimators if _filter_of(e)[0] not in (*ESTIMATORS, TWICE)]
     if unknown:
         raise ValueError(
             f"unknown estimator {', '.join(unknown)}; choose from {', '.join(ESTIMATORS)} "
-            f"or the control {TWICE}"
+            f"or the control {TWICE}, each with {SMOOTHED} for its smoothed estimates"
         )
     if len(set(estimators)) != len(estimators):
         raise ValueError("an estimator is listed twice")

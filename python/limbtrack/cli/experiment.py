@@ -19,7 +19,7 @@ from limbtrack.cli.common import (
 
 
 def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    from limbtrack.experiment import ESTIMATORS, SWEEPS, TWICE
+    from limbtrack.experiment import ESTIMATORS, SMOOTHED, SWEEPS, TWICE
     from limbtrack.simulation import SCENARIOS
 
     exp = command(
@@ -80,6 +80,9 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
     syn.add_argument("--estimators", type=names, default=list(ESTIMATORS), metavar="NAME,...",
                      help=f"estimators to compare (default: {','.join(ESTIMATORS)}); "
                      f"{TWICE} adds the UKF given the readings s2s1s2 uses twice")
+    syn.add_argument("--smooth", action="store_true",
+                     help="add each estimator's estimates smoothed over the whole recording "
+                     f"(NAME{SMOOTHED}: the backward pass over its moments) beside it")
     syn.add_argument("--skip", type=non_negative, default=0.0, metavar="S",
                      help="leave out the first S seconds of each run from every statistic "
                      "(default: 0, the whole recording as in the seed)")
@@ -133,8 +136,9 @@ def _experiment_synthetic(args: argparse.Namespace) -> int:
     # Settings that cannot be run are reported before minutes of work, not after.
     for sweep, values in requested:
         sweep.conditions(condition, values)
+    estimators = experiment.smoothed(args.estimators) if args.smooth else args.estimators
     common = dict(
-        runs=args.runs, seed=args.seed, estimators=args.estimators, model=args.model,
+        runs=args.runs, seed=args.seed, estimators=estimators, model=args.model,
         skip=args.skip, jobs=args.jobs, progress=True,
     )
     start = time.perf_counter()
