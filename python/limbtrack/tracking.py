@@ -82,8 +82,13 @@ def track(
             bar.update(stop - start)
     if params is not None and params.smoothing:
         m, s = tracker.finish()
-        mean[done:] = m
-        std[done:] = s
+        if done == 0:
+            # The whole estimate comes at once: taken as it is, not copied (an hour's is
+            # 80 MB), and the arrays above were never written, so never took memory.
+            mean, std = m, s
+        else:
+            mean[done:] = m
+            std[done:] = s
     return Estimate(recording.t.copy(), mean, std, columns, recording.source)
 
 
