@@ -1,6 +1,10 @@
 """limbtrack and VQF side by side on the BROAD trials: orientation RMSE per trial.
 
     python benchmarks/broad.py ../shared/data/broad/data_hdf5 --out broad.csv --plots plots/
+    python benchmarks/broad.py ../shared/data/broad/data_hdf5 --smooth
+
+With --smooth, limbtrack smooths each trial (the whole recording for every sample) and is
+compared with offline VQF (`vqf.offlineVQF`), which does the same, in the same run.
 
 Needs h5py, vqf and (for --plots) matplotlib: pip install '.[data,benchmark,plot]'. Prints the
 table that docs/results.md records; the same run is `limbtrack benchmark broad PATH`.
@@ -37,6 +41,10 @@ def main() -> int:
         "--magnetometer", choices=["vector", "heading"],
         help="how the tracker reads the magnetometer (default: vector)"
     )
+    parser.add_argument(
+        "--smooth", action="store_true",
+        help="smooth each trial, against offline VQF (default: both causal)"
+    )
     args = parser.parse_args()
     settings = BroadSettings(model=args.model)
     settings = replace(
@@ -47,6 +55,7 @@ def main() -> int:
             gyr_bias_walk=args.gyr_bias_walk,
             gyr_bias_std=args.gyr_bias_std,
             magnetometer=args.magnetometer,
+            smooth=args.smooth or None,
         ),
     )
     benchmark_and_report(trial_files(args.path), settings, args.plots, args.out)

@@ -4,8 +4,15 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pytest
 
-from limbtrack.broad import BENCHMARK_COLUMNS, BroadSettings, track_trial
+from limbtrack.broad import (
+    BENCHMARK_COLUMNS,
+    BroadSettings,
+    format_table,
+    run_benchmark,
+    track_trial,
+)
 from limbtrack.readers import load_broad
 
 BROAD = Path(__file__).parent / "data" / "broad_10_excerpt.hdf5"
@@ -38,3 +45,17 @@ def test_the_gate_and_bias_states_reach_the_tracker():
 def test_benchmark_columns_include_the_rejections():
     for column in ("mag_rejected", "acc_rejected", "gyr_rejected"):
         assert column in BENCHMARK_COLUMNS
+
+
+def test_a_smoothed_trial_against_offline_vqf():
+    trial = load_broad(BROAD)
+    settings = BroadSettings()
+    smoothed = replace(settings, params=replace(settings.params, smooth=True))
+    run, causal = track_trial(trial, smoothed), track_trial(trial)
+    assert run.quat.shape == causal.quat.shape and np.isfinite(run.quat).all()
+    np.testing.assert_array_equal(run.mag_rejected, causal.mag_rejected)
+    assert not np.allclose(run.quat, causal.quat)
+    pytest.importorskip("vqf")
+    (result,) = run_benchmark([BROAD], smoothed)
+    assert result.smoothed and result.names == ("limbtrack smoothed", "offline VQF")
+    assert result.row()["smoothed"] == 1 and "offline VQF total" in format_table([result])

@@ -298,7 +298,10 @@ def track_trial(trial: BroadTrial, settings: BroadSettings | None = None) -> Tri
     params = replace(settings.params, init_window=float(rec.t[np.flatnonzero(rest)[-1]] - rec.t[0]))
     tracker = Tracker(model, settings.algorithm, params.to_dict())
     started = time.perf_counter()
-    mean, _, rejected = tracker.run(rec.t, np.ascontiguousarray(z[:, keep]), rejected=True)
+    parts = [tracker.run(rec.t, np.ascontiguousarray(z[:, keep]), rejected=True)]
+    if params.smoothing:
+        parts.append(tracker.finish(rejected=True))
+    mean, _, rejected = (np.concatenate(p) for p in zip(*parts, strict=True))
     seconds = time.perf_counter() - started
     # One sensor: its channels are gyr, acc[, mag] in that order.
     mag_rejected = untrusted | rejected[:, 2] if "mag" in channels else untrusted
@@ -318,11 +321,14 @@ def carried_ahead(quat: np.ndarray, gyr: np.ndarray, latency: float) -> np.ndarr
     return quat_normalize(quat_mul(quat, quat_about(axis, angle)))
 
 
-def vqf_orientation(trial: BroadTrial, magnetometer: bool = True) -> np.ndarray:
+def vqf_orientation(
+    trial: BroadTrial, magnetometer: bool = True, offline: bool = False
+) -> np.ndarray:
     """VQF's orientation estimate (``earth_from_sensor``, ENU) with its default parameters at
-    the trial's rate. Needs the ``vqf`` package (``pip install 'limbtrack[benchmark]'``)."""
+    the trial's rate; with ``offline``, offline VQF's, which uses the whole recording for every
+    sample. Needs the ``vqf`` package (``pip install 'limbtrack[benchmark]'``)."""
     try:
-        from vqf import VQF
+        from vqf import VQF, offlineVQF
     except ImportError:
         raise ImportError(
             "the BROAD benchmark runs VQF beside limbtrack: pip install 'limbtrack[benchmark]'"
@@ -330,11 +336,14 @@ def vqf_orientation(trial: BroadTrial, magnetometer: bool = True) -> np.ndarray:
     rec = trial.recording
     gyr = np.ascontiguousarray(rec.z[:, _block(rec, "imu", "gyr")])
     acc = np.ascontiguousarray(rec.z[:, _block(rec, "imu", "acc")])
-    filt = VQF(1.0 / trial.rate_hz)
-    if magnetometer:
-        mag = np.ascontiguousarray(rec.z[:, _block(rec, "imu", "mag")])
-        return np.asarray(filt.updateBatch(gyr, acc, mag)["quat9D"])
-    return np.asarray(filt.updateBatch(gyr, acc)["quat6D"])
+    mag = np.ascontiguousarray(rec.z[:, _block(rec, "imu", "mag")]) if magnetometer else None
+    if offline:
+        out = offlineVQF(gyr, acc, mag, 1.0 / trial.rate_hz)
+    elif magnetometer:
+        out = VQF(1.0 / trial.rate_hz).updateBatch(gyr, acc, mag)
+    else:
+        out = VQF(1.0 / trial.rate_hz).updateBatch(gyr, acc)
+    return np.asarray(out["quat9D" if magnetometer else "quat6D"])
 
 
 #: Columns of the benchmark's CSV output.
@@ -353,6 +362,7 @@ BENCHMARK_COLUMNS = (
     "gyr_rejected",
     "gimbal_lock_fraction",
     "limbtrack_seconds",
+    "smoothed",
 )
 
 
@@ -373,12 +383,19 @@ class BroadResult:
     gyr_rejected: float
     gimbal_lock_fraction: float
     seconds: float
+    #: Whether limbtrack smoothed the whole trial, and VQF was offline VQF.
+    smoothed: bool
     t: np.ndarray
     scored: np.ndarray
     limbtrack_errors: OrientationErrors
     vqf_errors: OrientationErrors
     #: Per sample: True where the magnetometer was left out.
     mag_rejected_samples: np.ndarray
+
+    @property
+    def names(self) -> tuple[str, str]:
+        """How the two estimators are named in tables and plots."""
+        return ("limbtrack smoothed", "offline VQF") if self.smoothed else ("limbtrack", "VQF")
 
     def row(self) -> dict[str, object]:
         return {
@@ -396,6 +413,7 @@ class BroadResult:
             "gyr_rejected": self.gyr_rejected,
             "gimbal_lock_fraction": self.gimbal_lock_fraction,
             "limbtrack_seconds": self.seconds,
+            "smoothed": int(self.smoothed),
         }
 
 
@@ -417,7 +435,8 @@ def run_benchmark(
     settings: BroadSettings | None = None,
     progress: Callable[[BroadResult], None] | None = None,
 ) -> list[BroadResult]:
-    """Run limbtrack and VQF on each trial and score both; ``progress`` sees each result."""
+    """Run limbtrack and VQF on each trial and score both; ``progress`` sees each result.
+    With ``settings.params.smooth``, limbtrack smooths each trial and VQF is offline VQF."""
     from limbtrack.model import load_model
 
     settings = settings or BroadSettings()
@@ -427,7 +446,8 @@ def run_benchmark(
     for path in files:
         trial = load_broad(path)
         run = track_trial(trial, settings)
-        vqf = vqf_orientation(trial, magnetometer)
+        offline = bool(settings.params.smooth)
+        vqf = vqf_orientation(trial, magnetometer, offline)
         rec = trial.recording
         gyr = rec.z[:, _block(rec, "imu", "gyr")]
         vqf_ahead = carried_ahead(vqf, gyr, settings.params.latency or 0.0)
@@ -457,6 +477,7 @@ def run_benchmark(
             gyr_rejected=float(run.gyr_rejected.mean()),
             gimbal_lock_fraction=gimbal_lock_fraction(model, ref),
             seconds=run.seconds,
+            smoothed=offline,
             t=trial.recording.t,
             scored=scored,
             limbtrack_errors=orientation_errors(
@@ -485,9 +506,10 @@ def benchmark_and_report(
         os.makedirs(plots, exist_ok=True)
 
     def report(result: BroadResult) -> None:
+        ours, theirs = result.names
         print(
-            f"{result.trial}: limbtrack {result.limbtrack.total_deg:.2f} deg, "
-            f"VQF {result.vqf.total_deg:.2f} deg, magnetometer left out in "
+            f"{result.trial}: {ours} {result.limbtrack.total_deg:.2f} deg, "
+            f"{theirs} {result.vqf.total_deg:.2f} deg, magnetometer left out in "
             f"{100 * result.mag_rejected:.0f} % ({result.seconds:.1f} s)",
             file=sys.stderr,
             flush=True,
@@ -505,9 +527,10 @@ def benchmark_and_report(
 def format_table(results: list[BroadResult]) -> str:
     """The per-trial table (RMSE in degrees) with the means over undisturbed, disturbed and all
     trials."""
+    ours, theirs = results[0].names if results else ("limbtrack", "VQF")
     head = (
-        "trial", "limbtrack total", "heading", "incl.", "VQF total", "heading", "incl.",
-        "VQF ahead",
+        "trial", f"{ours} total", "heading", "incl.", f"{theirs} total", "heading", "incl.",
+        f"{theirs} ahead",
     )
     rows = [
         (
@@ -581,9 +604,10 @@ def plot_errors(result: BroadResult, path: str | os.PathLike[str]) -> None:
     fig, axes = plt.subplots(3, 1, figsize=(10, 7), sharex=True)
     parts = [("total", "total"), ("heading", "heading"), ("inclination", "inclination")]
     for ax, (name, attr) in zip(axes, parts, strict=True):
+        ours, theirs = result.names
         for label, errors, score in [
-            ("limbtrack", result.limbtrack_errors, result.limbtrack),
-            ("VQF", result.vqf_errors, result.vqf),
+            (ours, result.limbtrack_errors, result.limbtrack),
+            (theirs, result.vqf_errors, result.vqf),
         ]:
             rmse = getattr(score, f"{attr}_deg")
             ax.plot(

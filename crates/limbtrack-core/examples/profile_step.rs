@@ -1,11 +1,12 @@
 //! Tracks a simulated arm5 `paper` recording with one estimator and prints microseconds per
 //! sample; the target of `benchmarks/instructions.sh`, which counts instructions under callgrind.
-//! A third argument smooths the whole recording, its moments kept in segments of that many
-//! samples (`benchmarks/smoothing_cost.sh`).
+//! A third argument smooths: a number of samples, the whole recording with its moments kept in
+//! segments of that many; `lag:S`, with a lag of S seconds (`benchmarks/smoothing_cost.sh`).
 //!
 //!     cargo run --release --example profile_step -- ukf 20
 //!     cargo run --release --example profile_step -- schedule:forearm 20
 //!     cargo run --release --example profile_step -- ukf 20 1000000
+//!     cargo run --release --example profile_step -- ukf 20 lag:0.1
 
 use limbtrack_core::estimators::Algorithm;
 use limbtrack_core::simulate::{simulate, Scenario, SimulationParams};
@@ -18,7 +19,10 @@ fn main() -> Result<(), limbtrack_core::Error> {
     let mut args = std::env::args().skip(1);
     let name = args.next().unwrap_or_else(|| "ukf".into());
     let duration: f64 = args.next().and_then(|s| s.parse().ok()).unwrap_or(20.0);
-    let segment: Option<usize> = args.next().and_then(|s| s.parse().ok());
+    let smoothing = args.next().map(|s| match s.strip_prefix("lag:") {
+        Some(lag) => Smoothing::Lag(lag.parse().expect("lag:SECONDS")),
+        None => Smoothing::Whole { segment: s.parse().expect("a segment length in samples") },
+    });
     let model = Arc::new(Model::builtin("arm5")?);
     let sim = simulate(&model, &Scenario::Paper { gamma: 0.5 }, &SimulationParams { duration, ..Default::default() })?;
     // `schedule:forearm,upperarm` runs the messages of the listed sensors only, to cost parts of a schedule.
@@ -32,9 +36,9 @@ fn main() -> Result<(), limbtrack_core::Error> {
     let params = FilterParams::from_model(&model);
     let mut tracker = Tracker::new(model.clone(), algorithm, params, Init::FromSamples { window: 0.1 }, None)?;
     let start = std::time::Instant::now();
-    match segment {
-        Some(segment) => {
-            tracker.set_smoothing(Smoothing::Whole { segment })?;
+    match smoothing {
+        Some(smoothing) => {
+            tracker.set_smoothing(smoothing)?;
             let mut ready = Ready::default();
             tracker.run_smoothed(&sim.t, &sim.z, &mut ready)?;
             tracker.finish(&mut ready)?;

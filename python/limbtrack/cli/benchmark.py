@@ -37,13 +37,19 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
         default="segment3",
         help="segment3 (with magnetometer, default) or segment3-nomag",
     )
+    br.add_argument("--smooth", action="store_true",
+                    help="smooth each trial, against offline VQF (default: both causal)")
     br.set_defaults(run=_benchmark_broad)
 
 
 def _benchmark_broad(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
     from limbtrack.broad import BroadSettings, benchmark_and_report, trial_files
 
     check_output(args.out)
     settings = BroadSettings(model=args.model)
+    if args.smooth:
+        settings = replace(settings, params=replace(settings.params, smooth=True))
     benchmark_and_report(trial_files(args.path), settings, args.plots, args.out)
     return 0

@@ -1,0 +1,107 @@
+"""Offline and fixed-lag smoothing on simulated arm5 recordings: accuracy, consistency, cost.
+
+For each scenario (paper, functional, random) and estimator (ukf, s2s1, s2s1s2), over the same
+seeds: the q RMSE after the first 5 s of the filter and of the smoother of the whole recording,
+the ratio of the two (mean of the per-run ratios), and the smoothed covariance's NEES against
+its chi-square band (the synthetic experiment's statistics, `limbtrack.experiment`); and the
+q RMSE against the lag of a fixed-lag smoother. The seed's model (no bias states), 100 Hz, the
+model's noise, as the synthetic experiment. What the backward pass costs: smoothing_cost.sh.
+
+    python benchmarks/smoothing.py [--runs 10] [--duration 60] [--jobs 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+import limbtrack
+from limbtrack import experiment
+
+ESTIMATORS = ("ukf", "s2s1", "s2s1s2")
+SCENARIOS = ("paper", "functional", "random")
+LAGS = (0.0, 0.05, 0.1, 0.25, 0.5)
+SKIP = 5.0
+SEED_MODEL = {"gyr_bias_walk": 0.0}
+
+
+def accuracy(runs: int, duration: float, jobs: int | None) -> None:
+    print("\n## Smoothed against filtered: q RMSE after the first 5 s [deg]\n")
+    print("| scenario | estimator | filtered | smoothed | smoothed / filtered | "
+          "smoothed NEES, state (band) | smoothed NEES, q (band) | filtered NEES, state |")
+    print("|---|---|---|---|---|---|---|---|")
+    for scenario in SCENARIOS:
+        result = experiment.run_synthetic(
+            experiment.Condition(scenario=scenario, duration=duration), runs=runs,
+            estimators=experiment.smoothed(ESTIMATORS), skip=SKIP, jobs=jobs,
+        )
+        n = len(result.joints)
+        bands = experiment.nees_band(3 * n, runs), experiment.nees_band(n, runs)
+        for e in ESTIMATORS:
+            filtered = result.joint_mean_rmse(e)[:, 0]
+            smoothed = result.joint_mean_rmse(e + experiment.SMOOTHED)[:, 0]
+            ratio = experiment.spread(smoothed / filtered)
+            cells = []
+            for (low, high), q_only in zip(bands, (False, True), strict=True):
+                value = float(np.mean(result.run_averaged_nees(e + experiment.SMOOTHED, q_only)))
+                verdict = "inside" if low <= value <= high else "outside"
+                cells.append(f"{value:.2f} ({verdict} [{low:.2f}, {high:.2f}])")
+            filtered_nees = float(np.mean(result.run_averaged_nees(e)))
+            print(f"| {scenario} | {e} | {math.degrees(filtered.mean()):.4f} | "
+                  f"{math.degrees(smoothed.mean()):.4f} | {ratio.mean:.3f} "
+                  f"[{ratio.low:.3f}, {ratio.high:.3f}] | {cells[0]} | {cells[1]} | "
+                  f"{filtered_nees:.2f} |", flush=True)
+    print(f"\n{runs} runs per cell (seeds 0-{runs - 1}), {duration:g} s each; the ratio's "
+          "interval is the 95 % confidence interval of the mean of the per-run ratios.")
+
+
+def lagged_rmse(model: limbtrack.Model, scenario: str, seed: int, duration: float,
+                estimator: str, lag: float | None) -> float:
+    """q RMSE [deg] after the first 5 s with a lag (None: the whole recording)."""
+    recording, truth = limbtrack.simulate(model, scenario, duration=duration, seed=seed)
+    params = {**SEED_MODEL, **({"smooth": True} if lag is None else {"lag": lag})}
+    estimate = limbtrack.track(model, recording, estimator, params, check=False)
+    keep = estimate.t >= estimate.t[0] + SKIP
+    error = experiment.wrap_angle(estimate.mean[keep, :5] - truth.mean[keep, :5])
+    return math.degrees(float(np.sqrt(np.mean(error**2))))
+
+
+def lag_table(runs: int, duration: float, jobs: int | None) -> None:
+    model = limbtrack.load_model("arm5")
+    print("\n## Fixed lag: q RMSE after the first 5 s [deg] against the lag\n")
+    lags: list[float | None] = [*LAGS, None]
+    print("| scenario | estimator | " + " | ".join(
+        "whole recording" if lag is None else f"lag {lag:g} s" for lag in lags) + " |")
+    print("|---|---|" + "---|" * len(lags))
+    with ThreadPoolExecutor(jobs) as pool:
+        for scenario in SCENARIOS:
+            for e in ESTIMATORS:
+                futures = [[pool.submit(lagged_rmse, model, scenario, seed, duration, e, lag)
+                            for seed in range(runs)] for lag in lags]
+                means = [np.mean([f.result() for f in row]) for row in futures]
+                print(f"| {scenario} | {e} | " + " | ".join(f"{m:.4f}" for m in means) + " |",
+                      flush=True)
+    print(f"\nMean over {runs} runs (seeds 0-{runs - 1}), {duration:g} s each; lag 0 is the "
+          "filter.")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=10)
+    parser.add_argument("--duration", type=float, default=60.0)
+    parser.add_argument("--jobs", type=int, help="runs at once (default: one per core)")
+    parser.add_argument("--only", choices=["accuracy", "lag"],
+                        help="one table (default: all)")
+    args = parser.parse_args()
+    print(f"# Smoothing, limbtrack {limbtrack.__version__}")
+    if args.only in (None, "accuracy"):
+        accuracy(args.runs, args.duration, args.jobs)
+    if args.only in (None, "lag"):
+        lag_table(args.runs, args.duration, args.jobs)
+
+
+if __name__ == "__main__":
+    main()
