@@ -3,9 +3,10 @@
 For each scenario (paper, functional, random) and estimator (ukf, s2s1, s2s1s2), over the same
 seeds: the q RMSE after the first 5 s of the filter and of the smoother of the whole recording,
 the ratio of the two (mean of the per-run ratios), and the smoothed covariance's NEES against
-its chi-square band (the synthetic experiment's statistics, `limbtrack.experiment`); and the
-q RMSE against the lag of a fixed-lag smoother. The seed's model (no bias states), 100 Hz, the
-model's noise, as the synthetic experiment. What the backward pass costs: smoothing_cost.sh.
+its chi-square band (the synthetic experiment's statistics, `limbtrack.experiment`), and the
+NEES of q, dq and ddq apart; and the q RMSE against the lag of a fixed-lag smoother. The seed's
+model (no bias states), 100 Hz, the model's noise, as the synthetic experiment. What the
+backward pass costs: smoothing_cost.sh.
 
     python benchmarks/smoothing.py [--runs 10] [--duration 60] [--jobs 2]
 """
@@ -20,6 +21,7 @@ import numpy as np
 
 import limbtrack
 from limbtrack import experiment
+from limbtrack._core import Tracker
 
 ESTIMATORS = ("ukf", "s2s1", "s2s1s2")
 SCENARIOS = ("paper", "functional", "random")
@@ -58,15 +60,40 @@ def accuracy(runs: int, duration: float, jobs: int | None) -> None:
           "interval is the 95 % confidence interval of the mean of the per-run ratios.")
 
 
+def nees_by_quantity(runs: int, duration: float) -> None:
+    """Where the smoothed state's NEES falls short: the mean NEES of q, dq and ddq apart."""
+    model = limbtrack.load_model("arm5")
+    print("\n## NEES of q, dq and ddq apart (ukf, paper; 5 dof each, after the first 5 s)\n")
+    print("| | q | dq | ddq | state (15 dof) |")
+    print("|---|---|---|---|---|")
+    blocks = (slice(0, 5), slice(5, 10), slice(10, 15), slice(0, 15))
+    for label, params in (("filtered", {}), ("smoothed", {"smooth": True})):
+        values = []
+        for seed in range(runs):
+            recording, truth = limbtrack.simulate(model, "paper", duration=duration, seed=seed)
+            tracker = Tracker(model, "ukf", {**SEED_MODEL, **params})
+            out = tracker.run(recording.t, recording.z, covariance=True)
+            mean, _, cov = tracker.finish(covariance=True) if params else out
+            keep = recording.t >= recording.t[0] + SKIP
+            error = mean[keep] - truth.mean[keep]
+            error[:, :5] = experiment.wrap_angle(error[:, :5])
+            values.append([np.mean(experiment.nees(error[:, b], cov[keep][:, b, b]))
+                           for b in blocks])
+        print(f"| {label} | " + " | ".join(f"{v:.2f}" for v in np.mean(values, axis=0)) + " |")
+    print(f"\nMean over {runs} runs (seeds 0-{runs - 1}) and the samples kept; a consistent "
+          "estimate has 5 and 15.")
+
+
 def lagged_rmse(model: limbtrack.Model, scenario: str, seed: int, duration: float,
                 estimator: str, lag: float | None) -> float:
-    """q RMSE [deg] after the first 5 s with a lag (None: the whole recording)."""
+    """q RMSE [deg] after the first 5 s with a lag (None: the whole recording), each joint's
+    averaged over the joints as in the synthetic experiment's tables."""
     recording, truth = limbtrack.simulate(model, scenario, duration=duration, seed=seed)
     params = {**SEED_MODEL, **({"smooth": True} if lag is None else {"lag": lag})}
     estimate = limbtrack.track(model, recording, estimator, params, check=False)
     keep = estimate.t >= estimate.t[0] + SKIP
     error = experiment.wrap_angle(estimate.mean[keep, :5] - truth.mean[keep, :5])
-    return math.degrees(float(np.sqrt(np.mean(error**2))))
+    return math.degrees(float(np.mean(np.sqrt(np.mean(error**2, axis=0)))))
 
 
 def lag_table(runs: int, duration: float, jobs: int | None) -> None:
@@ -93,12 +120,14 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=10)
     parser.add_argument("--duration", type=float, default=60.0)
     parser.add_argument("--jobs", type=int, help="runs at once (default: one per core)")
-    parser.add_argument("--only", choices=["accuracy", "lag"],
+    parser.add_argument("--only", choices=["accuracy", "nees", "lag"],
                         help="one table (default: all)")
     args = parser.parse_args()
     print(f"# Smoothing, limbtrack {limbtrack.__version__}")
     if args.only in (None, "accuracy"):
         accuracy(args.runs, args.duration, args.jobs)
+    if args.only in (None, "nees"):
+        nees_by_quantity(args.runs, args.duration)
     if args.only in (None, "lag"):
         lag_table(args.runs, args.duration, args.jobs)
 
