@@ -44,12 +44,21 @@ class Model:
         """Number of joints n; the state has 3n entries."""
 
     @property
+    def free_base(self) -> bool:
+        """Whether the base translates (``[base] free = true`` in the model file)."""
+
+    @property
     def joint_names(self) -> list[str]:
         """Joint names in chain order, e.g. ``["q1", ..., "q5"]``."""
 
     @property
     def joint_labels(self) -> list[str]:
         """Human-readable joint descriptions, in chain order."""
+
+    @property
+    def opensim_coordinates(self) -> list[str]:
+        """The OpenSim coordinate of each joint, in chain order, which names its column in a
+        ``.mot`` file: the joint's ``opensim_coordinate`` key in the model file, or its name."""
 
     @property
     def sensor_names(self) -> list[str]:
@@ -210,3 +219,6 @@ def simulate(
 ALGORITHMS: list[str]
 #: Names accepted as ``simulate(model, scenario)``.
 SCENARIOS: list[str]
+#: Length of the start whose readings ``init="samples"`` fits the initial posture to, s, when
+#: ``init_window`` is not given.
+DEFAULT_INIT_WINDOW: float

@@ -169,6 +169,12 @@ impl PyModel {
         self.inner.chain.n_joints()
     }
 
+    /// Whether the model's base translates (`[base] free = true`).
+    #[getter]
+    fn free_base(&self) -> bool {
+        self.inner.base.is_some()
+    }
+
     #[getter]
     fn joint_names(&self) -> Vec<String> {
         self.inner.chain.joints.iter().map(|j| j.name.clone()).collect()
@@ -177,6 +183,11 @@ impl PyModel {
     #[getter]
     fn joint_labels(&self) -> Vec<String> {
         self.inner.chain.joints.iter().map(|j| j.label.clone()).collect()
+    }
+
+    #[getter]
+    fn opensim_coordinates(&self) -> Vec<String> {
+        self.inner.opensim_coordinates()
     }
 
     #[getter(sensor_names)]
@@ -935,5 +946,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add("ALGORITHMS", limbtrack_core::estimators::ALGORITHMS.to_vec())?;
     m.add("SCENARIOS", limbtrack_core::simulate::SCENARIOS.to_vec())?;
+    m.add("DEFAULT_INIT_WINDOW", DEFAULT_INIT_WINDOW)?;
     Ok(())
 }
