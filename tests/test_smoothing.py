@@ -144,3 +144,11 @@ def test_command_line_smooth_and_lag(tmp_path, paper, capsys):
         capsys.readouterr()
         assert main(["track", str(tmp_path / "rec.csv"), *flags]) == 2
         assert message in capsys.readouterr().err
+
+
+def test_live_tracking_refuses_smoothing():
+    from limbtrack.live import track_live
+
+    for params in (TrackerParams(smooth=True), TrackerParams(lag=0.1)):
+        with pytest.raises(ValueError, match="'smooth' and 'lag' are for a recording"):
+            track_live(ARM5, "in", "out", params=params)

@@ -497,6 +497,11 @@ def track_live(
     :class:`LiveWarning`). ``view`` draws each estimate. ``ready`` is set once the output
     stream exists.
     """
+    if params is not None and params.smoothing:
+        raise ValueError(
+            "track_live publishes each sample's estimate as it comes; 'smooth' and 'lag' "
+            "are for a recording (limbtrack.track, limbtrack track --smooth or --lag)"
+        )
     pylsl = require_pylsl()
     if params is not None:
         params.check_model(model)
