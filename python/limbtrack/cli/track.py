@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 from typing import TYPE_CHECKING
@@ -17,6 +18,7 @@ from limbtrack.cli.common import (
     command,
     count,
     names,
+    non_negative,
     numbers,
     one_or_list,
     positive,
@@ -83,6 +85,8 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "  limbtrack track rec.csv --schedule forearm,upperarm,forearm --reapply add\n"
         "  limbtrack track rec.csv --missing skip --no-mag --noise forearm.acc=0.5\n"
         "  limbtrack track rec.csv --init-state 0,0.3,0,1.2,0 --init-std q=0.05,dq=0.5,ddq=5\n"
+        "  limbtrack track rec.csv --smooth -o est.csv\n"
+        "  limbtrack track rec.csv --lag 0.1 -o est.csv\n"
         "  cat rec.csv | limbtrack track - > est.csv\n"
         "  limbtrack track recordings/ -o estimates/\n"
         "  limbtrack track day1/*.csv day2/*.csv --suffix .ukf.csv --algorithm ukf\n"
@@ -92,6 +96,18 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
                      help="recording to track ('-' for stdin), or several, or folders of them")
     add_model(trk)
     add_tracker_options(trk)
+    smoothing = trk.add_mutually_exclusive_group()
+    smoothing.add_argument("--smooth", action="store_true",
+                           help="offline smoothing: every estimate from the whole recording, "
+                           "the readings after its sample as well as before (same columns)")
+    smoothing.add_argument("--lag", type=non_negative, metavar="S",
+                           help="fixed-lag smoothing: every estimate from the readings up to S "
+                           "seconds after its sample, as they would have come; default 0 "
+                           "(none)")
+    trk.add_argument("--smooth-memory", type=positive, metavar="MB",
+                     help="with --smooth: memory for the filter's moments (default 100); a "
+                     "longer recording is smoothed in segments, each recomputed in the "
+                     "backward pass, with the same result")
     trk.add_argument("-o", "--output", metavar="EST.csv|DIR",
                      help="where to write the estimate (default: standard output): CSV, or "
                      "by the extension Parquet (.parquet), OpenSim's joint angles in degrees "
@@ -206,7 +222,11 @@ def _track(args: argparse.Namespace) -> int:
     if not batch:
         check_output(args.output, args.recordings[0], clash="the estimate would replace the "
                       "recording being tracked; choose another output name")
+    if args.smooth_memory is not None and not args.smooth:
+        raise UsageError("--smooth-memory sizes what --smooth keeps; give --smooth with it")
     model, algorithm, params = tracker_settings(args)
+    params = dataclasses.replace(params, smooth=args.smooth or None, lag=args.lag,
+                                 smooth_memory=args.smooth_memory)
     if batch:
         return _track_many(args, model, algorithm, params)
     if args.scheduler is not None:
