@@ -9,9 +9,11 @@ use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 const ARM5_TOML: &str = include_str!("../models/arm5.toml");
+const UPPER_BODY_TOML: &str = include_str!("../models/upper-body.toml");
+const FULL_BODY_TOML: &str = include_str!("../models/full-body.toml");
 
 /// Names of the models that ship with the library.
-pub const BUILTIN_MODELS: [&str; 1] = ["arm5"];
+pub const BUILTIN_MODELS: [&str; 3] = ["arm5", "upper-body", "full-body"];
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -143,6 +145,8 @@ impl Model {
     pub fn builtin(name: &str) -> Result<Model> {
         match name {
             "arm5" => Model::from_toml(ARM5_TOML),
+            "upper-body" => Model::from_toml(UPPER_BODY_TOML),
+            "full-body" => Model::from_toml(FULL_BODY_TOML),
             _ => Err(Error::Input(format!(
                 "unknown model '{name}'; built-in models: {}; or give the path of a .toml model file",
                 BUILTIN_MODELS.join(", ")

@@ -54,11 +54,16 @@ pub enum Scenario {
     /// Single-joint movements, one joint after the other: out to 80 degrees (or 80 % of the
     /// range if smaller) and back in 4 s, 1 s pause, from a relaxed posture.
     Functional,
-    /// Band-limited random motion: per joint, a sum of sinusoids below `bandwidth` [Hz].
+    /// Band-limited random motion: per joint, a sum of sinusoids below `bandwidth` [Hz], of
+    /// at most 0.5 rad (or 45 % of the range if smaller) about the relaxed posture moved
+    /// inside the range, so that every joint of any chain or tree stays within its range.
     Random { bandwidth: f64 },
 }
 
 pub const SCENARIOS: [&str; 4] = ["paper", "static", "functional", "random"];
+
+/// Largest excursion of a joint in the random scenario [rad], about its centre.
+const RANDOM_EXCURSION: f64 = 0.5;
 
 /// Relaxed posture of the scenarios: zero (the arm hanging, away from the shoulder's gimbal
 /// lock at q2 = +-90 degrees), moved into each joint's range.
@@ -136,19 +141,29 @@ impl Scenario {
                 let base = relaxed(model);
                 Ok(base
                     .iter()
-                    .map(|&q| {
-                        // The sum of |amplitudes| bounds the excursion (0.5 rad), keeping the
-                        // shoulder clear of gimbal lock.
+                    .zip(&model.chain.joints)
+                    .map(|(&q, joint)| {
+                        // The sum of |amplitudes| bounds the excursion (0.5 rad, keeping the
+                        // shoulder clear of gimbal lock), and within the range its centre
+                        // moves off the relaxed posture as far as the range needs: an elbow
+                        // or knee, straight when relaxed, bends about a few degrees' flexion.
+                        let (excursion, centre) = match joint.range {
+                            Some((lo, hi)) => {
+                                let excursion = RANDOM_EXCURSION.min(0.45 * (hi - lo));
+                                (excursion, q.clamp(lo + excursion, hi - excursion))
+                            }
+                            None => (RANDOM_EXCURSION, q),
+                        };
                         let weights: Vec<f64> = (0..6).map(|_| rng.random_range(0.2..1.0)).collect();
                         let total: f64 = weights.iter().sum();
                         let sinusoids = weights
                             .iter()
                             .map(|w| {
                                 let f = rng.random_range(0.05 * bandwidth..*bandwidth);
-                                (0.5 * w / total, TAU * f, rng.random_range(0.0..TAU))
+                                (excursion * w / total, TAU * f, rng.random_range(0.0..TAU))
                             })
                             .collect();
-                        JointTrajectory { offset: q, sinusoids, bumps: Vec::new() }
+                        JointTrajectory { offset: centre, sinusoids, bumps: Vec::new() }
                     })
                     .collect())
             }
