@@ -1,13 +1,22 @@
-"""Cost per sample against chain size: the full UKF against message passing (s2s1).
+"""Cost per sample against model size: the full UKF against message passing (s2s1).
 
-For n = 1..15 joints, a random serial chain (`limbtrack.chains.serial_chain`, fixed seed) with a
-sensor on every k-th segment and on the last is simulated (`random` scenario, 100 Hz) and
-tracked by `Tracker.run` from the true initial state, so that only the filter step is timed,
-not the initial posture fit. Prints a Markdown table of microseconds per sample (best of
-several repeats) and q RMSE, fits the growth exponent p of us/sample ~ n^p by least squares on
-log-log axes, and plots both to a PNG.
+Serial chains (the default): for n = 1..15 joints, a random serial chain
+(`limbtrack.chains.serial_chain`, fixed seed) with a sensor on every k-th segment and on the
+last is simulated (`random` scenario, 100 Hz) and tracked by `Tracker.run` from the true
+initial state, so that only the filter step is timed, not the initial posture fit. Prints a
+Markdown table of microseconds per sample (best of several repeats) and q RMSE, fits the
+growth exponent p of us/sample ~ n^p by least squares on log-log axes, and plots both to a PNG.
 
     python benchmarks/scaling.py [--max-joints 15] [--every 3] [--plot docs/figures/scaling.png]
+
+Trees (`--trees`): for 1..6 limbs, `limbtrack.chains.limbed_tree` (a root of three joints on a
+free base with one sensor, carrying limbs of arm5's build with two sensors each: 8..33
+joints, 3..13 sensors) is simulated (`random`, carried about: 0.2 m peak below 0.8 Hz) and
+tracked as the chains are but from the start posture the trackers fit (the state of a free
+base has more than the joints' blocks); the cost is fitted and plotted against the number of
+sensors, where message passing runs each sensor's transform over the root and its own limb.
+
+    python benchmarks/scaling.py --trees [--max-limbs 6] [--plot docs/figures/scaling-trees.png]
 """
 
 from __future__ import annotations
@@ -19,7 +28,7 @@ from estimators import batch_us
 from machine import describe, load
 
 from limbtrack import _core
-from limbtrack.chains import serial_chain
+from limbtrack.chains import limbed_tree, serial_chain
 
 ESTIMATORS = ("ukf", "s2s1")
 INIT_STD = [0.1, 1.0, 5.0]
@@ -38,8 +47,8 @@ def growth_exponent(n: np.ndarray, cost: np.ndarray) -> float:
     return float(np.polyfit(np.log(n), np.log(cost), 1)[0])
 
 
-def plot(path: str, n: np.ndarray, cost: dict[str, np.ndarray], every: int,
-         fit_from: int, machine: str) -> None:
+def plot(path: str, n: np.ndarray, cost: dict[str, np.ndarray], fit_from: int, machine: str,
+         xlabel: str, title: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -51,21 +60,20 @@ def plot(path: str, n: np.ndarray, cost: dict[str, np.ndarray], every: int,
         p_all = growth_exponent(n, values)
         p_tail = growth_exponent(n[tail], values[tail])
         (line,) = ax.plot(n, values, marker=marker, linestyle=":", linewidth=0.8,
-                          label=f"{name}: p = {p_all:.2f} (all n), {p_tail:.2f} (n >= {fit_from})")
+                          label=f"{name}: p = {p_all:.2f} (all), {p_tail:.2f} (x >= {fit_from})")
         slope, intercept = np.polyfit(np.log(n[tail]), np.log(values[tail]), 1)
         grid = np.linspace(fit_from, n.max(), 50)
         ax.plot(grid, np.exp(intercept) * grid**slope, color=line.get_color(), linewidth=1.2)
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ticks = [v for v in (1, 2, 3, 4, 5, 6, 8, 10, 12, 15) if v <= n.max()]
+    ticks = [v for v in (1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 15) if v in n]
     ax.set_xticks(ticks, [str(v) for v in ticks])
     ax.minorticks_off()
-    ax.set_xlabel("joints n (state dimension 3n)")
+    ax.set_xlabel(xlabel)
     ax.set_ylabel("microseconds per sample (batch call from Python)")
-    ax.set_title(f"Cost per sample against chain size: a sensor on every {every}"
-                 f"{'st' if every == 1 else 'rd' if every == 3 else 'th'} segment and the last")
+    ax.set_title(title)
     ax.grid(True, which="major", alpha=0.3)
-    ax.legend(title=f"us/sample ~ n^p; lines: fit over n >= {fit_from}", loc="upper left")
+    ax.legend(title=f"us/sample ~ x^p; lines: fit over x >= {fit_from}", loc="upper left")
     fig.text(0.99, 0.01, machine, ha="right", va="bottom", fontsize=7, color="0.4")
     fig.tight_layout()
     fig.savefig(path)
@@ -82,7 +90,13 @@ def main() -> None:
                         help="smallest n of the second exponent fit, where the per-call "
                         "overheads no longer dominate (default: 5)")
     parser.add_argument("--plot", metavar="PNG", help="write the figure here")
+    parser.add_argument("--trees", action="store_true",
+                        help="trees of 1..--max-limbs limbs in place of serial chains")
+    parser.add_argument("--max-limbs", type=int, default=6)
     args = parser.parse_args()
+    if args.trees:
+        trees(args)
+        return
     if not 1 <= args.fit_from < args.max_joints:
         parser.error("the exponent fits need --fit-from >= 1 and at least two sizes from it "
                      "to --max-joints")
@@ -119,7 +133,50 @@ def main() -> None:
               f"n = {args.fit_from}..{sizes[-1]}")
     print(f"At the end: {load()}")
     if args.plot:
-        plot(args.plot, sizes, cost, args.every, args.fit_from, machine)
+        every = f"{args.every}{'st' if args.every == 1 else 'rd' if args.every == 3 else 'th'}"
+        plot(args.plot, sizes, cost, args.fit_from, machine, "joints n (state dimension 3n)",
+             f"Cost per sample against chain size: a sensor on every {every} segment and "
+             "the last")
+        print(f"\nfigure: {args.plot}")
+
+
+def trees(args: argparse.Namespace) -> None:
+    """The tree table, exponents against the number of sensors, and figure."""
+    machine = f"{describe()}; {load()}"
+    print(f"{machine}; {args.duration:g} s per tree at 100 Hz, best of {args.repeats}\n")
+    print("| limbs | joints | sensors | sigma points ukf, s2s1 | "
+          + " | ".join(f"{e} us/sample" for e in ESTIMATORS) + " | ukf / s2s1 | "
+          + " | ".join(f"{e} q RMSE [deg]" for e in ESTIMATORS) + " |")
+    print("|---|---|---|---|" + "---|" * (2 * len(ESTIMATORS) + 1))
+    limbs = np.arange(1, args.max_limbs + 1)
+    sensors = np.empty(len(limbs))
+    cost = {name: np.empty(len(limbs)) for name in ESTIMATORS}
+    for i, k in enumerate(limbs):
+        model = _core.Model.from_toml(limbed_tree(int(k)))
+        n = model.n_joints
+        sensors[i] = len(model.sensor_names)
+        t, z, truth = _core.simulate(model, "random", args.duration, 100.0, args.seed,
+                                     {"base_motion": [0.2, 0.8]})
+        errors = []
+        for name in ESTIMATORS:
+            cost[name][i], mean = batch_us(model, name, t, z, args.repeats)
+            error = np.angle(np.exp(1j * (mean[:, :n] - truth[:, :n])))
+            errors.append(np.degrees(np.sqrt(np.mean(error[t >= 1.0] ** 2))))
+        print(f"| {k} | {n} | {int(sensors[i])} | "
+              + ", ".join(map(str, sigma_points(model))) + " | "
+              + " | ".join(f"{cost[e][i]:.0f}" for e in ESTIMATORS)
+              + f" | {cost['ukf'][i] / cost['s2s1'][i]:.2f} | "
+              + " | ".join(f"{v:.2f}" for v in errors) + " |", flush=True)
+    print("\nGrowth exponent p of us/sample ~ sensors^p (log-log least squares):")
+    for name in ESTIMATORS:
+        print(f"  {name}: {growth_exponent(sensors, cost[name]):.2f} over "
+              f"{int(sensors[0])}..{int(sensors[-1])} sensors")
+    print(f"At the end: {load()}")
+    if args.plot:
+        plot(args.plot, sensors, cost, int(sensors[0]), machine,
+             "sensors (a root sensor and two per limb)",
+             "Cost per sample against tree size: 1 to "
+             f"{args.max_limbs} limbs of arm5's build on a free root")
         print(f"\nfigure: {args.plot}")
 
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from limbtrack.spec import _to_toml
 
-__all__ = ["serial_chain"]
+__all__ = ["limbed_tree", "serial_chain"]
 
 #: Gravity and field of ``arm5``: base x down, field at 58 degrees dip.
 _GRAVITY = (9.81, 0.0, 0.0)
@@ -71,6 +71,56 @@ def serial_chain(n_joints: int, sensor_every: int = 1, seed: int = 0) -> str:
         "name": f"chain{n_joints}",
         "gravity": list(_GRAVITY),
         "field": list(_FIELD),
+        "noise": {"gyr": 0.01, "acc": 0.05, "mag": 0.01, "jerk": 20.0},
+        "joint": joints,
+        "sensor": sensors,
+    })
+
+
+#: One limb of ``limbed_tree``: arm5's joints (spherical shoulder, elbow, forearm), with the
+#: upper-arm and forearm lengths, m, and its two sensors' positions in their frames, m.
+_LIMB = (
+    {"alpha_deg": 90.0, "offset_deg": 90.0},
+    {"alpha_deg": 90.0, "offset_deg": 90.0},
+    {"alpha_deg": 90.0, "offset_deg": 90.0, "d": 0.30},
+    {"alpha_deg": -90.0},
+    {"d": 0.25},
+)
+_LIMB_SENSORS = ((2, [0.0, -0.15, 0.04]), (4, [0.03, 0.0, -0.05]))
+
+
+def limbed_tree(limbs: int) -> str:
+    """TOML text of a tree: a root segment (three Euler-type joints ``r1..r3`` on a free
+    base, one sensor ``root``) carrying ``limbs`` limbs of arm5's build, each of 5 joints and
+    two sensors (``u<i>`` on the upper segment, ``f<i>`` on the lower). The limbs hang from
+    points 0.1 m apart along the root frame's z axis, as arms and legs from a trunk: each
+    sensor depends on the root and its own limb only. ``limbs`` = 1 is a chain of 8 joints;
+    6 limbs make 33 joints and 13 sensors, the size of ``full-body``."""
+    if isinstance(limbs, bool) or not isinstance(limbs, (int, np.integer)) or limbs < 1:
+        raise ValueError(f"limbs must be a positive integer, not {limbs!r}")
+    joints: list[dict] = [
+        {"name": "r1", "alpha_deg": 90.0},
+        {"name": "r2", "alpha_deg": 90.0, "offset_deg": 90.0},
+        {"name": "r3", "alpha_deg": 90.0, "offset_deg": 90.0},
+    ]
+    sensors = [{"name": "root", "frame": "r3", "position": [0.0, 0.1, 0.05]}]
+    for i in range(1, limbs + 1):
+        names = [f"l{i}q{j}" for j in range(1, len(_LIMB) + 1)]
+        for j, (name, link) in enumerate(zip(names, _LIMB, strict=True)):
+            joint = {"name": name, **link}
+            if j == 0:
+                # Side by side along the root's z; the 90 degrees offset of the limb's first
+                # joint turns the root frame (arm5's base turned about z) back to arm5's.
+                joint["parent"] = "r3"
+                joint["d"] = _rounded(0.1 * (i - (limbs + 1) / 2))
+            joints.append(joint)
+        for (frame, position), prefix in zip(_LIMB_SENSORS, "uf", strict=True):
+            sensors.append({"name": f"{prefix}{i}", "frame": names[frame], "position": position})
+    return _to_toml({
+        "name": f"tree{limbs}",
+        "gravity": list(_GRAVITY),
+        "field": list(_FIELD),
+        "base": {"free": True},
         "noise": {"gyr": 0.01, "acc": 0.05, "mag": 0.01, "jerk": 20.0},
         "joint": joints,
         "sensor": sensors,

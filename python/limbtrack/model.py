@@ -7,7 +7,7 @@ from importlib import resources
 
 from limbtrack._core import Model
 
-__all__ = ["Model", "load_model", "model_names"]
+__all__ = ["Model", "default_algorithm", "is_tree", "load_model", "model_names"]
 
 
 def _packaged() -> dict[str, str]:
@@ -26,6 +26,20 @@ def model_names() -> list[str]:
     """Names :func:`load_model` knows: the core's builtin models, then the packaged ones."""
     builtin = list(Model.builtin_names())
     return builtin + sorted(n for n in _packaged() if n not in builtin)
+
+
+def is_tree(model: Model) -> bool:
+    """Whether the sensors sit on branches (two arms on one torso): some two sensors each
+    depend on a joint the other does not, where on a chain one's joints hold the other's."""
+    joints = [set(model.depends_on(s)) for s in model.sensor_names]
+    return any(not (a <= b or b <= a) for i, a in enumerate(joints) for b in joints[i + 1:])
+
+
+def default_algorithm(model: Model) -> str:
+    """The estimator ``limbtrack track`` and :func:`limbtrack.track` use unless told: the
+    leaf-to-root sweep ``"s2s1"`` on a tree, where each message runs over one branch and
+    a sweep back would double the cost; ``"s2s1s2"`` on a chain, as the paper does."""
+    return "s2s1" if is_tree(model) else "s2s1s2"
 
 
 def load_model(name_or_path: str | os.PathLike[str] | Model) -> Model:

@@ -14,6 +14,7 @@ import numpy as np
 from limbtrack._core import Model, Tracker, TrackingError
 from limbtrack.checks import InputWarning, check_readings, leave_out
 from limbtrack.io import Estimate, Recording, RecordingError
+from limbtrack.model import default_algorithm
 from limbtrack.params import TrackerParams
 
 __all__ = ["Estimate", "ReacquisitionWarning", "Tracker", "track"]
@@ -26,7 +27,7 @@ CHUNK_SIZE = 2000
 def track(
     model: Model,
     recording: Recording,
-    algorithm: str = "s2s1s2",
+    algorithm: str | None = None,
     params: TrackerParams | Mapping[str, Any] | None = None,
     progress: bool = False,
     chunk_size: int = CHUNK_SIZE,
@@ -37,7 +38,9 @@ def track(
 
     ``params`` is a :class:`TrackerParams` or the equivalent dictionary. With ``progress``
     a progress bar is drawn on standard error, when that is a terminal. The result has one
-    row per sample with the state's mean and marginal standard deviation.
+    row per sample with the state's mean and marginal standard deviation. Without an
+    ``algorithm``, the model's default (:func:`limbtrack.model.default_algorithm`):
+    ``"s2s1"`` on a tree, ``"s2s1s2"`` on a chain.
 
     Before tracking, each channel is checked once (``check``; :mod:`limbtrack.checks`): a
     channel that cannot be physical (all zeros, a norm far from gravity or the field, stuck,
@@ -58,7 +61,7 @@ def track(
     if check:
         recording, params = _checked(model, recording, params, strict)
     params_dict = params.to_dict() if params is not None else None
-    tracker = Tracker(model, algorithm, params_dict)
+    tracker = Tracker(model, algorithm or default_algorithm(model), params_dict)
     columns = list(model.state_columns())
     n = len(recording)
     mean = np.empty((n, len(columns)))

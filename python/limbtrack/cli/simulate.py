@@ -14,6 +14,20 @@ from limbtrack.cli.common import (
     positive,
 )
 
+#: A body's walk about the room as the simulated base motion: [peak m, highest Hz].
+DEFAULT_BASE_MOTION = (0.2, 0.8)
+
+
+def base_motion(text: str) -> list[float]:
+    """``M,HZ``: a base motion's peak and bandwidth; ``0``: a base held still (empty)."""
+    if text.strip() == "0":
+        return []
+    values = numbers(text)
+    if len(values) != 2 or not (values[0] >= 0 and values[1] > 0):
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: give M,HZ (peak metres >= 0, bandwidth Hz > 0), or 0 for a still base")
+    return values
+
 
 def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Register ``simulate``."""
@@ -21,8 +35,11 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
         commands,
         "simulate",
         help="make a synthetic recording and its ground truth",
-        description=("Simulate arm motion and the IMU readings it produces. The recording "
-        "goes to standard output unless -o is given; the true joint state goes to --truth."),
+        description=("Simulate limb motion and the IMU readings it produces. The recording "
+        "goes to standard output unless -o is given; the true joint state goes to --truth. "
+        "Any model simulates, chains and trees (limbtrack models): random and functional "
+        "motion stay within each joint's range, and a model with a free base is carried "
+        "about (--base-motion)."),
         epilog="example:\n  limbtrack simulate --scenario functional --duration 120 "
         "--gyr-bias 0.01 -o rec.csv --truth truth.csv",
     )
@@ -52,6 +69,12 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
     sim.add_argument("--time-jitter", type=non_negative, default=0.0, metavar="FRACTION",
                      help="move each time stamp at random by up to this fraction of the "
                      "sampling step (below 0.5; default: 0)")
+    sim.add_argument("--base-motion", type=base_motion, metavar="M,HZ|0",
+                     help="translate the base smoothly along each axis, by about M metres "
+                     "peak, below HZ; every accelerometer reads it; 0 holds it still "
+                     f"(default: {DEFAULT_BASE_MOTION[0]:g},{DEFAULT_BASE_MOTION[1]:g} "
+                     "on a model with a free base, except in the static scenario; still "
+                     "otherwise)")
     sim.add_argument("--pose", type=numbers, metavar="Q1,...",
                      help="joint angles held in the static scenario, rad")
     sim.add_argument("-o", "--output", default="-", metavar="REC.csv",
@@ -62,16 +85,22 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
 
 def _simulate(args: argparse.Namespace) -> int:
     from limbtrack.io import save_recording, save_truth
+    from limbtrack.model import load_model
     from limbtrack.simulation import simulate
 
     check_output(args.output)
     check_output(args.truth, args.output, clash="the recording (-o) and its --truth would "
                   "overwrite each other; give them different names")
+    model = load_model(args.model)
+    motion = args.base_motion
+    if motion is None:
+        carried = model.free_base and args.scenario != "static"
+        motion = list(DEFAULT_BASE_MOTION) if carried else []
     recording, truth = simulate(
-        args.model, args.scenario, args.duration, args.rate, args.seed,
+        model, args.scenario, args.duration, args.rate, args.seed,
         time_jitter=args.time_jitter, bandwidth=args.bandwidth, gamma=args.gamma,
         gyr_noise=args.gyr_noise, acc_noise=args.acc_noise, mag_noise=args.mag_noise,
-        gyr_bias=args.gyr_bias, pose=args.pose,
+        gyr_bias=args.gyr_bias, pose=args.pose, base_motion=motion or None,
     )
     if args.truth:
         save_truth(args.truth, truth)

@@ -91,7 +91,12 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
     add_model(trk)
     trk.add_argument(
         "--algorithm", choices=["ukf", "s2s1", "s2s1s2", "s2s1s2-replace", "schedule"],
-        help="estimator (default: s2s1s2, or schedule when --schedule is given)",
+        help="estimator (default: s2s1 on a tree model, whose sensors sit on branches "
+        "as on a body; s2s1s2 on a chain; schedule when --schedule is given). On any "
+        "number of sensors s2s1 is the leaf-to-root sweep: one message per sensor, from "
+        "the sensor with the most joints above it to the one with the fewest (ties in "
+        "model order); s2s1s2 then sweeps back to the leaf, updating with every sensor but "
+        "the last once more",
     )
     trk.add_argument("--schedule", type=names, metavar="SENSOR,...",
                      help="sensors to update with in turn at each sample, e.g. "
@@ -185,7 +190,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
 
 def _track(args: argparse.Namespace) -> int:
     from limbtrack.io import load_recording, save_estimate
-    from limbtrack.model import load_model
+    from limbtrack.model import default_algorithm, load_model
     from limbtrack.params import TrackerParams
     from limbtrack.tracking import missing_note, track
 
@@ -235,13 +240,13 @@ def _track(args: argparse.Namespace) -> int:
                 f"sensors are {', '.join(model.sensor_names)}"
             )
     if batch:
-        return _track_many(args, model, algorithm or "s2s1s2", params)
+        return _track_many(args, model, algorithm or default_algorithm(model), params)
     recording = load_recording(args.recordings[0], model, missing=args.missing)
     note = missing_note(recording)
     if note:
         print(f"limbtrack: {note}", file=sys.stderr)
-    estimate = track(model, recording, algorithm or "s2s1s2", params, progress=True,
-                     strict=args.strict)
+    estimate = track(model, recording, algorithm or default_algorithm(model), params,
+                     progress=True, strict=args.strict)
     # The readings' memory goes back before the estimate is written: an hour's recording is
     # a fifth of the peak.
     del recording
