@@ -2,7 +2,8 @@ import numpy as np
 import pytest
 
 from limbtrack import Model, TrackerParams, simulate, track
-from limbtrack.chains import serial_chain
+from limbtrack.chains import limbed_tree, serial_chain
+from limbtrack.model import is_tree
 
 
 @pytest.mark.parametrize(("n", "every", "frames"), [
@@ -62,3 +63,17 @@ def test_a_generated_chain_is_trackable(algorithm):
     estimate = track(model, recording, algorithm, params)
     error = np.angle(np.exp(1j * (estimate.q - truth.q)))[100:]
     assert np.degrees(np.sqrt(np.mean(error**2))) < 0.5
+
+
+@pytest.mark.parametrize("limbs", [1, 2, 6])
+def test_a_limbed_tree_puts_each_limb_on_its_own_branch(limbs):
+    model = Model.from_toml(limbed_tree(limbs))
+    assert (model.n_joints, len(model.sensor_names)) == (3 + 5 * limbs, 1 + 2 * limbs)
+    assert model.free_base and is_tree(model) == (limbs > 1)
+    assert model.depends_on("root") == [0, 1, 2]
+    for i in range(limbs):
+        own = list(range(3 + 5 * i, 8 + 5 * i))
+        assert model.depends_on(f"u{i + 1}") == [0, 1, 2, *own[:3]]
+        assert model.depends_on(f"f{i + 1}") == [0, 1, 2, *own]
+    with pytest.raises(ValueError, match="limbs must be a positive integer"):
+        limbed_tree(0)
