@@ -15,7 +15,8 @@ __all__ = ["SCENARIOS", "simulate"]
 #: Motions the simulator knows: ``"paper"`` (the reference benchmark motion, 5-joint chains
 #: only), ``"static"`` (a held pose, ``pose``), ``"functional"`` (everyday movements from a
 #: relaxed posture and back) and ``"random"`` (band-limited random motion); both of the
-#: latter move every joint of any chain or tree within its range.
+#: latter move every joint of any chain or tree within its range, a free base's root
+#: segment half as far.
 SCENARIOS = ("paper", "static", "functional", "random")
 
 

@@ -52,11 +52,13 @@ pub enum Scenario {
     /// A fixed posture.
     Static { pose: Vec<f64> },
     /// Single-joint movements, one joint after the other: out to 80 degrees (or 80 % of the
-    /// range if smaller) and back in 4 s, 1 s pause, from a relaxed posture.
+    /// range if smaller; half as far for a free base's root joints) and back in 4 s, 1 s
+    /// pause, from a relaxed posture.
     Functional,
     /// Band-limited random motion: per joint, a sum of sinusoids below `bandwidth` [Hz], of
     /// at most 0.5 rad (or 45 % of the range if smaller) about the relaxed posture moved
-    /// inside the range, so that every joint of any chain or tree stays within its range.
+    /// inside the range, so that every joint of any chain or tree stays within its range; a
+    /// free base's root joints move half as far, at half the frequencies.
     Random { bandwidth: f64 },
 }
 
@@ -64,6 +66,19 @@ pub const SCENARIOS: [&str; 4] = ["paper", "static", "functional", "random"];
 
 /// Largest excursion of a joint in the random scenario [rad], about its centre.
 const RANDOM_EXCURSION: f64 = 0.5;
+
+/// What the root's orientation joints move of a limb joint's excursion and speed: a body
+/// leans and turns less, and slower, than it swings its arms and legs.
+const ROOT_SHARE: f64 = 0.5;
+
+/// The joints of a free base's root segment: on a free base, those every sensor depends on
+/// (the pelvis of a body, the hand-held segment of chain9). None on a base that stays put.
+fn root_joints(model: &Model) -> Vec<bool> {
+    let chain = &model.chain;
+    (0..chain.n_joints())
+        .map(|j| model.base.is_some() && (0..chain.sensors.len()).all(|s| chain.depends_on(s).contains(&j)))
+        .collect()
+}
 
 /// Relaxed posture of the scenarios: zero (the arm hanging, away from the shoulder's gimbal
 /// lock at q2 = +-90 degrees), moved into each joint's range.
@@ -115,6 +130,7 @@ impl Scenario {
             }
             Scenario::Functional => {
                 let base = relaxed(model);
+                let root = root_joints(model);
                 let mut trajectories: Vec<JointTrajectory> =
                     base.iter().map(|&q| JointTrajectory { offset: q, ..Default::default() }).collect();
                 let (move_s, pause_s) = (4.0, 1.0);
@@ -122,7 +138,7 @@ impl Scenario {
                 let mut j = 0;
                 while start + move_s <= duration {
                     let joint = &model.chain.joints[j];
-                    let limit = 80f64.to_radians();
+                    let limit = 80f64.to_radians() * if root[j] { ROOT_SHARE } else { 1.0 };
                     let amplitude = match joint.range {
                         Some((_, hi)) => limit.min(0.8 * (hi - base[j])),
                         None => limit,
@@ -139,20 +155,23 @@ impl Scenario {
                 }
                 let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x7261_6e64);
                 let base = relaxed(model);
+                let root = root_joints(model);
                 Ok(base
                     .iter()
                     .zip(&model.chain.joints)
-                    .map(|(&q, joint)| {
+                    .zip(root)
+                    .map(|((&q, joint), root)| {
+                        let share = if root { ROOT_SHARE } else { 1.0 };
                         // The sum of |amplitudes| bounds the excursion (0.5 rad, keeping the
                         // shoulder clear of gimbal lock), and within the range its centre
                         // moves off the relaxed posture as far as the range needs: an elbow
                         // or knee, straight when relaxed, bends about a few degrees' flexion.
                         let (excursion, centre) = match joint.range {
                             Some((lo, hi)) => {
-                                let excursion = RANDOM_EXCURSION.min(0.45 * (hi - lo));
+                                let excursion = (share * RANDOM_EXCURSION).min(0.45 * (hi - lo));
                                 (excursion, q.clamp(lo + excursion, hi - excursion))
                             }
-                            None => (RANDOM_EXCURSION, q),
+                            None => (share * RANDOM_EXCURSION, q),
                         };
                         let weights: Vec<f64> = (0..6).map(|_| rng.random_range(0.2..1.0)).collect();
                         let total: f64 = weights.iter().sum();
@@ -160,7 +179,7 @@ impl Scenario {
                             .iter()
                             .map(|w| {
                                 let f = rng.random_range(0.05 * bandwidth..*bandwidth);
-                                (excursion * w / total, TAU * f, rng.random_range(0.0..TAU))
+                                (excursion * w / total, TAU * f * share, rng.random_range(0.0..TAU))
                             })
                             .collect();
                         JointTrajectory { offset: centre, sinusoids, bumps: Vec::new() }
