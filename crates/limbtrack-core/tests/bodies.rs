@@ -209,3 +209,24 @@ fn the_bodies_are_tracked_by_the_sweep_and_the_ukf() {
         }
     }
 }
+
+/// A body's root (the pelvis) leans and turns half as far as its limbs swing, and a chain
+/// on a base that stays put has no root to spare: arm5's shoulder moves as far as its elbow.
+#[test]
+fn the_root_moves_half_as_far_as_a_limb() {
+    let peak = |name: &str, joint: &str| {
+        let model = Model::builtin(name).unwrap();
+        let n = model.chain.n_joints();
+        let j = model.chain.joints.iter().position(|x| x.name == joint).unwrap();
+        let params = SimulationParams { duration: 120.0, rate_hz: 10.0, seed: 8, ..Default::default() };
+        let sim = simulate(&model, &Scenario::Random { bandwidth: 0.5 }, &params).unwrap();
+        // These joints' relaxed posture, the centre of their motion, is q = 0.
+        (0..sim.t.len()).map(|k| sim.truth[k * 3 * n + j].abs()).fold(0.0, f64::max)
+    };
+    for joint in ["p1", "p2", "p3"] {
+        let (root, limb) = (peak("full-body", joint), peak("full-body", "lsh1"));
+        assert!(root <= 0.25 + 1e-9 && root > 0.1, "{joint}: peak {root:.3} rad");
+        assert!(limb > 0.25, "lsh1: peak {limb:.3} rad");
+    }
+    assert!(peak("arm5", "q1") > 0.25);
+}
