@@ -14,6 +14,7 @@ import numpy as np
 from limbtrack._core import Model, Tracker, TrackingError
 from limbtrack.checks import InputWarning, check_readings, leave_out
 from limbtrack.io import Estimate, Recording, RecordingError
+from limbtrack.model import default_algorithm
 from limbtrack.params import TrackerParams
 
 __all__ = ["Estimate", "ReacquisitionWarning", "Tracker", "track", "track_arrays"]
@@ -26,7 +27,7 @@ CHUNK_SIZE = 2000
 def track(
     model: Model,
     recording: Recording,
-    algorithm: str = "s2s1s2",
+    algorithm: str | None = None,
     params: TrackerParams | Mapping[str, Any] | None = None,
     progress: bool = False,
     chunk_size: int = CHUNK_SIZE,
@@ -40,7 +41,9 @@ def track(
     row per sample with the state's mean and marginal standard deviation: the causal
     filter's, or with ``params.smooth`` the whole recording's smoother's, or with
     ``params.lag`` the fixed-lag smoother's (each row from the readings up to that long
-    after its sample).
+    after its sample). Without an ``algorithm``, the model's default
+    (:func:`limbtrack.model.default_algorithm`): ``"s2s1"`` on a tree, ``"s2s1s2"`` on a
+    chain.
 
     Before tracking, each channel is checked once (``check``; :mod:`limbtrack.checks`): a
     channel that cannot be physical (all zeros, a norm far from gravity or the field, stuck,
@@ -61,7 +64,7 @@ def track(
     if check:
         recording, params = _checked(model, recording, params, strict)
     params_dict = params.to_dict() if params is not None else None
-    tracker = Tracker(model, algorithm, params_dict)
+    tracker = Tracker(model, algorithm or default_algorithm(model), params_dict)
     columns = list(model.state_columns())
     n = len(recording)
     mean = np.empty((n, len(columns)))

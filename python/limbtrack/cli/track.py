@@ -137,7 +137,12 @@ def add_tracker_options(parser: argparse.ArgumentParser) -> None:
     :func:`tracker_settings`)."""
     parser.add_argument(
         "--algorithm", choices=["ukf", "s2s1", "s2s1s2", "s2s1s2-replace", "schedule"],
-        help="estimator (default: s2s1s2, or schedule when --schedule is given)",
+        help="estimator (default: s2s1 on a tree model, whose sensors sit on branches "
+        "as on a body; s2s1s2 on a chain; schedule when --schedule is given). On any "
+        "number of sensors s2s1 is the leaf-to-root sweep: one message per sensor, from "
+        "the sensor with the most joints above it to the one with the fewest (ties in "
+        "model order); s2s1s2 then sweeps back to the leaf, updating with every sensor but "
+        "the last once more",
     )
     parser.add_argument("--schedule", type=names, metavar="SENSOR,...",
                      help="sensors to update with in turn at each sample, e.g. "
@@ -249,7 +254,7 @@ def tracker_settings(args: argparse.Namespace) -> tuple[Model, str, TrackerParam
     """The model (less the channels left out), the algorithm and the settings that the
     options of :func:`add_tracker_options` give; a mistake in them is an error here, before
     any recording is read."""
-    from limbtrack.model import load_model
+    from limbtrack.model import default_algorithm, load_model
     from limbtrack.params import TrackerParams
 
     algorithm = args.algorithm
@@ -293,7 +298,7 @@ def tracker_settings(args: argparse.Namespace) -> tuple[Model, str, TrackerParam
                 f"--schedule: model {model.name!r} has no sensor {', '.join(unknown)}; its "
                 f"sensors are {', '.join(model.sensor_names)}"
             )
-    return model, algorithm or "s2s1s2", params
+    return model, algorithm or default_algorithm(model), params
 
 
 def many(args: argparse.Namespace) -> bool:
