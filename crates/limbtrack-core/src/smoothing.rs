@@ -11,6 +11,7 @@ use crate::estimators::smoother::{BackStep, Backward, Interval, StepMoments};
 use crate::gaussian::Moment;
 use crate::kinematics::Chain;
 use crate::tracker::{wrap_angles, write_csv_covariance, write_csv_layout, Tracker, TrackerState};
+use nalgebra::DVector;
 use std::collections::VecDeque;
 
 /// How a tracker's estimates use the readings after their sample.
@@ -80,13 +81,40 @@ pub(crate) struct Context<'a> {
     pub channels: usize,
 }
 
-/// Where a checkpointed segment starts: the moments of its first sample and the tracker's
-/// state after it.
+/// Where a checkpointed segment starts: the tracker's state after its first sample, and what
+/// else the backward pass needs of that sample. Its filtered covariance is the state's (the
+/// wrap after the correction changes the mean only), so it is not kept twice.
 #[derive(Debug, Clone)]
 struct Checkpoint {
     index: usize,
-    record: StepMoments,
     state: TrackerState,
+    t: f64,
+    predicted_mean: DVector<f64>,
+    filtered_mean: DVector<f64>,
+    fresh: Vec<(usize, f64)>,
+}
+
+impl Checkpoint {
+    fn new(index: usize, record: &StepMoments, state: TrackerState) -> Self {
+        Checkpoint {
+            index,
+            state,
+            t: record.t,
+            predicted_mean: record.predicted_mean.clone(),
+            filtered_mean: record.filtered.mean.clone(),
+            fresh: record.fresh.clone(),
+        }
+    }
+
+    fn record(self) -> StepMoments {
+        let cov = self.state.filter.expect("a checkpoint is taken after a sample").cov;
+        StepMoments {
+            t: self.t,
+            predicted_mean: self.predicted_mean,
+            filtered: Moment::new(self.filtered_mean, cov),
+            fresh: self.fresh,
+        }
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -183,7 +211,7 @@ impl Smoother {
                     self.records.clear();
                     self.first = self.count;
                     let state = tracker.export_state()?;
-                    self.checkpoints.push(Checkpoint { index: self.count, record: record.clone(), state });
+                    self.checkpoints.push(Checkpoint::new(self.count, &record, state));
                 }
                 self.readings.extend_from_slice(z);
                 self.record(record, rejected);
@@ -273,8 +301,9 @@ impl Smoother {
             let Some(checkpoint) = checkpoints.pop() else { break };
             let replay = replay.get_or_insert_with(|| tracker.clone());
             replay.import_state(&checkpoint.state)?;
-            records.push_back(checkpoint.record);
-            for k in checkpoint.index + 1..next_index {
+            let first = checkpoint.index;
+            records.push_back(checkpoint.record());
+            for k in first + 1..next_index {
                 let mut record = StepMoments::zeros(dim);
                 replay.process(times.as_slices().0, readings, k, Some(&mut record))?;
                 records.push_back(record);
