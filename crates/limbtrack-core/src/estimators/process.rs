@@ -171,9 +171,12 @@ impl Blocks<'_> {
         }
         if let Some(base) = self.base {
             let f = base.transition(dt);
+            // Row by row, three entries at a time, so that a step allocates nothing.
             for i in self.first_base_block()..self.first_base_block() + BASE_BLOCKS {
-                let columns = m.columns(3 * i, 3) * f.transpose();
-                m.columns_mut(3 * i, 3).copy_from(&columns);
+                for r in 0..n {
+                    let x = m.fixed_view::<1, 3>(r, 3 * i) * f.transpose();
+                    m.fixed_view_mut::<1, 3>(r, 3 * i).copy_from(&x);
+                }
             }
         }
     }
