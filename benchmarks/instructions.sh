@@ -2,7 +2,9 @@
 # Instructions per sample of one estimator step, counted by callgrind: the difference between a
 # 10 s and a 5 s run (500 samples), so the one-off costs (start-up, initial posture) cancel.
 # Repeatable on a loaded machine, unlike timings.   bash benchmarks/instructions.sh [ukf s2s1 ...]
-# `schedule:forearm` (sensor names, comma-separated) costs the messages of those sensors alone.
+# `schedule:forearm` (sensor names, comma-separated) costs the messages of those sensors alone;
+# `LIMBTRACK_MODEL=full-body bash benchmarks/instructions.sh ukf s2s1` counts another built-in
+# model on its carried `random` scenario.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --quiet --profile profiling --example profile_step

@@ -2,6 +2,8 @@
 //! sample; the target of `benchmarks/instructions.sh`, which counts instructions under callgrind.
 //! A third argument smooths: a number of samples, the whole recording with its moments kept in
 //! segments of that many; `lag:S`, with a lag of S seconds (`benchmarks/smoothing_cost.sh`).
+//! `LIMBTRACK_MODEL=full-body` tracks another built-in model instead, on its `random` scenario
+//! carried about as `limbtrack simulate` does (`benchmarks/instructions.sh`).
 //!
 //!     cargo run --release --example profile_step -- ukf 20
 //!     cargo run --release --example profile_step -- schedule:forearm 20
@@ -9,7 +11,7 @@
 //!     cargo run --release --example profile_step -- ukf 20 lag:0.1
 
 use limbtrack_core::estimators::Algorithm;
-use limbtrack_core::simulate::{simulate, Scenario, SimulationParams};
+use limbtrack_core::simulate::{simulate, BaseMotion, Scenario, SimulationParams};
 use limbtrack_core::smoothing::{Ready, Smoothing};
 use limbtrack_core::tracker::{Init, Tracker};
 use limbtrack_core::{FilterParams, Model};
@@ -23,8 +25,15 @@ fn main() -> Result<(), limbtrack_core::Error> {
         Some(lag) => Smoothing::Lag(lag.parse().expect("lag:SECONDS")),
         None => Smoothing::Whole { segment: s.parse().expect("a segment length in samples") },
     });
-    let model = Arc::new(Model::builtin("arm5")?);
-    let sim = simulate(&model, &Scenario::Paper { gamma: 0.5 }, &SimulationParams { duration, ..Default::default() })?;
+    let model_name = std::env::var("LIMBTRACK_MODEL").unwrap_or_else(|_| "arm5".into());
+    let model = Arc::new(Model::builtin(&model_name)?);
+    let sim = if model_name == "arm5" {
+        simulate(&model, &Scenario::Paper { gamma: 0.5 }, &SimulationParams { duration, ..Default::default() })?
+    } else {
+        let base_motion = model.base.is_some().then_some(BaseMotion { amplitude: 0.2, bandwidth: 0.8 });
+        let params = SimulationParams { duration, seed: 1, base_motion, ..Default::default() };
+        simulate(&model, &Scenario::Random { bandwidth: 0.5 }, &params)?
+    };
     // `schedule:forearm,upperarm` runs the messages of the listed sensors only, to cost parts of a schedule.
     let algorithm = match name.strip_prefix("schedule:") {
         Some(list) => {

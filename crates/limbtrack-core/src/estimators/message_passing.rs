@@ -46,68 +46,81 @@ impl Message {
         Ok(Canonical { info_vector: weighted.tr_mul(&self.y), info_matrix })
     }
 
-    /// Multiplies the message into `belief` (moment form) over the state indices `at`: the
-    /// Kalman update with the pseudo measurement, C = P[:, A] H^T, S = R + H P_AA H^T,
-    /// nu = y - H mu_A, which is the canonical product by the matrix inversion lemma.
-    /// `cross`, `s` and `nu` are storage (n x m, m x m, m).
+    /// Multiplies the message into `belief` (moment form) over the state indices `at`, given
+    /// as their [`runs`]: the Kalman update with the pseudo measurement, C = P[:, A] H^T,
+    /// S = R + H P_AA H^T, nu = y - H mu_A, which is the canonical product by the matrix
+    /// inversion lemma. `cross`, `s` and `nu` are storage (n x m, m x m, m).
     pub fn multiply_into(
         &self,
         belief: &mut Moment,
-        at: &[usize],
+        at: &[Run],
         conditioner: &mut Conditioner,
         cross: &mut DMatrix<f64>,
         s: &mut DMatrix<f64>,
         nu: &mut DVector<f64>,
     ) -> Result<()> {
-        let run = consecutive_from(at);
-        couple(&belief.cov, at, run, &self.h_t, cross);
+        couple(&belief.cov, at, &self.h_t, cross);
         let n = belief.dim();
         // S = R + H C_A and nu = y - H mu_A, each entry a dot product of a column of H^T with
         // the entries at A of a column of C or of the mean.
         for c in 0..s.ncols() {
             let cross_c = &cross.as_slice()[c * n..(c + 1) * n];
             for r in 0..s.nrows() {
-                s[(r, c)] = self.noise[(r, c)] + dot_at(self.h_t.column(r).as_slice(), cross_c, at, run);
+                s[(r, c)] = self.noise[(r, c)] + dot_at(self.h_t.column(r).as_slice(), cross_c, at);
             }
         }
         symmetrize(s);
         for r in 0..nu.len() {
-            nu[r] = self.y[r] - dot_at(self.h_t.column(r).as_slice(), belief.mean.as_slice(), at, run);
+            nu[r] = self.y[r] - dot_at(self.h_t.column(r).as_slice(), belief.mean.as_slice(), at);
         }
         conditioner.condition(belief, cross, s, nu)
     }
 }
 
-/// The first of the state indices `at` when they are consecutive (a serial chain's sensor
-/// depends on a run of joints from the root), so their entries can be read as one slice.
-fn consecutive_from(at: &[usize]) -> Option<usize> {
-    at.first().copied().filter(|_| at.windows(2).all(|w| w[1] == w[0] + 1))
+/// A run of consecutive state indices among a sensor's: `len` states from `state` in the whole
+/// state, from `local` in the sensor's own. A serial chain's sensor depends on one run of
+/// joints from the root; on a tree a sensor's joints are a few runs (the branches from the
+/// root to it), then its bias and the base, so its columns of the covariance are read a run at
+/// a time, as slices.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Run {
+    state: usize,
+    local: usize,
+    len: usize,
 }
 
-/// sum_a h[a] v[at[a]]; `run` is [`consecutive_from`] of `at`.
-fn dot_at(h: &[f64], v: &[f64], at: &[usize], run: Option<usize>) -> f64 {
-    match run {
-        Some(first) => h.iter().zip(&v[first..first + at.len()]).map(|(a, b)| a * b).sum(),
-        None => h.iter().zip(at).map(|(a, &i)| a * v[i]).sum(),
+/// The runs of the ascending state indices `at`.
+pub fn runs(at: &[usize]) -> Vec<Run> {
+    let mut out: Vec<Run> = Vec::new();
+    for (local, &state) in at.iter().enumerate() {
+        match out.last_mut() {
+            Some(run) if run.state + run.len == state => run.len += 1,
+            _ => out.push(Run { state, local, len: 1 }),
+        }
     }
+    out
 }
 
-/// C = P[:, A] H^T (n x m): how each state covaries with the reading under the message;
-/// `run` is [`consecutive_from`] of `at`.
-fn couple(cov: &DMatrix<f64>, at: &[usize], run: Option<usize>, h_t: &DMatrix<f64>, out: &mut DMatrix<f64>) {
+/// sum_a h[a] v[at[a]].
+fn dot_at(h: &[f64], v: &[f64], at: &[Run]) -> f64 {
+    at.iter()
+        .map(|run| {
+            let (h, v) = (&h[run.local..run.local + run.len], &v[run.state..run.state + run.len]);
+            h.iter().zip(v).map(|(a, b)| a * b).sum::<f64>()
+        })
+        .sum()
+}
+
+/// C = P[:, A] H^T (n x m): how each state covaries with the reading under the message. The
+/// columns of P in a run are consecutive: one matrix-vector product per run and reading row.
+fn couple(cov: &DMatrix<f64>, at: &[Run], h_t: &DMatrix<f64>, out: &mut DMatrix<f64>) {
     let n = cov.nrows();
     out.fill(0.0);
     for r in 0..h_t.ncols() {
         let h_r = h_t.column(r);
         let column = &mut out.as_mut_slice()[r * n..(r + 1) * n];
-        if let Some(first) = run {
-            // The columns of P at A are consecutive: one matrix-vector product.
-            gemv(column, cov.as_slice(), first * n, n, h_r.as_slice(), 1.0);
-        } else {
-            for (a, &i) in at.iter().enumerate() {
-                let h = h_r[a];
-                column.iter_mut().zip(cov.column(i).iter()).for_each(|(c, p)| *c += h * p);
-            }
+        for run in at {
+            gemv(column, cov.as_slice(), run.state * n, n, &h_r.as_slice()[run.local..run.local + run.len], 1.0);
         }
     }
 }
@@ -117,6 +130,8 @@ fn couple(cov: &DMatrix<f64>, at: &[usize], run: Option<usize>, h_t: &DMatrix<f6
 struct SensorWorkspace {
     /// State indices of the blocks the sensor depends on.
     at: Vec<usize>,
+    /// The same, as runs.
+    runs: Vec<Run>,
     /// Whether those are all the states: then no state covaries with the reading other than
     /// through the transform's own cross-covariance.
     covers_all: bool,
@@ -151,6 +166,7 @@ impl<S: Default> MessageWorkspace<S> {
                 let (a, m) = (at.len(), model.sensor_dim(s));
                 Ok(SensorWorkspace {
                     covers_all: a == n,
+                    runs: runs(&at),
                     at,
                     local: Moment::zeros(a),
                     ut: Unscented::new(a, m, &params.ut, &angles_first(model.depends_on(s), model.n_joints()))?,
@@ -239,7 +255,7 @@ fn send<M: MeasurementModel>(
     if ws.covers_all {
         ws.cross.copy_from(&predicted.cross);
     } else {
-        couple(&belief.cov, &ws.at, consecutive_from(&ws.at), &message.h_t, &mut ws.cross);
+        couple(&belief.cov, &ws.runs, &message.h_t, &mut ws.cross);
     }
     ws.conditioner.condition(belief, &ws.cross, &ws.innovation_cov, &mut ws.innovation)
 }
@@ -282,7 +298,7 @@ pub fn update<M: MeasurementModel>(
                 let w = &mut ws.sensors[k];
                 w.message.multiply_into(
                     state,
-                    &w.at,
+                    &w.runs,
                     &mut w.conditioner,
                     &mut w.cross,
                     &mut w.innovation_cov,
@@ -323,7 +339,7 @@ mod tests {
         let expected = expected.to_moment().unwrap();
         let mut conditioner = Conditioner::new(n, m);
         let (mut cross, mut s, mut nu) = (DMatrix::zeros(n, m), DMatrix::zeros(m, m), DVector::zeros(m));
-        message.multiply_into(&mut belief, &at, &mut conditioner, &mut cross, &mut s, &mut nu).unwrap();
+        message.multiply_into(&mut belief, &runs(&at), &mut conditioner, &mut cross, &mut s, &mut nu).unwrap();
         assert!((&belief.mean - &expected.mean).amax() < 1e-10);
         assert!((&belief.cov - &expected.cov).amax() < 1e-10);
     }
