@@ -4,7 +4,7 @@
 # Repeatable on a loaded machine, unlike timings.   bash benchmarks/instructions.sh [ukf s2s1 ...]
 # `schedule:forearm` (sensor names, comma-separated) costs the messages of those sensors alone;
 # `LIMBTRACK_MODEL=full-body bash benchmarks/instructions.sh ukf s2s1` counts another built-in
-# model on its carried `random` scenario.
+# model on its carried `random` scenario; `LIMBTRACK_BIAS=1` adds the default gyroscope-bias states.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --quiet --profile profiling --example profile_step

@@ -4,6 +4,8 @@
 //! segments of that many; `lag:S`, with a lag of S seconds (`benchmarks/smoothing_cost.sh`).
 //! `LIMBTRACK_MODEL=full-body` tracks another built-in model instead, on its `random` scenario
 //! carried about as `limbtrack simulate` does (`benchmarks/instructions.sh`).
+//! `LIMBTRACK_BIAS=1` adds the trackers' default gyroscope-bias states (the seed's model has
+//! none).
 //!
 //!     cargo run --release --example profile_step -- ukf 20
 //!     cargo run --release --example profile_step -- schedule:forearm 20
@@ -11,9 +13,10 @@
 //!     cargo run --release --example profile_step -- ukf 20 lag:0.1
 
 use limbtrack_core::estimators::Algorithm;
+use limbtrack_core::kinematics::Channel;
 use limbtrack_core::simulate::{simulate, BaseMotion, Scenario, SimulationParams};
 use limbtrack_core::smoothing::{Ready, Smoothing};
-use limbtrack_core::tracker::{Init, Tracker};
+use limbtrack_core::tracker::{Init, Tracker, DEFAULT_GYR_BIAS_WALK};
 use limbtrack_core::{FilterParams, Model};
 use std::sync::Arc;
 
@@ -42,7 +45,11 @@ fn main() -> Result<(), limbtrack_core::Error> {
         }
         None => Algorithm::named(&name, &model.chain, None, None)?,
     };
-    let params = FilterParams::from_model(&model);
+    let mut params = FilterParams::from_model(&model);
+    if std::env::var("LIMBTRACK_BIAS").is_ok_and(|v| v == "1") {
+        let gyroscopes = model.chain.sensors.iter().filter(|s| s.channels.contains(&Channel::Gyr)).count();
+        params.walk_psd = vec![DEFAULT_GYR_BIAS_WALK * DEFAULT_GYR_BIAS_WALK; gyroscopes];
+    }
     let mut tracker = Tracker::new(model.clone(), algorithm, params, Init::FromSamples { window: 0.1 }, None)?;
     let start = std::time::Instant::now();
     match smoothing {

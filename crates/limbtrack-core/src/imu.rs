@@ -96,6 +96,49 @@ pub struct ForwardScratch {
     sensors: Vec<(u64, SensorPose)>,
     next_stamp: u64,
     base: Matrix3<f64>,
+    /// The last kinematic reading of [`ImuGraph`] and what it was computed from.
+    memo: Memo,
+}
+
+/// A reading of the chain alone (before the gyroscope biases are added) with its inputs: the
+/// sensor it is of (`None`: all sensors), the joints' values and the base's acceleration. The
+/// sigma points along a bias's coordinates leave every joint at the mean, and a bias enters its
+/// gyroscope's reading by addition, so those points reuse the chain's reading at the mean,
+/// bitwise, rather than passing along the chain again.
+#[derive(Debug, Clone, Default)]
+struct Memo {
+    sensor: Option<Option<usize>>,
+    joints: Vec<f64>,
+    base_accel: Vector3<f64>,
+    reading: Vec<f64>,
+}
+
+impl Memo {
+    /// Writes the reading of `sensor` for `joints` and `base_accel` into `out`: the memo's, if
+    /// it is of the same inputs (bitwise; a NaN never matches), else `compute`'s, which the
+    /// memo then keeps.
+    fn read(
+        scratch: &mut ForwardScratch,
+        sensor: Option<usize>,
+        joints: &[f64],
+        base_accel: &Vector3<f64>,
+        out: &mut [f64],
+        compute: impl FnOnce(&mut ForwardScratch, &mut [f64]),
+    ) {
+        let memo = &scratch.memo;
+        if memo.sensor == Some(sensor) && memo.base_accel == *base_accel && memo.joints == joints {
+            out.copy_from_slice(&memo.reading);
+            return;
+        }
+        compute(scratch, out);
+        let memo = &mut scratch.memo;
+        memo.sensor = Some(sensor);
+        memo.joints.clear();
+        memo.joints.extend_from_slice(joints);
+        memo.base_accel = *base_accel;
+        memo.reading.clear();
+        memo.reading.extend_from_slice(out);
+    }
 }
 
 /// Stamp of the base frame's pose, which never changes.
@@ -371,7 +414,11 @@ impl MeasurementModel for ImuGraph {
         } else {
             Vector3::zeros()
         };
-        self.chain.predict_carried(s, &sub_state[..joints], &base_accel, out, scratch);
+        let chain = &self.chain;
+        let joint_values = &sub_state[..joints];
+        Memo::read(scratch, Some(s), joint_values, &base_accel, out, |scratch, out| {
+            chain.predict_carried(s, joint_values, &base_accel, out, scratch)
+        });
         if biased {
             self.add_bias(s, &sub_state[joints..joints + 3], out);
         }
@@ -382,7 +429,11 @@ impl MeasurementModel for ImuGraph {
             Some(b) => ImuGraph::base_accel(&state[3 * b..3 * (b + BASE_BLOCKS)]),
             None => Vector3::zeros(),
         };
-        self.chain.predict_all_carried(state, &base_accel, out, scratch);
+        let chain = &self.chain;
+        let joint_values = &state[..3 * chain.n_joints()];
+        Memo::read(scratch, None, joint_values, &base_accel, out, |scratch, out| {
+            chain.predict_all_carried(state, &base_accel, out, scratch)
+        });
         for (s, block) in self.bias_block.iter().enumerate() {
             if let Some(b) = block {
                 let offset = self.chain.measurement_offset(s);

@@ -214,14 +214,32 @@ impl Unscented {
     /// solved with the transform's own factor of P, as H = P_xz^T L^-T L^-1.
     pub fn linearization(&mut self, h_t: &mut DMatrix<f64>) {
         self.solved.copy_from(&self.cross_t);
-        whiten_columns(&self.sqrt, &mut self.solved);
-        unwhiten_columns(&self.sqrt, &mut self.solved);
+        solve_rows(&self.sqrt, &mut self.solved);
         for (a, &i) in self.order.iter().enumerate() {
             for r in 0..self.out.mean.len() {
                 h_t[(i, r)] = self.solved[(r, a)];
             }
         }
     }
+}
+
+impl Unscented {
+    /// The order the covariance is factored in (as given to [`Unscented::new`]).
+    pub fn order(&self) -> &[usize] {
+        &self.order
+    }
+
+    /// b <- b P^-1 for rows `b` (k x n) laid out in factor order, P the input covariance of
+    /// the last transform, with the transform's own factor of P.
+    pub fn solve_rows(&self, b: &mut DMatrix<f64>) {
+        solve_rows(&self.sqrt, b);
+    }
+}
+
+/// b <- b (L L^T)^-1 for a factor L stored as [`factor`] leaves it.
+fn solve_rows(l: &DMatrix<f64>, b: &mut DMatrix<f64>) {
+    whiten_columns(l, b);
+    unwhiten_columns(l, b);
 }
 
 /// One-off unscented transform of `x` through `f` with `m` outputs.

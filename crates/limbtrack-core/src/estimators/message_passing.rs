@@ -17,6 +17,7 @@ use crate::linalg::{factor, gemv, mul_add, solve, tr_mul};
 use crate::measurement::{angles_first, block_indices, MeasurementModel, CHANNEL_DIM};
 use crate::unscented::Unscented;
 use nalgebra::{DMatrix, DVector};
+use std::ops::Range;
 
 /// A sensor's message in factored form: y = H x_A + e, e ~ N(0, R).
 #[derive(Debug, Clone)]
@@ -125,6 +126,43 @@ fn couple(cov: &DMatrix<f64>, at: &[Run], h_t: &DMatrix<f64>, out: &mut DMatrix<
     }
 }
 
+/// The rows of C = P[:, A] H^T at the states `outside` A (see [`couple`]), each a run of
+/// consecutive states; the other rows are left as they are.
+fn couple_outside(
+    cov: &DMatrix<f64>,
+    at: &[Run],
+    outside: &[Range<usize>],
+    h_t: &DMatrix<f64>,
+    out: &mut DMatrix<f64>,
+) {
+    let n = cov.nrows();
+    for r in 0..h_t.ncols() {
+        let h_r = h_t.column(r);
+        let column = &mut out.as_mut_slice()[r * n..(r + 1) * n];
+        for rows in outside {
+            let part = &mut column[rows.clone()];
+            part.fill(0.0);
+            for run in at {
+                let h = &h_r.as_slice()[run.local..run.local + run.len];
+                gemv(part, cov.as_slice(), run.state * n + rows.start, n, h, 1.0);
+            }
+        }
+    }
+}
+
+/// The runs of states in 0..n that are not in the ascending `at`.
+fn complement(at: &[usize], n: usize) -> Vec<Range<usize>> {
+    let mut out = Vec::new();
+    let mut start = 0;
+    for &i in at.iter().chain(std::iter::once(&n)) {
+        if i > start {
+            out.push(start..i);
+        }
+        start = i + 1;
+    }
+    out
+}
+
 /// Storage for the messages of one sensor: everything sized by its states and its reading.
 #[derive(Debug, Clone)]
 struct SensorWorkspace {
@@ -132,6 +170,13 @@ struct SensorWorkspace {
     at: Vec<usize>,
     /// The same, as runs.
     runs: Vec<Run>,
+    /// The states the sensor does not depend on, as runs and one by one.
+    outside: Vec<Range<usize>>,
+    outside_states: Vec<usize>,
+    /// Storage of P_OA P_AA^-1 (k x a, factor order) for a sensor with fewer states outside
+    /// its own (k) than reading rows: reaching them by that regression then costs less than
+    /// forming H.
+    outside_gain: Option<DMatrix<f64>>,
     /// Whether those are all the states: then no state covaries with the reading other than
     /// through the transform's own cross-covariance.
     covers_all: bool,
@@ -167,6 +212,9 @@ impl<S: Default> MessageWorkspace<S> {
                 Ok(SensorWorkspace {
                     covers_all: a == n,
                     runs: runs(&at),
+                    outside: complement(&at, n),
+                    outside_states: complement(&at, n).into_iter().flatten().collect(),
+                    outside_gain: (a < n && n - a < m).then(|| DMatrix::zeros(n - a, a)),
                     at,
                     local: Moment::zeros(a),
                     ut: Unscented::new(a, m, &params.ut, &angles_first(model.depends_on(s), model.n_joints()))?,
@@ -216,10 +264,12 @@ fn send<M: MeasurementModel>(
         rejected,
     );
     let message = &mut ws.message;
-    // H is needed to form the message, to reach states outside the sensor's, and for the
-    // innovation covariance without the linearization error; a sensor over all states that
-    // sends once, with it, needs only the transform's moments.
-    if keep || !ws.covers_all || !params.linearization_error {
+    // H is needed to form the message, to reach states outside the sensor's (where they are
+    // fewer than the reading's rows, a regression on the sensor's states does that for less),
+    // and for the innovation covariance without the linearization error; a sensor over all
+    // states that sends once, with it, needs only the transform's moments.
+    let formed_h = keep || !params.linearization_error || (!ws.covers_all && ws.outside_gain.is_none());
+    if formed_h {
         // The transform fits H to its own moments, which still hold the channels left out.
         ws.ut.linearization(&mut message.h_t);
         gating::decouple_rejected(&mut message.h_t, rejected);
@@ -255,7 +305,36 @@ fn send<M: MeasurementModel>(
     if ws.covers_all {
         ws.cross.copy_from(&predicted.cross);
     } else {
-        couple(&belief.cov, &ws.runs, &message.h_t, &mut ws.cross);
+        // At the sensor's own states C = P_AA H^T = P_xz, since H^T = P_AA^-1 P_xz (with the
+        // left-out channels' columns zero in both); only the other states need more.
+        for (a, &i) in ws.at.iter().enumerate() {
+            for r in 0..predicted.cross.ncols() {
+                ws.cross[(i, r)] = predicted.cross[(a, r)];
+            }
+        }
+        match (&mut ws.outside_gain, formed_h) {
+            // C_O = P_OA H^T = P_OA P_AA^-1 P_xz: the regression of the other states on the
+            // sensor's, solved with the transform's factor of P_AA.
+            (Some(gain), false) => {
+                let order = ws.ut.order();
+                for (b, &local) in order.iter().enumerate() {
+                    for (r, &o) in ws.outside_states.iter().enumerate() {
+                        gain[(r, b)] = belief.cov[(o, ws.at[local])];
+                    }
+                }
+                ws.ut.solve_rows(gain);
+                for c in 0..predicted.cross.ncols() {
+                    for (r, &o) in ws.outside_states.iter().enumerate() {
+                        ws.cross[(o, c)] = order
+                            .iter()
+                            .enumerate()
+                            .map(|(b, &local)| gain[(r, b)] * predicted.cross[(local, c)])
+                            .sum();
+                    }
+                }
+            }
+            _ => couple_outside(&belief.cov, &ws.runs, &ws.outside, &message.h_t, &mut ws.cross),
+        }
     }
     ws.conditioner.condition(belief, &ws.cross, &ws.innovation_cov, &mut ws.innovation)
 }
