@@ -93,6 +93,8 @@ pub struct Unscented {
     /// Cholesky factor of the permuted covariance (L below the diagonal, L^T above).
     sqrt: DMatrix<f64>,
     point: Vec<f64>,
+    /// The input's mean.
+    centre: Vec<f64>,
     /// Readings, then their deviations from the predicted mean, one column per point:
     /// column 0 is the mean's, 1 + j and 1 + n + j those of the points along column j of L.
     readings: DMatrix<f64>,
@@ -125,6 +127,7 @@ impl Unscented {
             permuted: DMatrix::zeros(n, n),
             sqrt: DMatrix::zeros(n, n),
             point: vec![0.0; n],
+            centre: vec![0.0; n],
             readings: DMatrix::zeros(m, count),
             spread_readings: DMatrix::zeros(m, n),
             row: vec![0.0; count],
@@ -139,27 +142,54 @@ impl Unscented {
         &mut self,
         mean: &DVector<f64>,
         cov: &DMatrix<f64>,
-        mut f: impl FnMut(&[f64], &mut [f64]),
+        f: impl FnMut(&[f64], &mut [f64]),
     ) -> Result<()> {
-        let n = mean.len();
+        self.gather(mean, cov, |i| i);
+        self.propagate(f)
+    }
+
+    /// Transforms the marginal over the states `at` of N(mean, cov) through `f`: the same as
+    /// [`Unscented::transform`] of that marginal, read straight into factor order.
+    pub fn transform_marginal(
+        &mut self,
+        mean: &DVector<f64>,
+        cov: &DMatrix<f64>,
+        at: &[usize],
+        f: impl FnMut(&[f64], &mut [f64]),
+    ) -> Result<()> {
+        self.gather(mean, cov, |i| at[i]);
+        self.propagate(f)
+    }
+
+    /// Reads the input's mean and its covariance in factor order; `at` maps an input
+    /// coordinate to its index in `mean` and `cov`.
+    fn gather(&mut self, mean: &DVector<f64>, cov: &DMatrix<f64>, at: impl Fn(usize) -> usize) {
+        let n = self.order.len();
+        for (&j, to) in self.order.iter().zip(self.permuted.as_mut_slice().chunks_exact_mut(n)) {
+            let column = &cov.as_slice()[at(j) * cov.nrows()..(at(j) + 1) * cov.nrows()];
+            self.order.iter().zip(to).for_each(|(&i, v)| *v = column[at(i)]);
+        }
+        for (i, c) in self.centre.iter_mut().enumerate() {
+            *c = mean[at(i)];
+        }
+    }
+
+    fn propagate(&mut self, mut f: impl FnMut(&[f64], &mut [f64])) -> Result<()> {
+        let n = self.centre.len();
         let m = self.out.mean.len();
         let count = 2 * n + 1;
-        for (b, &j) in self.order.iter().enumerate() {
-            for (a, &i) in self.order.iter().enumerate() {
-                self.permuted[(a, b)] = cov[(i, j)];
-            }
-        }
         factor(&self.permuted, &mut self.sqrt, "covariance of the sigma-point distribution")?;
         let spread = self.spread;
-        self.point.copy_from_slice(mean.as_slice());
+        let mean = &self.centre;
+        self.point.copy_from_slice(mean);
         let readings = self.readings.as_mut_slice();
         f(&self.point, &mut readings[..m]);
         for j in (0..n).rev() {
             for (k, sign) in [(1 + j, 1.0), (1 + n + j, -1.0)] {
                 // Column j of L is zero above row j: the earlier coordinates stay put.
-                for a in j..n {
-                    let i = self.order[a];
-                    self.point[i] = mean[i] + sign * spread * self.sqrt[(a, j)];
+                let column = &self.sqrt.as_slice()[j * n..(j + 1) * n];
+                for (&i, l) in self.order[j..].iter().zip(&column[j..]) {
+                    self.point[i] = mean[i] + sign * spread * l;
                 }
                 f(&self.point, &mut readings[k * m..(k + 1) * m]);
             }
@@ -171,9 +201,9 @@ impl Unscented {
         let z_mean = self.out.mean.as_mut_slice();
         z_mean.fill(0.0);
         gemv(z_mean, readings, 0, m, &self.mean_weights, 1.0);
-        for j in 0..n {
+        for (j, to) in self.spread_readings.as_mut_slice().chunks_exact_mut(m).enumerate() {
             for r in 0..m {
-                self.spread_readings[(r, j)] = readings[(1 + j) * m + r] - readings[(1 + n + j) * m + r];
+                to[r] = readings[(1 + j) * m + r] - readings[(1 + n + j) * m + r];
             }
         }
         for reading in readings.chunks_exact_mut(m) {
@@ -193,17 +223,16 @@ impl Unscented {
         // P_xz = sum_k w_k dx_k dz_k^T with dx = +-spread L_j and dx = 0 at the centre: in
         // factor order, column i of P_xz^T is the differences of opposite points weighted by
         // row i of L.
-        // Every point but the centre has the same weight.
-        let scale = spread * self.cov_weights[1];
+        let scale = self.cross_scale();
         for i in 0..n {
             let row_i = &self.sqrt.as_slice()[i * n..i * n + i + 1];
             let column = &mut self.cross_t.as_mut_slice()[i * m..(i + 1) * m];
             column.fill(0.0);
             gemv(column, self.spread_readings.as_slice(), 0, m, row_i, scale);
         }
-        for (a, &i) in self.order.iter().enumerate() {
-            for r in 0..m {
-                self.out.cross[(i, r)] = self.cross_t[(r, a)];
+        for (to, r) in self.out.cross.as_mut_slice().chunks_exact_mut(n).zip(0..m) {
+            for (&i, from) in self.order.iter().zip(self.cross_t.as_slice().chunks_exact(m)) {
+                to[i] = from[r];
             }
         }
         Ok(())
@@ -211,10 +240,14 @@ impl Unscented {
 
     /// H^T = P^-1 P_xz (n x m) of the last transform: the statistical linearization
     /// z ~ H x + b that the sigma points fit (the pseudo measurement matrix of seed eq. 26),
-    /// solved with the transform's own factor of P, as H = P_xz^T L^-T L^-1.
+    /// solved with the transform's own factor of P, as H = (P_xz^T L^-T) L^-1.
     pub fn linearization(&mut self, h_t: &mut DMatrix<f64>) {
-        self.solved.copy_from(&self.cross_t);
-        solve_rows(&self.sqrt, &mut self.solved);
+        // P_xz^T L^-T is the scaled differences of opposite points (see the transform), so
+        // one triangular solve is left.
+        self.solved.copy_from(&self.spread_readings);
+        let scale = self.cross_scale();
+        self.solved.iter_mut().for_each(|v| *v *= scale);
+        unwhiten_columns(&self.sqrt, &mut self.solved);
         for (a, &i) in self.order.iter().enumerate() {
             for r in 0..self.out.mean.len() {
                 h_t[(i, r)] = self.solved[(r, a)];
@@ -229,17 +262,23 @@ impl Unscented {
         &self.order
     }
 
-    /// b <- b P^-1 for rows `b` (k x n) laid out in factor order, P the input covariance of
-    /// the last transform, with the transform's own factor of P.
-    pub fn solve_rows(&self, b: &mut DMatrix<f64>) {
-        solve_rows(&self.sqrt, b);
+    /// b <- b L^-T for rows `b` (k x n) laid out in factor order, L the transform's factor
+    /// of its input covariance P = L L^T.
+    pub fn whiten_rows(&self, b: &mut DMatrix<f64>) {
+        whiten_columns(&self.sqrt, b);
     }
-}
 
-/// b <- b (L L^T)^-1 for a factor L stored as [`factor`] leaves it.
-fn solve_rows(l: &DMatrix<f64>, b: &mut DMatrix<f64>) {
-    whiten_columns(l, b);
-    unwhiten_columns(l, b);
+    /// P_xz^T L^-T (m x n, factor order) of the last transform, as a matrix and the factor
+    /// it is to be scaled by: the differences of opposite points' readings.
+    pub fn whitened_cross(&self) -> (&DMatrix<f64>, f64) {
+        (&self.spread_readings, self.cross_scale())
+    }
+
+    /// The spread times the points' covariance weight (every point but the centre has the
+    /// same): P_xz^T = cross_scale spread_readings L^T.
+    fn cross_scale(&self) -> f64 {
+        self.spread * self.cov_weights[1]
+    }
 }
 
 /// One-off unscented transform of `x` through `f` with `m` outputs.

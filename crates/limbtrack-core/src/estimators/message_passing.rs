@@ -173,14 +173,15 @@ struct SensorWorkspace {
     /// The states the sensor does not depend on, as runs and one by one.
     outside: Vec<Range<usize>>,
     outside_states: Vec<usize>,
-    /// Storage of P_OA P_AA^-1 (k x a, factor order) for a sensor with fewer states outside
+    /// Storage of P_OA P_AA^-1 (k x a, factor order) for a sensor with no more states outside
     /// its own (k) than reading rows: reaching them by that regression then costs less than
     /// forming H.
     outside_gain: Option<DMatrix<f64>>,
+    /// Storage of a column of P_xz in factor order (a) and of its regression (k).
+    outside_scratch: (Vec<f64>, Vec<f64>),
     /// Whether those are all the states: then no state covaries with the reading other than
     /// through the transform's own cross-covariance.
     covers_all: bool,
-    local: Moment,
     ut: Unscented,
     message: Message,
     innovation: DVector<f64>,
@@ -214,9 +215,9 @@ impl<S: Default> MessageWorkspace<S> {
                     runs: runs(&at),
                     outside: complement(&at, n),
                     outside_states: complement(&at, n).into_iter().flatten().collect(),
-                    outside_gain: (a < n && n - a < m).then(|| DMatrix::zeros(n - a, a)),
+                    outside_gain: (a < n && n - a <= m).then(|| DMatrix::zeros(n - a, a)),
+                    outside_scratch: (vec![0.0; a], vec![0.0; n - a]),
                     at,
-                    local: Moment::zeros(a),
                     ut: Unscented::new(a, m, &params.ut, &angles_first(model.depends_on(s), model.n_joints()))?,
                     message: Message::zeros(a, m),
                     innovation: DVector::zeros(m),
@@ -250,8 +251,7 @@ fn send<M: MeasurementModel>(
     keep: bool,
     multiply: bool,
 ) -> Result<()> {
-    belief.marginal_into(&ws.at, &mut ws.local);
-    ws.ut.transform(&ws.local.mean, &ws.local.cov, |x, out| model.predict(s, x, out, scratch))?;
+    ws.ut.transform_marginal(&belief.mean, &belief.cov, &ws.at, |x, out| model.predict(s, x, out, scratch))?;
     gating::innovation(
         params.gating.as_ref(),
         warming_up,
@@ -265,7 +265,7 @@ fn send<M: MeasurementModel>(
     );
     let message = &mut ws.message;
     // H is needed to form the message, to reach states outside the sensor's (where they are
-    // fewer than the reading's rows, a regression on the sensor's states does that for less),
+    // no more than the reading's rows, a regression on the sensor's states does that for less),
     // and for the innovation covariance without the linearization error; a sensor over all
     // states that sends once, with it, needs only the transform's moments.
     let formed_h = keep || !params.linearization_error || (!ws.covers_all && ws.outside_gain.is_none());
@@ -297,7 +297,9 @@ fn send<M: MeasurementModel>(
         }
         // y = nu + H mu_A: the reading as a linear measurement of the states.
         message.y.copy_from(&ws.innovation);
-        message.y.gemv_tr(1.0, &message.h_t, &ws.local.mean, 1.0);
+        for (r, y) in message.y.iter_mut().enumerate() {
+            *y += dot_at(message.h_t.column(r).as_slice(), belief.mean.as_slice(), &ws.runs);
+        }
     }
     if !multiply {
         return Ok(());
@@ -307,30 +309,32 @@ fn send<M: MeasurementModel>(
     } else {
         // At the sensor's own states C = P_AA H^T = P_xz, since H^T = P_AA^-1 P_xz (with the
         // left-out channels' columns zero in both); only the other states need more.
-        for (a, &i) in ws.at.iter().enumerate() {
-            for r in 0..predicted.cross.ncols() {
-                ws.cross[(i, r)] = predicted.cross[(a, r)];
-            }
+        let (n, a) = (belief.dim(), ws.at.len());
+        for (to, from) in ws.cross.as_mut_slice().chunks_exact_mut(n).zip(predicted.cross.as_slice().chunks_exact(a)) {
+            ws.at.iter().zip(from).for_each(|(&i, v)| to[i] = *v);
         }
         match (&mut ws.outside_gain, formed_h) {
             // C_O = P_OA H^T = P_OA P_AA^-1 P_xz: the regression of the other states on the
             // sensor's, solved with the transform's factor of P_AA.
             (Some(gain), false) => {
+                // = (P_OA L^-T)(L^-1 P_xz), L the transform's factor of P_AA, whose second
+                // factor the transform has.
                 let order = ws.ut.order();
                 for (b, &local) in order.iter().enumerate() {
-                    for (r, &o) in ws.outside_states.iter().enumerate() {
-                        gain[(r, b)] = belief.cov[(o, ws.at[local])];
-                    }
+                    let column = &belief.cov.as_slice()[ws.at[local] * n..(ws.at[local] + 1) * n];
+                    gain.column_mut(b).iter_mut().zip(&ws.outside_states).for_each(|(g, &o)| *g = column[o]);
                 }
-                ws.ut.solve_rows(gain);
-                for c in 0..predicted.cross.ncols() {
-                    for (r, &o) in ws.outside_states.iter().enumerate() {
-                        ws.cross[(o, c)] = order
-                            .iter()
-                            .enumerate()
-                            .map(|(b, &local)| gain[(r, b)] * predicted.cross[(local, c)])
-                            .sum();
+                ws.ut.whiten_rows(gain);
+                let (whitened, scale) = ws.ut.whitened_cross();
+                let m = whitened.nrows();
+                let (k, (row, regressed)) = (ws.outside_states.len(), &mut ws.outside_scratch);
+                for (c, to) in ws.cross.as_mut_slice().chunks_exact_mut(n).enumerate() {
+                    regressed.fill(0.0);
+                    if !rejected[c / CHANNEL_DIM] {
+                        row.iter_mut().enumerate().for_each(|(b, x)| *x = scale * whitened.as_slice()[b * m + c]);
+                        gemv(regressed, gain.as_slice(), 0, k, row, 1.0);
                     }
+                    ws.outside_states.iter().zip(regressed.iter()).for_each(|(&o, v)| to[o] = *v);
                 }
             }
             _ => couple_outside(&belief.cov, &ws.runs, &ws.outside, &message.h_t, &mut ws.cross),
