@@ -69,7 +69,8 @@ def test_a_clipped_gyroscope_is_found_and_its_clipped_samples_left_out(model):
     assert "from line" in findings[0].problem
     first = bad.columns.index("forearm_gyr_x")
     clipped = (np.abs(bad.z[:, first : first + 3]) == limit).any(axis=1)
-    assert (findings[0].rows == clipped).all()
+    assert (findings[0].rows(bad.z[:, first : first + 3]) == clipped).all()
+    assert findings[0].samples == clipped.sum()
     with pytest.warns(InputWarning, match=f"those {clipped.sum()} samples are left out"):
         estimate = limbtrack.track(model, bad)
     assert error_deg(estimate, truth) < 1.0

@@ -170,13 +170,14 @@ def test_a_bad_cell_is_located_after_the_fast_path(tmp_path, arm5, simulated, mo
     fast = limbtrack.formats.csv._read_fast
 
     def spy(*args):
-        fast_results.append(fast(*args))
+        # The rows pyarrow gave before it met the cell: none, the file is one batch.
+        fast_results.append((yield from fast(*args)))
         return fast_results[-1]
 
     monkeypatch.setattr(limbtrack.formats.csv, "_read_fast", spy)
     with pytest.raises(RecordingError) as info:
         load_recording(path, arm5)
-    assert fast_results == [None]
+    assert fast_results == [0]
     column = recording.columns[12]
     assert (info.value.line, info.value.column) == (251, column)
     assert str(info.value).startswith(f"{path}: line 251, column 14 {column!r}: {problem}")

@@ -18,7 +18,6 @@ import time
 import warnings
 from collections.abc import Generator, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Literal
 
 from limbtrack._core import Model
 from limbtrack.io import Terminated, file_identity
@@ -251,31 +250,26 @@ def _track_file(
     source: str, output: str, model_toml: str, algorithm: str, params: TrackerParams | None,
     strict: bool,
 ) -> FileResult:
-    from limbtrack.io import load_recording, save_estimate
-    from limbtrack.tracking import missing_note, track
+    from limbtrack.tracking import track_file
 
     start = time.perf_counter()
     result = FileResult(source, output)
-    # Gaps are read as NaN only for a tracker that leaves them out; for any other they stay
-    # an error naming the file, line and column.
-    missing: Literal["error", "skip"] = (
-        "skip" if params is not None and params.missing == "skip" else "error"
-    )
     try:
         model = Model.from_toml(model_toml)
         # A worker's warnings would reach its own standard error in Python's two-line form;
         # they go back with the result instead, to be shown with the file's line.
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            recording = load_recording(source, model, missing=missing)
-            result.notes += [f"warning: {w.message}" for w in caught]
-            caught.clear()
-            note = missing_note(recording)
-            if note:
-                result.notes.append(note)
-            estimate = track(model, recording, algorithm, params, strict=strict)
+
+            def note(line: str) -> None:
+                result.notes.extend(f"warning: {w.message}" for w in caught)
+                caught.clear()
+                result.notes.append(line)
+
+            result.samples, result.duration = track_file(
+                model, source, output, algorithm, params, strict=strict, notes=note
+            )
         result.notes += [f"warning: {w.message}" for w in caught]
-        save_estimate(output, estimate, model=model)
     except OSError as e:
         result.error = f"{e.filename}: {e.strerror}" if e.filename and e.strerror else str(e)
     except ValueError as e:
@@ -285,8 +279,5 @@ def _track_file(
     except Exception as e:
         # A bug, not the file's fault; still only this file's result.
         result.error = f"{source}: internal error: {type(e).__name__}: {e}"
-    else:
-        result.samples = len(recording)
-        result.duration = float(recording.t[-1] - recording.t[0])
     result.seconds = time.perf_counter() - start
     return result

@@ -18,6 +18,7 @@ broken value, and an error naming its line and column, as a non-finite value is.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,7 +27,7 @@ from limbtrack._core import Model
 from limbtrack.io import AXES, Recording, RecordingError
 from limbtrack.spec import model_spec
 
-__all__ = ["Finding", "InputWarning", "check_readings", "leave_out"]
+__all__ = ["Finding", "InputWarning", "ReadingChecks", "check_readings", "leave_out"]
 
 
 class InputWarning(UserWarning):
@@ -40,19 +41,31 @@ class Finding:
     Attributes:
         channel: ``<sensor>_<gyr|acc|mag>``.
         problem: what the readings show, with the samples' lines where they are known.
-        rows: the samples whose readings of the channel are left out (boolean, one per sample).
+        samples: the number of samples whose readings of the channel are left out.
+        of: the number of samples in the recording.
+        tops: for a clipped channel, the clipped axes (0, 1, 2 for x, y, z) and the
+            |value| at which each is clipped: the readings left out are those at it; None
+            when every reading of the channel is left out.
     """
 
     channel: str
     problem: str
-    rows: np.ndarray
+    samples: int
+    of: int
+    tops: dict[int, float] | None = None
+
+    def rows(self, readings: np.ndarray) -> np.ndarray:
+        """Which of the channel's ``readings`` (its three axes, shape (N, 3)) are left out."""
+        if self.tops is None:
+            return np.ones(len(readings), dtype=bool)
+        return np.any([np.abs(readings[:, axis]) == top for axis, top in self.tops.items()],
+                      axis=0)
 
     @property
     def message(self) -> str:
-        n = int(self.rows.sum())
         done = (
-            "the channel is left out of the tracking" if self.rows.all()
-            else f"its readings at those {n} samples are left out of the tracking"
+            "the channel is left out of the tracking" if self.samples == self.of
+            else f"its readings at those {self.samples} samples are left out of the tracking"
         )
         return f"{self.channel} {self.problem}; {done}"
 
@@ -78,42 +91,97 @@ def check_readings(model: Model, recording: Recording) -> list[Finding]:
     """The implausible channels of ``recording`` (columns in the model's order, as
     :func:`limbtrack.load_recording` gives them), each once. Raises
     :class:`~limbtrack.io.RecordingError` for a reading beyond any physical range."""
-    spec = model_spec(model)
-    scale = {
-        "gyr": 1.0,
-        "acc": float(np.linalg.norm(spec["gravity"])),
-        "mag": float(np.linalg.norm(spec["field"])),
-    }
-    columns = recording.columns
-    findings: list[Finding] = []
-    for sensor in model.sensor_names:
-        blocks = {
-            channel: recording.z[:, columns.index(f"{sensor}_{channel}_x") + np.arange(3)]
-            for channel in model.channels(sensor)
+    checks = ReadingChecks(model)
+    checks.add(recording)
+    return checks.findings(lambda: [recording])
+
+
+class ReadingChecks:
+    """What the checks of :func:`check_readings` need to know of each channel, gathered a
+    block of samples at a time (:meth:`add`, in order), so that a recording is checked
+    without ever being whole in memory. A channel's statistics are a few numbers: its first
+    valid reading and whether all others equal it, the counts of norms far off, the first
+    reading beyond any physical range, and per axis the largest |value|, the samples at it
+    and in runs at it.
+    """
+
+    def __init__(self, model: Model) -> None:
+        spec = model_spec(model)
+        scale = {
+            "gyr": 1.0,
+            "acc": float(np.linalg.norm(spec["gravity"])),
+            "mag": float(np.linalg.norm(spec["field"])),
         }
-        moving = [c for c, block in blocks.items() if not _constant(block)]
-        for channel, block in blocks.items():
-            name = f"{sensor}_{channel}"
-            _check_broken(recording, name, block, _BROKEN[channel] * scale[channel])
-            finding = (
-                _off_norm(name, block, scale[channel], channel)
-                if channel in ("acc", "mag") else None
-            )
-            if finding is None and len(recording) >= _MIN_SAMPLES:
-                finding = _stuck(name, block, [c for c in moving if c != channel])
-            if finding is None and len(recording) >= _MIN_SAMPLES and channel in moving:
-                finding = _clipped(recording, name, block)
-            if finding is not None:
+        columns = list(model.measurement_columns())
+        self.samples = 0
+        self._source: str | None = None
+        #: Per sensor, its channels: name, first column, the channel's statistics.
+        self._sensors = [
+            [
+                (f"{sensor}_{channel}", columns.index(f"{sensor}_{channel}_x"),
+                 _ChannelStats(channel, scale[channel]))
+                for channel in model.channels(sensor)
+            ]
+            for sensor in model.sensor_names
+        ]
+
+    def add(self, block: Recording) -> None:
+        """The next samples of the recording, its columns in the model's order."""
+        self._source = block.source
+        for channels in self._sensors:
+            for _, first, stats in channels:
+                stats.add(block.z[:, first : first + 3], self.samples, block.lines)
+        self.samples += len(block)
+
+    def findings(self, again: Callable[[], Iterable[Recording]]) -> list[Finding]:
+        """The implausible channels of the samples added. ``again`` gives the recording's
+        blocks once more, for what only an implausible channel needs (its median norm, the
+        samples at its clipping), gone through only when there is one. Raises
+        :class:`~limbtrack.io.RecordingError` for a reading beyond any physical range."""
+        n = self.samples
+        findings: list[Finding] = []
+        #: The findings whose problem or count waits for the second pass, by column.
+        norms: dict[int, tuple[Finding, _ChannelStats, list[np.ndarray]]] = {}
+        clipped: dict[int, Finding] = {}
+        for channels in self._sensors:
+            moving = [stats.channel for _, _, stats in channels if not stats.constant]
+            for name, first, stats in channels:
+                stats.raise_broken(self._source, name)
+                others = [c for c in moving if c != stats.channel]
+                kind = stats.off_norm()
+                finding = Finding(name, "", n, n)
+                if kind == "zero":
+                    finding.problem = "reads zero on every sample (a dead or unconnected sensor?)"
+                elif kind == "norm":
+                    norms[first] = (finding, stats, [])
+                elif n >= _MIN_SAMPLES and stats.constant and others:
+                    finding.problem = stats.stuck_problem(others)
+                elif n >= _MIN_SAMPLES and not stats.constant and stats.clipped_axes():
+                    finding = Finding(name, stats.clipped_problem(), 0, n,
+                                      {a: stats.tops[a] for a in stats.clipped_axes()})
+                    clipped[first] = finding
+                else:
+                    continue
                 findings.append(finding)
-    return findings
+        if norms or clipped:
+            for block in again():
+                for first, (_, _, parts) in norms.items():
+                    readings = block.z[:, first : first + 3]
+                    parts.append(np.linalg.norm(readings[_valid(readings)], axis=1))
+                for first, finding in clipped.items():
+                    finding.samples += int(finding.rows(block.z[:, first : first + 3]).sum())
+        for finding, stats, parts in norms.values():
+            finding.problem = stats.norm_problem(float(np.median(np.concatenate(parts))))
+        return findings
 
 
 def leave_out(recording: Recording, findings: list[Finding]) -> Recording:
-    """A copy of ``recording`` with the readings of each finding set to NaN."""
+    """A copy of ``recording`` (or of a block of its samples) with the readings of each
+    finding set to NaN."""
     z = recording.z.copy()
     for finding in findings:
         first = recording.columns.index(f"{finding.channel}_x")
-        z[finding.rows, first : first + 3] = np.nan
+        z[finding.rows(z[:, first : first + 3]), first : first + 3] = np.nan
     return Recording(recording.t, z, recording.columns, recording.source, recording.lines)
 
 
@@ -121,88 +189,158 @@ def _valid(block: np.ndarray) -> np.ndarray:
     return np.isfinite(block).all(axis=1)
 
 
-def _constant(block: np.ndarray) -> bool:
-    values = block[_valid(block)]
-    return len(values) > 0 and bool((values == values[0]).all())
+class _ChannelStats:
+    """One channel's statistics for :class:`ReadingChecks`, block by block."""
 
+    def __init__(self, channel: str, scale: float) -> None:
+        self.channel = channel
+        self.scale = scale
+        self.bound = _BROKEN[channel] * scale
+        #: The first valid reading (all three axes finite), and whether every valid reading
+        #: since is the same.
+        self.first: np.ndarray | None = None
+        self.same = True
+        #: The first reading beyond any physical range: (sample, axis, value, line).
+        self.broken: tuple[int, int, float, int | None] | None = None
+        #: Valid readings, those of norm 0, those of a norm far from the model's.
+        self.valid = self.zero = self.off = 0
+        #: Per axis: the largest finite |value| so far, the samples at it, the samples in
+        #: runs of two or more at it (each counted once its successor is known), and where
+        #: the first of those is.
+        self.tops = [-np.inf] * 3
+        self.at_top = [0] * 3
+        self.in_runs = [0] * 3
+        self.first_in_run: list[str | None] = [None] * 3
+        #: The last two samples' |value| and where they are, for the runs across blocks.
+        self.tail = np.empty((0, 3))
+        self.tail_where: list[str] = []
 
-def _check_broken(recording: Recording, name: str, block: np.ndarray, bound: float) -> None:
-    bad = np.abs(block) > bound
-    if not bad.any():
-        return
-    row, axis = (int(i) for i in np.argwhere(bad)[0])
-    unit = {"gyr": " rad/s", "acc": " m/s^2"}.get(name.rsplit("_", 1)[1], "")
-    line = int(recording.lines[row]) if recording.lines is not None else None
-    raise RecordingError(
-        recording.source or "<recording>",
-        f"value {block[row, axis]:g} is beyond any physical reading (over {bound:g}"
-        f"{unit})" + ("" if line is not None else f" at sample {row}"),
-        line=line,
-        column=f"{name}_{AXES[axis]}",
-        fix="fix the cell, or empty it and track with --missing skip (missing='skip')",
-    )
+    @property
+    def constant(self) -> bool:
+        return self.first is not None and self.same
 
+    def add(self, block: np.ndarray, start: int, lines: np.ndarray | None) -> None:
+        valid = _valid(block)
+        values = block[valid]
+        if len(values):
+            if self.first is None:
+                self.first = values[0].copy()
+            self.same = self.same and bool((values == self.first).all())
+        if self.broken is None:
+            bad = np.abs(block) > self.bound
+            if bad.any():
+                row, axis = (int(i) for i in np.argwhere(bad)[0])
+                self.broken = (start + row, axis, float(block[row, axis]),
+                               None if lines is None else int(lines[row]))
+        if self.channel != "gyr":
+            # A broken reading (1e300) overflows its norm; it is an error once the
+            # recording's end is reached, the norms of no use then.
+            with np.errstate(over="ignore"):
+                norms = np.linalg.norm(values, axis=1)
+            ratio = norms / self.scale
+            self.valid += len(norms)
+            self.zero += int((norms == 0).sum())
+            self.off += int(((ratio > _NORM_FACTOR) | (ratio < 1 / _NORM_FACTOR)).sum())
+        self._add_runs(np.abs(block), start, lines)
 
-def _off_norm(name: str, block: np.ndarray, expected: float, channel: str) -> Finding | None:
-    valid = _valid(block)
-    norms = np.linalg.norm(block[valid], axis=1)
-    if not len(norms):
-        return None
-    what = "gravity" if channel == "acc" else "field"
-    if (norms == 0).all():
-        problem = "reads zero on every sample (a dead or unconnected sensor?)"
-    else:
-        ratio = norms / expected
-        off = (ratio > _NORM_FACTOR) | (ratio < 1 / _NORM_FACTOR)
-        if off.mean() < _NORM_SHARE:
+    def _add_runs(self, magnitude: np.ndarray, start: int, lines: np.ndarray | None) -> None:
+        joined = np.concatenate([self.tail, magnitude])
+        k = len(self.tail)
+
+        def where(p: int) -> str:
+            if p < k:
+                return self.tail_where[p]
+            return f"line {int(lines[p - k])}" if lines is not None else f"sample {start + p - k}"
+
+        for axis in range(3):
+            column = magnitude[:, axis]
+            finite = column[np.isfinite(column)]
+            if len(finite) and finite.max() > self.tops[axis]:
+                # Every sample before is below the new largest value.
+                self.tops[axis] = float(finite.max())
+                self.at_top[axis] = self.in_runs[axis] = 0
+                self.first_in_run[axis] = None
+            at = joined[:, axis] == self.tops[axis]
+            self.at_top[axis] += int(at[k:].sum())
+            # Settled here: from the last sample of the block before to the last but one of
+            # this block, each between two known neighbours.
+            first = max(k - 1, 0)
+            runs = first + np.flatnonzero(
+                (at & (np.r_[False, at[:-1]] | np.r_[at[1:], False]))[first:-1]
+            )
+            self.in_runs[axis] += len(runs)
+            if len(runs) and self.first_in_run[axis] is None:
+                self.first_in_run[axis] = where(int(runs[0]))
+        self.tail_where = [where(p) for p in range(max(len(joined) - 2, 0), len(joined))]
+        self.tail = joined[-2:]
+
+    def _runs(self, axis: int) -> tuple[int, str | None]:
+        """The samples in runs at the axis's top, with the last sample of the recording
+        settled (it has no successor), and where the first of them is."""
+        at = self.tail[:, axis] == self.tops[axis]
+        last = bool(len(at) >= 2 and at[-1] and at[-2])
+        first = self.first_in_run[axis]
+        if last and first is None:
+            first = self.tail_where[-1]
+        return self.in_runs[axis] + last, first
+
+    def raise_broken(self, source: str | None, name: str) -> None:
+        if self.broken is None:
+            return
+        row, axis, value, line = self.broken
+        unit = {"gyr": " rad/s", "acc": " m/s^2"}.get(self.channel, "")
+        raise RecordingError(
+            source or "<recording>",
+            f"value {value:g} is beyond any physical reading (over {self.bound:g}"
+            f"{unit})" + ("" if line is not None else f" at sample {row}"),
+            line=line,
+            column=f"{name}_{AXES[axis]}",
+            fix="fix the cell, or empty it and track with --missing skip (missing='skip')",
+        )
+
+    def off_norm(self) -> str | None:
+        """``"zero"`` for a channel reading zeros, ``"norm"`` for one whose norm is far
+        from the model's gravity or field nearly everywhere, else None."""
+        if self.channel == "gyr" or not self.valid:
             return None
+        if self.zero == self.valid:
+            return "zero"
+        return "norm" if self.off / self.valid >= _NORM_SHARE else None
+
+    def norm_problem(self, median: float) -> str:
+        what = "gravity" if self.channel == "acc" else "field"
         hint = (
-            "readings in g rather than m/s^2?" if channel == "acc"
+            "readings in g rather than m/s^2?" if self.channel == "acc"
             else "an uncalibrated magnetometer, or another unit: limbtrack calibrate mag "
             "--normalize scales it"
         )
-        problem = (
-            f"has a norm of {np.median(norms):.3g} (median), not near the model's {what} "
-            f"{expected:.3g}, on {off.mean():.0%} of the samples ({hint})"
+        return (
+            f"has a norm of {median:.3g} (median), not near the model's {what} "
+            f"{self.scale:.3g}, on {self.off / self.valid:.0%} of the samples ({hint})"
         )
-    return Finding(name, problem, np.ones(len(block), dtype=bool))
 
-
-def _stuck(name: str, block: np.ndarray, moving: list[str]) -> Finding | None:
-    if not moving or not _constant(block):
-        return None
-    value = ", ".join(f"{v:g}" for v in block[_valid(block)][0])
-    problem = (
-        f"reads the same value [{value}] on every sample while its sensor's "
-        f"{' and '.join(moving)} change (a stuck sensor?)"
-    )
-    return Finding(name, problem, np.ones(len(block), dtype=bool))
-
-
-def _clipped(recording: Recording, name: str, block: np.ndarray) -> Finding | None:
-    rows = np.zeros(len(block), dtype=bool)
-    described = []
-    for axis in range(3):
-        magnitude = np.abs(block[:, axis])
-        finite = np.isfinite(magnitude)
-        if not finite.any():
-            continue
-        top = magnitude[finite].max()
-        at_top = magnitude == top
-        # Samples next to another at the top: runs of two or more.
-        in_runs = at_top & (np.r_[False, at_top[:-1]] | np.r_[at_top[1:], False])
-        if top == 0 or in_runs.sum() < _CLIP_SAMPLES:
-            continue
-        rows |= at_top
-        first = int(np.flatnonzero(in_runs)[0])
-        described.append(
-            f"{AXES[axis]} at +-{top:g} on {int(at_top.sum())} samples, from "
-            f"{recording.where(first)} on"
+    def stuck_problem(self, moving: list[str]) -> str:
+        assert self.first is not None
+        value = ", ".join(f"{v:g}" for v in self.first)
+        return (
+            f"reads the same value [{value}] on every sample while its sensor's "
+            f"{' and '.join(moving)} change (a stuck sensor?)"
         )
-    if not described:
-        return None
-    problem = (
-        f"sits at exactly its largest |value| for runs of samples ({'; '.join(described)}): "
-        "clipped at the sensor's range?"
-    )
-    return Finding(name, problem, rows)
+
+    def clipped_axes(self) -> list[int]:
+        """The axes clipped at their range: several samples, in runs, at exactly the
+        largest |value|. A smooth motion peaks once and, even quantized, rarely stays on its
+        peak value for two samples."""
+        return [axis for axis in range(3) if self.tops[axis] > 0
+                and self._runs(axis)[0] >= _CLIP_SAMPLES]
+
+    def clipped_problem(self) -> str:
+        described = [
+            f"{AXES[axis]} at +-{self.tops[axis]:g} on {self.at_top[axis]} samples, from "
+            f"{self._runs(axis)[1]} on"
+            for axis in self.clipped_axes()
+        ]
+        return (
+            f"sits at exactly its largest |value| for runs of samples ({'; '.join(described)}): "
+            "clipped at the sensor's range?"
+        )

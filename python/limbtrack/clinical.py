@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from limbtrack._core import Model
-from limbtrack.formats import format_of
+from limbtrack.formats import write_table
 from limbtrack.formats.table import BLOCK_ROWS
 from limbtrack.io import STD_SUFFIX, Estimate, PathOrFile, angles_of
 from limbtrack.orientation import frame_rotations
@@ -241,4 +241,4 @@ def save_angles(path_or_file: PathOrFile, angles: ClinicalAngles) -> None:
     if angles.std is not None:
         header += [name + STD_SUFFIX for name in angles.names]
         blocks.append(angles.std)
-    format_of(path_or_file).write_table(path_or_file, header, angles.t, *blocks)
+    write_table(path_or_file, header, angles.t, *blocks)

@@ -16,16 +16,17 @@ read and written as CSV.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from limbtrack.formats import format_of
-from limbtrack.formats.table import Header, RecordingError
+from limbtrack.formats import format_of, write_table
+from limbtrack.formats.table import Header, RecordingError, whole
 from limbtrack.streams import (
     PathOrFile,
     Terminated,
@@ -48,10 +49,12 @@ __all__ = [
     "Recording",
     "Estimate",
     "load_recording",
+    "recording_blocks",
     "save_recording",
     "load_estimate",
     "load_trajectory",
     "save_estimate",
+    "estimate_writer",
     "load_truth",
     "save_truth",
     "open_output",
@@ -269,22 +272,34 @@ def _abbreviate(names: Sequence[str], limit: int = 8) -> str:
 
 
 def _check_time(header: Header, t: np.ndarray, lines: np.ndarray | None, t_col: int) -> None:
+    error = _time_error(header, t, lines, t_col)
+    if error is not None:
+        raise error
+
+
+def _time_error(
+    header: Header, t: np.ndarray, lines: np.ndarray | None, t_col: int, first_row: int = 0
+) -> RecordingError | None:
+    """The error for the first sample of ``t`` out of time order, or None; ``first_row``
+    is the row of ``t[0]`` in the file, counted from 0."""
     step = np.diff(t)
     bad = np.flatnonzero(step <= 0)
-    if bad.size:
-        r = int(bad[0]) + 1
-        relation = "repeats" if step[r - 1] == 0 else "comes before"
-        now, before = float(t[r]), float(t[r - 1])
-        # Rows of a file without lines (Parquet) are counted from 1.
-        here, previous = (f" in row {r + 1}", f"row {r}") if lines is None else (
-            "", f"line {lines[r - 1]}")
-        raise header.error(
-            f"time t = {now!r}{here} {relation} the previous sample's t = {before!r} "
-            f"({previous})",
-            line=None if lines is None else int(lines[r]), col=t_col,
-            fix="samples must be in strictly increasing time order (sort the rows or drop "
-            "repeated samples)",
-        )
+    if not bad.size:
+        return None
+    r = int(bad[0]) + 1
+    relation = "repeats" if step[r - 1] == 0 else "comes before"
+    now, before = float(t[r]), float(t[r - 1])
+    # Rows of a file without lines (Parquet) are counted from 1.
+    row = first_row + r
+    here, previous = (f" in row {row + 1}", f"row {row}") if lines is None else (
+        "", f"line {lines[r - 1]}")
+    return header.error(
+        f"time t = {now!r}{here} {relation} the previous sample's t = {before!r} "
+        f"({previous})",
+        line=None if lines is None else int(lines[r]), col=t_col,
+        fix="samples must be in strictly increasing time order (sort the rows or drop "
+        "repeated samples)",
+    )
 
 
 #: Values of ``missing``: refuse gaps, or read them as NaN.
@@ -305,27 +320,69 @@ def load_recording(
     recording of this model (the message says where and how to fix it), and ``OSError`` for
     a file that cannot be opened.
     """
+    header, values, lines = whole(_measurement_blocks(path_or_file, model, missing))
+    return Recording(values[:, 0], values[:, 1:], list(model.measurement_columns()),
+                     header.source, lines)
+
+
+def recording_blocks(
+    path_or_file: PathOrFile, model: Model, missing: Literal["error", "skip"] = "error",
+    warn: bool = True,
+) -> Iterator[Recording]:
+    """The recording :func:`load_recording` reads, a block of samples at a time, so that a
+    recording longer than memory can be gone through; each block is a :class:`Recording`
+    of its own. The checks are those of :func:`load_recording`, with the same errors; the
+    first sample out of time order is an error after the last block, so that a bad cell
+    further on is named first, as there. ``warn=False`` leaves out the
+    :class:`IgnoredColumnsWarning`, for a second pass over a file."""
+    for header, values, lines in _measurement_blocks(path_or_file, model, missing, warn):
+        yield Recording(values[:, 0], values[:, 1:], list(model.measurement_columns()),
+                        header.source, lines)
+
+
+def _measurement_blocks(
+    path_or_file: PathOrFile, model: Model, missing: str, warn: bool = True
+) -> Iterator[tuple[Header, np.ndarray, np.ndarray | None]]:
+    """The blocks of ``t`` and the model's measurement columns of the format's reader, the
+    time order checked across blocks; the first sample out of order is an error after the
+    last block, so that a bad cell anywhere is named first, as in a whole file."""
     _check_missing(missing)
     wanted = list(model.measurement_columns())
     example = ",".join(["t", *wanted[:2], "..."])
     unused: list[str] = []
-    header, values, lines = format_of(path_or_file).read_table(
+    header = None
+    disorder: RecordingError | None = None
+    last: tuple[np.ndarray, np.ndarray | None] | None = None
+    rows = 0
+    for header, values, lines in format_of(path_or_file).read_blocks(
         path_or_file, example, lambda h: _check_measurement_header(h, model, wanted, unused),
         missing_ok=missing == "skip",
         missing_fix=f"{_MISSING_FIX}, or leave them out of the tracking with --missing skip "
         "(missing='skip' in Python)",
-    )
-    t = values[:, 0]
-    _check_time(header, t, lines, header.names.index("t"))
-    if unused:
+    ):
+        t = values[:, 0]
+        if disorder is None:
+            # With the block before's last sample, for the step across the two.
+            if last is None:
+                disorder = _time_error(header, t, lines, header.names.index("t"))
+            else:
+                joined = None if lines is None else np.r_[last[1], lines]
+                disorder = _time_error(header, np.r_[last[0], t], joined,
+                                       header.names.index("t"), rows - 1)
+        last = (t[-1:], None if lines is None else lines[-1:])
+        rows += len(t)
+        yield header, values, lines
+    if disorder is not None:
+        raise disorder
+    if unused and warn:
+        assert header is not None
         warnings.warn(
             IgnoredColumnsWarning(
                 f"{header.source}: ignoring the columns {', '.join(unused)}: model "
                 f"{model.name!r} does not use them"
             ),
-            stacklevel=2,
+            stacklevel=4,
         )
-    return Recording(t, values[:, 1:], wanted, header.source, lines)
 
 
 def _check_missing(missing: str) -> None:
@@ -440,9 +497,9 @@ def _load_states(
         example = ",".join(["t", *model.state_columns()[:2], "..."])
     else:
         example = "t,q1,q2,...,dq1,...,ddq1,..."
-    header, values, lines = format_of(path_or_file).read_table(
+    header, values, lines = whole(format_of(path_or_file).read_blocks(
         path_or_file, example, select, missing == "skip", _MISSING_FIX
-    )
+    ))
     t = values[:, 0]
     _check_time(header, t, lines, header.names.index("t"))
     n = len(state)
@@ -485,12 +542,6 @@ def load_truth(
 # Writing
 
 
-def _write_table(
-    path_or_file: PathOrFile, header: Sequence[str], t: np.ndarray, *blocks: np.ndarray
-) -> None:
-    format_of(path_or_file).write_table(path_or_file, header, t, *blocks)
-
-
 def _write_states(
     path_or_file: PathOrFile, trajectory: Estimate, model: Model | None,
     header: Sequence[str], *blocks: np.ndarray,
@@ -499,7 +550,7 @@ def _write_states(
     them and the model (OpenSim's ``.mot`` and ``.sto``)."""
     form = format_of(path_or_file)
     if not hasattr(form, "write_angles"):
-        _write_table(path_or_file, header, trajectory.t, *blocks)
+        write_table(path_or_file, header, trajectory.t, *blocks)
         return
     if model is None:
         raise ValueError(
@@ -523,7 +574,7 @@ def angles_of(trajectory: Estimate, joints: Sequence[str], what: str, whose: str
 def save_recording(path_or_file: PathOrFile, recording: Recording) -> None:
     """Write a recording (CSV; Parquet for a ``.parquet`` path); the values read back bit
     for bit."""
-    _write_table(path_or_file, ["t", *recording.columns], recording.t, recording.z)
+    write_table(path_or_file, ["t", *recording.columns], recording.t, recording.z)
 
 
 def save_estimate(
@@ -538,8 +589,32 @@ def save_estimate(
     """
     if estimate.std is None:
         raise ValueError("this trajectory has no standard deviations; write it with save_truth")
-    header = ["t", *estimate.columns, *(c + STD_SUFFIX for c in estimate.columns)]
-    _write_states(path_or_file, estimate, model, header, estimate.mean, estimate.std)
+    _write_states(path_or_file, estimate, model, _estimate_header(estimate.columns),
+                  estimate.mean, estimate.std)
+
+
+def _estimate_header(columns: Sequence[str]) -> list[str]:
+    return ["t", *columns, *(c + STD_SUFFIX for c in columns)]
+
+
+def writes_rows(path_or_file: PathOrFile) -> bool:
+    """Whether an estimate can be written to ``path_or_file`` a block of rows at a time by
+    :func:`estimate_writer`: a CSV or Parquet path. An OpenSim file's header counts its
+    rows, and standard output cannot take back a part written before an error."""
+    return (isinstance(path_or_file, (str, os.PathLike)) and path_or_file != "-"
+            and not hasattr(format_of(path_or_file), "write_angles"))
+
+
+@contextlib.contextmanager
+def estimate_writer(
+    path_or_file: PathOrFile, columns: Sequence[str]
+) -> Iterator[Callable[[np.ndarray, np.ndarray, np.ndarray], None]]:
+    """``write(t, mean, std)`` appending rows of an estimate of the state ``columns``, the
+    file what :func:`save_estimate` writes of the whole estimate, byte for byte in CSV; the
+    path is replaced only once the context ends without an error (see
+    :func:`limbtrack.streams.output_path`), and on an error nothing is left there."""
+    with format_of(path_or_file).table_writer(path_or_file, _estimate_header(columns)) as write:
+        yield write
 
 
 def save_truth(path_or_file: PathOrFile, truth: Estimate, model: Model | None = None) -> None:

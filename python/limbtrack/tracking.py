@@ -3,21 +3,22 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 import re
 import sys
 import warnings
-from collections.abc import Mapping, Sequence
-from typing import Any
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from typing import Any, Literal
 
 import numpy as np
 
 from limbtrack._core import Model, Tracker, TrackingError
-from limbtrack.checks import InputWarning, check_readings, leave_out
+from limbtrack.checks import Finding, InputWarning, ReadingChecks, check_readings, leave_out
 from limbtrack.io import Estimate, Recording, RecordingError
 from limbtrack.model import default_algorithm
 from limbtrack.params import TrackerParams
 
-__all__ = ["Estimate", "ReacquisitionWarning", "Tracker", "track", "track_arrays"]
+__all__ = ["Estimate", "ReacquisitionWarning", "Tracker", "track", "track_arrays", "track_file"]
 
 #: Samples handed to the core per call: large enough that the call overhead vanishes, small
 #: enough that a progress bar moves a few times a second.
@@ -63,36 +64,181 @@ def track(
         recording = recording.select(wanted)
     if check:
         recording, params = _checked(model, recording, params, strict)
-    params_dict = params.to_dict() if params is not None else None
-    tracker = Tracker(model, algorithm or default_algorithm(model), params_dict)
+    tracker = _tracker(model, algorithm, params)
     columns = list(model.state_columns())
     n = len(recording)
     mean = np.empty((n, len(columns)))
     std = np.empty((n, len(columns)))
-    # A smoothing tracker returns the rows that are final, the rest at its finish.
     done = 0
+    chunks = (_rows(recording, a, b) for a, b in _chunks(recording.t, chunk_size, params))
     with _progress_bar(n, progress) as bar:
-        for start, stop in _chunks(recording.t, chunk_size, params):
-            try:
-                m, s = tracker.run(recording.t[start:stop], recording.z[start:stop])
-            except TrackingError as e:
-                raise _at_sample(model, recording, e) from None
-            mean[done : done + len(m)] = m
-            std[done : done + len(m)] = s
+        for _, m, s in _estimates(model, tracker, chunks, params, bar):
+            if done == 0 and len(m) == n:
+                # The whole estimate at once (a smoother's finish): taken as it is, not copied
+                # (an hour's is 80 MB), and the arrays above were never written, so never
+                # took memory.
+                mean, std = m, s
+            else:
+                mean[done : done + len(m)] = m
+                std[done : done + len(m)] = s
             done += len(m)
-            for note in reacquisition_notes(tracker, recording.source):
-                warnings.warn(note, ReacquisitionWarning, stacklevel=2)
-            bar.update(stop - start)
+    return Estimate(recording.t.copy(), mean, std, columns, recording.source)
+
+
+def track_file(
+    model: Model,
+    source: str | os.PathLike[str],
+    output: str | os.PathLike[str],
+    algorithm: str | None = None,
+    params: TrackerParams | Mapping[str, Any] | None = None,
+    progress: bool = False,
+    chunk_size: int = CHUNK_SIZE,
+    strict: bool = False,
+    notes: Callable[[str], None] | None = None,
+) -> tuple[int, float]:
+    """:func:`track` from the recording file ``source`` into the estimate file ``output``
+    (CSV or Parquet, by the extension), a chunk of samples at a time, so that memory does not
+    grow with the recording's length; returns the number of samples and their duration, s.
+
+    The file is read twice: once for the checks of :func:`load_recording` and of
+    :func:`track` (``check``), which keep a few numbers per channel, then for tracking, each
+    chunk's estimate written as it comes. The errors, warnings and the estimate are those of
+    :func:`load_recording`, :func:`track` and :func:`save_estimate` (the same bytes in CSV);
+    ``params.missing`` says how the file is read (an empty cell is a gap only with
+    ``"skip"``), and ``notes`` is given the line :func:`missing_note` says, if any. On an error
+    nothing is written to ``output``. A smoother over the whole recording (``params.smooth``)
+    keeps the recording in memory: it is tracked with :func:`track` instead (its own memory
+    bounded by ``params.smooth_memory``), as are standard input and output and OpenSim's
+    files (:func:`limbtrack.io.writes_rows`).
+    """
+    from limbtrack.io import estimate_writer, recording_blocks, writes_rows
+
+    if isinstance(params, Mapping):
+        params = TrackerParams.from_dict(params)
+    if params is not None:
+        params.check_model(model)
+    missing: Literal["error", "skip"] = (
+        "skip" if params is not None and params.missing == "skip" else "error"
+    )
+    # Standard input is read once: the checks' pass would leave nothing to track.
+    from_file = isinstance(source, (str, os.PathLike)) and source != "-"
+    if (params is not None and params.smooth) or not (from_file and writes_rows(output)):
+        from limbtrack.io import load_recording, save_estimate
+
+        recording = load_recording(source, model, missing=missing)
+        note = missing_note(recording)
+        if note and notes is not None:
+            notes(note)
+        estimate = track(model, recording, algorithm, params, progress, chunk_size,
+                         strict=strict)
+        del recording
+        save_estimate(output, estimate, model=model)
+        return len(estimate), float(estimate.t[-1] - estimate.t[0])
+
+    def again() -> Iterator[Recording]:
+        return recording_blocks(source, model, missing, warn=False)
+
+    checks = ReadingChecks(model)
+    gaps = dict.fromkeys(dict.fromkeys(c.rsplit("_", 1)[0] for c in model.measurement_columns()),
+                         0)
+    window = _init_window(params)
+    start = stop = 0.0
+    init = 0
+    name = os.fspath(source)
+    for block in recording_blocks(source, model, missing):
+        if not checks.samples:
+            start = float(block.t[0])
+            name = block.source or name
+        checks.add(block)
+        for channel, count in block.missing_counts().items():
+            gaps[channel] += count
+        init += int(np.searchsorted(block.t, start + window, side="right"))
+        stop = float(block.t[-1])
+    n = checks.samples
+    note = _missing_line(name, {c: k for c, k in gaps.items() if k}, n)
+    if note and notes is not None:
+        notes(note)
+    findings = checks.findings(again)
+    if findings:
+        params = _settle(findings, name, params, strict)
+    tracker = _tracker(model, algorithm, params)
+    chunks = (leave_out(chunk, findings) if findings else chunk
+              for chunk in _cut(again(), _bounds(n, init + 1, chunk_size)))
+    with estimate_writer(output, model.state_columns()) as write, \
+            _progress_bar(n, progress) as bar:
+        for t, m, s in _estimates(model, tracker, chunks, params, bar):
+            write(t, m, s)
+    return n, stop - start
+
+
+def _tracker(model: Model, algorithm: str | None, params: TrackerParams | None) -> Tracker:
+    params_dict = params.to_dict() if params is not None else None
+    return Tracker(model, algorithm or default_algorithm(model), params_dict)
+
+
+def _estimates(
+    model: Model, tracker: Tracker, chunks: Iterable[Recording], params: TrackerParams | None,
+    bar: Any,
+) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """The estimate's rows as ``tracker`` gives them over the ``chunks`` of a recording, in
+    order: their times, means and standard deviations. A smoothing tracker gives the rows
+    that are final, the rest at its finish."""
+    waiting: list[np.ndarray] = []
+    first = 0
+    for chunk in chunks:
+        try:
+            m, s = tracker.run(chunk.t, chunk.z)
+        except TrackingError as e:
+            raise _at_sample(model, chunk, first, e) from None
+        waiting.append(chunk.t)
+        if len(m):
+            yield _take(waiting, len(m)), m, s
+        for note in reacquisition_notes(tracker, chunk.source):
+            warnings.warn(note, ReacquisitionWarning, stacklevel=3)
+        bar.update(len(chunk))
+        first += len(chunk)
     if params is not None and params.smoothing:
         m, s = tracker.finish()
-        if done == 0:
-            # The whole estimate comes at once: taken as it is, not copied (an hour's is
-            # 80 MB), and the arrays above were never written, so never took memory.
-            mean, std = m, s
-        else:
-            mean[done:] = m
-            std[done:] = s
-    return Estimate(recording.t.copy(), mean, std, columns, recording.source)
+        if len(m):
+            yield _take(waiting, len(m)), m, s
+
+
+def _take(waiting: list[np.ndarray], count: int) -> np.ndarray:
+    """The first ``count`` of the times in ``waiting``, which keeps the rest."""
+    t = waiting[0] if len(waiting) == 1 else np.concatenate(waiting)
+    waiting[:] = [t[count:]] if count < len(t) else []
+    return t[:count]
+
+
+def _rows(recording: Recording, start: int, stop: int) -> Recording:
+    """Samples ``start`` to ``stop`` of ``recording``, without a copy."""
+    lines = None if recording.lines is None else recording.lines[start:stop]
+    return Recording(recording.t[start:stop], recording.z[start:stop], recording.columns,
+                     recording.source, lines)
+
+
+def _cut(blocks: Iterable[Recording], bounds: list[int]) -> Iterator[Recording]:
+    """The samples of successive ``blocks`` cut at ``bounds`` instead (sample indices from
+    0 to the total, as :func:`_bounds` gives them)."""
+    pending: list[Recording] = []
+    rows = 0
+    sizes = iter([b - a for a, b in zip(bounds[:-1], bounds[1:], strict=True)])
+    size = next(sizes, None)
+    for block in blocks:
+        pending.append(block)
+        rows += len(block)
+        while size is not None and rows >= size:
+            joined = pending[0] if len(pending) == 1 else _joined(pending)
+            yield _rows(joined, 0, size)
+            pending = [_rows(joined, size, len(joined))] if len(joined) > size else []
+            rows -= size
+            size = next(sizes, None)
+
+
+def _joined(parts: list[Recording]) -> Recording:
+    lines = None if parts[0].lines is None else np.concatenate([p.lines for p in parts])
+    return Recording(np.concatenate([p.t for p in parts]), np.concatenate([p.z for p in parts]),
+                     parts[0].columns, parts[0].source, lines)
 
 
 def track_arrays(
@@ -148,7 +294,15 @@ def _checked(
     findings = check_readings(model, recording)
     if not findings:
         return recording, params
-    source = recording.source or "<recording>"
+    params = _settle(findings, recording.source or "<recording>", params, strict)
+    return leave_out(recording, findings), params
+
+
+def _settle(
+    findings: list[Finding], source: str, params: TrackerParams | None, strict: bool
+) -> TrackerParams:
+    """With ``strict``, the error for the findings; else a warning for each, and the
+    settings that leave out what is NaN, as the findings' readings are left out."""
     if strict:
         raise RecordingError(
             source, "; ".join(f"{f.channel} {f.problem}" for f in findings),
@@ -156,11 +310,9 @@ def _checked(
             "without --strict (strict=False) such readings are left out with a warning",
         )
     for finding in findings:
-        warnings.warn(InputWarning(f"{source}: {finding.message}"), stacklevel=3)
+        warnings.warn(InputWarning(f"{source}: {finding.message}"), stacklevel=4)
     # A recording read with missing="error" has no NaN of its own: only these are skipped.
-    return leave_out(recording, findings), dataclasses.replace(
-        params or TrackerParams(), missing="skip"
-    )
+    return dataclasses.replace(params or TrackerParams(), missing="skip")
 
 
 #: How the core names a sample in its messages; the recording's line replaces it.
@@ -170,21 +322,25 @@ _CORE_SAMPLE = re.compile(r"^sample \d+: | at sample \d+")
 _SUSPECT = 100.0
 
 
-def _at_sample(model: Model, recording: Recording, error: TrackingError) -> RecordingError:
-    """The core's refusal of a sample, as an error naming the recording's line and the
-    channel whose reading stands out there, if one does."""
+def _at_sample(
+    model: Model, chunk: Recording, first: int, error: TrackingError
+) -> RecordingError:
+    """The core's refusal of a sample of ``chunk`` (the recording's samples from ``first``
+    on), as an error naming the recording's line and the channel whose reading stands out
+    there, if one does."""
     from limbtrack.spec import model_spec
 
     index = int(error.sample)
+    row = index - first
     spec = model_spec(model)
     scale = {"gyr": 1.0, "acc": float(np.linalg.norm(spec["gravity"])),
              "mag": float(np.linalg.norm(spec["field"]))}
-    z = recording.z[index]
+    z = chunk.z[row]
     ratios = {
         name[:-2]: float(np.linalg.norm(z[k : k + 3])) / scale[name.split("_")[-2]]
-        for k, name in enumerate(recording.columns) if name.endswith("_x")
+        for k, name in enumerate(chunk.columns) if name.endswith("_x")
     }
-    line = int(recording.lines[index]) if recording.lines is not None else None
+    line = int(chunk.lines[row]) if chunk.lines is not None else None
     problem = _CORE_SAMPLE.sub("", str(error))
     if line is None:
         problem += f" (sample {index}, 0-based)"
@@ -192,7 +348,7 @@ def _at_sample(model: Model, recording: Recording, error: TrackingError) -> Reco
     if channel is not None and ratios[channel] > _SUSPECT:
         problem += (f"; there {channel} reads {ratios[channel]:.3g} times its usual scale, "
                     "beyond any physical reading: check that cell")
-    return RecordingError(recording.source or "<recording>", problem, line=line)
+    return RecordingError(chunk.source or "<recording>", problem, line=line)
 
 
 class ReacquisitionWarning(UserWarning):
@@ -213,34 +369,47 @@ def reacquisition_notes(tracker: Tracker, source: str) -> list[str]:
 def missing_note(recording: Recording) -> str | None:
     """One line on the readings that tracking with ``missing="skip"`` leaves out of
     ``recording``, per channel; None when nothing is missing."""
-    counts = recording.missing_counts()
+    return _missing_line(recording.source, recording.missing_counts(), len(recording))
+
+
+def _missing_line(source: str | None, counts: dict[str, int], samples: int) -> str | None:
     if not counts:
         return None
     per_channel = ", ".join(f"{channel} at {n} samples" for channel, n in counts.items())
-    return f"{recording.source}: missing readings left out: {per_channel} (of {len(recording)})"
+    return f"{source}: missing readings left out: {per_channel} (of {samples})"
 
 
 #: Longer than the core's default initialization window (0.1 s).
 _DEFAULT_INIT_WINDOW_BOUND = 1.0
 
 
+def _init_window(params: TrackerParams | None) -> float:
+    if params is not None and params.init_window is not None:
+        return params.init_window
+    return _DEFAULT_INIT_WINDOW_BOUND
+
+
 def _chunks(
     t: np.ndarray, chunk_size: int, params: TrackerParams | None
 ) -> list[tuple[int, int]]:
-    """Sample ranges for successive ``Tracker.run`` calls.
-
-    The tracker fits its initial posture to the samples of the first call that fall in the
-    initialization window, so the first range covers that whole window: then the result does
-    not depend on the chunk size.
-    """
-    window = params.init_window if params is not None and params.init_window is not None else (
-        _DEFAULT_INIT_WINDOW_BOUND
-    )
+    """Sample ranges for successive ``Tracker.run`` calls over the samples at times ``t``
+    (see :func:`_bounds`)."""
     n = len(t)
     # One sample past the window, in case t0 + window rounds differently from t - t0.
-    first = int(np.searchsorted(t, t[0] + window, side="right")) + 1 if n else 0
+    first = int(np.searchsorted(t, t[0] + _init_window(params), side="right")) + 1 if n else 0
+    bounds = _bounds(n, first, chunk_size)
+    return list(zip(bounds[:-1], bounds[1:], strict=True))
+
+
+def _bounds(n: int, first: int, chunk_size: int) -> list[int]:
+    """Where successive ``Tracker.run`` calls over ``n`` samples start, and ``n``.
+
+    The tracker fits its initial posture to the samples of the first call that fall in the
+    initialization window, so the first call takes the ``first`` samples, the whole window,
+    at least: then the result does not depend on the chunk size.
+    """
     bounds = [0, *range(max(first, chunk_size), n, chunk_size), n]
-    return [(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b > a]
+    return [a for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b > a] + [n]
 
 
 def _progress_bar(  # type: ignore[no-untyped-def]

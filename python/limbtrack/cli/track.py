@@ -220,8 +220,7 @@ def add_tracker_options(parser: argparse.ArgumentParser) -> None:
 
 
 def _track(args: argparse.Namespace) -> int:
-    from limbtrack.io import load_recording, save_estimate
-    from limbtrack.tracking import missing_note, track
+    from limbtrack.tracking import track_file
 
     batch = many(args)
     if not batch:
@@ -237,16 +236,8 @@ def _track(args: argparse.Namespace) -> int:
     if args.scheduler is not None:
         raise UsageError("--scheduler runs a batch: give a folder or several recordings (or "
                          "--suffix)")
-    recording = load_recording(args.recordings[0], model, missing=args.missing)
-    note = missing_note(recording)
-    if note:
-        print(f"limbtrack: {note}", file=sys.stderr)
-    estimate = track(model, recording, algorithm, params, progress=True,
-                     strict=args.strict)
-    # The readings' memory goes back before the estimate is written: an hour's recording is
-    # a fifth of the peak.
-    del recording
-    save_estimate(args.output or "-", estimate, model=model)
+    track_file(model, args.recordings[0], args.output or "-", algorithm, params, progress=True,
+               strict=args.strict, notes=lambda note: print(f"limbtrack: {note}", file=sys.stderr))
     return 0
 
 

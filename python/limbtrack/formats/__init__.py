@@ -5,8 +5,8 @@ convert`` reads.
 A table format (CSV, Parquet) reads and writes a table of float columns under a header (see
 :mod:`limbtrack.formats.table`); what the columns must be is :mod:`limbtrack.io`'s business,
 the same for every format. An OpenSim format (``.mot``, ``.sto``) is written from the joint
-angles of an estimate or a truth and its model (``write_angles``), and its ``read_table`` and
-``write_table`` refuse with the reason and the fix (:mod:`limbtrack.formats.opensim`).
+angles of an estimate or a truth and its model (``write_angles``), and its ``read_blocks`` and
+``table_writer`` refuse with the reason and the fix (:mod:`limbtrack.formats.opensim`).
 Each source module (:data:`SOURCES`) has a ``NAME``, a
 ``DESCRIPTION``, ``detect(path, head)``, whether a file's first characters look like its
 format, and ``read(path, options)``, the file's sensors as
@@ -16,13 +16,16 @@ format, and ``read(path, options)``, the file's sensors as
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from types import ModuleType
+
+import numpy as np
 
 from limbtrack.formats import apdm, csv, mapping, mot, parquet, sto, xsens_dot, xsens_mt
 from limbtrack.formats.table import RecordingError
 from limbtrack.streams import PathOrFile
 
-__all__ = ["BY_EXTENSION", "SOURCES", "format_of", "source_format_of"]
+__all__ = ["BY_EXTENSION", "SOURCES", "format_of", "source_format_of", "write_table"]
 
 #: The format of a path by its extension, in lower case.
 BY_EXTENSION: dict[str, ModuleType] = {".csv": csv, ".parquet": parquet, ".mot": mot, ".sto": sto}
@@ -35,6 +38,14 @@ def format_of(path_or_file: PathOrFile) -> ModuleType:
         extension = os.path.splitext(os.fspath(path_or_file))[1].lower()
         return BY_EXTENSION.get(extension, csv)
     return csv
+
+
+def write_table(
+    path_or_file: PathOrFile, header: Sequence[str], t: np.ndarray, *blocks: np.ndarray
+) -> None:
+    """Write ``t`` and the columns of ``blocks`` under ``header`` in the path's format."""
+    with format_of(path_or_file).table_writer(path_or_file, header) as write:
+        write(t, *blocks)
 
 
 #: Other tools' recordings by format name, in the order :func:`source_format_of` tries them.

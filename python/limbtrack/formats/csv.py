@@ -8,11 +8,12 @@ line and column are wrong and how to fix them, in the same words whichever reade
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import math
 import operator
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Generator, Iterator, Sequence
 from typing import IO
 
 import numpy as np
@@ -30,31 +31,35 @@ from limbtrack.formats.table import (
 )
 from limbtrack.streams import PathOrFile, open_output, open_seekable_input
 
-__all__ = ["read_table", "write_table"]
+__all__ = ["read_blocks", "table_writer"]
 
 
-def read_table(
+def read_blocks(
     path_or_file: PathOrFile,
     example_header: str,
     select: Callable[[Header], list[int]],
     missing_ok: bool,
     missing_fix: str,
-) -> tuple[Header, np.ndarray, np.ndarray]:
+) -> Iterator[tuple[Header, np.ndarray, np.ndarray]]:
     """Read a CSV file whose header ``select`` validates and maps to the columns to keep,
-    ``t`` first.
+    ``t`` first, a block of rows at a time.
 
-    Returns the header, the kept columns of every row as floats (validated to be finite;
-    with ``missing_ok``, an empty or NaN cell outside ``t`` is a gap read as NaN) and the line
-    number of every row. ``missing_fix`` is the advice given for a gap that is not allowed.
+    Yields the header, the kept columns of the block's rows as floats (validated to be
+    finite; with ``missing_ok``, an empty or NaN cell outside ``t`` is a gap read as NaN) and
+    the line number of each row. ``missing_fix`` is the advice given for a gap that is not
+    allowed.
     """
     with open_seekable_input(path_or_file) as (f, source):
-        fast = _read_fast(f, source, example_header, select, missing_ok)
-        if fast is not None:
-            return fast
+        delivered = yield from _read_fast(f, source, example_header, select, missing_ok)
+        if delivered is None:
+            return
+        # The rows pyarrow gave are the file's first rows, read alike by either reader: the
+        # slow one goes on from there, or says where the problem pyarrow met is.
         f.seek(0)
         text = io.TextIOWrapper(f, encoding="utf-8-sig", newline="")
         try:
-            return _read_slow(text, source, example_header, select, missing_ok, missing_fix)
+            yield from _read_slow(text, source, example_header, select, missing_ok,
+                                  missing_fix, delivered)
         finally:
             text.detach()
 
@@ -72,19 +77,20 @@ def _header(
 def _read_fast(
     f: IO[bytes], source: str, example_header: str,
     select: Callable[[Header], list[int]], missing_ok: bool,
-) -> tuple[Header, np.ndarray, np.ndarray] | None:
-    """The table as pyarrow reads it, or None for the slow reader to read it, where the
-    file is not one plain header line over rows with one line each and every value allowed.
-    A header that is wrong is an error here already."""
+) -> Generator[tuple[Header, np.ndarray, np.ndarray], None, int | None]:
+    """The table as pyarrow reads it, a batch at a time, until a batch it refuses or with a
+    value not allowed, or a file that is not one plain header line over rows with one line
+    each: then the number of rows given so far, for the slow reader to take over; None once
+    the whole table is given. A header that is wrong is an error here already."""
     try:
         first = f.readline().decode("utf-8-sig")
     except UnicodeDecodeError:
-        return None
+        return 0
     row = next(csv.reader([first]), [])
     # A quoted header may span lines, and blank lines may come before it: lines would not
     # count rows.
     if '"' in first or len(row) < 2 or not all(cell.strip() for cell in row):
-        return None
+        return 0
     header, columns = _header(row, source, 1, example_header, select)
     # pyarrow is imported here, not with limbtrack: it takes longer than the rest together.
     import pyarrow as pa
@@ -92,11 +98,6 @@ def _read_fast(
 
     keys = [str(i) for i in range(len(row))]
     kept = [keys[i] for i in columns]
-    # Batch by batch into the result, sized by the lines, so that neither the text nor
-    # pyarrow's copy of the values is ever whole in memory beside it.
-    f.seek(0)
-    values = np.empty((sum(chunk.count(b"\n") for chunk in iter(lambda: f.read(1 << 20), b""))
-                       + 1, len(kept)))
     rows = 0
     f.seek(0)
     try:
@@ -104,7 +105,7 @@ def _read_fast(
             f,
             # Small blocks, one at a time, from the system's allocator, which hands freed
             # blocks back: pyarrow's own pool and read-ahead keep some 80 MB of a long
-            # recording's batches alive beside the result.
+            # recording's batches alive.
             read_options=pa_csv.ReadOptions(
                 skip_rows=1, column_names=keys, use_threads=False, block_size=1 << 18
             ),
@@ -121,17 +122,16 @@ def _read_fast(
             columns_of_batch = [batch.column(k) for k in kept]
             nulls = [column.null_count for column in columns_of_batch]
             if nulls[0] or (any(nulls) and not missing_ok):
-                return None
+                return rows
             part = from_arrow(columns_of_batch)
             if bad_value(part, missing_ok, "") is not None:
-                return None
-            values[rows : rows + len(part)] = part
+                return rows
+            if len(part):
+                yield header, part, np.arange(rows + 2, rows + 2 + len(part))
             rows += len(part)
     except pa.ArrowInvalid:
-        return None
-    if not rows:
-        return None
-    return header, values[:rows], np.arange(2, rows + 2)
+        return rows
+    return None if rows else 0
 
 
 def _read_slow(
@@ -141,9 +141,11 @@ def _read_slow(
     select: Callable[[Header], list[int]],
     missing_ok: bool,
     missing_fix: str,
-) -> tuple[Header, np.ndarray, np.ndarray]:
-    """:func:`read_table` with Python's csv module, row by row, converting a block of rows at
-    a time; where a row or a cell is wrong, says which and how to fix it."""
+    skip: int = 0,
+) -> Iterator[tuple[Header, np.ndarray, np.ndarray]]:
+    """:func:`read_blocks` with Python's csv module, row by row, converting a block of rows
+    at a time, past the first ``skip`` rows (already read); where a row or a cell is wrong,
+    says which and how to fix it."""
     reader = csv.reader(f)
     header: Header | None = None
     columns: list[int] = []
@@ -151,17 +153,15 @@ def _read_slow(
     pick: Callable[[list[str]], Sequence[str]] = list
     block: list[Sequence[str]] = []
     block_lines: list[int] = []
-    values: list[np.ndarray] = []
-    lines: list[int] = []
+    rows = 0
 
-    def convert() -> None:
+    def convert() -> tuple[Header, np.ndarray, np.ndarray]:
         assert header is not None
-        values.append(
-            _convert_block(header, columns, block, block_lines, missing_ok, missing_fix)
-        )
-        lines.extend(block_lines)
+        values = _convert_block(header, columns, block, block_lines, missing_ok, missing_fix)
+        lines = np.asarray(block_lines)
         block.clear()
         block_lines.clear()
+        return header, values, lines
 
     try:
         for row in reader:
@@ -180,10 +180,13 @@ def _read_slow(
                     fix="every row needs one value per header column (look for a "
                     "missing or extra comma)",
                 )
+            rows += 1
+            if rows <= skip:
+                continue
             block.append(pick(row))
             block_lines.append(reader.line_num)
             if len(block) == BLOCK_ROWS:
-                convert()
+                yield convert()
     except csv.Error as e:
         raise RecordingError(
             source, f"not a valid CSV file ({e})", line=reader.line_num or None
@@ -200,14 +203,13 @@ def _read_slow(
             "the file is empty",
             fix=f"expected a header line such as '{example_header}' and one row per sample",
         )
-    if block:
-        convert()
-    if not lines:
+    if not rows:
         raise header.error(
             "the file has a header but no data rows",
             fix="add one row per sample below the header",
         )
-    return header, np.concatenate(values), np.asarray(lines)
+    if block:
+        yield convert()
 
 
 def _picker(columns: list[int]) -> Callable[[list[str]], Sequence[str]]:
@@ -289,22 +291,31 @@ def _check_header(header: Header, example_header: str) -> None:
     check_names(header)
 
 
-def write_table(
-    path_or_file: PathOrFile, header: Sequence[str], t: np.ndarray, *blocks: np.ndarray
-) -> None:
+@contextlib.contextmanager
+def table_writer(
+    path_or_file: PathOrFile, header: Sequence[str]
+) -> Iterator[Callable[..., None]]:
+    """``write(t, *blocks)`` appending rows under ``header``; a path is complete only once
+    the context ends without an error (:func:`limbtrack.streams.open_output`)."""
     import pyarrow as pa
     import pyarrow.csv as pa_csv
 
     keys = [str(i) for i in range(len(header))]
     options = pa_csv.WriteOptions(include_header=False)
+    # The system's allocator hands each block's buffers back, where pyarrow's own pool
+    # keeps them: some 35 MB over an hour's estimate.
+    pool = pa.system_memory_pool()
     with open_output(path_or_file) as f:
         csv.writer(f, lineterminator="\n").writerow(header)
-        # The system's allocator hands each block's buffers back, where pyarrow's own pool
-        # keeps them: some 35 MB over an hour's estimate.
-        pool = pa.system_memory_pool()
-        for block in row_blocks(t, blocks, BLOCK_ROWS):
-            sink = pa.BufferOutputStream(memory_pool=pool)
-            # pyarrow writes a double as the shortest text that reads back to the identical
-            # double, as repr() does (but 100.0 as 100 and -0.0 as -0).
-            pa_csv.write_csv(to_arrow(block, keys), sink, options, memory_pool=pool)
-            f.write(sink.getvalue().to_pybytes().decode("ascii"))
+
+        def write(t: np.ndarray, *blocks: np.ndarray) -> None:
+            for block in row_blocks(t, blocks, BLOCK_ROWS):
+                sink = pa.BufferOutputStream(memory_pool=pool)
+                # pyarrow writes a double as the shortest text that reads back to the
+                # identical double, as repr() does (but 100.0 as 100 and -0.0 as -0): the
+                # same text whatever the blocks.
+                pa_csv.write_csv(to_arrow(block, keys), sink, options, memory_pool=pool)
+                f.write(sink.getvalue().to_pybytes().decode("ascii"))
+
+        yield write
+

@@ -11,14 +11,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from limbtrack.formats.opensim import read_table, write_rows, write_table
+from limbtrack.formats.opensim import read_blocks, table_writer, write_rows
 from limbtrack.formats.table import float_arrays
 from limbtrack.streams import PathOrFile
 
 if TYPE_CHECKING:
     from limbtrack._core import Model
 
-__all__ = ["read_table", "write_angles", "write_table"]
+__all__ = ["read_blocks", "table_writer", "write_angles"]
 
 
 def write_angles(path_or_file: PathOrFile, t: np.ndarray, q: np.ndarray, model: Model) -> None:

@@ -11,27 +11,28 @@ file the tracker writes is the one to read.
 from __future__ import annotations
 
 import csv
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from typing import Any
 
 import numpy as np
 
 from limbtrack.formats.table import BLOCK_ROWS, Header, RecordingError, float_arrays
 from limbtrack.streams import PathOrFile, open_output
 
-__all__ = ["joint_angles_only", "read_table", "write_rows", "write_table"]
+__all__ = ["joint_angles_only", "read_blocks", "table_writer", "write_rows"]
 
 
 def _kind(path_or_file: PathOrFile) -> str:
     return str(path_or_file).rsplit(".", 1)[-1].lower()
 
 
-def read_table(
+def read_blocks(
     path_or_file: PathOrFile,
     example_header: str,
     select: Callable[[Header], list[int]],
     missing_ok: bool,
     missing_fix: str,
-) -> tuple[Header, np.ndarray, None]:
+) -> Iterator[tuple[Header, np.ndarray, None]]:
     """Refuse to read: see the module's documentation."""
     raise RecordingError(
         str(path_or_file),
@@ -42,9 +43,7 @@ def read_table(
     )
 
 
-def write_table(
-    path_or_file: PathOrFile, header: Sequence[str], t: np.ndarray, *blocks: np.ndarray
-) -> None:
+def table_writer(path_or_file: PathOrFile, header: Sequence[str]) -> Any:
     """Refuse to write a table that is not a joint-state trajectory of a model."""
     raise joint_angles_only(path_or_file)
 

@@ -13,14 +13,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from limbtrack.formats.opensim import read_table, write_rows, write_table
+from limbtrack.formats.opensim import read_blocks, table_writer, write_rows
 from limbtrack.formats.table import float_arrays
 from limbtrack.streams import PathOrFile
 
 if TYPE_CHECKING:
     from limbtrack._core import Model
 
-__all__ = ["read_table", "write_angles", "write_table"]
+__all__ = ["read_blocks", "table_writer", "write_angles"]
 
 #: What names a sensor's column: OpenSense looks for the model's frame of that name.
 IMU_SUFFIX = "_imu"

@@ -1,23 +1,24 @@
 """What every table format shares: the error it raises, the header it validates, and the
 checks of the values it reads.
 
-A format module has ``read_table(path_or_file, example_header, select, missing_ok,
-missing_fix)``, which returns the :class:`Header`, the columns ``select`` picks (``t`` first) of
-every row as floats and the file line of every row (None where rows have no lines), and
-``write_table(path_or_file, header, t, *blocks)``, which writes ``t`` and the columns of the
-blocks under ``header``, a block of rows at a time.
+A format module has ``read_blocks(path_or_file, example_header, select, missing_ok,
+missing_fix)``, which yields, a block of rows at a time in file order, the :class:`Header`, the
+columns ``select`` picks (``t`` first) of the block's rows as floats and the file line of each
+row (None where rows have no lines); ``table_writer(path_or_file, header)``, a context in which
+``write(t, *blocks)`` appends ``t`` and the columns of the blocks as rows, the file complete
+only once the context ends without an error.
 """
 
 from __future__ import annotations
 
 import functools
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 __all__ = ["BLOCK_ROWS", "Header", "RecordingError", "bad_value", "check_names", "float_arrays",
-           "from_arrow", "is_number", "row_blocks", "to_arrow"]
+           "from_arrow", "is_number", "row_blocks", "to_arrow", "whole"]
 
 #: Rows converted or written at a time: a long recording never sits in memory as text or as
 #: Python floats (an hour's estimate, 360,000 rows, would take some 360 MB as floats).
@@ -132,6 +133,26 @@ def bad_value(
     else:
         fix = missing_fix
     return r, k, fix
+
+
+def whole(
+    blocks: Iterable[tuple[Header, np.ndarray, np.ndarray | None]],
+) -> tuple[Header, np.ndarray, np.ndarray | None]:
+    """The blocks a format's ``read_blocks`` yields as one table. Each block is let go once
+    copied, so that the table is never in memory twice."""
+    parts = list(blocks)
+    header = parts[0][0]
+    values = np.empty((sum(len(p[1]) for p in parts), parts[0][1].shape[1]))
+    lines = None if parts[0][2] is None else np.empty(len(values), dtype=parts[0][2].dtype)
+    row = 0
+    parts.reverse()
+    while parts:
+        _, part, part_lines = parts.pop()
+        values[row : row + len(part)] = part
+        if lines is not None:
+            lines[row : row + len(part)] = part_lines
+        row += len(part)
+    return header, values, lines
 
 
 def row_blocks(t: np.ndarray, blocks: tuple[np.ndarray, ...], size: int) -> Iterator[np.ndarray]:
