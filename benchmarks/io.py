@@ -9,9 +9,12 @@ For each estimator (defaults) and file format, on simulated arm5 recordings (`pa
 
 each the best of `--repeats` rounds, a round running each of them once. Costs are per sample
 from the difference of the two lengths, so that start-up (the interpreter, imports, the
-tracker's start) cancels. Prints a Markdown table;
+tracker's start) cancels. The peak resident memory of the end-to-end command at each length
+(the kernel's count for that process, as `/usr/bin/time -v` gives it) shows whether it grows
+with the recording. Prints a Markdown table;
 `--save FILE.json` keeps the numbers and `--before FILE.json` adds a saved run's end-to-end
-cost beside them (run the old code with `PYTHONPATH` pointing at its package to make one).
+cost and peak beside them (run the old code with `PYTHONPATH` pointing at its package to make
+one).
 
     python benchmarks/io.py [--durations 60 600] [--repeats 3] [--save after.json]
         [--before before.json]
@@ -52,6 +55,17 @@ def best_of_each(repeats: int, actions: dict[str, Callable[[], object]]) -> dict
     return {name: min(values) for name, values in seconds.items()}
 
 
+def command_peak_mb(argv: list[str]) -> float:
+    """Run ``argv`` to its end; its peak resident memory, MB (MiB)."""
+    process = subprocess.Popen(argv)
+    _, status, usage = os.wait4(process.pid, 0)
+    process.returncode = os.waitstatus_to_exitcode(status)
+    if process.returncode:
+        raise subprocess.CalledProcessError(process.returncode, argv)
+    # Linux counts ru_maxrss in KiB.
+    return usage.ru_maxrss / 1024
+
+
 def run_tracker(model: limbtrack.Model, algorithm: str, recording: limbtrack.Recording) -> None:
     limbtrack.Tracker(model, algorithm).run(recording.t, recording.z)
 
@@ -71,10 +85,11 @@ def measure(durations: list[float], repeats: int) -> dict[str, dict[str, float]]
                 for algorithm in ALGORITHMS:
                     argv = [sys.executable, "-m", "limbtrack", "track", rec, "-o", est,
                             "--algorithm", algorithm]
-                    subprocess.run(argv, check=True)
+                    peaks = [command_peak_mb(argv)]
                     estimate = limbtrack.load_estimate(est, model)
                     seconds = best_of_each(repeats, {
-                        "end_to_end": partial(subprocess.run, argv, check=True),
+                        "end_to_end": lambda argv=argv, peaks=peaks: peaks.append(
+                            command_peak_mb(argv)),
                         "run": partial(run_tracker, model, algorithm, recording),
                         "load": partial(limbtrack.load_recording, rec, model),
                         "save": partial(limbtrack.save_estimate, est, estimate),
@@ -82,33 +97,46 @@ def measure(durations: list[float], repeats: int) -> dict[str, dict[str, float]]
                     row = results.setdefault(f"{algorithm} {fmt}", {})
                     row.update({f"{kind} {n}": value for kind, value in seconds.items()})
                     row[f"samples {n}"] = n
+                    row[f"peak_mb {n}"] = max(peaks)
     return results
 
 
-def per_sample_us(row: dict[str, float], kind: str) -> float:
+def lengths(row: dict[str, float]) -> tuple[int, int]:
     short, long = (int(k.split()[1]) for k in row if k.startswith("samples"))
+    return short, long
+
+
+def per_sample_us(row: dict[str, float], kind: str) -> float:
+    short, long = lengths(row)
     return 1e6 * (row[f"{kind} {long}"] - row[f"{kind} {short}"]) / (long - short)
+
+
+def peaks(row: dict[str, float]) -> str:
+    """The end-to-end peaks at the two lengths, MB; a saved run may have none."""
+    if not any(k.startswith("peak_mb") for k in row):
+        return "(not measured)"
+    return " / ".join(f"{row[f'peak_mb {n}']:.0f}" for n in lengths(row))
 
 
 def table(results: dict[str, dict[str, float]],
           before: dict[str, dict[str, float]] | None) -> str:
     head = ["estimator", "format", "end to end µs/sample", "Tracker.run µs/sample", "ratio",
-            "load_recording µs/sample", "save_estimate µs/sample"]
+            "load_recording µs/sample", "save_estimate µs/sample", "peak MB short / long"]
     if before is not None:
-        head += ["before: end to end µs/sample", "before: ratio"]
+        head += ["before: end to end µs/sample", "before: ratio", "before: peak MB"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for key, row in results.items():
         cost = {k: per_sample_us(row, k) for k in ("end_to_end", "run", "load", "save")}
         cells = [*key.split(), f"{cost['end_to_end']:.1f}", f"{cost['run']:.1f}",
                  f"{cost['end_to_end'] / cost['run']:.2f}", f"{cost['load']:.2f}",
-                 f"{cost['save']:.2f}"]
+                 f"{cost['save']:.2f}", peaks(row)]
         if before is not None:
             if key in before:
                 old_e2e = per_sample_us(before[key], "end_to_end")
                 old_run = per_sample_us(before[key], "run")
-                cells += [f"{old_e2e:.1f}", f"{old_e2e / old_run:.2f}"]
+                cells += [f"{old_e2e:.1f}", f"{old_e2e / old_run:.2f}", peaks(before[key])]
             else:
-                cells += ["(no such format)", ""]
+                cells += ["(no such format)", "", ""]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

@@ -137,6 +137,22 @@ def test_a_file_is_read_a_block_at_a_time(tmp_path, recording):
         np.testing.assert_array_equal(np.concatenate([b.t for b in blocks]), whole.t)
 
 
+def test_a_blank_line_deep_in_a_file_hands_over_to_the_slow_reader(tmp_path, recording):
+    source = tmp_path / "rec.csv"
+    save_recording(source, recording)
+    lines = source.read_text().splitlines()
+    source.write_text("\n".join([*lines[:2500], "", *lines[2500:]]) + "\n")
+    read = load_recording(source, ARM5)
+    np.testing.assert_array_equal(read.z, recording.z)
+    assert list(read.lines[2498:2500]) == [2500, 2502]
+    blocks = list(recording_blocks(source, ARM5))
+    assert len(blocks) >= 4
+    np.testing.assert_array_equal(np.concatenate([b.lines for b in blocks]), read.lines)
+    track_file(ARM5, source, tmp_path / "streamed.csv")
+    _in_memory(source, tmp_path / "whole.csv", None, TrackerParams())
+    assert (tmp_path / "streamed.csv").read_bytes() == (tmp_path / "whole.csv").read_bytes()
+
+
 def _broken_csv(tmp_path, recording, line, column, text):
     source = tmp_path / "rec.csv"
     save_recording(source, recording)
@@ -198,6 +214,12 @@ def test_parquet_errors_deep_in_a_file_name_the_row(tmp_path, recording):
     t[2300] = t[2299] - 1.0
     save_recording(source, Recording(t, recording.z, recording.columns))
     assert "in row 2301 comes before the previous sample's t" in _errors_alike(tmp_path, source)
+    # The first sample of a batch (rows 2101 to 2800) against the last of the one before.
+    t = recording.t.copy()
+    t[2100] = t[2099]
+    save_recording(source, Recording(t, recording.z, recording.columns))
+    assert "in row 2101 repeats the previous sample's t" in _errors_alike(tmp_path, source)
+    assert "(row 2100)" in _errors_alike(tmp_path, source)
 
 
 def test_strict_fails_alike_and_writes_nothing(tmp_path, recording):

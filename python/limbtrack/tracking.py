@@ -102,7 +102,9 @@ def track_file(
 
     The file is read twice: once for the checks of :func:`load_recording` and of
     :func:`track` (``check``), which keep a few numbers per channel, then for tracking, each
-    chunk's estimate written as it comes. The errors, warnings and the estimate are those of
+    chunk's estimate written as it comes. A channel the checks find implausible costs one
+    more pass (for a norm far off, its median: the channel's norms, 8 bytes a sample, are
+    kept for it). The errors, warnings and the estimate are those of
     :func:`load_recording`, :func:`track` and :func:`save_estimate` (the same bytes in CSV);
     ``params.missing`` says how the file is read (an empty cell is a gap only with
     ``"skip"``), and ``notes`` is given the line :func:`missing_note` says, if any. On an error

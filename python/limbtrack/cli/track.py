@@ -73,9 +73,12 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
         help="estimate joint angles from a recording",
         description=("Estimate the joint state (angle, velocity, acceleration and their "
         "standard deviations) at every sample of a recording. Noise levels left out take "
-        "the tracker's defaults. A progress bar is shown on standard error when it is a "
-        "terminal. Several recordings, or a folder of them (its *.csv files, less those "
-        "ending in the suffix: earlier estimates), are tracked in parallel, each into a file "
+        "the tracker's defaults. A recording file tracked into a CSV or Parquet file is read "
+        "a block at a time, twice (its checks, then the tracking), and the estimate written "
+        "as it comes, so memory does not grow with its length. A progress bar is shown on "
+        "standard error when it is a terminal. Several recordings, or a folder of them (its "
+        "*.csv files, less those ending in the suffix: earlier estimates), are tracked in "
+        "parallel, each into a file "
         "<name><suffix> of its own in the folder -o or beside "
         "the recording, with a line per file; a file that fails is reported and the others "
         "go on, and the exit status is then 2."),

@@ -98,6 +98,9 @@ def _read_fast(
 
     keys = [str(i) for i in range(len(row))]
     kept = [keys[i] for i in columns]
+    # Counted first, for load_recording to fill an array of that size (limbtrack.formats.
+    # table.whole) without ever holding the rows twice.
+    header.rows = sum(chunk.count(b"\n") for chunk in iter(lambda: f.read(1 << 20), b"")) + 1
     rows = 0
     f.seek(0)
     try:

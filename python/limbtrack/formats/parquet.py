@@ -49,14 +49,16 @@ def read_blocks(
 
     source = _path(path_or_file)
     try:
-        file = pq.ParquetFile(source)
+        # Column chunks read in small buffers as the batches need them: pre-buffered, as by
+        # default, a file's chunks stay in memory, some 60 MB an hour of arm5.
+        file = pq.ParquetFile(source, pre_buffer=False, buffer_size=1 << 16)
     except pa.ArrowInvalid as e:
         raise RecordingError(
             source, f"not a Parquet file ({e})",
             fix=f"a .parquet file must hold a table with the columns {example_header}",
         ) from None
     with file:
-        header = Header(source, list(file.schema_arrow.names), None)
+        header = Header(source, list(file.schema_arrow.names), None, file.metadata.num_rows)
         check_names(header)
         columns = select(header)
         for i in columns:
@@ -71,7 +73,7 @@ def read_blocks(
         names = [header.names[i] for i in columns]
         rows = 0
         for batch in file.iter_batches(batch_size=BLOCK_ROWS, columns=names, use_threads=False):
-            values = from_arrow([batch.column(name).cast(pa.float64()) for name in names])
+            values = from_arrow([_as_float(batch.column(name)) for name in names])
             bad = bad_value(values, missing_ok, missing_fix)
             if bad is not None:
                 r, k, fix = bad
@@ -113,3 +115,11 @@ def table_writer(
         if rest:
             flush(rest)
 
+
+
+def _as_float(column):  # type: ignore[no-untyped-def]
+    """A column as float64, copied only when it holds another type: each copy comes from
+    pyarrow's pool, which keeps what it once held."""
+    import pyarrow as pa
+
+    return column if column.type == pa.float64() else column.cast(pa.float64())

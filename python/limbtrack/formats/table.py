@@ -12,6 +12,7 @@ only once the context ends without an error.
 from __future__ import annotations
 
 import functools
+import itertools
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
@@ -71,11 +72,13 @@ class RecordingError(ValueError):
 
 @dataclass
 class Header:
-    """A table's column names, with where they are (``line`` is None in a file without lines)."""
+    """A table's column names, with where they are (``line`` is None in a file without lines),
+    and, where the reader knows it before the rows, how many rows there are at most."""
 
     source: str
     names: list[str]
     line: int | None
+    rows: int | None = None
 
     def error(self, problem: str, *, line: int | None = None, col: int | None = None,
               fix: str | None = None) -> RecordingError:
@@ -138,21 +141,28 @@ def bad_value(
 def whole(
     blocks: Iterable[tuple[Header, np.ndarray, np.ndarray | None]],
 ) -> tuple[Header, np.ndarray, np.ndarray | None]:
-    """The blocks a format's ``read_blocks`` yields as one table. Each block is let go once
-    copied, so that the table is never in memory twice."""
-    parts = list(blocks)
-    header = parts[0][0]
-    values = np.empty((sum(len(p[1]) for p in parts), parts[0][1].shape[1]))
-    lines = None if parts[0][2] is None else np.empty(len(values), dtype=parts[0][2].dtype)
+    """The blocks a format's ``read_blocks`` yields as one table: into an array of the first
+    header's ``rows`` as they come, so that the table is never in memory twice, or joined at
+    the end where the reader could not say how many rows there are."""
+    blocks = iter(blocks)
+    first = next(blocks)
+    header, part, part_lines = first
+    if header.rows is None:
+        parts = [(part, part_lines), *((p, ls) for _, p, ls in blocks)]
+        values = np.concatenate([p for p, _ in parts])
+        lines = None if part_lines is None else np.concatenate([ls for _, ls in parts])
+        return header, values, lines
+    values = np.empty((header.rows, part.shape[1]))
+    lines = None if part_lines is None else np.empty(header.rows, dtype=part_lines.dtype)
     row = 0
-    parts.reverse()
-    while parts:
-        _, part, part_lines = parts.pop()
-        values[row : row + len(part)] = part
+    # A reader that hands over to another mid-file (CSV's) gives blocks under a header of
+    # its own, without the count: the first header's holds for them.
+    for _, block, block_lines in itertools.chain([first], blocks):
+        values[row : row + len(block)] = block
         if lines is not None:
-            lines[row : row + len(part)] = part_lines
-        row += len(part)
-    return header, values, lines
+            lines[row : row + len(block)] = block_lines
+        row += len(block)
+    return header, values[:row], None if lines is None else lines[:row]
 
 
 def row_blocks(t: np.ndarray, blocks: tuple[np.ndarray, ...], size: int) -> Iterator[np.ndarray]:
