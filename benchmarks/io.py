@@ -56,14 +56,13 @@ def best_of_each(repeats: int, actions: dict[str, Callable[[], object]]) -> dict
 
 
 def command_peak_mb(argv: list[str]) -> float:
-    """Run ``argv`` to its end; its peak resident memory, MB (MiB)."""
-    process = subprocess.Popen(argv)
-    _, status, usage = os.wait4(process.pid, 0)
-    process.returncode = os.waitstatus_to_exitcode(status)
-    if process.returncode:
-        raise subprocess.CalledProcessError(process.returncode, argv)
-    # Linux counts ru_maxrss in KiB.
-    return usage.ru_maxrss / 1024
+    """Run ``argv`` to its end under ``/usr/bin/time``; its peak resident memory, MB (MiB).
+    Not from this process's ``os.wait4``: Linux carries the peak of the process that forks
+    across ``exec``, and this one holds the recordings and estimates."""
+    with tempfile.NamedTemporaryFile("r") as out:
+        subprocess.run(["/usr/bin/time", "-f", "%M", "-o", out.name, *argv], check=True)
+        # %M: kilobytes (KiB); the last line, after any notes of time's own.
+        return int(out.read().split()[-1]) / 1024
 
 
 def run_tracker(model: limbtrack.Model, algorithm: str, recording: limbtrack.Recording) -> None:
