@@ -112,25 +112,21 @@ class ReadingChecks:
             "acc": float(np.linalg.norm(spec["gravity"])),
             "mag": float(np.linalg.norm(spec["field"])),
         }
-        columns = list(model.measurement_columns())
         self.samples = 0
         self._source: str | None = None
-        #: Per sensor, its channels: name, first column, the channel's statistics.
+        #: Per sensor, its channels: name and statistics.
         self._sensors = [
-            [
-                (f"{sensor}_{channel}", columns.index(f"{sensor}_{channel}_x"),
-                 _ChannelStats(channel, scale[channel]))
-                for channel in model.channels(sensor)
-            ]
+            [(f"{sensor}_{channel}", _ChannelStats(channel, scale[channel]))
+             for channel in model.channels(sensor)]
             for sensor in model.sensor_names
         ]
 
     def add(self, block: Recording) -> None:
-        """The next samples of the recording, its columns in the model's order."""
+        """The next samples of the recording (any columns besides the model's are ignored)."""
         self._source = block.source
         for channels in self._sensors:
-            for _, first, stats in channels:
-                stats.add(block.z[:, first : first + 3], self.samples, block.lines)
+            for name, stats in channels:
+                stats.add(_readings(block, name), self.samples, block.lines)
         self.samples += len(block)
 
     def findings(self, again: Callable[[], Iterable[Recording]]) -> list[Finding]:
@@ -140,12 +136,12 @@ class ReadingChecks:
         :class:`~limbtrack.io.RecordingError` for a reading beyond any physical range."""
         n = self.samples
         findings: list[Finding] = []
-        #: The findings whose problem or count waits for the second pass, by column.
-        norms: dict[int, tuple[Finding, _ChannelStats, list[np.ndarray]]] = {}
-        clipped: dict[int, Finding] = {}
+        #: The findings whose problem or count waits for the second pass.
+        norms: list[tuple[Finding, _ChannelStats, list[np.ndarray]]] = []
+        clipped: list[Finding] = []
         for channels in self._sensors:
-            moving = [stats.channel for _, _, stats in channels if not stats.constant]
-            for name, first, stats in channels:
+            moving = [stats.channel for _, stats in channels if not stats.constant]
+            for name, stats in channels:
                 stats.raise_broken(self._source, name)
                 others = [c for c in moving if c != stats.channel]
                 kind = stats.off_norm()
@@ -153,24 +149,24 @@ class ReadingChecks:
                 if kind == "zero":
                     finding.problem = "reads zero on every sample (a dead or unconnected sensor?)"
                 elif kind == "norm":
-                    norms[first] = (finding, stats, [])
+                    norms.append((finding, stats, []))
                 elif n >= _MIN_SAMPLES and stats.constant and others:
                     finding.problem = stats.stuck_problem(others)
                 elif n >= _MIN_SAMPLES and not stats.constant and stats.clipped_axes():
                     finding = Finding(name, stats.clipped_problem(), 0, n,
                                       {a: stats.tops[a] for a in stats.clipped_axes()})
-                    clipped[first] = finding
+                    clipped.append(finding)
                 else:
                     continue
                 findings.append(finding)
         if norms or clipped:
             for block in again():
-                for first, (_, _, parts) in norms.items():
-                    readings = block.z[:, first : first + 3]
+                for finding, _, parts in norms:
+                    readings = _readings(block, finding.channel)
                     parts.append(np.linalg.norm(readings[_valid(readings)], axis=1))
-                for first, finding in clipped.items():
-                    finding.samples += int(finding.rows(block.z[:, first : first + 3]).sum())
-        for finding, stats, parts in norms.values():
+                for finding in clipped:
+                    finding.samples += int(finding.rows(_readings(block, finding.channel)).sum())
+        for finding, stats, parts in norms:
             finding.problem = stats.norm_problem(float(np.median(np.concatenate(parts))))
         return findings
 
@@ -183,6 +179,12 @@ def leave_out(recording: Recording, findings: list[Finding]) -> Recording:
         first = recording.columns.index(f"{finding.channel}_x")
         z[finding.rows(z[:, first : first + 3]), first : first + 3] = np.nan
     return Recording(recording.t, z, recording.columns, recording.source, recording.lines)
+
+
+def _readings(block: Recording, channel: str) -> np.ndarray:
+    """The three axes of one channel's readings."""
+    first = block.columns.index(f"{channel}_x")
+    return block.z[:, first : first + 3]
 
 
 def _valid(block: np.ndarray) -> np.ndarray:
