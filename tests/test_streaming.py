@@ -127,6 +127,23 @@ def test_the_command_line_streams_the_same_file(tmp_path, recording):
     assert (tmp_path / "est.csv").read_bytes() == (tmp_path / "whole.csv").read_bytes()
 
 
+def test_a_batch_streams_each_file_the_same(tmp_path, recording, capsys):
+    folder = tmp_path / "recordings"
+    folder.mkdir()
+    save_recording(folder / "gaps.csv", _with_gaps(recording))
+    save_recording(folder / "clipped.csv", _clipped(recording))
+    assert main(["track", str(folder), "-o", str(tmp_path / "out"), "--missing", "skip",
+                 "--jobs", "1"]) == 0
+    err = capsys.readouterr().err
+    assert f"{folder / 'gaps.csv'}: missing readings left out: " in err
+    assert "forearm_gyr sits at exactly its largest |value|" in err
+    for name in ("gaps", "clipped"):
+        _caught(lambda name=name: _in_memory(folder / f"{name}.csv", tmp_path / f"{name}.csv",
+                                             None, TrackerParams(missing="skip")))
+        assert ((tmp_path / "out" / f"{name}.est.csv").read_bytes()
+                == (tmp_path / f"{name}.csv").read_bytes())
+
+
 def test_a_file_is_read_a_block_at_a_time(tmp_path, recording):
     for name in ("rec.csv", "rec.parquet"):
         save_recording(tmp_path / name, recording)

@@ -1,9 +1,10 @@
 """CSV tables: one header line and one row per sample, read and written through pyarrow's CSV
 reader and writer.
 
-pyarrow reads a well-formed file at a few µs per row; what it refuses or what holds a value
-that is not allowed is read again by the slow reader here, row by row, only to say which
-line and column are wrong and how to fix them, in the same words whichever reader met it.
+pyarrow reads a well-formed file at a few µs per row, a block at a time; from the first block
+it refuses or that holds a value that is not allowed, the slow reader here reads on, row by
+row, to say which line and column are wrong and how to fix them, in the same words whichever
+reader met it (or to read what pyarrow would not, such as blank lines).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import csv
 import io
 import math
 import operator
+import threading
 from collections.abc import Callable, Generator, Iterator, Sequence
 from typing import IO
 
@@ -103,9 +105,10 @@ def _read_fast(
     header.rows = sum(chunk.count(b"\n") for chunk in iter(lambda: f.read(1 << 20), b"")) + 1
     rows = 0
     f.seek(0)
+    gate = _Gate(f)
     try:
         for batch in pa_csv.open_csv(
-            f,
+            gate,
             # Small blocks, one at a time, from the system's allocator, which hands freed
             # blocks back: pyarrow's own pool and read-ahead keep some 80 MB of a long
             # recording's batches alive.
@@ -134,7 +137,42 @@ def _read_fast(
             rows += len(part)
     except pa.ArrowInvalid:
         return rows
+    finally:
+        gate.shut()
     return None if rows else 0
+
+
+class _Gate:
+    """The file as pyarrow's CSV reader reads it: on a thread of its own, blocks ahead of
+    the batches taken, even after the reader is left. Shut, it reads as at the file's end,
+    so that nothing pyarrow still reads moves the file under the slow reader."""
+
+    def __init__(self, f: IO[bytes]) -> None:
+        self._f = f
+        self._lock = threading.Lock()
+        self._open = True
+        self.closed = False
+
+    def read(self, size: int = -1) -> bytes:
+        with self._lock:
+            return self._f.read(size) if self._open else b""
+
+    def tell(self) -> int:
+        with self._lock:
+            return self._f.tell()
+
+    def readable(self) -> bool:
+        return True
+
+    def seekable(self) -> bool:
+        return False
+
+    def shut(self) -> None:
+        with self._lock:
+            self._open = False
+
+    def close(self) -> None:
+        self.closed = True
 
 
 def _read_slow(

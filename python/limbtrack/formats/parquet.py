@@ -50,7 +50,7 @@ def read_blocks(
     source = _path(path_or_file)
     try:
         # Column chunks read in small buffers as the batches need them: pre-buffered, as by
-        # default, a file's chunks stay in memory, some 60 MB an hour of arm5.
+        # default, the memory they keep grows with the file.
         file = pq.ParquetFile(source, pre_buffer=False, buffer_size=1 << 16)
     except pa.ArrowInvalid as e:
         raise RecordingError(
