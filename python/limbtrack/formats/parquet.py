@@ -116,7 +116,6 @@ def table_writer(
             flush(rest)
 
 
-
 def _as_float(column):  # type: ignore[no-untyped-def]
     """A column as float64, copied only when it holds another type: each copy comes from
     pyarrow's pool, which keeps what it once held."""
