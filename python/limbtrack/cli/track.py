@@ -73,9 +73,12 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
         help="estimate joint angles from a recording",
         description=("Estimate the joint state (angle, velocity, acceleration and their "
         "standard deviations) at every sample of a recording. Noise levels left out take "
-        "the tracker's defaults. A progress bar is shown on standard error when it is a "
-        "terminal. Several recordings, or a folder of them (its *.csv files, less those "
-        "ending in the suffix: earlier estimates), are tracked in parallel, each into a file "
+        "the tracker's defaults. A recording file tracked into a CSV or Parquet file is read "
+        "a block at a time, twice (its checks, then the tracking), and the estimate written "
+        "as it comes, so memory does not grow with its length. A progress bar is shown on "
+        "standard error when it is a terminal. Several recordings, or a folder of them (its "
+        "*.csv files, less those ending in the suffix: earlier estimates), are tracked in "
+        "parallel, each into a file "
         "<name><suffix> of its own in the folder -o or beside "
         "the recording, with a line per file; a file that fails is reported and the others "
         "go on, and the exit status is then 2."),
@@ -220,8 +223,7 @@ def add_tracker_options(parser: argparse.ArgumentParser) -> None:
 
 
 def _track(args: argparse.Namespace) -> int:
-    from limbtrack.io import load_recording, save_estimate
-    from limbtrack.tracking import missing_note, track
+    from limbtrack.tracking import track_file
 
     batch = many(args)
     if not batch:
@@ -237,16 +239,8 @@ def _track(args: argparse.Namespace) -> int:
     if args.scheduler is not None:
         raise UsageError("--scheduler runs a batch: give a folder or several recordings (or "
                          "--suffix)")
-    recording = load_recording(args.recordings[0], model, missing=args.missing)
-    note = missing_note(recording)
-    if note:
-        print(f"limbtrack: {note}", file=sys.stderr)
-    estimate = track(model, recording, algorithm, params, progress=True,
-                     strict=args.strict)
-    # The readings' memory goes back before the estimate is written: an hour's recording is
-    # a fifth of the peak.
-    del recording
-    save_estimate(args.output or "-", estimate, model=model)
+    track_file(model, args.recordings[0], args.output or "-", algorithm, params, progress=True,
+               strict=args.strict, notes=lambda note: print(f"limbtrack: {note}", file=sys.stderr))
     return 0
 
 

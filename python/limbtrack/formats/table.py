@@ -1,23 +1,25 @@
 """What every table format shares: the error it raises, the header it validates, and the
 checks of the values it reads.
 
-A format module has ``read_table(path_or_file, example_header, select, missing_ok,
-missing_fix)``, which returns the :class:`Header`, the columns ``select`` picks (``t`` first) of
-every row as floats and the file line of every row (None where rows have no lines), and
-``write_table(path_or_file, header, t, *blocks)``, which writes ``t`` and the columns of the
-blocks under ``header``, a block of rows at a time.
+A format module has ``read_blocks(path_or_file, example_header, select, missing_ok,
+missing_fix)``, which yields, a block of rows at a time in file order, the :class:`Header`, the
+columns ``select`` picks (``t`` first) of the block's rows as floats and the file line of each
+row (None where rows have no lines); ``table_writer(path_or_file, header)``, a context in which
+``write(t, *blocks)`` appends ``t`` and the columns of the blocks as rows, the file complete
+only once the context ends without an error.
 """
 
 from __future__ import annotations
 
 import functools
-from collections.abc import Iterator, Sequence
+import itertools
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 __all__ = ["BLOCK_ROWS", "Header", "RecordingError", "bad_value", "check_names", "float_arrays",
-           "from_arrow", "is_number", "row_blocks", "to_arrow"]
+           "from_arrow", "is_number", "row_blocks", "to_arrow", "whole"]
 
 #: Rows converted or written at a time: a long recording never sits in memory as text or as
 #: Python floats (an hour's estimate, 360,000 rows, would take some 360 MB as floats).
@@ -70,11 +72,13 @@ class RecordingError(ValueError):
 
 @dataclass
 class Header:
-    """A table's column names, with where they are (``line`` is None in a file without lines)."""
+    """A table's column names, with where they are (``line`` is None in a file without lines),
+    and, where the reader knows it before the rows, how many rows there are at most."""
 
     source: str
     names: list[str]
     line: int | None
+    rows: int | None = None
 
     def error(self, problem: str, *, line: int | None = None, col: int | None = None,
               fix: str | None = None) -> RecordingError:
@@ -132,6 +136,33 @@ def bad_value(
     else:
         fix = missing_fix
     return r, k, fix
+
+
+def whole(
+    blocks: Iterable[tuple[Header, np.ndarray, np.ndarray | None]],
+) -> tuple[Header, np.ndarray, np.ndarray | None]:
+    """The blocks a format's ``read_blocks`` yields as one table: into an array of the first
+    header's ``rows`` as they come, so that the table is never in memory twice, or joined at
+    the end where the reader could not say how many rows there are."""
+    blocks = iter(blocks)
+    first = next(blocks)
+    header, part, part_lines = first
+    if header.rows is None:
+        parts = [(part, part_lines), *((p, ls) for _, p, ls in blocks)]
+        values = np.concatenate([p for p, _ in parts])
+        lines = None if part_lines is None else np.concatenate([ls for _, ls in parts])
+        return header, values, lines
+    values = np.empty((header.rows, part.shape[1]))
+    lines = None if part_lines is None else np.empty(header.rows, dtype=part_lines.dtype)
+    row = 0
+    # A reader that hands over to another mid-file (CSV's) gives blocks under a header of
+    # its own, without the count: the first header's holds for them.
+    for _, block, block_lines in itertools.chain([first], blocks):
+        values[row : row + len(block)] = block
+        if lines is not None:
+            lines[row : row + len(block)] = block_lines
+        row += len(block)
+    return header, values[:row], None if lines is None else lines[:row]
 
 
 def row_blocks(t: np.ndarray, blocks: tuple[np.ndarray, ...], size: int) -> Iterator[np.ndarray]:
