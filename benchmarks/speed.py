@@ -8,7 +8,9 @@ On simulated arm5 recordings (`paper` scenario, 100 Hz, model noise), prints Mar
   (alpha = 1, beta = 2, kappa = 0), `Model.measure` as h(x) for one sigma point at a time, run on
   the same data as limbtrack's `ukf` with the same model, noise and initial state (the true state
   at the first sample, std 0.1 rad, 1 rad/s, 5 rad/s^2): times, ratios, both q RMSEs and the
-  largest difference between the two estimates;
+  largest difference between the two estimates; beside them `limbtrack track` with `ukf` and
+  no bias states from the shell, end to end, the start-up removed by the difference of two
+  lengths;
 - wall time of `limbtrack track FOLDER -o OUT` on several 60 s recordings with one worker
   and with one per core;
 - peak memory of tracking 1 h: the growth of the process's peak resident set during
@@ -202,25 +204,56 @@ def short_table(model: _core.Model, t: np.ndarray, z: np.ndarray, truth: np.ndar
 
 
 def peer_table(model: _core.Model, t: np.ndarray, z: np.ndarray, truth: np.ndarray,
-               repeats: int) -> None:
+               repeats: int, seed: int) -> None:
     n = model.n_joints
     same_start = {"init": "state", "x0": truth[0].tolist(), "init_std": INIT_STD.tolist()}
     ours_us, ours = batch_us(model, "ukf", t, z, repeats, same_start)
     ours_step_us = min(streaming_us(model, "ukf", t, z, same_start) for _ in range(repeats))
+    duration = t[-1] - t[0] + 1 / RATE_HZ
+    command_us = command_line_us(model, duration, seed, repeats)
     peer_seconds, peer, hx_seconds = filterpy_ukf(model, t, z, truth[0])
     peer_us = 1e6 * peer_seconds / len(t)
-    print(f"\n## The same UKF in filterpy, first {t[-1] - t[0] + 1 / RATE_HZ:g} s "
+    print(f"\n## The same UKF in filterpy, first {duration:g} s "
           f"({len(t)} samples), both from the true initial state\n")
-    print("| | limbtrack ukf, batch | limbtrack ukf, streaming | filterpy UKF |")
-    print("|---|---|---|---|")
-    print(f"| us/sample | {ours_us:.2f} | {ours_step_us:.2f} | {peer_us:.1f} |")
-    print(f"| filterpy time / this | {peer_us / ours_us:.0f} | {peer_us / ours_step_us:.0f} | 1 |")
-    print(f"| q RMSE [rad] | {q_rmse(ours, truth, n):.6f} | (same) | "
+    print("| | limbtrack ukf, batch | limbtrack ukf, streaming | `limbtrack track`, end to end "
+          "| filterpy UKF |")
+    print("|---|---|---|---|---|")
+    print(f"| us/sample | {ours_us:.2f} | {ours_step_us:.2f} | {command_us:.2f} | "
+          f"{peer_us:.1f} |")
+    print(f"| filterpy time / this | {peer_us / ours_us:.0f} | {peer_us / ours_step_us:.0f} | "
+          f"{peer_us / command_us:.0f} | 1 |")
+    print(f"| q RMSE [rad] | {q_rmse(ours, truth, n):.6f} | (same) | (its own start fit) | "
           f"{q_rmse(peer, truth, n):.6f} |")
+    print(f"\n`limbtrack track`: `limbtrack track rec.csv -o est.csv --algorithm ukf "
+          f"--gyr-bias-walk 0` from the shell, the difference of a {duration:g} s and a "
+          f"{10 * duration:g} s recording, so that start-up cancels.")
     print(f"\nLargest difference between the two estimates: {np.abs(ours - peer).max():.1e} "
           f"(any state, any sample). Of the peer's {peer_us:.0f} us/sample, its "
           f"{6 * n + 1} `Model.measure` calls (h(x) at each sigma point) take "
           f"{1e6 * hx_seconds:.0f} us; the rest is filterpy's own work.")
+
+
+def command_line_us(model: _core.Model, duration: float, seed: int, repeats: int) -> float:
+    """Microseconds per sample of `limbtrack track REC -o EST --algorithm ukf` without bias
+    states, end to end from the shell (reading the CSV, tracking, writing the CSV), the
+    start-up (interpreter, imports, the start fit) removed by the difference of a recording of
+    `duration` and one ten times as long; best of `repeats` rounds."""
+    seconds = {}
+    with tempfile.TemporaryDirectory() as folder:
+        for length in (duration, 10 * duration):
+            recording, _ = limbtrack.simulate(model, "paper", length, RATE_HZ, seed)
+            rec, est = os.path.join(folder, "rec.csv"), os.path.join(folder, "est.csv")
+            limbtrack.save_recording(rec, recording)
+            argv = [sys.executable, "-m", "limbtrack", "track", rec, "-o", est,
+                    "--algorithm", "ukf", "--gyr-bias-walk", "0"]
+            best = np.inf
+            for _ in range(repeats):
+                start = time.perf_counter()
+                subprocess.run(argv, check=True)
+                best = min(best, time.perf_counter() - start)
+            seconds[len(recording)] = best
+    (short, t_short), (long, t_long) = sorted(seconds.items())
+    return 1e6 * (t_long - t_short) / (long - short)
 
 
 def many_files_table(model: _core.Model, files: int, duration: float, repeats: int) -> None:
@@ -302,7 +335,7 @@ def main() -> None:
     t, z, truth = _core.simulate(model, "paper", args.duration, RATE_HZ, args.seed)
     short_us = short_table(model, t, z, truth, args.repeats)
     peer = int(np.searchsorted(t, t[0] + args.peer_duration - 0.5 / RATE_HZ)) + 1
-    peer_table(model, t[:peer], z[:peer], truth[:peer], args.repeats)
+    peer_table(model, t[:peer], z[:peer], truth[:peer], args.repeats, args.seed)
     if args.files:
         many_files_table(model, args.files, args.duration, args.repeats)
     t_long, z_long, truth_long = _core.simulate(model, "paper", args.long, RATE_HZ, args.seed)

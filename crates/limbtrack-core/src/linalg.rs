@@ -271,3 +271,33 @@ pub fn tr_mul(c: &mut DMatrix<f64>, a: &DMatrix<f64>, b: &DMatrix<f64>) {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// The blocked rank update equals the product formed by nalgebra, on sizes that leave
+    /// rows beyond the last whole block, and keeps the result exactly symmetric.
+    #[test]
+    fn add_outer_equals_the_dense_product() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        for (n, m) in [(1, 1), (3, 2), (4, 4), (7, 3), (21, 9), (30, 18)] {
+            let mut random = |r: usize, c: usize| DMatrix::from_fn(r, c, |_, _| rng.random_range(-1.0..1.0));
+            let (a, g, d) = (random(n, n), random(n, m), random(m, m));
+            let c0 = &a + a.transpose();
+            let d = &d + d.transpose();
+            let y = &g * &d;
+            let mut row = vec![0.0; m];
+            let mut c = c0.clone();
+            add_outer(&mut c, &y, &g, &mut row, 0.5);
+            let expected = &c0 + (&y * g.transpose()) * 0.5;
+            assert!((&c - &expected).amax() < 1e-12, "n = {n}, m = {m}");
+            assert_eq!(c, c.transpose(), "n = {n}, m = {m}");
+            let mut c = c0.clone();
+            sub_outer(&mut c, &g, &mut row);
+            assert!((&c - (&c0 - &g * g.transpose())).amax() < 1e-12, "n = {n}, m = {m}");
+        }
+    }
+}
