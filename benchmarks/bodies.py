@@ -5,7 +5,7 @@ base as `limbtrack simulate` does by default (0.2 m peak, below 0.8 Hz), for sev
 tracks it with each estimator at its defaults (gyroscope-bias states on, the start posture
 fitted to the first 0.1 s), and prints a Markdown table: microseconds per sample of
 `Tracker.run` (best of the repeats), and the mean q RMSE over all joints after the first 5 s,
-with their ratios to the UKF's.
+with their ratios to the UKF's; then each run's three worst joints with their reported std.
 
     python benchmarks/bodies.py [--model full-body] [--duration 30] [--seeds 1,2,3]
 """
@@ -39,6 +39,7 @@ def main() -> None:
           f"{args.duration:g} s at 100 Hz, seeds {args.seeds}, best of {args.repeats}\n")
     us = {name: [] for name in ESTIMATORS}
     rmse = {name: [] for name in ESTIMATORS}
+    worst: dict[str, list[str]] = {name: [] for name in ESTIMATORS}
     for seed in (int(s) for s in args.seeds.split(",")):
         t, z, truth = _core.simulate(model, "random", args.duration, 100.0, seed,
                                      {"base_motion": [0.2, 0.8]})
@@ -48,11 +49,16 @@ def main() -> None:
             for _ in range(args.repeats):
                 tracker = _core.Tracker(model, name, None)
                 start = time.perf_counter()
-                mean, _ = tracker.run(t, z)
+                mean, std = tracker.run(t, z)
                 best = min(best, time.perf_counter() - start)
             us[name].append(1e6 * best / len(t))
             error = np.angle(np.exp(1j * (mean[late, :n] - truth[late, :n])))
             rmse[name].append(float(np.degrees(np.sqrt(np.mean(error**2)))))
+            per_joint = np.degrees(np.sqrt(np.mean(error**2, axis=0)))
+            spread = np.degrees(np.mean(std[late, :n], axis=0))
+            worst[name].append(", ".join(
+                f"{model.joint_names[j]} {per_joint[j]:.2f} (std {spread[j]:.2f})"
+                for j in np.argsort(-per_joint)[:3]))
     print("| estimator | us/sample | / ukf | mean q RMSE after "
           f"{args.after:g} s [deg], per seed | mean | / ukf |")
     print("|---|---|---|---|---|---|")
@@ -62,6 +68,11 @@ def main() -> None:
         print(f"| {name} | {cost:.0f} | {cost / base_us:.2f} | "
               f"{', '.join(f'{v:.2f}' for v in rmse[name])} | {error:.2f} | "
               f"{error / base_rmse:.2f} |")
+    print("\nThe three joints with the largest q RMSE after "
+          f"{args.after:g} s [deg], with their mean reported std, per seed:\n")
+    for name in ESTIMATORS:
+        for seed, joints in zip(args.seeds.split(","), worst[name], strict=True):
+            print(f"- {name}, seed {seed}: {joints}")
     print(f"\nAt the end: {load()}")
 
 

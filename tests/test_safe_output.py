@@ -93,7 +93,8 @@ def test_what_is_not_a_regular_file_is_written_in_place(tmp_path):
 
 
 def _stopped_while_writing(recording, tmp_path, signum, output):
-    """Runs `track` in a child whose writing of each block of 4 rows is slowed down, and
+    """Runs `track` in a child whose writing of each block of 4 rows is slowed down (2 s for
+    the recording, so that a loaded machine still signals it mid-way), and
     sends it ``signum`` once the output has begun."""
     script = (
         "import sys, time\n"
@@ -101,7 +102,7 @@ def _stopped_while_writing(recording, tmp_path, signum, output):
         "import limbtrack.formats.csv\n"
         "real = pyarrow.csv.write_csv\n"
         "def slow(*args, **kwargs):\n"
-        "    real(*args, **kwargs); time.sleep(0.004)\n"
+        "    real(*args, **kwargs); time.sleep(0.02)\n"
         "pyarrow.csv.write_csv = slow\n"
         "limbtrack.formats.csv.BLOCK_ROWS = 4\n"
         "from limbtrack.cli import main\n"

@@ -72,16 +72,6 @@ impl Moment {
         )
     }
 
-    /// Marginal over `keep`: in moment form, simply the sub-vector and sub-matrix.
-    pub fn marginal_into(&self, keep: &[usize], out: &mut Moment) {
-        for (a, &i) in keep.iter().enumerate() {
-            out.mean[a] = self.mean[i];
-            for (b, &j) in keep.iter().enumerate() {
-                out.cov[(a, b)] = self.cov[(i, j)];
-            }
-        }
-    }
-
     pub fn std(&self) -> DVector<f64> {
         self.cov.diagonal().map(|v| v.max(0.0).sqrt())
     }
