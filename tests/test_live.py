@@ -16,6 +16,8 @@ import uuid
 import numpy as np
 import pytest
 
+from processes import interruptible
+
 pylsl = pytest.importorskip("pylsl", reason="live streams need pylsl (the 'lsl' extra)")
 
 from limbtrack import load_estimate, load_model, load_truth, save_recording, save_truth  # noqa: E402
@@ -34,7 +36,7 @@ def unique(what):
 
 def start(*args):
     return subprocess.Popen([*LIMBTRACK, *map(str, args)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=interruptible)
 
 
 def finish(process, timeout=EXIT):

@@ -11,6 +11,7 @@ import pytest
 
 from limbtrack.cli import main
 from limbtrack.io import open_output, same_file
+from processes import interruptible
 
 LIMBTRACK = [sys.executable, "-m", "limbtrack"]
 
@@ -112,6 +113,7 @@ def _stopped_while_writing(recording, tmp_path, signum, output):
     child = subprocess.Popen(
         [sys.executable, "-c", script, "track", str(recording), *output],
         stdout=stdout, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+        preexec_fn=interruptible,
     )
     deadline = time.monotonic() + 60
     written = tmp_path / "stdout.csv"
