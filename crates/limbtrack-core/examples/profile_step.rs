@@ -13,7 +13,6 @@
 //!     cargo run --release --example profile_step -- ukf 20 lag:0.1
 
 use limbtrack_core::estimators::Algorithm;
-use limbtrack_core::kinematics::Channel;
 use limbtrack_core::simulate::{simulate, BaseMotion, Scenario, SimulationParams};
 use limbtrack_core::smoothing::{Ready, Smoothing};
 use limbtrack_core::tracker::{Init, Tracker, DEFAULT_GYR_BIAS_WALK};
@@ -47,8 +46,7 @@ fn main() -> Result<(), limbtrack_core::Error> {
     };
     let mut params = FilterParams::from_model(&model);
     if std::env::var("LIMBTRACK_BIAS").is_ok_and(|v| v == "1") {
-        let gyroscopes = model.chain.sensors.iter().filter(|s| s.channels.contains(&Channel::Gyr)).count();
-        params.walk_psd = vec![DEFAULT_GYR_BIAS_WALK * DEFAULT_GYR_BIAS_WALK; gyroscopes];
+        params.set_gyr_bias_walk(&model, DEFAULT_GYR_BIAS_WALK);
     }
     let mut tracker = Tracker::new(model.clone(), algorithm, params, Init::FromSamples { window: 0.1 }, None)?;
     let start = std::time::Instant::now();

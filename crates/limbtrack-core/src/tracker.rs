@@ -9,7 +9,7 @@ use crate::estimators::smoother::StepMoments;
 use crate::estimators::{process, Algorithm, Filter, FilterParams};
 use crate::gaussian::Moment;
 use crate::imu::ImuGraph;
-use crate::kinematics::Chain;
+use crate::kinematics::{Chain, Channel};
 use crate::measurement::{MeasurementModel, CHANNEL_DIM};
 use crate::model::Model;
 use crate::smoothing::{Context, Ready, Smoother, Smoothing};
@@ -78,6 +78,13 @@ impl FilterParams {
             walk_psd: Vec::new(),
             base: model.base,
         }
+    }
+
+    /// Gyroscope-bias states: a random walk of `walk` rad/s/sqrt(s) for each of the model's
+    /// sensors with a gyroscope; 0 leaves them out (the seed's model).
+    pub fn set_gyr_bias_walk(&mut self, model: &Model, walk: f64) {
+        let gyroscopes = model.chain.sensors.iter().filter(|s| s.channels.contains(&Channel::Gyr)).count();
+        self.walk_psd = if walk > 0.0 { vec![walk * walk; gyroscopes] } else { Vec::new() };
     }
 }
 

@@ -388,10 +388,7 @@ fn tracker_params(model: &Model, params: Option<&Bound<'_, PyDict>>) -> PyResult
             "parameter 'gyr_bias_walk': expected a random walk >= 0 rad/s/sqrt(s) (0: no bias states), got {walk}"
         )));
     }
-    if walk > 0.0 {
-        let gyroscopes = model.chain.sensors.iter().filter(|s| s.channels.contains(&Channel::Gyr)).count();
-        filter.walk_psd = vec![walk * walk; gyroscopes];
-    }
+    filter.set_gyr_bias_walk(model, walk);
     // The model file says whether its base is free; a setting may free a fixed one or fix a
     // free one, and size the motion.
     let free = get::<bool>(params, "free_base")?.unwrap_or(model.base.is_some());

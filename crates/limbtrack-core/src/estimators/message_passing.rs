@@ -170,7 +170,8 @@ struct SensorWorkspace {
     at: Vec<usize>,
     /// The same, as runs.
     runs: Vec<Run>,
-    /// The states the sensor does not depend on, as runs and one by one.
+    /// The states the sensor does not depend on, as runs and one by one (the regression
+    /// below walks them per column of P and of C, where a list is cheaper than the runs).
     outside: Vec<Range<usize>>,
     outside_states: Vec<usize>,
     /// Storage of P_OA P_AA^-1 (k x a, factor order) for a sensor with no more states outside
@@ -210,11 +211,12 @@ impl<S: Default> MessageWorkspace<S> {
             .map(|s| {
                 let at = block_indices(model.depends_on(s));
                 let (a, m) = (at.len(), model.sensor_dim(s));
+                let outside = complement(&at, n);
                 Ok(SensorWorkspace {
                     covers_all: a == n,
                     runs: runs(&at),
-                    outside: complement(&at, n),
-                    outside_states: complement(&at, n).into_iter().flatten().collect(),
+                    outside_states: outside.iter().cloned().flatten().collect(),
+                    outside,
                     outside_gain: (a < n && n - a <= m).then(|| DMatrix::zeros(n - a, a)),
                     outside_scratch: (vec![0.0; a], vec![0.0; n - a]),
                     at,
