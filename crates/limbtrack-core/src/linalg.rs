@@ -7,14 +7,45 @@
 //! columns, four rows at a time with the sums in registers ([`gemv`]), and dot products of
 //! contiguous segments. To have both the rows and the columns of the lower Cholesky factor L
 //! contiguous, a factor is stored with L in its lower triangle and L^T mirrored above.
+//!
+//! The kernels are compiled twice, for any x86-64 and for AVX2, and the processor picks at run
+//! time (`multiversion`): AVX2 handles four doubles per instruction where the baseline's SSE2
+//! handles two, while one build still runs everywhere. Fused multiply-add is left out on purpose:
+//! every lane then rounds as the baseline does, so an estimate has the same bits on any machine.
 
 use crate::error::{Error, Result};
+use multiversion::multiversion;
 use nalgebra::{DMatrix, DVector};
 
 /// Relative diagonal jitter tried, in order, when a factorization fails. Round-off can push a
 /// matrix that is positive definite in exact arithmetic just below zero; a jitter this small
 /// changes no estimate measurably, and anything needing more is a real divergence.
 const JITTER: [f64; 3] = [1e-12, 1e-10, 1e-8];
+
+/// Rows from which a kernel runs in its AVX2 version: below them, the call through the
+/// dispatcher and the inlining it prevents cost about what the wider lanes gain (on arm5, whose
+/// matrices have 3 to 21 rows, dispatching every kernel was no faster).
+const WIDE: usize = 32;
+
+/// Defines a kernel `$name` from its portable body, `$portable`, inlined where it is called,
+/// and also compiled for AVX2, chosen at run time where the arguments are large enough
+/// (`when`).
+macro_rules! wide_for_large {
+    ($(#[$doc:meta])* $vis:vis fn $name:ident / $portable:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)?, when = $wide:expr, $body:block) => {
+        #[inline(always)]
+        fn $portable($($arg: $ty),*) $(-> $ret)? $body
+
+        $(#[$doc])*
+        #[inline]
+        $vis fn $name($($arg: $ty),*) $(-> $ret)? {
+            #[multiversion(targets("x86_64+avx2"))]
+            fn wide($($arg: $ty),*) $(-> $ret)? {
+                $portable($($arg),*)
+            }
+            if $wide { wide($($arg),*) } else { $portable($($arg),*) }
+        }
+    };
+}
 
 /// Makes `m` exactly symmetric, since round-off in products such as `A P A^T` breaks symmetry.
 pub fn symmetrize(m: &mut DMatrix<f64>) {
@@ -30,7 +61,7 @@ pub fn symmetrize(m: &mut DMatrix<f64>) {
 
 /// Dot product with four independent sums, which lets the compiler use SIMD lanes (a single
 /// running sum forces strict sequential order).
-#[inline]
+#[inline(always)]
 fn dot(x: &[f64], y: &[f64]) -> f64 {
     let mut acc = [0.0; 4];
     let (xc, yc) = (x.chunks_exact(4), y.chunks_exact(4));
@@ -64,57 +95,61 @@ fn gemv_block<const B: usize>(y: &mut [f64], a: &[f64], first: usize, stride: us
     y[r..r + B].iter_mut().zip(acc).for_each(|(v, s)| *v += alpha * s);
 }
 
-/// y <- y + alpha * sum_i x[i] a_i, where column a_i = a[first + i * stride..][..y.len()]
-/// and `stride >= y.len()`. Eight rows at a time, then four, two and one, so each column's
-/// entries are loaded once per block and the sums stay in registers.
-#[inline]
-pub fn gemv(y: &mut [f64], a: &[f64], first: usize, stride: usize, x: &[f64], alpha: f64) {
-    let len = y.len();
-    debug_assert!(stride >= len);
-    if x.is_empty() {
-        return;
-    }
-    let mut r = 0;
-    while r + 8 <= len {
-        gemv_block::<8>(y, a, first, stride, x, alpha, r);
-        r += 8;
-    }
-    if r + 4 <= len {
-        gemv_block::<4>(y, a, first, stride, x, alpha, r);
-        r += 4;
-    }
-    if r + 2 <= len {
-        gemv_block::<2>(y, a, first, stride, x, alpha, r);
-        r += 2;
-    }
-    if r < len {
-        gemv_block::<1>(y, a, first, stride, x, alpha, r);
+wide_for_large! {
+    /// y <- y + alpha * sum_i x[i] a_i, where column a_i = a[first + i * stride..][..y.len()]
+    /// and `stride >= y.len()`. Eight rows at a time, then four, two and one, so each column's
+    /// entries are loaded once per block and the sums stay in registers. Dispatched only from
+    /// a thousand products up: most calls are a few rows long.
+    pub fn gemv / gemv_portable(y: &mut [f64], a: &[f64], first: usize, stride: usize, x: &[f64], alpha: f64), when = y.len() * x.len() >= WIDE * WIDE, {
+        let len = y.len();
+        debug_assert!(stride >= len);
+        if x.is_empty() {
+            return;
+        }
+        let mut r = 0;
+        while r + 8 <= len {
+            gemv_block::<8>(y, a, first, stride, x, alpha, r);
+            r += 8;
+        }
+        if r + 4 <= len {
+            gemv_block::<4>(y, a, first, stride, x, alpha, r);
+            r += 4;
+        }
+        if r + 2 <= len {
+            gemv_block::<2>(y, a, first, stride, x, alpha, r);
+            r += 2;
+        }
+        if r < len {
+            gemv_block::<1>(y, a, first, stride, x, alpha, r);
+        }
     }
 }
 
-/// Overwrites `l` (holding a symmetric matrix) with its lower Cholesky factor, mirrored into
-/// the upper triangle. Left-looking: column j below the diagonal loses L[j.., ..j] L[j, ..j]^T,
-/// a product whose vector, row j of L, is the mirrored upper part of column j.
-fn cholesky_in_place(l: &mut DMatrix<f64>) -> bool {
-    let n = l.nrows();
-    let data = l.as_mut_slice();
-    for j in 0..n {
-        let (done, rest) = data.split_at_mut(j * n);
-        let (row_j, below) = rest[..n].split_at_mut(j);
-        gemv(below, done, j, n, row_j, -1.0);
-        let d = below[0];
-        if !(d > 0.0) || !d.is_finite() {
-            return false;
+wide_for_large! {
+    /// Overwrites `l` (holding a symmetric matrix) with its lower Cholesky factor, mirrored into
+    /// the upper triangle. Left-looking: column j below the diagonal loses L[j.., ..j] L[j, ..j]^T,
+    /// a product whose vector, row j of L, is the mirrored upper part of column j.
+    fn cholesky_in_place / cholesky_in_place_portable(l: &mut DMatrix<f64>) -> bool, when = l.nrows() >= WIDE, {
+        let n = l.nrows();
+        let data = l.as_mut_slice();
+        for j in 0..n {
+            let (done, rest) = data.split_at_mut(j * n);
+            let (row_j, below) = rest[..n].split_at_mut(j);
+            gemv_portable(below, done, j, n, row_j, -1.0);
+            let d = below[0];
+            if !(d > 0.0) || !d.is_finite() {
+                return false;
+            }
+            let d = d.sqrt();
+            below[0] = d;
+            let inv = 1.0 / d;
+            below[1..].iter_mut().for_each(|v| *v *= inv);
+            for i in j + 1..n {
+                data[i * n + j] = data[j * n + i];
+            }
         }
-        let d = d.sqrt();
-        below[0] = d;
-        let inv = 1.0 / d;
-        below[1..].iter_mut().for_each(|v| *v *= inv);
-        for i in j + 1..n {
-            data[i * n + j] = data[j * n + i];
-        }
+        true
     }
-    true
 }
 
 /// Writes the lower Cholesky factor L of the symmetric positive definite `a` into `l`, with
@@ -140,7 +175,7 @@ pub fn factor(a: &DMatrix<f64>, l: &mut DMatrix<f64>, what: &'static str) -> Res
 }
 
 /// x <- L^-1 x: forward substitution, row k of L being the upper part of column k.
-#[inline]
+#[inline(always)]
 fn forward(l: &DMatrix<f64>, x: &mut [f64]) {
     let n = l.nrows();
     for k in 0..n {
@@ -150,7 +185,7 @@ fn forward(l: &DMatrix<f64>, x: &mut [f64]) {
 }
 
 /// x <- L^-T x: back substitution with the columns of L below the diagonal.
-#[inline]
+#[inline(always)]
 fn backward(l: &DMatrix<f64>, x: &mut [f64]) {
     let n = l.nrows();
     for k in (0..n).rev() {
@@ -159,23 +194,29 @@ fn backward(l: &DMatrix<f64>, x: &mut [f64]) {
     }
 }
 
-/// b <- L^-1 b.
-pub fn forward_solve_vector(l: &DMatrix<f64>, b: &mut DVector<f64>) {
-    forward(l, b.as_mut_slice());
+wide_for_large! {
+    /// b <- L^-1 b.
+    pub fn forward_solve_vector / forward_solve_vector_portable(l: &DMatrix<f64>, b: &mut DVector<f64>), when = l.nrows() >= WIDE, {
+        forward(l, b.as_mut_slice());
+    }
 }
 
-/// b <- (L L^T)^-1 b for every column of `b`.
-pub fn solve(l: &DMatrix<f64>, b: &mut DMatrix<f64>) {
-    b.as_mut_slice().chunks_exact_mut(l.nrows()).for_each(|x| {
-        forward(l, x);
-        backward(l, x);
-    });
+wide_for_large! {
+    /// b <- (L L^T)^-1 b for every column of `b`.
+    pub fn solve / solve_portable(l: &DMatrix<f64>, b: &mut DMatrix<f64>), when = l.nrows() >= WIDE, {
+        b.as_mut_slice().chunks_exact_mut(l.nrows()).for_each(|x| {
+            forward(l, x);
+            backward(l, x);
+        });
+    }
 }
 
-/// b <- (L L^T)^-1 b.
-pub fn solve_vector(l: &DMatrix<f64>, b: &mut DVector<f64>) {
-    forward(l, b.as_mut_slice());
-    backward(l, b.as_mut_slice());
+wide_for_large! {
+    /// b <- (L L^T)^-1 b.
+    pub fn solve_vector / solve_vector_portable(l: &DMatrix<f64>, b: &mut DVector<f64>), when = l.nrows() >= WIDE, {
+        forward(l, b.as_mut_slice());
+        backward(l, b.as_mut_slice());
+    }
 }
 
 /// out <- (L L^T)^-1, exactly symmetric.
@@ -185,33 +226,37 @@ pub fn inverse(l: &DMatrix<f64>, out: &mut DMatrix<f64>) {
     symmetrize(out);
 }
 
-/// c <- c L^-T for `c` (n x m) and a factor of m x m: column k of the result is
-/// (c_k - sum_{i<k} L[k,i] result_i) / L[k,k]. With c = P_xz this is the whitened
-/// cross-covariance W, and W W^T = P_xz S^-1 P_xz^T.
-pub fn whiten_columns(l: &DMatrix<f64>, c: &mut DMatrix<f64>) {
-    let (n, m) = (c.nrows(), l.nrows());
-    for k in 0..m {
-        let row_k = &l.as_slice()[k * m..k * m + k];
-        let (done, rest) = c.as_mut_slice().split_at_mut(k * n);
-        let column = &mut rest[..n];
-        gemv(column, done, 0, n, row_k, -1.0);
-        let inv = 1.0 / l[(k, k)];
-        column.iter_mut().for_each(|v| *v *= inv);
+wide_for_large! {
+    /// c <- c L^-T for `c` (n x m) and a factor of m x m: column k of the result is
+    /// (c_k - sum_{i<k} L[k,i] result_i) / L[k,k]. With c = P_xz this is the whitened
+    /// cross-covariance W, and W W^T = P_xz S^-1 P_xz^T.
+    pub fn whiten_columns / whiten_columns_portable(l: &DMatrix<f64>, c: &mut DMatrix<f64>), when = c.nrows() >= WIDE, {
+        let (n, m) = (c.nrows(), l.nrows());
+        for k in 0..m {
+            let row_k = &l.as_slice()[k * m..k * m + k];
+            let (done, rest) = c.as_mut_slice().split_at_mut(k * n);
+            let column = &mut rest[..n];
+            gemv_portable(column, done, 0, n, row_k, -1.0);
+            let inv = 1.0 / l[(k, k)];
+            column.iter_mut().for_each(|v| *v *= inv);
+        }
     }
 }
 
-/// c <- c L^-1 for `c` (n x m) and a factor of m x m: column k of the result is
-/// (c_k - sum_{i>k} L[i,k] result_i) / L[k,k], from the last column back. After
-/// [`whiten_columns`] it completes c (L L^T)^-1.
-pub fn unwhiten_columns(l: &DMatrix<f64>, c: &mut DMatrix<f64>) {
-    let (n, m) = (c.nrows(), l.nrows());
-    for k in (0..m).rev() {
-        let below_k = &l.as_slice()[k * m + k + 1..(k + 1) * m];
-        let (head, done) = c.as_mut_slice().split_at_mut((k + 1) * n);
-        let column = &mut head[k * n..];
-        gemv(column, done, 0, n, below_k, -1.0);
-        let inv = 1.0 / l[(k, k)];
-        column.iter_mut().for_each(|v| *v *= inv);
+wide_for_large! {
+    /// c <- c L^-1 for `c` (n x m) and a factor of m x m: column k of the result is
+    /// (c_k - sum_{i>k} L[i,k] result_i) / L[k,k], from the last column back. After
+    /// [`whiten_columns`] it completes c (L L^T)^-1.
+    pub fn unwhiten_columns / unwhiten_columns_portable(l: &DMatrix<f64>, c: &mut DMatrix<f64>), when = c.nrows() >= WIDE, {
+        let (n, m) = (c.nrows(), l.nrows());
+        for k in (0..m).rev() {
+            let below_k = &l.as_slice()[k * m + k + 1..(k + 1) * m];
+            let (head, done) = c.as_mut_slice().split_at_mut((k + 1) * n);
+            let column = &mut head[k * n..];
+            gemv_portable(column, done, 0, n, below_k, -1.0);
+            let inv = 1.0 / l[(k, k)];
+            column.iter_mut().for_each(|v| *v *= inv);
+        }
     }
 }
 
@@ -221,18 +266,20 @@ pub fn sub_outer(c: &mut DMatrix<f64>, w: &DMatrix<f64>, row: &mut [f64]) {
     add_outer(c, w, w, row, -1.0);
 }
 
-/// c <- c + alpha y w^T for y, w (n x m) whose product is known to be symmetric (y = w, or
-/// y = G D and w = G with D symmetric): the lower triangle, then mirrored, so the result is
-/// exactly symmetric; `row` is storage for m values.
-pub fn add_outer(c: &mut DMatrix<f64>, y: &DMatrix<f64>, w: &DMatrix<f64>, row: &mut [f64], alpha: f64) {
-    let n = c.nrows();
-    for j in 0..n {
-        for (k, v) in row.iter_mut().enumerate() {
-            *v = w[(j, k)];
+wide_for_large! {
+    /// c <- c + alpha y w^T for y, w (n x m) whose product is known to be symmetric (y = w, or
+    /// y = G D and w = G with D symmetric): the lower triangle, then mirrored, so the result is
+    /// exactly symmetric; `row` is storage for m values.
+    pub fn add_outer / add_outer_portable(c: &mut DMatrix<f64>, y: &DMatrix<f64>, w: &DMatrix<f64>, row: &mut [f64], alpha: f64), when = c.nrows() >= WIDE, {
+        let n = c.nrows();
+        for j in 0..n {
+            for (k, v) in row.iter_mut().enumerate() {
+                *v = w[(j, k)];
+            }
+            gemv_portable(&mut c.as_mut_slice()[j * n + j..(j + 1) * n], y.as_slice(), j, n, row, alpha);
         }
-        gemv(&mut c.as_mut_slice()[j * n + j..(j + 1) * n], y.as_slice(), j, n, row, alpha);
+        mirror_lower(c);
     }
-    mirror_lower(c);
 }
 
 /// Copies the lower triangle of the square `m` onto the upper.
@@ -244,30 +291,34 @@ pub fn mirror_lower(m: &mut DMatrix<f64>) {
     }
 }
 
-/// c <- beta c + alpha a b, by column updates. nalgebra's `gemm` hands larger products to a
-/// packing kernel that allocates; the matrices here are small enough that plain loops win.
-pub fn mul_add(c: &mut DMatrix<f64>, alpha: f64, a: &DMatrix<f64>, b: &DMatrix<f64>, beta: f64) {
-    let rows = a.nrows();
-    for j in 0..b.ncols() {
-        let column = &mut c.as_mut_slice()[j * rows..(j + 1) * rows];
-        if beta != 1.0 {
-            column.iter_mut().for_each(|v| *v *= beta);
-        }
-        for k in 0..a.ncols() {
-            let scale = alpha * b[(k, j)];
-            let a_k = &a.as_slice()[k * rows..(k + 1) * rows];
-            column.iter_mut().zip(a_k).for_each(|(v, x)| *v += scale * x);
+wide_for_large! {
+    /// c <- beta c + alpha a b, by column updates. nalgebra's `gemm` hands larger products to a
+    /// packing kernel that allocates; the matrices here are small enough that plain loops win.
+    pub fn mul_add / mul_add_portable(c: &mut DMatrix<f64>, alpha: f64, a: &DMatrix<f64>, b: &DMatrix<f64>, beta: f64), when = a.nrows() >= WIDE, {
+        let rows = a.nrows();
+        for j in 0..b.ncols() {
+            let column = &mut c.as_mut_slice()[j * rows..(j + 1) * rows];
+            if beta != 1.0 {
+                column.iter_mut().for_each(|v| *v *= beta);
+            }
+            for k in 0..a.ncols() {
+                let scale = alpha * b[(k, j)];
+                let a_k = &a.as_slice()[k * rows..(k + 1) * rows];
+                column.iter_mut().zip(a_k).for_each(|(v, x)| *v += scale * x);
+            }
         }
     }
 }
 
-/// c <- a^T b, as dot products of contiguous columns.
-pub fn tr_mul(c: &mut DMatrix<f64>, a: &DMatrix<f64>, b: &DMatrix<f64>) {
-    let k = a.nrows();
-    for j in 0..b.ncols() {
-        let b_j = &b.as_slice()[j * k..(j + 1) * k];
-        for i in 0..a.ncols() {
-            c[(i, j)] = dot(&a.as_slice()[i * k..(i + 1) * k], b_j);
+wide_for_large! {
+    /// c <- a^T b, as dot products of contiguous columns.
+    pub fn tr_mul / tr_mul_portable(c: &mut DMatrix<f64>, a: &DMatrix<f64>, b: &DMatrix<f64>), when = a.nrows() >= WIDE, {
+        let k = a.nrows();
+        for j in 0..b.ncols() {
+            let b_j = &b.as_slice()[j * k..(j + 1) * k];
+            for i in 0..a.ncols() {
+                c[(i, j)] = dot(&a.as_slice()[i * k..(i + 1) * k], b_j);
+            }
         }
     }
 }
@@ -298,6 +349,58 @@ mod tests {
             let mut c = c0.clone();
             sub_outer(&mut c, &g, &mut row);
             assert!((&c - (&c0 - &g * g.transpose())).amax() < 1e-12, "n = {n}, m = {m}");
+        }
+    }
+
+    /// The kernels as dispatched (AVX2 where the processor has it) give the same bits as their
+    /// portable bodies, compiled for any x86-64: the wider lanes do the same operations in the
+    /// same order.
+    #[test]
+    fn dispatched_kernels_round_as_the_portable_ones() {
+        let mut rng = ChaCha8Rng::seed_from_u64(12);
+        for n in [5, 40, 153] {
+            let mut random = |r: usize, c: usize| DMatrix::from_fn(r, c, |_, _| rng.random_range(-1.0..1.0));
+            let m = n.min(9);
+            let (g, b, w) = (random(n, n + 2), random(n, 3), random(n, m));
+            let mut l = DMatrix::zeros(n, n);
+            factor(&(&g * g.transpose()), &mut l, "test").unwrap();
+            let (mut x, mut y) = (l.clone(), l.clone());
+            assert_eq!(cholesky_in_place(&mut x), cholesky_in_place_portable(&mut y));
+            assert_eq!(x, y, "cholesky, n = {n}");
+            let (mut x, mut y) = (b.clone(), b.clone());
+            solve(&l, &mut x);
+            solve_portable(&l, &mut y);
+            assert_eq!(x, y, "solve, n = {n}");
+            let small = l.view((0, 0), (m, m)).into_owned();
+            let (mut x, mut y) = (w.clone(), w.clone());
+            whiten_columns(&small, &mut x);
+            whiten_columns_portable(&small, &mut y);
+            assert_eq!(x, y, "whiten_columns, n = {n}");
+            unwhiten_columns(&small, &mut x);
+            unwhiten_columns_portable(&small, &mut y);
+            assert_eq!(x, y, "unwhiten_columns, n = {n}");
+            let v = b.column(0).into_owned();
+            let (mut x, mut y) = (v.clone(), v.clone());
+            solve_vector(&l, &mut x);
+            solve_vector_portable(&l, &mut y);
+            assert_eq!(x, y, "solve_vector, n = {n}");
+            let (mut x, mut y) = (v.clone(), v);
+            forward_solve_vector(&l, &mut x);
+            forward_solve_vector_portable(&l, &mut y);
+            assert_eq!(x, y, "forward_solve_vector, n = {n}");
+            let mut row = vec![0.0; m];
+            let (mut x, mut y) = (l.clone(), l.clone());
+            add_outer(&mut x, &w, &w, &mut row, -0.5);
+            add_outer_portable(&mut y, &w, &w, &mut row, -0.5);
+            assert_eq!(x, y, "add_outer, n = {n}");
+            let (mut x, mut y) = (b.clone(), b.clone());
+            mul_add(&mut x, 0.3, &l, &b, 0.9);
+            mul_add_portable(&mut y, 0.3, &l, &b, 0.9);
+            assert_eq!(x, y, "mul_add, n = {n}");
+            let (mut x, mut y) = (DMatrix::zeros(3, m), DMatrix::zeros(3, m));
+            tr_mul(&mut x, &b, &w);
+            tr_mul_portable(&mut y, &b, &w);
+            assert_eq!(x, y, "tr_mul, n = {n}");
         }
     }
 }
