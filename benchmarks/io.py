@@ -55,14 +55,17 @@ def best_of_each(repeats: int, actions: dict[str, Callable[[], object]]) -> dict
     return {name: min(values) for name, values in seconds.items()}
 
 
-def command_peak_mb(argv: list[str]) -> float:
-    """Run ``argv`` to its end under ``/usr/bin/time``; its peak resident memory, MB (MiB).
-    Not from this process's ``os.wait4``: Linux carries the peak of the process that forks
-    across ``exec``, and this one holds the recordings and estimates."""
+def command_usage(argv: list[str]) -> tuple[float, float]:
+    """Run ``argv`` to its end under ``/usr/bin/time``; its peak resident memory, MB (MiB),
+    and the processor time it took, user and system, s (beside its wall time: the command
+    tracks on one thread while others read, check and write). Not from this process's
+    ``os.wait4``: Linux carries the peak of the process that forks across ``exec``, and this
+    one holds the recordings and estimates."""
     with tempfile.NamedTemporaryFile("r") as out:
-        subprocess.run(["/usr/bin/time", "-f", "%M", "-o", out.name, *argv], check=True)
+        subprocess.run(["/usr/bin/time", "-f", "%M %U %S", "-o", out.name, *argv], check=True)
         # %M: kilobytes (KiB); the last line, after any notes of time's own.
-        return int(out.read().split()[-1]) / 1024
+        peak, user, system = out.read().splitlines()[-1].split()
+        return int(peak) / 1024, float(user) + float(system)
 
 
 def run_tracker(model: limbtrack.Model, algorithm: str, recording: limbtrack.Recording) -> None:
@@ -84,11 +87,11 @@ def measure(durations: list[float], repeats: int) -> dict[str, dict[str, float]]
                 for algorithm in ALGORITHMS:
                     argv = [sys.executable, "-m", "limbtrack", "track", rec, "-o", est,
                             "--algorithm", algorithm]
-                    peaks = [command_peak_mb(argv)]
+                    usage = [command_usage(argv)]
                     estimate = limbtrack.load_estimate(est, model)
                     seconds = best_of_each(repeats, {
-                        "end_to_end": lambda argv=argv, peaks=peaks: peaks.append(
-                            command_peak_mb(argv)),
+                        "end_to_end": lambda argv=argv, usage=usage: usage.append(
+                            command_usage(argv)),
                         "run": partial(run_tracker, model, algorithm, recording),
                         "load": partial(limbtrack.load_recording, rec, model),
                         "save": partial(limbtrack.save_estimate, est, estimate),
@@ -96,7 +99,8 @@ def measure(durations: list[float], repeats: int) -> dict[str, dict[str, float]]
                     row = results.setdefault(f"{algorithm} {fmt}", {})
                     row.update({f"{kind} {n}": value for kind, value in seconds.items()})
                     row[f"samples {n}"] = n
-                    row[f"peak_mb {n}"] = max(peaks)
+                    row[f"peak_mb {n}"] = max(peak for peak, _ in usage)
+                    row[f"cpu {n}"] = min(cpu for _, cpu in usage[1:])
     return results
 
 
@@ -120,14 +124,16 @@ def peaks(row: dict[str, float]) -> str:
 def table(results: dict[str, dict[str, float]],
           before: dict[str, dict[str, float]] | None) -> str:
     head = ["estimator", "format", "end to end µs/sample", "Tracker.run µs/sample", "ratio",
-            "load_recording µs/sample", "save_estimate µs/sample", "peak MB short / long"]
+            "end to end, processor time µs/sample", "load_recording µs/sample",
+            "save_estimate µs/sample", "peak MB short / long"]
     if before is not None:
         head += ["before: end to end µs/sample", "before: ratio", "before: peak MB"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for key, row in results.items():
         cost = {k: per_sample_us(row, k) for k in ("end_to_end", "run", "load", "save")}
+        cpu = f"{per_sample_us(row, 'cpu'):.1f}" if any(k.startswith("cpu") for k in row) else ""
         cells = [*key.split(), f"{cost['end_to_end']:.1f}", f"{cost['run']:.1f}",
-                 f"{cost['end_to_end'] / cost['run']:.2f}", f"{cost['load']:.2f}",
+                 f"{cost['end_to_end'] / cost['run']:.2f}", cpu, f"{cost['load']:.2f}",
                  f"{cost['save']:.2f}", peaks(row)]
         if before is not None:
             if key in before:

@@ -11,6 +11,7 @@ import pytest
 
 from limbtrack.cli import main
 from limbtrack.io import open_output, same_file
+from limbtrack.streams import write_behind
 from processes import interruptible
 
 LIMBTRACK = [sys.executable, "-m", "limbtrack"]
@@ -156,3 +157,23 @@ def test_closed_standard_output_is_one_clear_error(recording):
         "limbtrack: error: <stdout>: standard output is closed; write to a file with -o "
         "FILE, or discard the output with -o /dev/null"
     )
+
+
+def test_writes_behind_keep_their_order_and_stop_at_an_error():
+    written = []
+    with write_behind(written.append) as write:
+        for i in range(10):
+            write(i)
+    assert written == list(range(10))
+
+    def failing(i):
+        if i == 3:
+            raise OSError("no space left on device")
+        written.append(i)
+
+    written.clear()
+    with pytest.raises(OSError, match="no space left"):
+        with write_behind(failing) as write:
+            for i in range(10):
+                write(i)
+    assert written == [0, 1, 2]

@@ -273,3 +273,15 @@ def test_the_checks_a_block_at_a_time_find_what_they_find_at_once(recording, siz
         assert found == expected
         assert {f.channel for f in found} == (
             {"upperarm_gyr", "upperarm_acc", "forearm_gyr"} if length > 20 else {"upperarm_acc"})
+
+
+def test_the_error_is_the_one_of_the_passes_one_after_the_other(tmp_path, recording):
+    # The tracking pass runs beside the checks' pass and meets line 302 long before the
+    # checks reach line 2900: the error is still the one the whole recording gives.
+    z = recording.z.copy()
+    z[300, recording.columns.index("forearm_acc_x")] = 1e100
+    absurd = Recording(recording.t, z, recording.columns)
+    source = _broken_csv(tmp_path, absurd, 2900, 3, "x")
+    assert "line 2900" in _errors_alike(tmp_path, source)
+    save_recording(source, absurd)
+    assert "line 302" in _errors_alike(tmp_path, source)

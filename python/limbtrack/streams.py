@@ -14,7 +14,9 @@ import stat
 import sys
 import tempfile
 import threading
-from collections.abc import Iterator
+from collections import deque
+from collections.abc import Callable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import IO, Any, Union
 
 __all__ = [
@@ -28,6 +30,7 @@ __all__ = [
     "stdout_stream",
     "Terminated",
     "signals_raise",
+    "write_behind",
 ]
 
 PathOrFile = Union[str, "os.PathLike[str]", IO[str]]
@@ -189,6 +192,44 @@ def output_path(path: str | os.PathLike[str]) -> Iterator[str]:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+@contextlib.contextmanager
+def write_behind(
+    write: Callable[..., None], depth: int = 2
+) -> Iterator[Callable[..., None]]:
+    """``write`` called on a thread of its own, in order and at most ``depth`` calls behind,
+    so that the caller goes on meanwhile: pyarrow encodes and writes without the interpreter
+    lock. A write's error is raised at a later call or at the end of the block; on an error
+    in the block, the writes still queued are dropped, and the one under way is waited for,
+    so that nothing writes to the file once the block has ended."""
+    pool = ThreadPoolExecutor(1, thread_name_prefix="limbtrack-write")
+    pending: deque[Future[None]] = deque()
+    failed = threading.Event()
+
+    def guarded(*args: Any) -> None:
+        # After a failed write, the ones queued behind it would write past a gap.
+        if failed.is_set():
+            return
+        try:
+            write(*args)
+        except BaseException:
+            failed.set()
+            raise
+
+    def behind(*args: Any) -> None:
+        pending.append(pool.submit(guarded, *args))
+        while len(pending) > depth:
+            pending.popleft().result()
+
+    try:
+        yield behind
+        while pending:
+            pending.popleft().result()
+    finally:
+        for f in pending:
+            f.cancel()
+        pool.shutdown(wait=True)
 
 
 def _opened(file: str, binary: bool) -> IO[Any]:

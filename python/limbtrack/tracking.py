@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import os
+import queue
 import re
 import sys
+import threading
 import warnings
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Literal
 
 import numpy as np
@@ -72,7 +76,7 @@ def track(
     done = 0
     chunks = (_rows(recording, a, b) for a, b in _chunks(recording.t, chunk_size, params))
     with _progress_bar(n, progress) as bar:
-        for _, m, s in _estimates(model, tracker, chunks, params, bar):
+        for _, m, s in _estimates(model, tracker, chunks, params, bar, _warn_reacquired):
             if done == 0 and len(m) == n:
                 # The whole estimate at once (a smoother's finish): taken as it is, not copied
                 # (an hour's is 80 MB), and the arrays above were never written, so never
@@ -100,12 +104,15 @@ def track_file(
     (CSV or Parquet, by the extension), a chunk of samples at a time, so that memory does not
     grow with the recording's length; returns the number of samples and their duration, s.
 
-    The file is read twice: once for the checks of :func:`load_recording` and of
-    :func:`track` (``check``), which keep a few numbers per channel, then for tracking, each
-    chunk's estimate written as it comes. A channel the checks find implausible costs one
-    more pass (for a norm far off, its median: the channel's norms, 8 bytes a sample, are
-    kept for it). The errors, warnings and the estimate are those of
-    :func:`load_recording`, :func:`track` and :func:`save_estimate` (the same bytes in CSV);
+    The file is read twice, the two passes at the same time: one for the checks of
+    :func:`load_recording` and of :func:`track` (``check``), which keep a few numbers per
+    channel; the other, on a thread of its own, for tracking, each chunk's estimate written
+    as it comes by one more thread. The tracking pass assumes the checks will find nothing;
+    its output is kept once they have. A channel the checks find implausible costs the
+    tracking pass again without it (and, for a norm far off, one more pass for its median:
+    the channel's norms, 8 bytes a sample, are kept for it). The errors, warnings and the
+    estimate are those of :func:`load_recording`, :func:`track` and :func:`save_estimate`
+    (the same bytes in CSV);
     ``params.missing`` says how the file is read (an empty cell is a gap only with
     ``"skip"``), and ``notes`` is given the line :func:`missing_note` says, if any. On an error
     nothing is written to ``output``. A smoother over the whole recording (``params.smooth``)
@@ -140,37 +147,123 @@ def track_file(
     def again() -> Iterator[Recording]:
         return recording_blocks(source, model, missing, warn=False)
 
-    checks = ReadingChecks(model)
-    gaps = dict.fromkeys(dict.fromkeys(c.rsplit("_", 1)[0] for c in model.measurement_columns()),
-                         0)
     window = _init_window(params)
-    start = stop = 0.0
-    init = 0
-    name = os.fspath(source)
-    for block in recording_blocks(source, model, missing):
-        if not checks.samples:
-            start = float(block.t[0])
-            name = block.source or name
-        checks.add(block)
-        for channel, count in block.missing_counts().items():
-            gaps[channel] += count
-        init += int(np.searchsorted(block.t, start + window, side="right"))
-        stop = float(block.t[-1])
-    n = checks.samples
-    note = _missing_line(name, {c: k for c, k in gaps.items() if k}, n)
-    if note and notes is not None:
-        notes(note)
-    findings = checks.findings(again)
-    if findings:
-        params = _settle(findings, name, params, strict)
+    # The tracking pass starts with the checks' pass, on a thread of its own, as if the checks
+    # will find nothing (they nearly always do): what it writes is kept only if they do not.
+    with _Ahead(model, algorithm, params, again, window, chunk_size, output, progress) as ahead:
+        checks = ReadingChecks(model)
+        gaps = dict.fromkeys(
+            dict.fromkeys(c.rsplit("_", 1)[0] for c in model.measurement_columns()), 0
+        )
+        start = stop = 0.0
+        init = 0
+        name = os.fspath(source)
+        for block in recording_blocks(source, model, missing):
+            if not checks.samples:
+                start = float(block.t[0])
+                name = block.source or name
+            checks.add(block)
+            for channel, count in block.missing_counts().items():
+                gaps[channel] += count
+            init += int(np.searchsorted(block.t, start + window, side="right"))
+            stop = float(block.t[-1])
+        n = checks.samples
+        note = _missing_line(name, {c: k for c, k in gaps.items() if k}, n)
+        if note and notes is not None:
+            notes(note)
+        findings = checks.findings(again)
+        if not findings:
+            ahead.keep(n)
+            return n, stop - start
+    # What the checks leave out changes the tracking: it is done again, without it.
+    params = _settle(findings, name, params, strict)
     tracker = _tracker(model, algorithm, params)
-    chunks = (leave_out(chunk, findings) if findings else chunk
-              for chunk in _cut(again(), _bounds(n, init + 1, chunk_size)))
+    chunks = (leave_out(chunk, findings)
+              for chunk in _cut(again(), _sizes(_bounds(n, init + 1, chunk_size))))
     with estimate_writer(output, model.state_columns()) as write, \
             _progress_bar(n, progress) as bar:
-        for t, m, s in _estimates(model, tracker, chunks, params, bar):
+        for t, m, s in _estimates(model, tracker, chunks, params, bar, _warn_reacquired):
             write(t, m, s)
     return n, stop - start
+
+
+class _Discarded(Exception):
+    """Ends a tracking pass whose output is not wanted (its temporary file is removed)."""
+
+
+class _Ahead:
+    """The tracking pass of :func:`track_file` on a thread of its own, its estimate written
+    by one more (:func:`limbtrack.streams.write_behind`), while the caller makes the checks'
+    pass: on a machine with a core to spare, the checks, the reading and the writing then
+    cost little beyond the tracking itself. Its output replaces ``output`` only after
+    :meth:`keep`; its re-acquisition warnings are held until then, so that they come after
+    the checks' warnings, as they would one pass after the other; its error is raised by
+    :meth:`keep`, after any error of the checks' pass."""
+
+    def __init__(
+        self, model: Model, algorithm: str | None, params: TrackerParams | None,
+        blocks: Callable[[], Iterator[Recording]], window: float, chunk_size: int,
+        output: str | os.PathLike[str], progress: bool,
+    ) -> None:
+        self._run = lambda: self._track(model, algorithm, params, blocks, window, chunk_size,
+                                        output, progress)
+        self._notes: queue.SimpleQueue[str] = queue.SimpleQueue()
+        self._decided = threading.Event()
+        self._kept = False
+        self._bar: Any = None
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix="limbtrack-track")
+
+    def __enter__(self) -> _Ahead:
+        self._done = self._pool.submit(self._run)
+        return self
+
+    def __exit__(self, error: type[BaseException] | None, *exc: object) -> None:
+        # Not kept (findings, an error, a signal): the pass stops at its next chunk and
+        # removes its file before the caller goes on.
+        if error is not None:
+            self._kept = False
+        self._decided.set()
+        self._pool.shutdown(wait=True)
+
+    def keep(self, n: int) -> None:
+        """Lets the pass's output replace the target once complete; waits for it."""
+        self._kept = True
+        self._decided.set()
+        if self._bar is not None:
+            self._bar.total = n
+            self._bar.refresh()
+        while True:
+            try:
+                _warn_reacquired(self._notes.get(timeout=0.05))
+            except queue.Empty:
+                if self._done.done():
+                    break
+        while not self._notes.empty():
+            _warn_reacquired(self._notes.get())
+        self._done.result()
+
+    def _track(
+        self, model: Model, algorithm: str | None, params: TrackerParams | None,
+        blocks: Callable[[], Iterator[Recording]], window: float, chunk_size: int,
+        output: str | os.PathLike[str], progress: bool,
+    ) -> None:
+        from limbtrack.io import estimate_writer
+        from limbtrack.streams import write_behind
+
+        tracker = _tracker(model, algorithm, params)
+        chunks = _first_chunks(blocks(), window, chunk_size)
+        with estimate_writer(output, model.state_columns()) as write:
+            with write_behind(write) as write_later, _progress_bar(None, progress) as bar:
+                self._bar = bar
+                for t, m, s in _estimates(model, tracker, chunks, params, bar, self._notes.put):
+                    if self._decided.is_set() and not self._kept:
+                        raise _Discarded
+                    write_later(t, m, s)
+            # Decided only now that everything is written: a signal while the last writes
+            # go on still discards them.
+            self._decided.wait()
+            if not self._kept:
+                raise _Discarded
 
 
 def _tracker(model: Model, algorithm: str | None, params: TrackerParams | None) -> Tracker:
@@ -180,11 +273,12 @@ def _tracker(model: Model, algorithm: str | None, params: TrackerParams | None) 
 
 def _estimates(
     model: Model, tracker: Tracker, chunks: Iterable[Recording], params: TrackerParams | None,
-    bar: Any,
+    bar: Any, notice: Callable[[str], None],
 ) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """The estimate's rows as ``tracker`` gives them over the ``chunks`` of a recording, in
-    order: their times, means and standard deviations. A smoothing tracker gives the rows
-    that are final, the rest at its finish."""
+    order: their times, means and standard deviations; ``notice`` is given each
+    re-acquisition's line. A smoothing tracker gives the rows that are final, the rest at its
+    finish."""
     waiting: list[np.ndarray] = []
     first = 0
     for chunk in chunks:
@@ -196,7 +290,7 @@ def _estimates(
         if len(m):
             yield _take(waiting, len(m)), m, s
         for note in reacquisition_notes(tracker, chunk.source):
-            warnings.warn(note, ReacquisitionWarning, stacklevel=3)
+            notice(note)
         bar.update(len(chunk))
         first += len(chunk)
     if params is not None and params.smoothing:
@@ -219,12 +313,12 @@ def _rows(recording: Recording, start: int, stop: int) -> Recording:
                      recording.source, lines)
 
 
-def _cut(blocks: Iterable[Recording], bounds: list[int]) -> Iterator[Recording]:
-    """The samples of successive ``blocks`` cut at ``bounds`` instead (sample indices from
-    0 to the total, as :func:`_bounds` gives them)."""
+def _cut(blocks: Iterable[Recording], sizes: Iterable[int]) -> Iterator[Recording]:
+    """The samples of successive ``blocks`` cut into chunks of ``sizes`` instead, and what is
+    left after the last size that was filled."""
     pending: list[Recording] = []
     rows = 0
-    sizes = iter([b - a for a, b in zip(bounds[:-1], bounds[1:], strict=True)])
+    sizes = iter(sizes)
     size = next(sizes, None)
     for block in blocks:
         pending.append(block)
@@ -235,6 +329,37 @@ def _cut(blocks: Iterable[Recording], bounds: list[int]) -> Iterator[Recording]:
             pending = [_rows(joined, size, len(joined))] if len(joined) > size else []
             rows -= size
             size = next(sizes, None)
+    if rows:
+        yield pending[0] if len(pending) == 1 else _joined(pending)
+
+
+def _sizes(bounds: list[int]) -> list[int]:
+    """The chunk sizes between successive ``bounds``."""
+    return [b - a for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+
+
+def _first_chunks(
+    blocks: Iterable[Recording], window: float, chunk_size: int
+) -> Iterator[Recording]:
+    """The samples of successive ``blocks`` in the chunks :func:`_bounds` gives, without the
+    number of samples: the first chunk's size is known once a sample past the
+    initialization ``window`` has come."""
+    blocks = iter(blocks)
+    head: list[Recording] = []
+    for block in blocks:
+        head.append(block)
+        if len(block) and block.t[-1] > head[0].t[0] + window:
+            break
+    if not head:
+        return
+    t = np.concatenate([b.t for b in head])
+    first = int(np.searchsorted(t, t[0] + window, side="right")) + 1
+    sizes = itertools.chain([max(first, chunk_size)], itertools.repeat(chunk_size))
+    yield from _cut(itertools.chain(head, blocks), sizes)
+
+
+def _warn_reacquired(note: str) -> None:
+    warnings.warn(note, ReacquisitionWarning, stacklevel=4)
 
 
 def _joined(parts: list[Recording]) -> Recording:
@@ -415,7 +540,7 @@ def _bounds(n: int, first: int, chunk_size: int) -> list[int]:
 
 
 def _progress_bar(  # type: ignore[no-untyped-def]
-    total: int, enabled: bool, desc: str = "tracking", unit: str = "sample",
+    total: int | None, enabled: bool, desc: str = "tracking", unit: str = "sample",
     unit_scale: bool = True,
 ):
     from tqdm import tqdm
