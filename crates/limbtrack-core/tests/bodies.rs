@@ -210,6 +210,52 @@ fn the_bodies_are_tracked_by_the_sweep_and_the_ukf() {
     }
 }
 
+/// The start fit of a carried body takes the base's acceleration for a tilt of the whole body
+/// (on this seed the pelvis starts 6.7 degrees off in p3), which no reading of one instant
+/// tells apart. The leaf-to-root sweep must leave that tilt as open as the UKF does, each of
+/// its messages linearized at the step's prior. Linearized at the belief the messages before
+/// it had moved, the sweep's pelvis error over the last second was 306 times its reported
+/// variance (per angle), the UKF's 46, and its q RMSE after the first second 1.88 degrees
+/// against the UKF's 1.40; at the prior they are 30 and 1.16 (measured).
+#[test]
+fn the_sweep_is_no_surer_of_a_carried_pelvis_than_the_ukf() {
+    let model = Arc::new(Model::builtin("full-body").unwrap());
+    let n = model.chain.n_joints();
+    let params = SimulationParams {
+        duration: 3.0,
+        seed: 4,
+        base_motion: Some(BaseMotion { amplitude: 0.2, bandwidth: 0.8 }),
+        ..Default::default()
+    };
+    let sim = simulate(&model, &Scenario::Random { bandwidth: 0.5 }, &params).unwrap();
+    let rows = sim.t.len();
+    let last = (0..rows).filter(|&k| sim.t[k] > sim.t[rows - 1] - 1.0).collect::<Vec<_>>();
+    let run = |algorithm: &str| {
+        let mut filter = FilterParams::from_model(&model);
+        filter.set_gyr_bias_walk(&model, limbtrack_core::tracker::DEFAULT_GYR_BIAS_WALK);
+        let chosen = Algorithm::named(algorithm, &model.chain, None, None).unwrap();
+        let mut tracker = Tracker::new(model.clone(), chosen, filter, Init::FromSamples { window: 0.1 }, None).unwrap();
+        let (mut mean, mut std) = (vec![0.0; rows * 3 * n], vec![0.0; rows * 3 * n]);
+        let out = Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: None, bias: None };
+        tracker.run(&sim.t, &sim.z, Some(out)).unwrap();
+        // The pelvis's three angles, in standard deviations of their error.
+        let pelvis: f64 = last
+            .iter()
+            .flat_map(|&k| (0..3).map(move |j| (k, j)))
+            .map(|(k, j)| ((mean[k * 3 * n + j] - sim.truth[k * 3 * n + j]) / std[k * 3 * n + j]).powi(2))
+            .sum::<f64>()
+            / (3 * last.len()) as f64;
+        (pelvis, q_rmse_deg(&sim, &mean, n, 1.0))
+    };
+    let ((sweep_nees, sweep_rmse), (ukf_nees, ukf_rmse)) = (run("s2s1"), run("ukf"));
+    eprintln!("pelvis NEES per angle: s2s1 {sweep_nees:.1}, ukf {ukf_nees:.1}; q RMSE s2s1 {sweep_rmse:.3}, ukf {ukf_rmse:.3} deg");
+    assert!(
+        sweep_nees < 1.5 * ukf_nees,
+        "the sweep is surer of the pelvis than the UKF: {sweep_nees:.1} against {ukf_nees:.1}"
+    );
+    assert!(sweep_rmse < 1.2 * ukf_rmse, "q RMSE: s2s1 {sweep_rmse:.3}, ukf {ukf_rmse:.3} deg");
+}
+
 /// A body's root (the pelvis) leans and turns half as far as its limbs swing, and a chain
 /// on a base that stays put has no root to spare: arm5's shoulder moves as far as its elbow.
 #[test]

@@ -192,14 +192,27 @@ struct SensorWorkspace {
     conditioner: Conditioner,
 }
 
+impl SensorWorkspace {
+    /// Multiplies the sensor's stored message into `belief`.
+    fn multiply_message_into(&mut self, belief: &mut Moment) -> Result<()> {
+        let storage = (&mut self.cross, &mut self.innovation_cov, &mut self.innovation);
+        self.message.multiply_into(belief, &self.runs, &mut self.conditioner, storage.0, storage.1, storage.2)
+    }
+}
+
 /// Preallocated storage of one message-passing update.
 #[derive(Debug, Clone)]
 pub struct MessageWorkspace<S> {
     schedule: Schedule,
     sensors: Vec<SensorWorkspace>,
     scratch: S,
-    /// The belief before the first message of the step, for replacing a message.
+    /// The belief before the first message of the step: where the messages of a schedule that
+    /// sends each sensor once are linearized, and what a replaced message's belief is rebuilt
+    /// from.
     prior: Moment,
+    /// Whether the schedule sends a sensor again: then each message is linearized at the
+    /// belief as it stands.
+    resends: bool,
     /// Sensors whose message is in the belief, in the order they were first sent.
     sent: Vec<usize>,
 }
@@ -230,7 +243,8 @@ impl<S: Default> MessageWorkspace<S> {
             })
             .collect::<Result<_>>()?;
         let sent = Vec::with_capacity(model.n_sensors());
-        Ok(MessageWorkspace { schedule, sensors, scratch: S::default(), prior: Moment::zeros(n), sent })
+        let resends = (1..schedule.sensors.len()).any(|k| schedule.sensors[..k].contains(&schedule.sensors[k]));
+        Ok(MessageWorkspace { schedule, sensors, scratch: S::default(), prior: Moment::zeros(n), resends, sent })
     }
 }
 
@@ -346,6 +360,20 @@ fn send<M: MeasurementModel>(
 }
 
 /// Updates `state` in place with the reading `z` by passing the messages of the schedule.
+///
+/// A schedule that sends each sensor once (`s2s1`) linearizes every message at the step's
+/// prior, as the UKF linearizes every reading, and multiplies each into the belief as it
+/// stands. Linearized instead at the belief the messages before it have moved, the messages
+/// see a direction that no reading of the step can tell, each at a different point: on a
+/// carried body, a tilt of the whole body against a common acceleration of its base (about
+/// the field's axis, which magnetometers do not see). Each message leaves that direction
+/// open where it was linearized, the next closes part of it elsewhere, and together they
+/// are sure of what none of them measured: on `full-body` the pelvis locked some 10 degrees
+/// off for seconds with a reported spread of a degree. At one point for all, the direction
+/// stays open until the motion tells. A schedule that sends a sensor again (`s2s1s2`) is
+/// there to linearize at the refined belief, so each of its messages is linearized at the
+/// belief as it stands. For a linear model the point does not matter: the belief is the
+/// Kalman filter's either way.
 pub fn update<M: MeasurementModel>(
     model: &M,
     params: &FilterParams,
@@ -358,7 +386,7 @@ pub fn update<M: MeasurementModel>(
     rejected.fill(false);
     ws.sent.clear();
     let replacing = ws.schedule.reapply == Reapply::Replace;
-    if replacing {
+    if replacing || !ws.resends {
         ws.prior.mean.copy_from(&state.mean);
         ws.prior.cov.copy_from(&state.cov);
     }
@@ -370,7 +398,14 @@ pub fn update<M: MeasurementModel>(
         let replace = replacing && resent;
         let sw = &mut ws.sensors[s];
         let reading = &z[offset..offset + dim];
-        send(model, params, s, sw, &mut ws.scratch, state, reading, warming_up, channels, replacing, !replace)?;
+        if ws.resends || ws.sent.is_empty() {
+            // Linearized at the belief as it stands (the prior, for the first message): the
+            // transform's own moments update it.
+            send(model, params, s, sw, &mut ws.scratch, state, reading, warming_up, channels, replacing, !replace)?;
+        } else {
+            send(model, params, s, sw, &mut ws.scratch, &mut ws.prior, reading, warming_up, channels, true, false)?;
+            sw.multiply_message_into(state)?;
+        }
         if !resent {
             ws.sent.push(s);
         }
@@ -380,15 +415,7 @@ pub fn update<M: MeasurementModel>(
             state.mean.copy_from(&ws.prior.mean);
             state.cov.copy_from(&ws.prior.cov);
             for &k in ws.sent.iter().filter(|&&k| k != s).chain(std::iter::once(&s)) {
-                let w = &mut ws.sensors[k];
-                w.message.multiply_into(
-                    state,
-                    &w.runs,
-                    &mut w.conditioner,
-                    &mut w.cross,
-                    &mut w.innovation_cov,
-                    &mut w.innovation,
-                )?;
+                ws.sensors[k].multiply_message_into(state)?;
             }
         }
     }
