@@ -210,9 +210,9 @@ pub struct MessageWorkspace<S> {
     /// sends each sensor once are linearized, and what a replaced message's belief is rebuilt
     /// from.
     prior: Moment,
-    /// Whether the schedule sends a sensor again: then each message is linearized at the
-    /// belief as it stands.
-    resends: bool,
+    /// Whether each message is linearized at the belief as it stands (else at the prior):
+    /// for a schedule that sends a sensor again, and on a chain whose base does not move.
+    as_it_stands: bool,
     /// Sensors whose message is in the belief, in the order they were first sent.
     sent: Vec<usize>,
 }
@@ -244,7 +244,8 @@ impl<S: Default> MessageWorkspace<S> {
             .collect::<Result<_>>()?;
         let sent = Vec::with_capacity(model.n_sensors());
         let resends = (1..schedule.sensors.len()).any(|k| schedule.sensors[..k].contains(&schedule.sensors[k]));
-        Ok(MessageWorkspace { schedule, sensors, scratch: S::default(), prior: Moment::zeros(n), resends, sent })
+        let as_it_stands = resends || model.base_blocks() == 0;
+        Ok(MessageWorkspace { schedule, sensors, scratch: S::default(), prior: Moment::zeros(n), as_it_stands, sent })
     }
 }
 
@@ -361,18 +362,20 @@ fn send<M: MeasurementModel>(
 
 /// Updates `state` in place with the reading `z` by passing the messages of the schedule.
 ///
-/// A schedule that sends each sensor once (`s2s1`) linearizes every message at the step's
-/// prior, as the UKF linearizes every reading, and multiplies each into the belief as it
-/// stands. Linearized instead at the belief the messages before it have moved, the messages
-/// see a direction that no reading of the step can tell, each at a different point: on a
-/// carried body, a tilt of the whole body against a common acceleration of its base (about
-/// the field's axis, which magnetometers do not see). Each message leaves that direction
+/// On a free base, a schedule that sends each sensor once (`s2s1`) linearizes every message
+/// at the step's prior, as the UKF linearizes every reading, and multiplies each into the
+/// belief as it stands. Linearized instead at the belief the messages before it have moved,
+/// the messages see a direction that no reading of the step can tell, each at a different
+/// point: on a carried body, a tilt of the whole body against a common acceleration of its
+/// base (about the field's axis, which magnetometers do not see). Each message leaves that direction
 /// open where it was linearized, the next closes part of it elsewhere, and together they
 /// are sure of what none of them measured: on `full-body` the pelvis locked some 10 degrees
 /// off for seconds with a reported spread of a degree. At one point for all, the direction
-/// stays open until the motion tells. A schedule that sends a sensor again (`s2s1s2`) is
-/// there to linearize at the refined belief, so each of its messages is linearized at the
-/// belief as it stands. For a linear model the point does not matter: the belief is the
+/// stays open until the motion tells. Where the base does not move there is no such
+/// direction, and each message is linearized at the belief as it stands, refined by those
+/// before it: on arm5 that converges from a start farther off (docs/results.md, "full-body").
+/// So is each message of a schedule that sends a sensor again (`s2s1s2`), which is there to
+/// linearize at the refined belief. For a linear model the point does not matter: the belief is the
 /// Kalman filter's either way.
 pub fn update<M: MeasurementModel>(
     model: &M,
@@ -386,7 +389,7 @@ pub fn update<M: MeasurementModel>(
     rejected.fill(false);
     ws.sent.clear();
     let replacing = ws.schedule.reapply == Reapply::Replace;
-    if replacing || !ws.resends {
+    if replacing || !ws.as_it_stands {
         ws.prior.mean.copy_from(&state.mean);
         ws.prior.cov.copy_from(&state.cov);
     }
@@ -398,7 +401,7 @@ pub fn update<M: MeasurementModel>(
         let replace = replacing && resent;
         let sw = &mut ws.sensors[s];
         let reading = &z[offset..offset + dim];
-        if ws.resends || ws.sent.is_empty() {
+        if ws.as_it_stands || ws.sent.is_empty() {
             // Linearized at the belief as it stands (the prior, for the first message): the
             // transform's own moments update it.
             send(model, params, s, sw, &mut ws.scratch, state, reading, warming_up, channels, replacing, !replace)?;
