@@ -7,5 +7,7 @@ python3 -m venv .venv
 . .venv/bin/activate
 python -m pip install --quiet --upgrade pip
 python -m pip install --quiet '.[test]'
-cargo test -p limbtrack-core --release
+# The test profile (opt-level 2, debug assertions on, no link-time optimization) builds in
+# about two thirds of the release profile's time and runs the same tests within seconds.
+cargo test -p limbtrack-core
 python -m pytest -q tests
