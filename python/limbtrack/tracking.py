@@ -156,7 +156,6 @@ def track_file(
             dict.fromkeys(c.rsplit("_", 1)[0] for c in model.measurement_columns()), 0
         )
         start = stop = 0.0
-        init = 0
         name = os.fspath(source)
         for block in recording_blocks(source, model, missing):
             if not checks.samples:
@@ -165,7 +164,6 @@ def track_file(
             checks.add(block)
             for channel, count in block.missing_counts().items():
                 gaps[channel] += count
-            init += int(np.searchsorted(block.t, start + window, side="right"))
             stop = float(block.t[-1])
         n = checks.samples
         note = _missing_line(name, {c: k for c, k in gaps.items() if k}, n)
@@ -178,8 +176,7 @@ def track_file(
     # What the checks leave out changes the tracking: it is done again, without it.
     params = _settle(findings, name, params, strict)
     tracker = _tracker(model, algorithm, params)
-    chunks = (leave_out(chunk, findings)
-              for chunk in _cut(again(), _sizes(_bounds(n, init + 1, chunk_size))))
+    chunks = (leave_out(chunk, findings) for chunk in _first_chunks(again(), window, chunk_size))
     with estimate_writer(output, model.state_columns()) as write, \
             _progress_bar(n, progress) as bar:
         for t, m, s in _estimates(model, tracker, chunks, params, bar, _warn_reacquired):
@@ -205,8 +202,7 @@ class _Ahead:
         blocks: Callable[[], Iterator[Recording]], window: float, chunk_size: int,
         output: str | os.PathLike[str], progress: bool,
     ) -> None:
-        self._run = lambda: self._track(model, algorithm, params, blocks, window, chunk_size,
-                                        output, progress)
+        self._args = (model, algorithm, params, blocks, window, chunk_size, output, progress)
         self._notes: queue.SimpleQueue[str] = queue.SimpleQueue()
         self._decided = threading.Event()
         self._kept = False
@@ -214,7 +210,7 @@ class _Ahead:
         self._pool = ThreadPoolExecutor(1, thread_name_prefix="limbtrack-track")
 
     def __enter__(self) -> _Ahead:
-        self._done = self._pool.submit(self._run)
+        self._done = self._pool.submit(self._track, *self._args)
         return self
 
     def __exit__(self, error: type[BaseException] | None, *exc: object) -> None:
@@ -331,11 +327,6 @@ def _cut(blocks: Iterable[Recording], sizes: Iterable[int]) -> Iterator[Recordin
             size = next(sizes, None)
     if rows:
         yield pending[0] if len(pending) == 1 else _joined(pending)
-
-
-def _sizes(bounds: list[int]) -> list[int]:
-    """The chunk sizes between successive ``bounds``."""
-    return [b - a for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
 
 
 def _first_chunks(

@@ -173,6 +173,34 @@ fn q_rmse_deg(sim: &Simulation, mean: &[f64], n: usize, from: f64) -> f64 {
     (sum / (n * rows.len()) as f64).sqrt().to_degrees()
 }
 
+/// `duration` seconds of random motion of `model`, carried about on its free base.
+fn carried(model: &Model, duration: f64, seed: u64) -> Simulation {
+    let params = SimulationParams {
+        duration,
+        seed,
+        base_motion: Some(BaseMotion { amplitude: 0.2, bandwidth: 0.8 }),
+        ..Default::default()
+    };
+    simulate(model, &Scenario::Random { bandwidth: 0.5 }, &params).unwrap()
+}
+
+/// The means and standard deviations of `algorithm` over `sim`, from the start posture it fits
+/// to the first 0.1 s.
+fn tracked(
+    model: &Arc<Model>,
+    sim: &Simulation,
+    algorithm: &str,
+    filter: FilterParams,
+) -> Result<(Vec<f64>, Vec<f64>), limbtrack_core::Error> {
+    let chosen = Algorithm::named(algorithm, &model.chain, None, None)?;
+    let mut tracker = Tracker::new(model.clone(), chosen, filter, Init::FromSamples { window: 0.1 }, None)?;
+    let size = sim.t.len() * 3 * model.chain.n_joints();
+    let (mut mean, mut std) = (vec![0.0; size], vec![0.0; size]);
+    let out = Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: None, bias: None };
+    tracker.run(&sim.t, &sim.z, Some(out))?;
+    Ok((mean, std))
+}
+
 /// The leaf-to-root sweep and the UKF track each body, carried about on its free base, from
 /// the start posture they fit themselves, on a few seconds of random motion.
 #[test]
@@ -180,28 +208,11 @@ fn the_bodies_are_tracked_by_the_sweep_and_the_ukf() {
     for name in ["upper-body", "full-body"] {
         let model = Arc::new(Model::builtin(name).unwrap());
         let n = model.chain.n_joints();
-        let params = SimulationParams {
-            duration: 4.0,
-            seed: 5,
-            base_motion: Some(BaseMotion { amplitude: 0.2, bandwidth: 0.8 }),
-            ..Default::default()
-        };
-        let sim = simulate(&model, &Scenario::Random { bandwidth: 0.5 }, &params).unwrap();
+        let sim = carried(&model, 4.0, 5);
         for algorithm in ["s2s1", "ukf"] {
             let started = std::time::Instant::now();
-            let chosen = Algorithm::named(algorithm, &model.chain, None, None).unwrap();
-            let mut tracker = Tracker::new(
-                model.clone(),
-                chosen,
-                FilterParams::from_model(&model),
-                Init::FromSamples { window: 0.1 },
-                None,
-            )
-            .unwrap();
-            let rows = sim.t.len();
-            let (mut mean, mut std) = (vec![0.0; rows * 3 * n], vec![0.0; rows * 3 * n]);
-            let out = Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: None, bias: None };
-            tracker.run(&sim.t, &sim.z, Some(out)).unwrap_or_else(|e| panic!("{name} {algorithm}: {e}"));
+            let (mean, _) = tracked(&model, &sim, algorithm, FilterParams::from_model(&model))
+                .unwrap_or_else(|e| panic!("{name} {algorithm}: {e}"));
             let rmse = q_rmse_deg(&sim, &mean, n, 1.0);
             eprintln!("{name} {algorithm}: {rmse:.2} deg in {:.2?}", started.elapsed());
             // Measured 1.4-1.9 degrees.
@@ -221,23 +232,13 @@ fn the_bodies_are_tracked_by_the_sweep_and_the_ukf() {
 fn the_sweep_is_no_surer_of_a_carried_pelvis_than_the_ukf() {
     let model = Arc::new(Model::builtin("full-body").unwrap());
     let n = model.chain.n_joints();
-    let params = SimulationParams {
-        duration: 3.0,
-        seed: 4,
-        base_motion: Some(BaseMotion { amplitude: 0.2, bandwidth: 0.8 }),
-        ..Default::default()
-    };
-    let sim = simulate(&model, &Scenario::Random { bandwidth: 0.5 }, &params).unwrap();
+    let sim = carried(&model, 3.0, 4);
     let rows = sim.t.len();
     let last = (0..rows).filter(|&k| sim.t[k] > sim.t[rows - 1] - 1.0).collect::<Vec<_>>();
     let run = |algorithm: &str| {
         let mut filter = FilterParams::from_model(&model);
         filter.set_gyr_bias_walk(&model, limbtrack_core::tracker::DEFAULT_GYR_BIAS_WALK);
-        let chosen = Algorithm::named(algorithm, &model.chain, None, None).unwrap();
-        let mut tracker = Tracker::new(model.clone(), chosen, filter, Init::FromSamples { window: 0.1 }, None).unwrap();
-        let (mut mean, mut std) = (vec![0.0; rows * 3 * n], vec![0.0; rows * 3 * n]);
-        let out = Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: None, bias: None };
-        tracker.run(&sim.t, &sim.z, Some(out)).unwrap();
+        let (mean, std) = tracked(&model, &sim, algorithm, filter).unwrap();
         // The pelvis's three angles, in standard deviations of their error.
         let pelvis: f64 = last
             .iter()

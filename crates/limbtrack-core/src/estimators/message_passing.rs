@@ -362,21 +362,20 @@ fn send<M: MeasurementModel>(
 
 /// Updates `state` in place with the reading `z` by passing the messages of the schedule.
 ///
-/// On a free base, a schedule that sends each sensor once (`s2s1`) linearizes every message
-/// at the step's prior, as the UKF linearizes every reading, and multiplies each into the
-/// belief as it stands. Linearized instead at the belief the messages before it have moved,
-/// the messages see a direction that no reading of the step can tell, each at a different
-/// point: on a carried body, a tilt of the whole body against a common acceleration of its
-/// base (about the field's axis, which magnetometers do not see). Each message leaves that direction
-/// open where it was linearized, the next closes part of it elsewhere, and together they
-/// are sure of what none of them measured: on `full-body` the pelvis locked some 10 degrees
-/// off for seconds with a reported spread of a degree. At one point for all, the direction
-/// stays open until the motion tells. Where the base does not move there is no such
-/// direction, and each message is linearized at the belief as it stands, refined by those
-/// before it: on arm5 that converges from a start farther off (docs/results.md, "full-body").
-/// So is each message of a schedule that sends a sensor again (`s2s1s2`), which is there to
-/// linearize at the refined belief. For a linear model the point does not matter: the belief is the
-/// Kalman filter's either way.
+/// On a free base, a schedule that sends each sensor once (`s2s1`) linearizes every message at the
+/// step's prior, as the UKF linearizes every reading, and multiplies each into the belief as it
+/// stands. Linearized instead at the belief the messages before it have moved, the messages see a
+/// direction that no reading of the step can tell, each at a different point: on a carried body, a
+/// tilt of the whole body against a common acceleration of its base (about the field's axis, which
+/// magnetometers do not see). Each message leaves that direction open where it was linearized, the
+/// next closes part of it elsewhere, and together they are sure of what none of them measured: on
+/// `full-body` the pelvis locked some 10 degrees off for seconds with a reported spread of a
+/// degree. At one point for all, the direction stays open until the motion tells. Where the base
+/// does not move there is no such direction, and each message is linearized at the belief as it
+/// stands, refined by those before it: on arm5 that converges from a start farther off
+/// (docs/results.md, "full-body"). So is each message of a schedule that sends a sensor again
+/// (`s2s1s2`), which is there to linearize at the refined belief. For a linear model the point does
+/// not matter: the belief is the Kalman filter's either way.
 pub fn update<M: MeasurementModel>(
     model: &M,
     params: &FilterParams,
