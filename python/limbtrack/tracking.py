@@ -9,6 +9,7 @@ import queue
 import re
 import sys
 import threading
+import time
 import warnings
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -205,6 +206,7 @@ class _Ahead:
         self._args = (model, algorithm, params, blocks, window, chunk_size, output, progress)
         self._notes: queue.SimpleQueue[str] = queue.SimpleQueue()
         self._decided = threading.Event()
+        self._finished = threading.Event()
         self._kept = False
         self._bar: Any = None
         self._pool = ThreadPoolExecutor(1, thread_name_prefix="limbtrack-track")
@@ -219,7 +221,19 @@ class _Ahead:
         if error is not None:
             self._kept = False
         self._decided.set()
-        self._pool.shutdown(wait=True)
+        # A second signal (a batch's pool ends its other workers so once one has stopped)
+        # must not cut this wait short: the pass would leave its temporary file behind. So
+        # the wait polls a flag the pass sets last: a thread's join that a signal interrupts
+        # returns at once the next time (Python 3.11), and one in a lock can leave it held.
+        again: BaseException | None = None
+        while not self._finished.is_set():
+            try:
+                time.sleep(0.005)
+            except BaseException as e:
+                again = again or e
+        self._pool.shutdown(wait=False)
+        if again is not None and error is None:
+            raise again
 
     def keep(self, n: int) -> None:
         """Lets the pass's output replace the target once complete; waits for it."""
@@ -239,6 +253,16 @@ class _Ahead:
         self._done.result()
 
     def _track(
+        self, model: Model, algorithm: str | None, params: TrackerParams | None,
+        blocks: Callable[[], Iterator[Recording]], window: float, chunk_size: int,
+        output: str | os.PathLike[str], progress: bool,
+    ) -> None:
+        try:
+            self._write(model, algorithm, params, blocks, window, chunk_size, output, progress)
+        finally:
+            self._finished.set()
+
+    def _write(
         self, model: Model, algorithm: str | None, params: TrackerParams | None,
         blocks: Callable[[], Iterator[Recording]], window: float, chunk_size: int,
         output: str | os.PathLike[str], progress: bool,
