@@ -117,6 +117,34 @@ def test_parquet_is_read_by_pyarrow(tmp_path, simulated):
     np.testing.assert_array_equal(table.column("dq3_std").to_numpy(), estimate.std[:, 7])
 
 
+def test_csv_cells_are_the_text_pyarrow_writes(tmp_path):
+    # Doubles of every exponent (random bits), the edges of the plain-decimal range, zeros
+    # and the non-finite: the core's writer lays each out as pyarrow's CSV writer does, and
+    # pyarrow's reader gets each double back.
+    import pyarrow as pa
+    import pyarrow.csv as pa_csv
+
+    rng = np.random.default_rng(4)
+    x = rng.integers(0, 2**63, size=(20000, 3), dtype=np.uint64).view(np.float64)
+    x[~np.isfinite(x)] = 1.0
+    edges = [0.0, -0.0, 1e-7, 1e-6, 9.99e-7, 1e9, 9999999999.0, 1e10, 100.0, 0.1, 5e-324,
+             np.finfo(float).max, np.nan, np.inf, -np.inf, 1.5e-5, -123.456]
+    x[: len(edges), 0] = edges
+    x[:, 2] = rng.normal(scale=10.0 ** rng.integers(-12, 12, len(x)))
+    save_table = limbtrack.formats.csv.table_writer
+    with save_table(tmp_path / "ours.csv", ["t", "a", "b"]) as write:
+        write(x[:, 0], x[:, 1:])
+    table = pa.table({name: x[:, j] for j, name in enumerate(["t", "a", "b"])})
+    sink = pa.BufferOutputStream()
+    pa_csv.write_csv(table, sink, pa_csv.WriteOptions(include_header=False))
+    ours = (tmp_path / "ours.csv").read_bytes().split(b"\n", 1)[1]
+    assert ours == sink.getvalue().to_pybytes()
+    back = pa_csv.read_csv(tmp_path / "ours.csv")
+    read = np.column_stack([back.column(c).to_numpy() for c in ["t", "a", "b"]])
+    finite = np.isfinite(x)
+    np.testing.assert_array_equal(bits(read[finite]), bits(x[finite]))
+
+
 def test_track_reads_and_writes_parquet_by_extension(tmp_path):
     rec, truth, est = (str(tmp_path / n) for n in ("rec.parquet", "truth.parquet", "est.parquet"))
     assert main(["simulate", "--duration", "2", "--seed", "3", "-o", rec, "--truth", truth]) == 0

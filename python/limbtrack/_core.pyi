@@ -222,3 +222,8 @@ SCENARIOS: list[str]
 #: Length of the start whose readings ``init="samples"`` fits the initial posture to, s, when
 #: ``init_window`` is not given.
 DEFAULT_INIT_WINDOW: float
+
+def csv_rows(t: _Array, *blocks: _Array) -> bytes:
+    """The CSV lines of ``t`` (N,) and the 2-D ``blocks`` (N, k) side by side, each double
+    as the shortest text that reads back to it, laid out as pyarrow's CSV writer lays it out
+    (``100`` for 100.0, ``1e-7``, ``1.5e+22``)."""

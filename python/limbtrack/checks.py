@@ -267,9 +267,10 @@ class _ChannelStats:
             # Settled here: from the last sample of the block before to the last but one of
             # this block, each between two known neighbours.
             first = max(k - 1, 0)
-            runs = first + np.flatnonzero(
-                (at & (np.r_[False, at[:-1]] | np.r_[at[1:], False]))[first:-1]
-            )
+            beside = np.zeros_like(at)
+            beside[1:] = at[:-1]
+            beside[:-1] |= at[1:]
+            runs = first + np.flatnonzero((at & beside)[first:-1])
             self.in_runs[axis] += len(runs)
             if len(runs) and self.first_in_run[axis] is None:
                 self.first_in_run[axis] = where(int(runs[0]))

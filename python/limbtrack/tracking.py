@@ -105,21 +105,20 @@ def track_file(
     (CSV or Parquet, by the extension), a chunk of samples at a time, so that memory does not
     grow with the recording's length; returns the number of samples and their duration, s.
 
-    The file is read twice, the two passes at the same time: one for the checks of
+    The file is read once for two passes at the same time: one for the checks of
     :func:`load_recording` and of :func:`track` (``check``), which keep a few numbers per
-    channel; the other, on a thread of its own, for tracking, each chunk's estimate written
-    as it comes by one more thread. The tracking pass assumes the checks will find nothing;
-    its output is kept once they have. A channel the checks find implausible costs the
-    tracking pass again without it (and, for a norm far off, one more pass for its median:
-    the channel's norms, 8 bytes a sample, are kept for it). The errors, warnings and the
-    estimate are those of :func:`load_recording`, :func:`track` and :func:`save_estimate`
-    (the same bytes in CSV);
-    ``params.missing`` says how the file is read (an empty cell is a gap only with
-    ``"skip"``), and ``notes`` is given the line :func:`missing_note` says, if any. On an error
-    nothing is written to ``output``. A smoother over the whole recording (``params.smooth``)
-    keeps the recording in memory: it is tracked with :func:`track` instead (its own memory
-    bounded by ``params.smooth_memory``), as are standard input and output and OpenSim's
-    files (:func:`limbtrack.io.writes_rows`).
+    channel; the other, on a thread of its own, for tracking the blocks as the first reads them,
+    each chunk's estimate written as it comes by one more thread. The tracking pass assumes the
+    checks will find nothing; its output is kept once they have. A channel the checks find
+    implausible costs the tracking pass again without it (and, for a norm far off, one more pass
+    for its median: the channel's norms, 8 bytes a sample, are kept for it). The errors,
+    warnings and the estimate are those of :func:`load_recording`, :func:`track` and
+    :func:`save_estimate` (the same bytes in CSV); ``params.missing`` says how the file is read
+    (an empty cell is a gap only with ``"skip"``), and ``notes`` is given the line
+    :func:`missing_note` says, if any. On an error nothing is written to ``output``. A smoother
+    over the whole recording (``params.smooth``) keeps the recording in memory: it is tracked
+    with :func:`track` instead (its own memory bounded by ``params.smooth_memory``), as are
+    standard input and output and OpenSim's files (:func:`limbtrack.io.writes_rows`).
     """
     from limbtrack.io import estimate_writer, recording_blocks, writes_rows
 
@@ -151,7 +150,7 @@ def track_file(
     window = _init_window(params)
     # The tracking pass starts with the checks' pass, on a thread of its own, as if the checks
     # will find nothing (they nearly always do): what it writes is kept only if they do not.
-    with _Ahead(model, algorithm, params, again, window, chunk_size, output, progress) as ahead:
+    with _Ahead(model, algorithm, params, window, chunk_size, output, progress) as ahead:
         checks = ReadingChecks(model)
         gaps = dict.fromkeys(
             dict.fromkeys(c.rsplit("_", 1)[0] for c in model.measurement_columns()), 0
@@ -159,6 +158,7 @@ def track_file(
         start = stop = 0.0
         name = os.fspath(source)
         for block in recording_blocks(source, model, missing):
+            ahead.feed(block)
             if not checks.samples:
                 start = float(block.t[0])
                 name = block.source or name
@@ -166,6 +166,7 @@ def track_file(
             for channel, count in block.missing_counts().items():
                 gaps[channel] += count
             stop = float(block.t[-1])
+        ahead.feed(None)
         n = checks.samples
         note = _missing_line(name, {c: k for c, k in gaps.items() if k}, n)
         if note and notes is not None:
@@ -190,20 +191,23 @@ class _Discarded(Exception):
 
 
 class _Ahead:
-    """The tracking pass of :func:`track_file` on a thread of its own, its estimate written
-    by one more (:func:`limbtrack.streams.write_behind`), while the caller makes the checks'
-    pass: on a machine with a core to spare, the checks, the reading and the writing then
-    cost little beyond the tracking itself. Its output replaces ``output`` only after
-    :meth:`keep`; its re-acquisition warnings are held until then, so that they come after
-    the checks' warnings, as they would one pass after the other; its error is raised by
-    :meth:`keep`, after any error of the checks' pass."""
+    """The tracking pass of :func:`track_file` on a thread of its own, over the blocks the
+    caller's checks' pass reads and hands it (:meth:`feed`), its estimate written by one more
+    thread (:func:`limbtrack.streams.write_behind`): on a machine with a core to spare, the
+    checks, the reading and the writing then cost little beyond the tracking itself. Its
+    output replaces ``output`` only after :meth:`keep`; its re-acquisition warnings are held
+    until then, so that they come after the checks' warnings, as they would one pass after
+    the other; its error is raised by :meth:`keep`, after any error of the checks' pass."""
+
+    #: Blocks read and not yet tracked, at most: the memory the feed may hold.
+    DEPTH = 4
 
     def __init__(
         self, model: Model, algorithm: str | None, params: TrackerParams | None,
-        blocks: Callable[[], Iterator[Recording]], window: float, chunk_size: int,
-        output: str | os.PathLike[str], progress: bool,
+        window: float, chunk_size: int, output: str | os.PathLike[str], progress: bool,
     ) -> None:
-        self._args = (model, algorithm, params, blocks, window, chunk_size, output, progress)
+        self._args = (model, algorithm, params, window, chunk_size, output, progress)
+        self._blocks: queue.Queue[Recording | None] = queue.Queue(self.DEPTH)
         self._notes: queue.SimpleQueue[str] = queue.SimpleQueue()
         self._decided = threading.Event()
         self._finished = threading.Event()
@@ -235,6 +239,30 @@ class _Ahead:
         if again is not None and error is None:
             raise again
 
+    def feed(self, block: Recording | None) -> None:
+        """Hands the pass the next block read (``None`` after the last); dropped once the
+        pass has ended (an error of its own, to be raised by :meth:`keep`)."""
+        while not self._finished.is_set():
+            try:
+                self._blocks.put(block, timeout=0.05)
+                return
+            except queue.Full:
+                pass
+
+    def _fed(self) -> Iterator[Recording]:
+        """The blocks :meth:`feed` hands over, until the last or until the pass is not
+        wanted (the caller's pass has failed)."""
+        while True:
+            try:
+                block = self._blocks.get(timeout=0.05)
+            except queue.Empty:
+                if self._decided.is_set() and not self._kept:
+                    raise _Discarded from None
+                continue
+            if block is None:
+                return
+            yield block
+
     def keep(self, n: int) -> None:
         """Lets the pass's output replace the target once complete; waits for it."""
         self._kept = True
@@ -254,24 +282,22 @@ class _Ahead:
 
     def _track(
         self, model: Model, algorithm: str | None, params: TrackerParams | None,
-        blocks: Callable[[], Iterator[Recording]], window: float, chunk_size: int,
-        output: str | os.PathLike[str], progress: bool,
+        window: float, chunk_size: int, output: str | os.PathLike[str], progress: bool,
     ) -> None:
         try:
-            self._write(model, algorithm, params, blocks, window, chunk_size, output, progress)
+            self._write(model, algorithm, params, window, chunk_size, output, progress)
         finally:
             self._finished.set()
 
     def _write(
         self, model: Model, algorithm: str | None, params: TrackerParams | None,
-        blocks: Callable[[], Iterator[Recording]], window: float, chunk_size: int,
-        output: str | os.PathLike[str], progress: bool,
+        window: float, chunk_size: int, output: str | os.PathLike[str], progress: bool,
     ) -> None:
         from limbtrack.io import estimate_writer
         from limbtrack.streams import write_behind
 
         tracker = _tracker(model, algorithm, params)
-        chunks = _first_chunks(blocks(), window, chunk_size)
+        chunks = _first_chunks(self._fed(), window, chunk_size)
         with estimate_writer(output, model.state_columns()) as write:
             with write_behind(write) as write_later, _progress_bar(None, progress) as bar:
                 self._bar = bar

@@ -17,6 +17,7 @@ pub mod measurement;
 pub mod model;
 pub mod simulate;
 pub mod smoothing;
+pub mod text;
 pub mod tracker;
 pub mod unscented;
 

@@ -21,7 +21,7 @@ use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyTuple};
+use pyo3::types::{PyBytes, PyDict, PyTuple};
 use std::cell::RefCell;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::Arc;
@@ -861,6 +861,38 @@ const SIMULATION_OPTIONS: [&str; 13] = [
     "mount_wobble",
 ];
 
+/// The CSV lines of `t` (N,) and the 2-D `blocks` (N, k) side by side, one row per sample,
+/// doubles as `limbtrack_core::text` writes them; the formatting runs without the GIL.
+#[pyfunction]
+#[pyo3(signature = (t, *blocks))]
+fn csv_rows<'py>(
+    py: Python<'py>,
+    t: &Bound<'py, PyAny>,
+    blocks: &Bound<'py, PyTuple>,
+) -> PyResult<Bound<'py, PyBytes>> {
+    let t: PyReadonlyArray1<f64> = float_array(t, "t", "a 1-D array (N,) of times")?.extract()?;
+    let rows = t.as_array().len();
+    let blocks: Vec<PyReadonlyArray2<f64>> = blocks
+        .iter()
+        .enumerate()
+        .map(|(i, b)| float_array(&b, &format!("blocks[{i}]"), "a 2-D array (N, k)")?.extract())
+        .collect::<PyResult<_>>()?;
+    let mut parts = vec![(t.as_slice()?, 1)];
+    for (i, b) in blocks.iter().enumerate() {
+        let (n, k) = b.as_array().dim();
+        if n != rows {
+            return Err(input_error(format!("blocks[{i}]: {n} rows where t has {rows}")));
+        }
+        parts.push((b.as_slice()?, k));
+    }
+    let text = py.detach(|| {
+        let mut out = Vec::with_capacity(rows * parts.iter().map(|&(_, k)| 20 * k).sum::<usize>());
+        limbtrack_core::text::push_rows(&mut out, rows, &parts);
+        out
+    });
+    Ok(PyBytes::new(py, &text))
+}
+
 /// Simulates a recording; returns t (N,), z (N, m) and truth (N, 3 n_joints).
 #[pyfunction]
 #[pyo3(signature = (model, scenario = "paper", duration = 60.0, rate_hz = 100.0, seed = 0, options = None, time_jitter = 0.0))]
@@ -943,6 +975,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("TrackingError", m.py().get_type::<TrackingError>())?;
     install_panic_hook();
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(csv_rows, m)?)?;
     m.add("ALGORITHMS", limbtrack_core::estimators::ALGORITHMS.to_vec())?;
     m.add("SCENARIOS", limbtrack_core::simulate::SCENARIOS.to_vec())?;
     m.add("DEFAULT_INIT_WINDOW", DEFAULT_INIT_WINDOW)?;

@@ -28,8 +28,6 @@ from limbtrack.formats.table import (
     check_names,
     from_arrow,
     is_number,
-    row_blocks,
-    to_arrow,
 )
 from limbtrack.streams import PathOrFile, open_output, open_seekable_input
 
@@ -337,26 +335,17 @@ def table_writer(
     path_or_file: PathOrFile, header: Sequence[str]
 ) -> Iterator[Callable[..., None]]:
     """``write(t, *blocks)`` appending rows under ``header``; a path is complete only once
-    the context ends without an error (:func:`limbtrack.streams.open_output`)."""
-    import pyarrow as pa
-    import pyarrow.csv as pa_csv
+    the context ends without an error (:func:`limbtrack.streams.open_output`). Each double is
+    the shortest text that reads back to it, as pyarrow writes it (but 100.0 as 100 and -0.0
+    as -0): the same text whatever the blocks."""
+    from limbtrack._core import csv_rows
 
-    keys = [str(i) for i in range(len(header))]
-    options = pa_csv.WriteOptions(include_header=False)
-    # The system's allocator hands each block's buffers back, where pyarrow's own pool
-    # keeps them: some 35 MB over an hour's estimate.
-    pool = pa.system_memory_pool()
     with open_output(path_or_file) as f:
         csv.writer(f, lineterminator="\n").writerow(header)
 
         def write(t: np.ndarray, *blocks: np.ndarray) -> None:
-            for block in row_blocks(t, blocks, BLOCK_ROWS):
-                sink = pa.BufferOutputStream(memory_pool=pool)
-                # pyarrow writes a double as the shortest text that reads back to the
-                # identical double, as repr() does (but 100.0 as 100 and -0.0 as -0): the
-                # same text whatever the blocks.
-                pa_csv.write_csv(to_arrow(block, keys), sink, options, memory_pool=pool)
-                f.write(sink.getvalue().to_pybytes().decode("ascii"))
+            for start in range(0, len(t), BLOCK_ROWS):
+                rows = slice(start, start + BLOCK_ROWS)
+                f.write(csv_rows(t[rows], *(b[rows] for b in blocks)).decode("ascii"))
 
         yield write
-

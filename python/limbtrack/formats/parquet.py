@@ -97,7 +97,10 @@ def table_writer(
 
     schema = pa.schema([(name, pa.float64()) for name in header])
     pending: list[np.ndarray] = []
-    with open_output(_path(path_or_file), binary=True) as f, pq.ParquetWriter(f, schema) as out:
+    # No dictionary encoding: a column of measured or estimated doubles repeats few values,
+    # so the dictionary pyarrow tries first is only thrown away (writing cost 5 times more).
+    with open_output(_path(path_or_file), binary=True) as f, \
+            pq.ParquetWriter(f, schema, use_dictionary=False) as out:
 
         def flush(rows: int) -> None:
             table = np.concatenate(pending)
