@@ -8,7 +8,10 @@ NEES of q, dq and ddq apart; and the q RMSE against the lag of a fixed-lag smoot
 model (no bias states), 100 Hz, the model's noise, as the synthetic experiment. What the
 backward pass costs: smoothing_cost.sh.
 
-    python benchmarks/smoothing.py [--runs 10] [--duration 60] [--jobs 2]
+    python benchmarks/smoothing.py [--runs 10] [--duration 60] [--jobs 2] [--seed 0] [--em]
+
+`--em` adds the smoother with each joint's jerk density first estimated from the recording
+(`em_iterations`, the experiment's `-smoothed-em` estimators).
 """
 
 from __future__ import annotations
@@ -30,15 +33,17 @@ SKIP = 5.0
 SEED_MODEL = {"gyr_bias_walk": 0.0}
 
 
-def accuracy(runs: int, duration: float, jobs: int | None) -> None:
+def accuracy(runs: int, duration: float, jobs: int | None, seed: int, em: bool) -> None:
     print("\n## Smoothed against filtered: q RMSE after the first 5 s [deg]\n")
+    em_header = " smoothed, jerk estimated | / filtered |" if em else ""
     print("| scenario | estimator | filtered | smoothed | smoothed / filtered | "
-          "smoothed NEES, state (band) | smoothed NEES, q (band) | filtered NEES, state |")
-    print("|---|---|---|---|---|---|---|---|")
+          "smoothed NEES, state (band) | smoothed NEES, q (band) | filtered NEES, state |"
+          + em_header)
+    print("|---|---|---|---|---|---|---|---|" + ("---|---|" if em else ""))
     for scenario in SCENARIOS:
         result = experiment.run_synthetic(
-            experiment.Condition(scenario=scenario, duration=duration), runs=runs,
-            estimators=experiment.smoothed(ESTIMATORS), skip=SKIP, jobs=jobs,
+            experiment.Condition(scenario=scenario, duration=duration), runs=runs, seed=seed,
+            estimators=experiment.smoothed(ESTIMATORS, em), skip=SKIP, jobs=jobs,
         )
         n = len(result.joints)
         bands = experiment.nees_band(3 * n, runs), experiment.nees_band(n, runs)
@@ -52,12 +57,20 @@ def accuracy(runs: int, duration: float, jobs: int | None) -> None:
                 verdict = "inside" if low <= value <= high else "outside"
                 cells.append(f"{value:.2f} ({verdict} [{low:.2f}, {high:.2f}])")
             filtered_nees = float(np.mean(result.run_averaged_nees(e)))
+            em_cells = ""
+            if em:
+                tuned = result.joint_mean_rmse(e + experiment.SMOOTHED_EM)[:, 0]
+                tuned_ratio = experiment.spread(tuned / filtered)
+                em_cells = (f" {math.degrees(tuned.mean()):.4f} | {tuned_ratio.mean:.3f} "
+                            f"[{tuned_ratio.low:.3f}, {tuned_ratio.high:.3f}] |")
             print(f"| {scenario} | {e} | {math.degrees(filtered.mean()):.4f} | "
                   f"{math.degrees(smoothed.mean()):.4f} | {ratio.mean:.3f} "
                   f"[{ratio.low:.3f}, {ratio.high:.3f}] | {cells[0]} | {cells[1]} | "
-                  f"{filtered_nees:.2f} |", flush=True)
-    print(f"\n{runs} runs per cell (seeds 0-{runs - 1}), {duration:g} s each; the ratio's "
-          "interval is the 95 % confidence interval of the mean of the per-run ratios.")
+                  f"{filtered_nees:.2f} |{em_cells}", flush=True)
+    print(f"\n{runs} runs per cell (seeds {seed}-{seed + runs - 1}), {duration:g} s each; the "
+          "ratio's interval is the 95 % confidence interval of the mean of the per-run ratios."
+          + (f" Jerk estimated: {experiment.EM_ROUNDS} rounds of expectation maximization "
+             "(em_iterations)." if em else ""))
 
 
 def nees_by_quantity(runs: int, duration: float) -> None:
@@ -122,10 +135,15 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, help="runs at once (default: one per core)")
     parser.add_argument("--only", choices=["accuracy", "nees", "lag"],
                         help="one table (default: all)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="first seed of the accuracy table's runs (default 0)")
+    parser.add_argument("--em", action="store_true",
+                        help="the accuracy table adds the smoother with the jerk densities "
+                        "estimated (six smoothings a run)")
     args = parser.parse_args()
     print(f"# Smoothing, limbtrack {limbtrack.__version__}")
     if args.only in (None, "accuracy"):
-        accuracy(args.runs, args.duration, args.jobs)
+        accuracy(args.runs, args.duration, args.jobs, args.seed, args.em)
     if args.only in (None, "nees"):
         nees_by_quantity(args.runs, args.duration)
     if args.only in (None, "lag"):

@@ -1,10 +1,12 @@
 """Smoothing from Python and the command line: `smooth` (the whole recording for every
 estimate) and `lag` (the readings up to a fixed time after each sample), with the same columns
-as the filter, more accurate, and bad settings refused with an error naming them."""
+as the filter, more accurate, and bad settings refused with an error naming them; the jerk
+densities estimated from the smoothed recording (`em_iterations`) with every estimator."""
 
 import numpy as np
 import pytest
 
+import limbtrack.tracking
 from limbtrack import TrackerParams, load_estimate, load_model, save_recording, simulate, track
 from limbtrack._core import Tracker
 from limbtrack.cli import main
@@ -99,6 +101,8 @@ def test_a_refused_sample_keeps_the_rows_made_final_before_it(paper):
         ({"lag": float("nan")}, "lag must be >= 0 s"),
         ({"smooth_memory": 10}, "set smooth=True with it"),
         ({"smooth": True, "smooth_memory": 0}, "smooth_memory must be a positive size"),
+        ({"em_iterations": 3}, "set smooth=True with it"),
+        ({"smooth": True, "em_iterations": -1}, "em_iterations must be >= 0"),
     ],
 )
 def test_bad_smoothing_settings_are_refused(paper, params, message):
@@ -142,6 +146,53 @@ def test_command_line_smooth_and_lag(tmp_path, paper, capsys):
                            (["--smooth-memory", "10"], "give --smooth with it"),
                            (["--smooth", "--smooth-memory", "0"], "not positive")]:
         capsys.readouterr()
+        assert main(["track", str(tmp_path / "rec.csv"), *flags]) == 2
+        assert message in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def random_motion():
+    return simulate(ARM5, "random", duration=30.0, seed=2)
+
+
+@pytest.mark.parametrize("algorithm", ["ukf", "s2s1", "s2s1s2", "s2s1s2-replace"])
+def test_jerk_densities_estimated_from_the_smoothed_recording(random_motion, algorithm):
+    # The random motion is far smoother than the model's default jerk density assumes: the
+    # densities found are lower, the estimate smoothed with them more accurate, and it is the
+    # estimate smoothed with those densities given.
+    recording, truth = random_motion
+    notes = []
+    params = TrackerParams(gyr_bias_walk=0.0, smooth=True)
+    plain = track(ARM5, recording, algorithm, params)
+    tuned = track(ARM5, recording, algorithm, TrackerParams(gyr_bias_walk=0.0, smooth=True,
+                                                             em_iterations=3),
+                  notes=notes.append)
+    default = Tracker(ARM5, algorithm, {"gyr_bias_walk": 0.0}).jerk_density
+    found = limbtrack.tracking.estimate_process_noise(
+        ARM5, recording, algorithm,
+        TrackerParams(gyr_bias_walk=0.0, smooth=True, em_iterations=3))
+    assert len(found) == 5 and all(0 < f < d for f, d in zip(found, default, strict=True))
+    assert notes == ["jerk densities estimated from the smoothed recording (rad^2/s^5): "
+                     + ", ".join(f"q{j + 1} {f:.3g}" for j, f in enumerate(found))]
+    given = track(ARM5, recording, algorithm,
+                  TrackerParams(gyr_bias_walk=0.0, smooth=True, process_noise=found))
+    np.testing.assert_array_equal(tuned.mean, given.mean)
+    assert q_rmse(tuned, truth) < q_rmse(plain, truth)
+    with pytest.raises(TypeError, match="'em_iterations' must be a whole number"):
+        TrackerParams(smooth=True, em_iterations=2.5)
+
+
+def test_command_line_estimates_the_jerk(tmp_path, random_motion, capsys):
+    recording, truth = random_motion
+    save_recording(tmp_path / "rec.csv", recording)
+    capsys.readouterr()
+    assert main(["track", str(tmp_path / "rec.csv"), "--smooth", "--em-iterations", "2",
+                 "-o", str(tmp_path / "est.csv")]) == 0
+    assert "jerk densities estimated from the smoothed recording" in capsys.readouterr().err
+    estimate = load_estimate(tmp_path / "est.csv")
+    assert estimate.columns == list(ARM5.state_columns())
+    for flags, message in [(["--em-iterations", "2"], "give --smooth with it"),
+                           (["--smooth", "--em-iterations", "0"], "not at least 1")]:
         assert main(["track", str(tmp_path / "rec.csv"), *flags]) == 2
         assert message in capsys.readouterr().err
 

@@ -188,6 +188,16 @@ class Tracker:
         """Continue from a :meth:`get_state` of a tracker made alike; a state of another
         model or layout is a ``ValueError``."""
 
+    @property
+    def jerk_density(self) -> list[float]:
+        """Per joint, the white-jerk density (rad^2/s^5) the tracker drives it with."""
+
+    def jerk_density_estimate(self) -> list[float | None] | None:
+        """Per joint, the white-jerk density (rad^2/s^5) that the last whole recording's
+        smoothed trajectory makes most likely, given the densities it was tracked with (one
+        M-step of expectation maximization); None before a whole recording is smoothed, and
+        for a joint no step carried."""
+
     def take_reacquisitions(self) -> list[tuple[int, float, float, list[str]]]:
         """Re-acquisitions since the last call: (sample index, t, gap since the previous
         sample, joints re-fitted), where a pause or a dropout had left joints less certain

@@ -31,11 +31,12 @@ from limbtrack.io import open_output
 from limbtrack.model import load_model
 from limbtrack.params import TrackerParams
 from limbtrack.simulation import simulate
-from limbtrack.tracking import _progress_bar
+from limbtrack.tracking import _progress_bar, estimate_process_noise
 
 __all__ = [
     "ESTIMATORS",
     "SMOOTHED",
+    "SMOOTHED_EM",
     "SWEEPS",
     "Condition",
     "Example",
@@ -78,17 +79,28 @@ TWICE = "ukf-twice"
 #: (``"ukf-smoothed"``): the filter's forward pass, then the backward pass over its moments.
 SMOOTHED = "-smoothed"
 
+#: What an estimator's name ends with for its estimates smoothed with each joint's jerk
+#: density first estimated from the recording (``"ukf-smoothed-em"``): :data:`EM_ROUNDS`
+#: rounds of expectation maximization (:func:`limbtrack.tracking.estimate_process_noise`).
+SMOOTHED_EM = "-smoothed-em"
+EM_ROUNDS = 5
 
-def smoothed(estimators: Sequence[str]) -> list[str]:
-    """Each of ``estimators`` followed by its smoothed twin."""
-    return [name for e in estimators for name in (e, e + SMOOTHED)]
+
+def smoothed(estimators: Sequence[str], em: bool = False) -> list[str]:
+    """Each of ``estimators`` followed by its smoothed twin, and with ``em`` by its twin
+    smoothed with the jerk densities estimated."""
+    twins = (SMOOTHED, SMOOTHED_EM) if em else (SMOOTHED,)
+    return [name for e in estimators for name in (e, *(e + twin for twin in twins))]
 
 
-def _filter_of(estimator: str) -> tuple[str, bool]:
-    """The filter an estimator runs and whether its estimates are smoothed."""
+def _filter_of(estimator: str) -> tuple[str, bool, int]:
+    """The filter an estimator runs, whether its estimates are smoothed, and the rounds of
+    expectation maximization of the jerk densities before."""
+    if estimator.endswith(SMOOTHED_EM):
+        return estimator[: -len(SMOOTHED_EM)], True, EM_ROUNDS
     if estimator.endswith(SMOOTHED):
-        return estimator[: -len(SMOOTHED)], True
-    return estimator, False
+        return estimator[: -len(SMOOTHED)], True, 0
+    return estimator, False, 0
 
 
 #: State derivatives reported, with their units.
@@ -441,10 +453,15 @@ def _run_one(
         model, condition.scenario, condition.duration, condition.rate_hz, seed,
         **_simulation_options(condition, noise),
     )
-    name, smooth = _filter_of(estimator)
+    name, smooth, rounds = _filter_of(estimator)
     params = _tracker_params(model, condition, name, noise, truth.mean[0], seed)
     params = dataclasses.replace(params, smooth=smooth or None)
-    tracker = Tracker(model, "ukf" if name == TWICE else name, params.to_dict())
+    algorithm = "ukf" if name == TWICE else name
+    if rounds:
+        found = estimate_process_noise(model, recording, algorithm,
+                                       dataclasses.replace(params, em_iterations=rounds))
+        params = dataclasses.replace(params, process_noise=found)
+    tracker = Tracker(model, algorithm, params.to_dict())
     mean, std, covariance = tracker.run(recording.t, recording.z, covariance=True)
     if smooth:
         mean, std, covariance = tracker.finish(covariance=True)
@@ -496,7 +513,8 @@ def _run_conditions(
     if unknown:
         raise ValueError(
             f"unknown estimator {', '.join(unknown)}; choose from {', '.join(ESTIMATORS)} "
-            f"or the control {TWICE}, each with {SMOOTHED} for its smoothed estimates"
+            f"or the control {TWICE}, each with {SMOOTHED} for its smoothed estimates or "
+            f"{SMOOTHED_EM} for those with the jerk estimated"
         )
     if len(set(estimators)) != len(estimators):
         raise ValueError("an estimator is listed twice")

@@ -133,6 +133,13 @@ class TrackerParams:
     #: moments need more is smoothed in segments, each recomputed from a checkpoint in the
     #: backward pass: the same estimates, at the cost of a second forward pass.
     smooth_memory: float | None = None
+    #: With ``smooth``: rounds of expectation maximization of each joint's white-jerk density
+    #: before the smoothing that is reported. Each round tracks and smooths the recording
+    #: with the current densities (``process_noise`` at first) and takes those its smoothed
+    #: trajectory makes most likely, by a secant step in log density
+    #: (:func:`limbtrack.tracking.estimate_process_noise`); each costs one more smoothing.
+    #: None or 0 (default): the densities as given.
+    em_iterations: int | None = None
 
     def __post_init__(self) -> None:
         for name in ("gyr_noise", "acc_noise", "mag_noise", "gyr_bias_std", "base_excursion",
@@ -202,6 +209,18 @@ class TrackerParams:
         _check_positive("smooth_memory", self.smooth_memory, "size in MB")
         if self.smooth_memory is not None and not self.smooth:
             raise ValueError("smooth_memory sizes what smooth=True keeps; set smooth=True with it")
+        if self.em_iterations is not None:
+            if isinstance(self.em_iterations, bool) or not isinstance(self.em_iterations, int):
+                raise TypeError(
+                    f"parameter 'em_iterations' must be a whole number, not {self.em_iterations!r}"
+                )
+            if self.em_iterations < 0:
+                raise ValueError(f"em_iterations must be >= 0, not {self.em_iterations}")
+            if self.em_iterations and not self.smooth:
+                raise ValueError(
+                    "em_iterations estimates the jerk densities from the smoothed trajectory; "
+                    "set smooth=True with it"
+                )
 
     @property
     def smoothing(self) -> bool:
@@ -245,7 +264,9 @@ class TrackerParams:
             out["init"] = "state"
         for f in fields(self):
             value = getattr(self, f.name)
-            if value is None:
+            # The rounds of expectation maximization are tracks of their own
+            # (limbtrack.tracking), not a setting of one tracker.
+            if value is None or f.name == "em_iterations":
                 continue
             # Plain lists: the core reads sequences of numbers, not arrays.
             if f.name in ("x0", "process_noise") and not isinstance(value, (int, float)):

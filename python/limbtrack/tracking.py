@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import math
 import os
 import queue
 import re
@@ -39,6 +40,7 @@ def track(
     chunk_size: int = CHUNK_SIZE,
     check: bool = True,
     strict: bool = False,
+    notes: Callable[[str], None] | None = None,
 ) -> Estimate:
     """Estimate the joint state at every sample of ``recording``.
 
@@ -56,6 +58,10 @@ def track(
     clipped) is left out where it is implausible, with an :class:`InputWarning` naming it,
     or, with ``strict``, is a :class:`~limbtrack.io.RecordingError`. A sample the tracker
     cannot process is a ``RecordingError`` naming the recording's line.
+
+    With ``params.em_iterations``, the recording is first smoothed that many times to
+    estimate each joint's jerk density (:func:`estimate_process_noise`), and the estimate is
+    smoothed with the densities found; ``notes`` is given a line saying them.
     """
     _check_types(model, recording, params)
     if chunk_size < 1:
@@ -69,6 +75,14 @@ def track(
         recording = recording.select(wanted)
     if check:
         recording, params = _checked(model, recording, params, strict)
+    if params is not None and params.em_iterations:
+        found = estimate_process_noise(model, recording, algorithm, params, chunk_size,
+                                       progress)
+        params = dataclasses.replace(params, process_noise=found, em_iterations=None)
+        if notes is not None:
+            names = model.joint_names
+            notes("jerk densities estimated from the smoothed recording (rad^2/s^5): "
+                  + ", ".join(f"{name} {psd:.3g}" for name, psd in zip(names, found, strict=True)))
     tracker = _tracker(model, algorithm, params)
     columns = list(model.state_columns())
     n = len(recording)
@@ -88,6 +102,63 @@ def track(
                 std[done : done + len(m)] = s
             done += len(m)
     return Estimate(recording.t.copy(), mean, std, columns, recording.source)
+
+
+def estimate_process_noise(
+    model: Model,
+    recording: Recording,
+    algorithm: str | None,
+    params: TrackerParams,
+    chunk_size: int = CHUNK_SIZE,
+    progress: bool = False,
+) -> list[float]:
+    """Each joint's white-jerk density (rad^2/s^5) after ``params.em_iterations`` rounds of
+    expectation maximization over the whole recording's smoothed trajectory
+    (``docs/estimators.md``, "Estimating the jerk density"); the recording is taken as it is
+    (no checks). Each round smooths the recording with the current densities, ``params``'s
+    at first, and the core gives those its smoothed trajectory makes most likely (the
+    M-step). The plain M-step converges slowly where the readings say little of a joint's
+    jerk, so the densities move by secant steps on the M-step's change in log density, a
+    tenfold change at most per round; a joint whose change did not shrink takes the M-step's
+    change instead. A recording whose smoothing fails raises as :func:`track` would."""
+    rounds = params.em_iterations or 0
+    params = dataclasses.replace(params, smooth=True, em_iterations=None)
+    log_psd: np.ndarray | None = None
+    before: tuple[np.ndarray, np.ndarray] | None = None
+    bar = _progress_bar(rounds * len(recording), progress, desc="estimating the jerk")
+    for _ in range(rounds):
+        if log_psd is not None:
+            params = dataclasses.replace(params, process_noise=np.exp(log_psd).tolist())
+        tracker = _tracker(model, algorithm, params)
+        chunks = (_rows(recording, a, b) for a, b in _chunks(recording.t, chunk_size, params))
+        for _ in _estimates(model, tracker, chunks, params, bar, lambda note: None):
+            pass
+        now = np.log(np.asarray(tracker.jerk_density, dtype=np.float64))
+        found = tracker.jerk_density_estimate()
+        assert found is not None, "a whole recording was smoothed"
+        change = np.array(
+            [0.0 if f is None else math.log(f) - u for f, u in zip(found, now, strict=True)]
+        )
+        step = change
+        if before is not None:
+            moved = now - before[0]
+            slope = np.divide(change - before[1], moved, out=np.zeros_like(moved),
+                              where=moved != 0)
+            # Where the change shrank as the density moved, the root of the line through
+            # the two rounds' changes; elsewhere the M-step itself.
+            secant = slope < 0
+            step = np.where(secant, -change / np.where(secant, slope, 1.0), change)
+        before = (now, change)
+        log_psd = now + np.clip(step, -_MOST_LOG_STEP, _MOST_LOG_STEP)
+    bar.close()
+    if log_psd is None:
+        return list(_tracker(model, algorithm, params).jerk_density)
+    return [float(v) for v in np.exp(log_psd)]
+
+
+#: The largest change of a joint's log jerk density in one round of
+#: :func:`estimate_process_noise`: tenfold.
+_MOST_LOG_STEP = math.log(10.0)
 
 
 def track_file(
@@ -139,7 +210,7 @@ def track_file(
         if note and notes is not None:
             notes(note)
         estimate = track(model, recording, algorithm, params, progress, chunk_size,
-                         strict=strict)
+                         strict=strict, notes=notes)
         del recording
         save_estimate(output, estimate, model=model)
         return len(estimate), float(estimate.t[-1] - estimate.t[0])

@@ -7,7 +7,7 @@
 
 use crate::error::{Error, Result};
 use crate::estimators::process::Blocks;
-use crate::estimators::smoother::{BackStep, Backward, Interval, StepMoments};
+use crate::estimators::smoother::{BackStep, Backward, Interval, JerkEvidence, StepMoments};
 use crate::gaussian::Moment;
 use crate::kinematics::Chain;
 use crate::tracker::{wrap_angles, write_csv_covariance, write_csv_layout, Tracker, TrackerState};
@@ -140,6 +140,8 @@ pub(crate) struct Smoother {
     /// The moments being reported: the smoothed one at a sample, and the one written.
     smoothed: Moment,
     written: Moment,
+    /// What the last whole recording's smoothed trajectory says of the jerk densities.
+    evidence: Option<JerkEvidence>,
 }
 
 impl Smoother {
@@ -170,6 +172,7 @@ impl Smoother {
             checkpoints: Vec::new(),
             smoothed: Moment::zeros(dim),
             written: Moment::zeros(dim),
+            evidence: None,
         })
     }
 
@@ -235,9 +238,15 @@ impl Smoother {
             Smoothing::Whole { .. } if self.pending() => self.report_whole(tracker, context, ready),
             _ => self.report_window(context, self.count, ready),
         };
-        let fresh = Smoother::new(self.mode, self.smoothed.dim(), self.channels)?;
+        let mut fresh = Smoother::new(self.mode, self.smoothed.dim(), self.channels)?;
+        fresh.evidence = self.evidence.take();
         *self = fresh;
         outcome
+    }
+
+    /// The jerk evidence of the last whole recording smoothed, if any.
+    pub fn evidence(&self) -> Option<&JerkEvidence> {
+        self.evidence.as_ref()
     }
 
     /// With a lag: reports the samples before `until` by the backward pass from the newest
@@ -286,6 +295,7 @@ impl Smoother {
         let mut next_smoothed = next.filtered.clone();
         reporter.beyond(&next, &next_smoothed, written);
         let mut interval = Interval::zeros(dim);
+        let mut evidence = JerkEvidence::new(context.chain.n_joints());
         // The newest segment's checkpoint is where its records, all here, start.
         checkpoints.pop();
         let mut replay: Option<Tracker> = None;
@@ -294,6 +304,7 @@ impl Smoother {
                 backward.interval(&context.blocks, &from, &next, &mut interval)?;
                 let step = BackStep { interval: &interval, from: &from, next: &next, next_smoothed: &next_smoothed };
                 backward.smooth(&step, smoothed);
+                evidence.add(&step, smoothed);
                 reporter.within(backward, &step, smoothed, written)?;
                 (next, next_index) = (from, next_index - 1);
                 std::mem::swap(smoothed, &mut next_smoothed);
@@ -309,6 +320,7 @@ impl Smoother {
                 records.push_back(record);
             }
         }
+        self.evidence = Some(evidence);
         Ok(())
     }
 }

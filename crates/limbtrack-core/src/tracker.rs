@@ -5,7 +5,7 @@
 use crate::error::{Error, Result};
 use crate::estimators::heading::{MagnetometerHeading, DISTURBANCE_PROBABILITY, HEADING_WARMUP};
 use crate::estimators::init::{fields_agree, rest_directions, static_posture, Posture};
-use crate::estimators::smoother::StepMoments;
+use crate::estimators::smoother::{JerkEvidence, StepMoments};
 use crate::estimators::{process, Algorithm, Filter, FilterParams};
 use crate::gaussian::Moment;
 use crate::imu::ImuGraph;
@@ -647,6 +647,20 @@ impl Tracker {
         let outcome = smoother.finish(self, &self.smoothing_context(), ready);
         self.smoother = Some(smoother);
         outcome
+    }
+
+    /// Per joint, the white-jerk density the tracker's process model drives it with
+    /// [rad^2/s^5].
+    pub fn jerk_density(&self) -> &[f64] {
+        &self.params.jerk_psd
+    }
+
+    /// Per joint, the white-jerk density that the last whole recording's smoothed trajectory
+    /// makes most likely (one M-step of expectation maximization, given the densities it was
+    /// tracked with) [rad^2/s^5]; `None` before a whole recording is smoothed, and for a
+    /// joint that no step carried.
+    pub fn jerk_density_estimate(&self) -> Option<Vec<Option<f64>>> {
+        self.smoother.as_ref()?.evidence().map(JerkEvidence::density)
     }
 
     fn smoothing_context(&self) -> Context<'_> {

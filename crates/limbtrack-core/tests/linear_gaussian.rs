@@ -4,10 +4,11 @@
 //! So too with a free base's translation blocks, which the leaf sensor sees as well. Over
 //! every estimator's moments the backward pass then equals the Rauch-Tung-Striebel smoother of
 //! that Kalman filter, and with joints started afresh mid-way, the joint Gaussian of all the
-//! states conditioned on all the readings.
+//! states conditioned on all the readings. Expectation maximization over the smoothed
+//! trajectory finds the jerk densities the states were drawn with.
 
 use limbtrack_core::estimators::process::{transition, white_jerk_covariance, BaseProcess, Blocks, BASE_BLOCKS};
-use limbtrack_core::estimators::smoother::{BackStep, Backward, Interval, StepMoments};
+use limbtrack_core::estimators::smoother::{BackStep, Backward, Interval, JerkEvidence, StepMoments};
 use limbtrack_core::estimators::{Algorithm, Filter, FilterParams};
 use limbtrack_core::gaussian::Moment;
 use limbtrack_core::unscented::UtParams;
@@ -86,6 +87,24 @@ impl LinearModel {
     }
 }
 
+/// The filter's settings over the linear model: jerk densities, the sensors' noise.
+fn linear_params(
+    jerk_psd: Vec<f64>,
+    std: &[DVector<f64>; 2],
+    linearization_error: bool,
+    base: Option<BaseProcess>,
+) -> FilterParams {
+    FilterParams {
+        jerk_psd,
+        measurement_std: std.to_vec(),
+        ut: UtParams::default(),
+        linearization_error,
+        gating: None,
+        walk_psd: Vec::new(),
+        base,
+    }
+}
+
 fn kalman_update(x: &mut Moment, h: &DMatrix<f64>, c: &DVector<f64>, r: &DMatrix<f64>, z: &DVector<f64>) {
     let s = h * &x.cov * h.transpose() + r;
     let k = &x.cov * h.transpose() * s.try_inverse().unwrap();
@@ -115,10 +134,12 @@ fn kalman_predict(x: &mut Moment, dt: f64, psd: &[f64], base: Option<&BaseProces
     x.cov = &f * &x.cov * f.transpose() + q;
 }
 
-/// The core's backward pass over `records`, one smoothed moment per record.
-fn smooth(blocks: &Blocks, records: &[StepMoments]) -> Vec<Moment> {
+/// The core's backward pass over `records`, one smoothed moment per record, and the jerk
+/// evidence of the smoothed trajectory.
+fn smooth(blocks: &Blocks, records: &[StepMoments]) -> (Vec<Moment>, JerkEvidence) {
     let n = records[0].filtered.dim();
     let (mut backward, mut interval) = (Backward::new(n), Interval::zeros(n));
+    let mut evidence = JerkEvidence::new(blocks.jerk_psd.len());
     let mut smoothed = vec![records.last().unwrap().filtered.clone()];
     for k in (0..records.len() - 1).rev() {
         let mut out = Moment::zeros(n);
@@ -126,10 +147,11 @@ fn smooth(blocks: &Blocks, records: &[StepMoments]) -> Vec<Moment> {
         let next_smoothed = smoothed.last().unwrap();
         let step = BackStep { interval: &interval, from: &records[k], next: &records[k + 1], next_smoothed };
         backward.smooth(&step, &mut out);
+        evidence.add(&step, &out);
         smoothed.push(out);
     }
     smoothed.reverse();
-    smoothed
+    (smoothed, evidence)
 }
 
 /// The Kalman filter's moments at one sample: the prediction it started from, its result.
@@ -177,15 +199,7 @@ fn check_with(name: &str, kf_sensor_sequence: &[usize], linearization_error: boo
     let base_blocks = if base.is_some() { BASE_BLOCKS } else { 0 };
     let model = Arc::new(LinearModel::random(&mut rng, base_blocks));
     let std = [DVector::from_element(6, 0.3), DVector::from_element(9, 0.2)];
-    let params = FilterParams {
-        jerk_psd: vec![2.0, 3.0, 5.0],
-        measurement_std: std.to_vec(),
-        ut: UtParams::default(),
-        linearization_error,
-        gating: None,
-        walk_psd: Vec::new(),
-        base,
-    };
+    let params = linear_params(vec![2.0, 3.0, 5.0], &std, linearization_error, base);
     let n = model.dim();
     let initial = Moment::new(DVector::from_fn(n, |i, _| 0.1 * i as f64), DMatrix::identity(n, n) * 0.5);
     let algorithm = Algorithm::named(name, model.as_ref(), None, None).unwrap();
@@ -220,7 +234,7 @@ fn check_with(name: &str, kf_sensor_sequence: &[usize], linearization_error: boo
     }
     let name = format!("{name}{}, smoothed", if base.is_some() { ", free base" } else { "" });
     let want = dense_rts(&kalman, &params.jerk_psd, base.as_ref());
-    assert_moments_close(&smooth(&params.blocks(), &records), &want, &name);
+    assert_moments_close(&smooth(&params.blocks(), &records).0, &want, &name);
 }
 
 #[test]
@@ -258,15 +272,7 @@ fn check_fresh_start(name: &str, kf_sensor_sequence: &[usize]) {
     let model = Arc::new(LinearModel::random(&mut rng, 0));
     let std = [DVector::from_element(6, 0.3), DVector::from_element(9, 0.2)];
     let r = [DMatrix::from_diagonal(&std[0].map(|v| v * v)), DMatrix::from_diagonal(&std[1].map(|v| v * v))];
-    let params = FilterParams {
-        jerk_psd: vec![2.0, 3.0, 5.0],
-        measurement_std: std.to_vec(),
-        ut: UtParams::default(),
-        linearization_error: true,
-        gating: None,
-        walk_psd: Vec::new(),
-        base: None,
-    };
+    let params = linear_params(vec![2.0, 3.0, 5.0], &std, true, None);
     let n = model.dim();
     let initial = Moment::new(DVector::from_fn(n, |i, _| 0.1 * i as f64), DMatrix::identity(n, n) * 0.5);
     let algorithm = Algorithm::named(name, model.as_ref(), None, None).unwrap();
@@ -336,7 +342,7 @@ fn check_fresh_start(name: &str, kf_sensor_sequence: &[usize]) {
             Moment::new(joint_mean.rows(k * n, n).into_owned(), joint_cov.view((k * n, k * n), (n, n)).into_owned())
         })
         .collect();
-    assert_moments_close(&smooth(&params.blocks(), &records), &want, &format!("{name}, fresh start"));
+    assert_moments_close(&smooth(&params.blocks(), &records).0, &want, &format!("{name}, fresh start"));
 }
 
 #[test]
@@ -345,4 +351,59 @@ fn a_fresh_start_is_smoothed_as_the_joint_gaussian_of_all_states() {
     check_fresh_start("s2s1", &[1, 0]);
     check_fresh_start("s2s1s2", &[1, 0, 1]);
     check_fresh_start("s2s1s2-replace", &[1, 0]);
+}
+
+/// Joints moved by white jerk of known densities, read by the linear sensors: from densities
+/// ten times too large, the M-steps over each smoothed trajectory (the filter rerun with the
+/// last estimate each time) converge to the true densities within their sampling error.
+#[test]
+fn expectation_maximization_finds_the_jerk_densities() {
+    const STEPS: usize = 3000;
+    let truth = [2.0, 3.0, 5.0];
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let model = Arc::new(LinearModel::random(&mut rng, 0));
+    let n = model.dim();
+    let normal = |rng: &mut ChaCha8Rng| -> f64 {
+        // Box-Muller, from the same generator as the rest.
+        let (u, v): (f64, f64) = (rng.random_range(f64::EPSILON..1.0), rng.random_range(0.0..1.0));
+        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+    };
+    let std = [DVector::from_element(6, 0.05), DVector::from_element(9, 0.05)];
+    let (mut x, mut t) = (DVector::<f64>::zeros(n), 0.0);
+    let (mut times, mut readings) = (Vec::new(), Vec::new());
+    for k in 0..STEPS {
+        if k > 0 {
+            let dt = rng.random_range(0.005..0.03);
+            t += dt;
+            let (f, q) = dense_process(n, dt, &truth, None);
+            let w = DVector::from_fn(n, |_, _| normal(&mut rng));
+            x = &f * &x + q.cholesky().unwrap().l() * w;
+        }
+        let mut z = Vec::new();
+        for s in 0..2 {
+            let clean = &model.h[s] * x.rows(0, model.h[s].ncols()) + &model.c[s];
+            z.extend(clean.iter().zip(std[s].iter()).map(|(v, sd)| v + sd * normal(&mut rng)));
+        }
+        times.push(t);
+        readings.push(z);
+    }
+    let mut psd = vec![20.0, 30.0, 50.0];
+    for _ in 0..40 {
+        let params = linear_params(psd.clone(), &std, true, None);
+        let initial = Moment::new(DVector::zeros(n), DMatrix::identity(n, n));
+        let algorithm = Algorithm::named("ukf", model.as_ref(), None, None).unwrap();
+        let mut filter = Filter::new(model.clone(), algorithm, params.clone(), initial).unwrap();
+        let mut records = Vec::new();
+        for (&t, z) in times.iter().zip(&readings) {
+            filter.advance(t).unwrap();
+            let predicted_mean = filter.state().mean.clone();
+            filter.correct(z).unwrap();
+            records.push(StepMoments { t, predicted_mean, filtered: filter.state().clone(), fresh: Vec::new() });
+        }
+        psd = smooth(&params.blocks(), &records).1.density().into_iter().map(Option::unwrap).collect();
+    }
+    for (j, (got, want)) in psd.iter().zip(truth).enumerate() {
+        // The sampling error of a mean of 3 x 3000 chi-square terms is under 3 %.
+        assert!((got / want - 1.0).abs() < 0.1, "joint {j}: {got} against {want}");
+    }
 }

@@ -2,7 +2,8 @@
 //! estimates bit for bit whether its moments were kept or recomputed from checkpoints; a lag
 //! as long as the recording gives the whole recording's; estimates between samples (latency
 //! compensation) equal those at a sample whose readings are all missing; and the smoothed
-//! estimate is more accurate than the filtered one.
+//! estimate is more accurate than the filtered one. The jerk evidence of the smoothed
+//! trajectory is the same bit for bit whether its moments were kept or recomputed.
 
 mod common;
 
@@ -39,7 +40,8 @@ fn tracker(model: &Arc<Model>, name: &str, setting: Setting) -> Tracker {
     tracker
 }
 
-/// The smoothed estimates of the recording `t`, `z`, handed over in `chunk`-sample calls.
+/// The smoothed estimates of the recording `t`, `z`, handed over in `chunk`-sample calls,
+/// and the jerk densities the smoothed trajectory makes most likely.
 fn smoothed(
     model: &Arc<Model>,
     name: &str,
@@ -48,9 +50,10 @@ fn smoothed(
     t: &[f64],
     z: &[f64],
     chunk: usize,
-) -> Ready {
+) -> (Ready, Option<Vec<Option<f64>>>) {
     let mut tracker = tracker(model, name, setting);
     tracker.set_smoothing(smoothing).unwrap();
+    assert_eq!(tracker.jerk_density_estimate(), None, "before anything is smoothed");
     let m = z.len() / t.len();
     let mut ready = Ready::wanting(true, true, setting.bias);
     for (tc, zc) in t.chunks(chunk).zip(z.chunks(chunk * m)) {
@@ -58,7 +61,7 @@ fn smoothed(
     }
     tracker.finish(&mut ready).unwrap();
     assert_eq!(ready.rows, t.len());
-    ready
+    (ready, tracker.jerk_density_estimate())
 }
 
 fn filtered(model: &Arc<Model>, name: &str, t: &[f64], z: &[f64]) -> Vec<f64> {
@@ -95,6 +98,8 @@ fn checkpointed_segments_give_the_kept_moments_bit_for_bit() {
                 let kept = smoothed(&model, name, setting, Smoothing::Whole { segment: 1_000_000 }, &t, &sim.z, chunk);
                 let recomputed = smoothed(&model, name, setting, Smoothing::Whole { segment }, &t, &sim.z, chunk);
                 assert!(recomputed == kept, "{name}, segments of {segment}: the estimates differ");
+                let densities = kept.1.expect("a whole recording's evidence");
+                assert!(densities.iter().all(|d| d.is_some_and(|d| d.is_finite() && d > 0.0)), "{densities:?}");
             }
         }
     }
@@ -107,8 +112,8 @@ fn a_lag_as_long_as_the_recording_is_the_whole_recording() {
     let t = with_pause(&sim);
     for name in ESTIMATORS {
         let setting = Setting { bias: true, latency: 0.004, heading: false };
-        let whole = smoothed(&model, name, setting, Smoothing::Whole { segment: 50 }, &t, &sim.z, 1000);
-        let lagged = smoothed(&model, name, setting, Smoothing::Lag(10.0), &t, &sim.z, 61);
+        let whole = smoothed(&model, name, setting, Smoothing::Whole { segment: 50 }, &t, &sim.z, 1000).0;
+        let lagged = smoothed(&model, name, setting, Smoothing::Lag(10.0), &t, &sim.z, 61).0;
         assert!(lagged == whole, "{name}: a 10 s lag differs from the whole recording's smoother");
     }
 }
@@ -138,7 +143,8 @@ fn a_lag_reports_each_estimate_that_long_after_its_sample() {
                 &sim.t[..=k],
                 &sim.z[..(k + 1) * m],
                 1,
-            );
+            )
+            .0;
             let row = before;
             let (got, want) = (&ready.mean[row * 15..(row + 1) * 15], &cut.mean[row * 15..(row + 1) * 15]);
             assert_eq!(got, want, "sample {row} reported at sample {k}");
@@ -158,7 +164,7 @@ fn an_estimate_between_samples_is_that_of_a_sample_without_readings() {
     let latency = 0.004;
     for name in ["ukf", "s2s1s2"] {
         let setting = Setting { bias: true, latency, heading: false };
-        let between = smoothed(&model, name, setting, Smoothing::Whole { segment: 1000 }, &sim.t, &sim.z, 1000);
+        let between = smoothed(&model, name, setting, Smoothing::Whole { segment: 1000 }, &sim.t, &sim.z, 1000).0;
         // A sample at t_k + latency after sample k with every reading missing.
         let k = 120;
         let mut t = sim.t.clone();
@@ -173,7 +179,8 @@ fn an_estimate_between_samples_is_that_of_a_sample_without_readings() {
             &t,
             &z,
             1000,
-        );
+        )
+        .0;
         let (got, want) = (&between.mean[k * 15..(k + 1) * 15], &at.mean[(k + 1) * 15..(k + 2) * 15]);
         let (got_std, want_std) = (&between.std[k * 15..(k + 1) * 15], &at.std[(k + 1) * 15..(k + 2) * 15]);
         for i in 0..15 {
@@ -198,7 +205,8 @@ fn the_smoothed_estimate_is_more_accurate_than_the_filtered() {
     let model = Arc::new(Model::builtin("arm5").unwrap());
     let sim = paper(&model, 10.0, 8);
     for name in ESTIMATORS {
-        let ready = smoothed(&model, name, Setting::default(), Smoothing::Whole { segment: 300 }, &sim.t, &sim.z, 1000);
+        let ready =
+            smoothed(&model, name, Setting::default(), Smoothing::Whole { segment: 300 }, &sim.t, &sim.z, 1000).0;
         let (smooth, filter) =
             (q_rmse_deg(&sim, &ready.mean, 5.0), q_rmse_deg(&sim, &filtered(&model, name, &sim.t, &sim.z), 5.0));
         assert!(smooth < 0.8 * filter, "{name}: smoothed {smooth:.4} deg against filtered {filter:.4}");

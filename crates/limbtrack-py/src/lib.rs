@@ -831,6 +831,20 @@ impl PyTracker {
         self.inner.samples_seen()
     }
 
+    /// Per joint, the white-jerk density (rad^2/s^5) the tracker drives it with.
+    #[getter]
+    fn jerk_density(&self) -> Vec<f64> {
+        self.inner.jerk_density().to_vec()
+    }
+
+    /// Per joint, the white-jerk density (rad^2/s^5) that the last whole recording's smoothed
+    /// trajectory makes most likely, given the densities it was tracked with (one M-step of
+    /// expectation maximization); None before a whole recording is smoothed, and for a
+    /// joint no step carried.
+    fn jerk_density_estimate(&self) -> Option<Vec<Option<f64>>> {
+        self.inner.jerk_density_estimate()
+    }
+
     /// Re-acquisitions since the last call, as (sample index, t, gap since the previous
     /// sample, names of the joints re-fitted): where a pause in the time stamps or a dropout
     /// had left joints less certain than a fresh fit of the posture, which replaced them.

@@ -111,6 +111,10 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
                      help="with --smooth: memory for the filter's moments (default 100); a "
                      "longer recording is smoothed in segments, each recomputed in the "
                      "backward pass, with the same result")
+    trk.add_argument("--em-iterations", type=count, metavar="N",
+                     help="with --smooth: estimate each joint's jerk density (the process "
+                     "noise) from the smoothed recording by N rounds of expectation "
+                     "maximization first, each one more smoothing (5 is plenty)")
     trk.add_argument("-o", "--output", metavar="EST.csv|DIR",
                      help="where to write the estimate (default: standard output): CSV, or "
                      "by the extension Parquet (.parquet), OpenSim's joint angles in degrees "
@@ -231,9 +235,13 @@ def _track(args: argparse.Namespace) -> int:
                       "recording being tracked; choose another output name")
     if args.smooth_memory is not None and not args.smooth:
         raise UsageError("--smooth-memory sizes what --smooth keeps; give --smooth with it")
+    if args.em_iterations and not args.smooth:
+        raise UsageError("--em-iterations estimates the jerk from the smoothed recording; give "
+                         "--smooth with it")
     model, algorithm, params = tracker_settings(args)
     params = dataclasses.replace(params, smooth=args.smooth or None, lag=args.lag,
-                                 smooth_memory=args.smooth_memory)
+                                 smooth_memory=args.smooth_memory,
+                                 em_iterations=args.em_iterations)
     if batch:
         return _track_many(args, model, algorithm, params)
     if args.scheduler is not None:

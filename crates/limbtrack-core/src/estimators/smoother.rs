@@ -5,10 +5,11 @@
 //! from equations to code: `docs/estimators.md`, "Smoothing".
 
 use crate::error::Result;
-use crate::estimators::process::Blocks;
+use crate::estimators::process::{transition, Blocks};
 use crate::gaussian::Moment;
 use crate::linalg::{add_outer, factor, gemv, unwhiten_columns, whiten_columns};
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+use std::f64::consts::{PI, TAU};
 
 /// What the backward pass keeps of one sample of the forward pass.
 #[derive(Debug, Clone, PartialEq)]
@@ -180,4 +181,88 @@ impl Correction {
         out.cov.copy_from(&prior.cov);
         add_outer(&mut out.cov, &self.product, gain, &mut self.row, 1.0);
     }
+}
+
+/// What a smoothed trajectory says of each joint's white-jerk density: the statistics of the
+/// M-step of expectation maximization over the density (`docs/estimators.md`, "Estimating
+/// the jerk density"). Over each step, the jerk's increment to a joint's block is
+/// w = x' - A x, of covariance psd Q1(dt) (Q1 the noise of unit density), so the expected
+/// log-likelihood is highest at psd = mean over steps of tr(Q1^-1 E[w w^T]) / 3, E taken
+/// under the smoothed distribution of the two consecutive states.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct JerkEvidence {
+    /// Per joint: the sum over steps of tr(Q1^-1 E[w w^T]), and the number of steps.
+    energy: Vec<f64>,
+    steps: Vec<usize>,
+}
+
+impl JerkEvidence {
+    pub fn new(joints: usize) -> Self {
+        JerkEvidence { energy: vec![0.0; joints], steps: vec![0; joints] }
+    }
+
+    /// Adds the step of `step`, `smoothed` being the smoothed moment at its earlier sample.
+    /// E[w w^T] = d d^T + P's - C A^T - A C^T + A Ps A^T, with d the difference of the
+    /// smoothed means and C = Cov(x', x) = P's G^T, the smoothed covariance of the later
+    /// state times the step's gain. A joint started afresh at the later sample, which the
+    /// process did not carry there, adds nothing.
+    pub fn add(&mut self, step: &BackStep<'_>, smoothed: &Moment) {
+        let dt = step.next.t - step.from.t;
+        if !(dt > 0.0) {
+            return;
+        }
+        let a = transition(dt);
+        let information = unit_jerk_information(dt);
+        let (later, gain) = (step.next_smoothed, &step.interval.gain);
+        let dim = smoothed.dim();
+        for j in 0..self.energy.len() {
+            if step.next.fresh.iter().any(|&(i, _)| i / 3 == j) {
+                continue;
+            }
+            let r = 3 * j;
+            let block = |m: &DVector<f64>| Vector3::new(m[r], m[r + 1], m[r + 2]);
+            let mut d = block(&later.mean) - a * block(&smoothed.mean);
+            // The angles are wrapped into their ranges between samples: a turn by 2 pi is
+            // no motion.
+            d[0] = (d[0] + PI).rem_euclid(TAU) - PI;
+            let mut c = Matrix3::zeros();
+            for l in 0..dim {
+                let (p, g) = (later.cov.column(l), gain.column(l));
+                for u in 0..3 {
+                    for v in 0..3 {
+                        c[(u, v)] += p[r + u] * g[r + v];
+                    }
+                }
+            }
+            let p_later = later.cov.fixed_view::<3, 3>(r, r);
+            let p_earlier = smoothed.cov.fixed_view::<3, 3>(r, r);
+            let e = d * d.transpose() + p_later - c * a.transpose() - a * c.transpose() + a * p_earlier * a.transpose();
+            self.energy[j] += (information * e).trace();
+            self.steps[j] += 1;
+        }
+    }
+
+    /// Per joint, the density the evidence gives [rad^2/s^5]; `None` for a joint that no step
+    /// carried.
+    pub fn density(&self) -> Vec<Option<f64>> {
+        self.energy.iter().zip(&self.steps).map(|(&e, &k)| (k > 0).then(|| e / (3 * k) as f64)).collect()
+    }
+}
+
+/// Q1(dt)^-1, the inverse of the noise of unit white-jerk density over `dt`, in closed form:
+/// Q1 spans twelve orders of magnitude at 100 Hz, too many to invert numerically.
+pub fn unit_jerk_information(dt: f64) -> Matrix3<f64> {
+    let (t2, t3) = (dt * dt, dt * dt * dt);
+    let (t4, t5) = (t2 * t2, t2 * t3);
+    Matrix3::new(
+        720.0 / t5,
+        -360.0 / t4,
+        60.0 / t3,
+        -360.0 / t4,
+        192.0 / t3,
+        -36.0 / t2,
+        60.0 / t3,
+        -36.0 / t2,
+        9.0 / dt,
+    )
 }
