@@ -45,6 +45,11 @@ def main() -> int:
         "--smooth", action="store_true",
         help="smooth each trial, against offline VQF (default: both causal)"
     )
+    parser.add_argument(
+        "--em-iterations", type=int, metavar="N",
+        help="with --smooth: each trial's jerk density first estimated from it by N rounds of "
+        "expectation maximization (default: the settings' fixed density)"
+    )
     args = parser.parse_args()
     settings = BroadSettings(model=args.model)
     settings = replace(
@@ -56,6 +61,7 @@ def main() -> int:
             gyr_bias_std=args.gyr_bias_std,
             magnetometer=args.magnetometer,
             smooth=args.smooth or None,
+            em_iterations=args.em_iterations,
         ),
     )
     benchmark_and_report(trial_files(args.path), settings, args.plots, args.out)

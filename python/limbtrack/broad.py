@@ -296,6 +296,14 @@ def track_trial(trial: BroadTrial, settings: BroadSettings | None = None) -> Tri
     else:
         keep = np.r_[g, a]
     params = replace(settings.params, init_window=float(rec.t[np.flatnonzero(rest)[-1]] - rec.t[0]))
+    if params.em_iterations:
+        # The jerk density estimated from this trial's smoothed readings, as the tracker
+        # sees them.
+        from limbtrack.tracking import estimate_process_noise
+
+        seen = Recording(rec.t, np.ascontiguousarray(z[:, keep]), list(model.measurement_columns()))
+        found = estimate_process_noise(model, seen, settings.algorithm, params)
+        params = replace(params, process_noise=found, em_iterations=None)
     tracker = Tracker(model, settings.algorithm, params.to_dict())
     started = time.perf_counter()
     parts = [tracker.run(rec.t, np.ascontiguousarray(z[:, keep]), rejected=True)]
