@@ -59,3 +59,15 @@ def test_a_smoothed_trial_against_offline_vqf():
     (result,) = run_benchmark([BROAD], smoothed)
     assert result.smoothed and result.names == ("limbtrack smoothed", "offline VQF")
     assert result.row()["smoothed"] == 1 and "offline VQF total" in format_table([result])
+
+
+def test_a_trial_smoothed_with_its_jerk_estimated():
+    # The rounds see the readings the tracker sees (after the field check and the low-pass),
+    # and the field check is untouched: only the density, and so the estimate, changes.
+    trial = load_broad(BROAD)
+    settings = BroadSettings()
+    smoothed = replace(settings, params=replace(settings.params, smooth=True))
+    estimated = replace(settings, params=replace(smoothed.params, em_iterations=2))
+    run, fixed = track_trial(trial, estimated), track_trial(trial, smoothed)
+    assert np.isfinite(run.quat).all() and not np.allclose(run.quat, fixed.quat)
+    np.testing.assert_array_equal(run.mag_rejected, fixed.mag_rejected)
