@@ -35,11 +35,12 @@ SEED_MODEL = {"gyr_bias_walk": 0.0}
 
 def accuracy(runs: int, duration: float, jobs: int | None, seed: int, em: bool) -> None:
     print("\n## Smoothed against filtered: q RMSE after the first 5 s [deg]\n")
-    em_header = " smoothed, jerk estimated | / filtered |" if em else ""
+    em_header = (" smoothed, jerk estimated | / filtered | its NEES, state | its NEES, q |"
+                 if em else "")
     print("| scenario | estimator | filtered | smoothed | smoothed / filtered | "
           "smoothed NEES, state (band) | smoothed NEES, q (band) | filtered NEES, state |"
           + em_header)
-    print("|---|---|---|---|---|---|---|---|" + ("---|---|" if em else ""))
+    print("|---|---|---|---|---|---|---|---|" + ("---|---|---|---|" if em else ""))
     for scenario in SCENARIOS:
         result = experiment.run_synthetic(
             experiment.Condition(scenario=scenario, duration=duration), runs=runs, seed=seed,
@@ -61,8 +62,13 @@ def accuracy(runs: int, duration: float, jobs: int | None, seed: int, em: bool) 
             if em:
                 tuned = result.joint_mean_rmse(e + experiment.SMOOTHED_EM)[:, 0]
                 tuned_ratio = experiment.spread(tuned / filtered)
+                em_nees = [
+                    float(np.mean(result.run_averaged_nees(e + experiment.SMOOTHED_EM, q_only)))
+                    for q_only in (False, True)
+                ]
                 em_cells = (f" {math.degrees(tuned.mean()):.4f} | {tuned_ratio.mean:.3f} "
-                            f"[{tuned_ratio.low:.3f}, {tuned_ratio.high:.3f}] |")
+                            f"[{tuned_ratio.low:.3f}, {tuned_ratio.high:.3f}] | "
+                            f"{em_nees[0]:.2f} | {em_nees[1]:.2f} |")
             print(f"| {scenario} | {e} | {math.degrees(filtered.mean()):.4f} | "
                   f"{math.degrees(smoothed.mean()):.4f} | {ratio.mean:.3f} "
                   f"[{ratio.low:.3f}, {ratio.high:.3f}] | {cells[0]} | {cells[1]} | "

@@ -10,6 +10,7 @@ from limbtrack.cli import main
 from limbtrack.experiment import (
     ESTIMATORS,
     SMOOTHED,
+    SMOOTHED_EM,
     TWICE,
     Condition,
     nees,
@@ -129,6 +130,16 @@ def test_smoothed_rows_beside_their_filters():
     assert "inside" in table.rows[1][1]
     with pytest.raises(ValueError, match="-smoothed for its smoothed"):
         run_synthetic(SHORT, runs=1, estimators=("ukf-smooth",))
+
+
+def test_smoothed_rows_with_the_jerk_estimated():
+    estimators = smoothed(["s2s1s2"], em=True)
+    assert estimators == ["s2s1s2", "s2s1s2" + SMOOTHED, "s2s1s2" + SMOOTHED_EM]
+    result = run_synthetic(Condition(scenario="random", duration=8.0), runs=1,
+                           estimators=estimators, skip=3.0)
+    plain, tuned = (result.joint_mean_rmse("s2s1s2" + twin)[:, 0] for twin in (SMOOTHED,
+                                                                            SMOOTHED_EM))
+    assert np.isfinite(tuned).all() and not np.array_equal(plain, tuned)
 
 
 def test_nees_of_errors_drawn_from_the_reported_covariance():

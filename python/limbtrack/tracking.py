@@ -136,9 +136,11 @@ def estimate_process_noise(
         now = np.log(np.asarray(tracker.jerk_density, dtype=np.float64))
         found = tracker.jerk_density_estimate()
         assert found is not None, "a whole recording was smoothed"
-        change = np.array(
-            [0.0 if f is None else math.log(f) - u for f, u in zip(found, now, strict=True)]
-        )
+        # A joint no step carried, or whose evidence round-off left at zero, stays.
+        change = np.array([
+            math.log(f) - u if f is not None and 0 < f < math.inf else 0.0
+            for f, u in zip(found, now, strict=True)
+        ])
         step = change
         if before is not None:
             moved = now - before[0]

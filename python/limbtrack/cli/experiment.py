@@ -19,7 +19,7 @@ from limbtrack.cli.common import (
 
 
 def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    from limbtrack.experiment import ESTIMATORS, SMOOTHED, SWEEPS, TWICE
+    from limbtrack.experiment import ESTIMATORS, SMOOTHED, SMOOTHED_EM, SWEEPS, TWICE
     from limbtrack.simulation import SCENARIOS
 
     exp = command(
@@ -79,7 +79,9 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
                      "model's)")
     syn.add_argument("--estimators", type=names, default=list(ESTIMATORS), metavar="NAME,...",
                      help=f"estimators to compare (default: {','.join(ESTIMATORS)}); "
-                     f"{TWICE} adds the UKF given the readings s2s1s2 uses twice")
+                     f"{TWICE} adds the UKF given the readings s2s1s2 uses twice; "
+                     f"NAME{SMOOTHED} smooths NAME's estimates, NAME{SMOOTHED_EM} with the "
+                     "jerk densities estimated from each recording first")
     syn.add_argument("--smooth", action="store_true",
                      help="add each estimator's estimates smoothed over the whole recording "
                      f"(NAME{SMOOTHED}: the backward pass over its moments) beside it")
