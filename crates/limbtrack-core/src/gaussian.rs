@@ -83,12 +83,11 @@ pub struct Conditioner {
     factor: DMatrix<f64>,
     /// C L^-T (n x m), L the Cholesky factor of the innovation covariance.
     whitened: DMatrix<f64>,
-    row: Vec<f64>,
 }
 
 impl Conditioner {
     pub fn new(n: usize, m: usize) -> Self {
-        Conditioner { factor: DMatrix::zeros(m, m), whitened: DMatrix::zeros(n, m), row: vec![0.0; m] }
+        Conditioner { factor: DMatrix::zeros(m, m), whitened: DMatrix::zeros(n, m) }
     }
 
     /// Conditions `state` on an observation with innovation `nu`, innovation covariance `s`
@@ -108,7 +107,7 @@ impl Conditioner {
         forward_solve_vector(&self.factor, nu);
         let n = state.dim();
         gemv(state.mean.as_mut_slice(), self.whitened.as_slice(), 0, n, nu.as_slice(), 1.0);
-        sub_outer(&mut state.cov, &self.whitened, &mut self.row);
+        sub_outer(&mut state.cov, &self.whitened);
         Ok(())
     }
 }

@@ -261,22 +261,85 @@ wide_for_large! {
 }
 
 /// c <- c - w w^T (c symmetric n x n, w n x m) on the lower triangle, then mirrored, so the
-/// result is exactly symmetric; `row` is storage for m values.
-pub fn sub_outer(c: &mut DMatrix<f64>, w: &DMatrix<f64>, row: &mut [f64]) {
-    add_outer(c, w, w, row, -1.0);
+/// result is exactly symmetric.
+pub fn sub_outer(c: &mut DMatrix<f64>, w: &DMatrix<f64>) {
+    add_outer(c, w, w, -1.0);
+}
+
+/// c[i0.., j0..][..R, ..C] += alpha y[i0.., ..][..R, ..] w[j0.., ..][..C, ..]^T for y, w column-major
+/// with n rows, c with n rows: each of the R x C sums over the columns k of y and w kept in a
+/// register, so that each entry of y and w is loaded once per tile. Every sum is that of
+/// [`gemv_block`] (k in order from zero, then scaled by alpha and added), to the bit.
+#[inline(always)]
+fn outer_tile<const R: usize, const C: usize>(
+    c: &mut [f64],
+    y: &[f64],
+    w: &[f64],
+    n: usize,
+    i0: usize,
+    j0: usize,
+    alpha: f64,
+) {
+    let mut acc = [[0.0; R]; C];
+    for (y_k, w_k) in y.chunks_exact(n).zip(w.chunks_exact(n)) {
+        let rows: &[f64; R] = y_k[i0..i0 + R].try_into().expect("rows of the tile");
+        let columns: &[f64; C] = w_k[j0..j0 + C].try_into().expect("columns of the tile");
+        for (sums, &x) in acc.iter_mut().zip(columns) {
+            for (sum, &v) in sums.iter_mut().zip(rows) {
+                *sum += x * v;
+            }
+        }
+    }
+    for (cc, sums) in acc.iter().enumerate() {
+        let column = &mut c[(j0 + cc) * n + i0..(j0 + cc) * n + i0 + R];
+        for (v, s) in column.iter_mut().zip(sums) {
+            *v += alpha * s;
+        }
+    }
+}
+
+/// Columns j0..j0 + C of the lower triangle of [`add_outer`], from row j0 down: eight rows at
+/// a time, then four, two and one. The few entries above the diagonal in the first tile are
+/// overwritten by the mirror.
+#[inline(always)]
+fn outer_columns<const C: usize>(c: &mut [f64], y: &[f64], w: &[f64], n: usize, j0: usize, alpha: f64) {
+    let mut i = j0;
+    while i + 8 <= n {
+        outer_tile::<8, C>(c, y, w, n, i, j0, alpha);
+        i += 8;
+    }
+    if i + 4 <= n {
+        outer_tile::<4, C>(c, y, w, n, i, j0, alpha);
+        i += 4;
+    }
+    if i + 2 <= n {
+        outer_tile::<2, C>(c, y, w, n, i, j0, alpha);
+        i += 2;
+    }
+    if i < n {
+        outer_tile::<1, C>(c, y, w, n, i, j0, alpha);
+    }
 }
 
 wide_for_large! {
     /// c <- c + alpha y w^T for y, w (n x m) whose product is known to be symmetric (y = w, or
-    /// y = G D and w = G with D symmetric): the lower triangle, then mirrored, so the result is
-    /// exactly symmetric; `row` is storage for m values.
-    pub fn add_outer / add_outer_portable(c: &mut DMatrix<f64>, y: &DMatrix<f64>, w: &DMatrix<f64>, row: &mut [f64], alpha: f64), when = c.nrows() >= WIDE, {
+    /// y = G D and w = G with D symmetric): the lower triangle, in tiles of 8 rows by 4
+    /// columns, then mirrored, so the result is exactly symmetric.
+    pub fn add_outer / add_outer_portable(c: &mut DMatrix<f64>, y: &DMatrix<f64>, w: &DMatrix<f64>, alpha: f64), when = c.nrows() >= WIDE, {
         let n = c.nrows();
-        for j in 0..n {
-            for (k, v) in row.iter_mut().enumerate() {
-                *v = w[(j, k)];
+        if y.ncols() > 0 {
+            let (cs, ys, ws) = (c.as_mut_slice(), y.as_slice(), w.as_slice());
+            let mut j0 = 0;
+            while j0 + 4 <= n {
+                outer_columns::<4>(cs, ys, ws, n, j0, alpha);
+                j0 += 4;
             }
-            gemv_portable(&mut c.as_mut_slice()[j * n + j..(j + 1) * n], y.as_slice(), j, n, row, alpha);
+            match n - j0 {
+                3 => outer_columns::<3>(cs, ys, ws, n, j0, alpha),
+                2 => outer_columns::<2>(cs, ys, ws, n, j0, alpha),
+                1 => outer_columns::<1>(cs, ys, ws, n, j0, alpha),
+                _ => {}
+            }
         }
         mirror_lower(c);
     }
@@ -334,20 +397,19 @@ mod tests {
     #[test]
     fn add_outer_equals_the_dense_product() {
         let mut rng = ChaCha8Rng::seed_from_u64(11);
-        for (n, m) in [(1, 1), (3, 2), (4, 4), (7, 3), (21, 9), (30, 18)] {
+        for (n, m) in [(1, 1), (3, 2), (4, 4), (7, 3), (21, 9), (30, 18), (37, 5), (153, 9)] {
             let mut random = |r: usize, c: usize| DMatrix::from_fn(r, c, |_, _| rng.random_range(-1.0..1.0));
             let (a, g, d) = (random(n, n), random(n, m), random(m, m));
             let c0 = &a + a.transpose();
             let d = &d + d.transpose();
             let y = &g * &d;
-            let mut row = vec![0.0; m];
             let mut c = c0.clone();
-            add_outer(&mut c, &y, &g, &mut row, 0.5);
+            add_outer(&mut c, &y, &g, 0.5);
             let expected = &c0 + (&y * g.transpose()) * 0.5;
             assert!((&c - &expected).amax() < 1e-12, "n = {n}, m = {m}");
             assert_eq!(c, c.transpose(), "n = {n}, m = {m}");
             let mut c = c0.clone();
-            sub_outer(&mut c, &g, &mut row);
+            sub_outer(&mut c, &g);
             assert!((&c - (&c0 - &g * g.transpose())).amax() < 1e-12, "n = {n}, m = {m}");
         }
     }
@@ -388,10 +450,9 @@ mod tests {
             forward_solve_vector(&l, &mut x);
             forward_solve_vector_portable(&l, &mut y);
             assert_eq!(x, y, "forward_solve_vector, n = {n}");
-            let mut row = vec![0.0; m];
             let (mut x, mut y) = (l.clone(), l.clone());
-            add_outer(&mut x, &w, &w, &mut row, -0.5);
-            add_outer_portable(&mut y, &w, &w, &mut row, -0.5);
+            add_outer(&mut x, &w, &w, -0.5);
+            add_outer_portable(&mut y, &w, &w, -0.5);
             assert_eq!(x, y, "add_outer, n = {n}");
             let (mut x, mut y) = (b.clone(), b.clone());
             mul_add(&mut x, 0.3, &l, &b, 0.9);

@@ -74,7 +74,6 @@ struct Correction {
     innovation: DVector<f64>,
     difference: DMatrix<f64>,
     product: DMatrix<f64>,
-    row: Vec<f64>,
 }
 
 impl Backward {
@@ -82,12 +81,7 @@ impl Backward {
         let square = || DMatrix::zeros(dim, dim);
         Backward {
             factor: square(),
-            correction: Correction {
-                innovation: DVector::zeros(dim),
-                difference: square(),
-                product: square(),
-                row: vec![0.0; dim],
-            },
+            correction: Correction { innovation: DVector::zeros(dim), difference: square(), product: square() },
             between: Moment::zeros(dim),
             between_gain: square(),
         }
@@ -179,7 +173,7 @@ impl Correction {
         }
         // G D G^T is symmetric, and so, exactly, is its sum with the prior's.
         out.cov.copy_from(&prior.cov);
-        add_outer(&mut out.cov, &self.product, gain, &mut self.row, 1.0);
+        add_outer(&mut out.cov, &self.product, gain, 1.0);
     }
 }
 
