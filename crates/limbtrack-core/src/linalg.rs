@@ -16,6 +16,7 @@
 use crate::error::{Error, Result};
 use multiversion::multiversion;
 use nalgebra::{DMatrix, DVector};
+use std::ops::Range;
 
 /// Relative diagonal jitter tried, in order, when a factorization fails. Round-off can push a
 /// matrix that is positive definite in exact arithmetic just below zero; a jitter this small
@@ -345,6 +346,85 @@ wide_for_large! {
     }
 }
 
+/// The columns of a product A X: A's `len` columns, column k at `a[first + k * n..]` (n rows),
+/// and X's entry (k, r) at `x[r * stride + offset + k]`.
+#[derive(Debug, Clone, Copy)]
+pub struct Factors<'a> {
+    pub a: &'a [f64],
+    pub n: usize,
+    pub first: usize,
+    pub len: usize,
+    pub x: &'a [f64],
+    pub stride: usize,
+    pub offset: usize,
+}
+
+/// out[i0.., r0..][..R, ..C] += alpha A[i0.., ..][..R, ..] X[.., r0..][.., ..C], the sums over k
+/// in registers; each is that of [`gemv_block`] to the bit.
+#[inline(always)]
+fn product_tile<const R: usize, const C: usize>(out: &mut [f64], f: &Factors<'_>, i0: usize, r0: usize, alpha: f64) {
+    let xs: [&[f64]; C] =
+        std::array::from_fn(|cc| &f.x[(r0 + cc) * f.stride + f.offset..(r0 + cc) * f.stride + f.offset + f.len]);
+    let mut acc = [[0.0; R]; C];
+    for (k, a_k) in f.a[f.first..f.first + f.len * f.n].chunks_exact(f.n).enumerate() {
+        let rows: &[f64; R] = a_k[i0..i0 + R].try_into().expect("rows of the tile");
+        for (sums, x) in acc.iter_mut().zip(&xs) {
+            let x = x[k];
+            for (sum, &v) in sums.iter_mut().zip(rows) {
+                *sum += x * v;
+            }
+        }
+    }
+    for (cc, sums) in acc.iter().enumerate() {
+        let column = &mut out[(r0 + cc) * f.n + i0..(r0 + cc) * f.n + i0 + R];
+        for (v, s) in column.iter_mut().zip(sums) {
+            *v += alpha * s;
+        }
+    }
+}
+
+/// [`mul_add_rows`] for C columns of X from r0: eight rows at a time, then four, two and one.
+#[inline(always)]
+fn product_columns<const C: usize>(out: &mut [f64], f: &Factors<'_>, rows: &Range<usize>, r0: usize, alpha: f64) {
+    let mut i = rows.start;
+    while i + 8 <= rows.end {
+        product_tile::<8, C>(out, f, i, r0, alpha);
+        i += 8;
+    }
+    if i + 4 <= rows.end {
+        product_tile::<4, C>(out, f, i, r0, alpha);
+        i += 4;
+    }
+    if i + 2 <= rows.end {
+        product_tile::<2, C>(out, f, i, r0, alpha);
+        i += 2;
+    }
+    if i < rows.end {
+        product_tile::<1, C>(out, f, i, r0, alpha);
+    }
+}
+
+wide_for_large! {
+    /// out[rows, ..m] += alpha (A X)[rows, ..m], out column-major with A's n rows, in tiles of 8
+    /// rows by 4 columns of X, so that each entry of A is loaded once per four columns; each
+    /// entry is what `gemv` of A's columns with X's column adds, to the bit.
+    pub fn mul_add_rows / mul_add_rows_portable(out: &mut [f64], f: &Factors<'_>, rows: Range<usize>, m: usize, alpha: f64), when = rows.len() * f.len * m >= WIDE * WIDE * 4, {
+        if f.len > 0 {
+            let mut r0 = 0;
+            while r0 + 4 <= m {
+                product_columns::<4>(out, f, &rows, r0, alpha);
+                r0 += 4;
+            }
+            match m - r0 {
+                3 => product_columns::<3>(out, f, &rows, r0, alpha),
+                2 => product_columns::<2>(out, f, &rows, r0, alpha),
+                1 => product_columns::<1>(out, f, &rows, r0, alpha),
+                _ => {}
+            }
+        }
+    }
+}
+
 /// Copies the lower triangle of the square `m` onto the upper.
 pub fn mirror_lower(m: &mut DMatrix<f64>) {
     for j in 0..m.ncols() {
@@ -411,6 +491,30 @@ mod tests {
             let mut c = c0.clone();
             sub_outer(&mut c, &g);
             assert!((&c - (&c0 - &g * g.transpose())).amax() < 1e-12, "n = {n}, m = {m}");
+        }
+    }
+
+    /// The tiled product adds to each entry what `gemv` of A's columns with X's column adds,
+    /// to the bit, on row ranges and sizes that leave tails of rows and columns.
+    #[test]
+    fn tiled_products_add_what_gemv_adds() {
+        let mut rng = ChaCha8Rng::seed_from_u64(13);
+        for (n, first, len, m, rows) in [(5, 1, 3, 2, 0..5), (40, 7, 12, 9, 3..38), (153, 20, 33, 9, 0..153)] {
+            let mut random = |r: usize, c: usize| DMatrix::from_fn(r, c, |_, _| rng.random_range(-1.0..1.0));
+            let (a, x_t, out0) = (random(n, n), random(len + 4, m), random(n, m));
+            let factors =
+                Factors { a: a.as_slice(), n, first: first * n, len, x: x_t.as_slice(), stride: len + 4, offset: 2 };
+            let mut tiled = out0.clone();
+            mul_add_rows(tiled.as_mut_slice(), &factors, rows.clone(), m, 0.7);
+            let mut portable = out0.clone();
+            mul_add_rows_portable(portable.as_mut_slice(), &factors, rows.clone(), m, 0.7);
+            let mut by_columns = out0.clone();
+            for r in 0..m {
+                let column = &mut by_columns.as_mut_slice()[r * n + rows.start..r * n + rows.end];
+                gemv(column, a.as_slice(), first * n + rows.start, n, &x_t.column(r).as_slice()[2..2 + len], 0.7);
+            }
+            assert_eq!(tiled, by_columns, "n = {n}");
+            assert_eq!(portable, by_columns, "n = {n}");
         }
     }
 

@@ -13,7 +13,7 @@
 use super::{gating, FilterParams, Reapply, Schedule};
 use crate::error::Result;
 use crate::gaussian::{symmetrize, Canonical, Conditioner, Moment};
-use crate::linalg::{factor, gemv, mul_add, solve, tr_mul};
+use crate::linalg::{factor, gemv, mul_add, mul_add_rows, solve, tr_mul, Factors};
 use crate::measurement::{angles_first, block_indices, MeasurementModel, CHANNEL_DIM};
 use crate::unscented::Unscented;
 use nalgebra::{DMatrix, DVector};
@@ -113,17 +113,11 @@ fn dot_at(h: &[f64], v: &[f64], at: &[Run]) -> f64 {
 }
 
 /// C = P[:, A] H^T (n x m): how each state covaries with the reading under the message. The
-/// columns of P in a run are consecutive: one matrix-vector product per run and reading row.
+/// columns of P in a run are consecutive: one product of them with H's columns per run.
 fn couple(cov: &DMatrix<f64>, at: &[Run], h_t: &DMatrix<f64>, out: &mut DMatrix<f64>) {
-    let n = cov.nrows();
     out.fill(0.0);
-    for r in 0..h_t.ncols() {
-        let h_r = h_t.column(r);
-        let column = &mut out.as_mut_slice()[r * n..(r + 1) * n];
-        for run in at {
-            gemv(column, cov.as_slice(), run.state * n, n, &h_r.as_slice()[run.local..run.local + run.len], 1.0);
-        }
-    }
+    let n = cov.nrows();
+    add_runs(cov, at, h_t, 0..n, out);
 }
 
 /// The rows of C = P[:, A] H^T at the states `outside` A (see [`couple`]), each a run of
@@ -136,17 +130,28 @@ fn couple_outside(
     out: &mut DMatrix<f64>,
 ) {
     let n = cov.nrows();
-    for r in 0..h_t.ncols() {
-        let h_r = h_t.column(r);
-        let column = &mut out.as_mut_slice()[r * n..(r + 1) * n];
-        for rows in outside {
-            let part = &mut column[rows.clone()];
-            part.fill(0.0);
-            for run in at {
-                let h = &h_r.as_slice()[run.local..run.local + run.len];
-                gemv(part, cov.as_slice(), run.state * n + rows.start, n, h, 1.0);
-            }
+    for rows in outside {
+        for column in out.as_mut_slice().chunks_exact_mut(n) {
+            column[rows.clone()].fill(0.0);
         }
+        add_runs(cov, at, h_t, rows.clone(), out);
+    }
+}
+
+/// out[rows, :] += P[rows, A] H^T, a run of A's states at a time, in order.
+fn add_runs(cov: &DMatrix<f64>, at: &[Run], h_t: &DMatrix<f64>, rows: Range<usize>, out: &mut DMatrix<f64>) {
+    let n = cov.nrows();
+    for run in at {
+        let factors = Factors {
+            a: cov.as_slice(),
+            n,
+            first: run.state * n,
+            len: run.len,
+            x: h_t.as_slice(),
+            stride: h_t.nrows(),
+            offset: run.local,
+        };
+        mul_add_rows(out.as_mut_slice(), &factors, rows.clone(), h_t.ncols(), 1.0);
     }
 }
 
