@@ -494,8 +494,9 @@ mod tests {
         }
     }
 
-    /// The tiled product adds to each entry what `gemv` of A's columns with X's column adds,
-    /// to the bit, on row ranges and sizes that leave tails of rows and columns.
+    /// The tiled products add to each entry what `gemv` adds, to the bit, on row ranges and
+    /// sizes that leave tails of rows and columns: A's columns with X's column, and the rank
+    /// update's y rows with w's row.
     #[test]
     fn tiled_products_add_what_gemv_adds() {
         let mut rng = ChaCha8Rng::seed_from_u64(13);
@@ -515,6 +516,21 @@ mod tests {
             }
             assert_eq!(tiled, by_columns, "n = {n}");
             assert_eq!(portable, by_columns, "n = {n}");
+        }
+        // The rank update: each column of the lower triangle as gemv of y's rows with w's row.
+        for (n, m) in [(7, 3), (40, 9), (153, 9), (61, 35)] {
+            let mut random = |r: usize, c: usize| DMatrix::from_fn(r, c, |_, _| rng.random_range(-1.0..1.0));
+            let (a, y, w) = (random(n, n), random(n, m), random(n, m));
+            let c0 = &a + a.transpose();
+            let mut tiled = c0.clone();
+            add_outer(&mut tiled, &y, &w, -0.3);
+            let mut by_columns = c0.clone();
+            for j in 0..n {
+                let row: Vec<f64> = (0..m).map(|k| w[(j, k)]).collect();
+                gemv(&mut by_columns.as_mut_slice()[j * n + j..(j + 1) * n], y.as_slice(), j, n, &row, -0.3);
+            }
+            mirror_lower(&mut by_columns);
+            assert_eq!(tiled, by_columns, "n = {n}, m = {m}");
         }
     }
 
