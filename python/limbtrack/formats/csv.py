@@ -336,8 +336,9 @@ def table_writer(
 ) -> Iterator[Callable[..., None]]:
     """``write(t, *blocks)`` appending rows under ``header``; a path is complete only once
     the context ends without an error (:func:`limbtrack.streams.open_output`). Each double is
-    the shortest text that reads back to it, as pyarrow writes it (but 100.0 as 100 and -0.0
-    as -0): the same text whatever the blocks."""
+    the shortest text that reads back to it, laid out as pyarrow's CSV writer lays it out
+    (100.0 as 100, -0.0 as -0, 1e-7; :func:`limbtrack._core.csv_rows`): the same text
+    whatever the blocks."""
     from limbtrack._core import csv_rows
 
     with open_output(path_or_file) as f:
