@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import collections
+import contextlib
 import dataclasses
 import itertools
 import math
@@ -23,6 +25,7 @@ from limbtrack.checks import Finding, InputWarning, ReadingChecks, check_reading
 from limbtrack.io import Estimate, Recording, RecordingError
 from limbtrack.model import default_algorithm
 from limbtrack.params import TrackerParams
+from limbtrack.streams import write_behind
 
 __all__ = ["Estimate", "ReacquisitionWarning", "Tracker", "track", "track_arrays", "track_file"]
 
@@ -279,8 +282,9 @@ class _Ahead:
         self, model: Model, algorithm: str | None, params: TrackerParams | None,
         window: float, chunk_size: int, output: str | os.PathLike[str], progress: bool,
     ) -> None:
-        self._args = (model, algorithm, params, window, chunk_size, output, progress)
-        self._blocks: queue.Queue[Recording | None] = queue.Queue(self.DEPTH)
+        self._args = (model, algorithm, params, window, chunk_size)
+        self._output = (model, output, progress)
+        self._blocks: collections.deque[Recording | None] = collections.deque()
         self._notes: queue.SimpleQueue[str] = queue.SimpleQueue()
         self._decided = threading.Event()
         self._finished = threading.Event()
@@ -289,7 +293,22 @@ class _Ahead:
         self._pool = ThreadPoolExecutor(1, thread_name_prefix="limbtrack-track")
 
     def __enter__(self) -> _Ahead:
-        self._done = self._pool.submit(self._track, *self._args)
+        from limbtrack.io import estimate_writer
+
+        # The writer and the progress bar are made here, on the caller's thread, so that the
+        # pass's thread imports nothing: a signal that cuts short an import on this thread can
+        # leave that module's lock held, and the pass would wait on it for ever.
+        model, output, progress = self._output
+        self._stack = contextlib.ExitStack()
+        try:
+            self._write_rows = self._stack.enter_context(
+                estimate_writer(output, model.state_columns())
+            )
+            self._bar = self._stack.enter_context(_progress_bar(None, progress))
+            self._done = self._pool.submit(self._track, *self._args)
+        except BaseException:
+            self._stack.close()
+            raise
         return self
 
     def __exit__(self, error: type[BaseException] | None, *exc: object) -> None:
@@ -315,23 +334,23 @@ class _Ahead:
     def feed(self, block: Recording | None) -> None:
         """Hands the pass the next block read (``None`` after the last); dropped once the
         pass has ended (an error of its own, to be raised by :meth:`keep`)."""
-        while not self._finished.is_set():
-            try:
-                self._blocks.put(block, timeout=0.05)
-                return
-            except queue.Full:
-                pass
+        # A deque and short sleeps, not a queue: a signal that interrupts a wait on a queue's
+        # lock can leave the lock held (Python 3.11), and the pass would wait on it for ever.
+        while len(self._blocks) >= self.DEPTH and not self._finished.is_set():
+            time.sleep(0.002)
+        if not self._finished.is_set():
+            self._blocks.append(block)
 
     def _fed(self) -> Iterator[Recording]:
         """The blocks :meth:`feed` hands over, until the last or until the pass is not
         wanted (the caller's pass has failed)."""
         while True:
-            try:
-                block = self._blocks.get(timeout=0.05)
-            except queue.Empty:
+            if not self._blocks:
                 if self._decided.is_set() and not self._kept:
-                    raise _Discarded from None
+                    raise _Discarded
+                time.sleep(0.002)
                 continue
+            block = self._blocks.popleft()
             if block is None:
                 return
             yield block
@@ -355,34 +374,31 @@ class _Ahead:
 
     def _track(
         self, model: Model, algorithm: str | None, params: TrackerParams | None,
-        window: float, chunk_size: int, output: str | os.PathLike[str], progress: bool,
+        window: float, chunk_size: int,
     ) -> None:
         try:
-            self._write(model, algorithm, params, window, chunk_size, output, progress)
+            with self._stack:
+                self._write(model, algorithm, params, window, chunk_size)
         finally:
             self._finished.set()
 
     def _write(
         self, model: Model, algorithm: str | None, params: TrackerParams | None,
-        window: float, chunk_size: int, output: str | os.PathLike[str], progress: bool,
+        window: float, chunk_size: int,
     ) -> None:
-        from limbtrack.io import estimate_writer
-        from limbtrack.streams import write_behind
-
         tracker = _tracker(model, algorithm, params)
         chunks = _first_chunks(self._fed(), window, chunk_size)
-        with estimate_writer(output, model.state_columns()) as write:
-            with write_behind(write) as write_later, _progress_bar(None, progress) as bar:
-                self._bar = bar
-                for t, m, s in _estimates(model, tracker, chunks, params, bar, self._notes.put):
-                    if self._decided.is_set() and not self._kept:
-                        raise _Discarded
-                    write_later(t, m, s)
-            # Decided only now that everything is written: a signal while the last writes
-            # go on still discards them.
-            self._decided.wait()
-            if not self._kept:
-                raise _Discarded
+        with write_behind(self._write_rows) as write_later:
+            for t, m, s in _estimates(model, tracker, chunks, params, self._bar,
+                                      self._notes.put):
+                if self._decided.is_set() and not self._kept:
+                    raise _Discarded
+                write_later(t, m, s)
+        # Decided only now that everything is written: a signal while the last writes go on
+        # still discards them.
+        self._decided.wait()
+        if not self._kept:
+            raise _Discarded
 
 
 def _tracker(model: Model, algorithm: str | None, params: TrackerParams | None) -> Tracker:
