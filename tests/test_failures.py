@@ -147,7 +147,13 @@ def test_a_killed_worker_costs_no_file(model, batch, tmp_path):
     for result in track_files(batch, outputs, model, jobs=2):
         results.append(result)
         if killed is None:
-            # Both workers hold a file now: four are left for two workers.
+            # Killed the moment its result is in, the worker that sent it may hold no file
+            # yet, and the other may have just finished its own: the kill would then cost
+            # nothing to retry. A worker's temporary output is there while it holds a file,
+            # so the kill waits until both are, and then ends a worker that holds one.
+            deadline = time.monotonic() + 60
+            while len(list(tmp_path.glob(".*.tmp"))) < 2 and time.monotonic() < deadline:
+                time.sleep(0.001)
             workers = [c for c in multiprocessing.active_children() if c not in before]
             killed = workers[0].pid
             os.kill(killed, signal.SIGKILL)
