@@ -173,7 +173,11 @@ def _pool_round(
     )
     unfinished = set(indices)
     try:
-        futures = {pool.submit(_track_one, i, *tasks[i], *settings): i for i in indices}
+        model_toml, algorithm, params, strict = settings
+        futures = {
+            pool.submit(_track_one, i, *tasks[i], model_toml, algorithm, params, strict): i
+            for i in indices
+        }
         for future in concurrent.futures.as_completed(futures):
             i = futures[future]
             try:

@@ -351,7 +351,8 @@ def vqf_orientation(
         out = VQF(1.0 / trial.rate_hz).updateBatch(gyr, acc, mag)
     else:
         out = VQF(1.0 / trial.rate_hz).updateBatch(gyr, acc)
-    return np.asarray(out["quat9D" if magnetometer else "quat6D"])
+    # vqf types offlineVQF's results as those without magnetometer, whatever it is given.
+    return np.asarray(dict(out)["quat9D" if magnetometer else "quat6D"])
 
 
 #: Columns of the benchmark's CSV output.

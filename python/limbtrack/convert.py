@@ -92,6 +92,7 @@ def convert(
     if isinstance(mapping, (str, os.PathLike)):
         mapping = mapping_format.load_mapping(mapping)
     streams = read_sensors(inputs, format, mapping, units, rate)
+    strength: tuple[float, str | None] | None
     if field_strength is not None:
         strength = parse_field_strength(field_strength)
     elif isinstance(mapping, mapping_format.ColumnMapping):

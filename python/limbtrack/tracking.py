@@ -424,7 +424,7 @@ def _estimates(
         waiting.append(chunk.t)
         if len(m):
             yield _take(waiting, len(m)), m, s
-        for note in reacquisition_notes(tracker, chunk.source):
+        for note in reacquisition_notes(tracker, chunk.source or "<recording>"):
             notice(note)
         bar.update(len(chunk))
         first += len(chunk)

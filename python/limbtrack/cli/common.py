@@ -7,6 +7,7 @@ import math
 import os
 import textwrap
 from collections.abc import Callable
+from typing import Any
 
 
 class Formatter(argparse.RawDescriptionHelpFormatter):
@@ -132,7 +133,7 @@ def choose_one(name: str, choices: str):  # type: ignore[no-untyped-def]
 
 
 def command(
-    commands: argparse._SubParsersAction, name: str, **kwargs: str  # type: ignore[type-arg]
+    commands: argparse._SubParsersAction, name: str, **kwargs: Any  # type: ignore[type-arg]
 ) -> argparse.ArgumentParser:
     """A command's parser, its description wrapped and its examples kept as written."""
     kwargs["description"] = wrap(kwargs["description"])

@@ -12,8 +12,9 @@ import csv
 import math
 import operator
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -86,8 +87,18 @@ def read_text_table(
                                  line=reader.line_num or None, fix=expected) from None
 
 
+class _Reader(Protocol):
+    """What :func:`_rows` takes of a ``csv.reader``: its rows and the line it is at."""
+
+    line_num: int
+
+    def __iter__(self) -> Iterator[list[str]]: ...
+
+    def __next__(self) -> list[str]: ...
+
+
 def _rows(
-    reader: csv._reader, header: Header, preamble: list[list[str]], columns: list[int],
+    reader: _Reader, header: Header, preamble: list[list[str]], columns: list[int],
     comment: str | None,
 ) -> TextTable:
     width = max(columns) + 1
