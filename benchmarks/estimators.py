@@ -39,6 +39,22 @@ def batch_us(model: _core.Model, name: str, t: np.ndarray, z: np.ndarray, repeat
     return 1e6 * best / len(t), mean
 
 
+def interleaved_us(model: _core.Model, names: tuple[str, ...], t: np.ndarray, z: np.ndarray,
+                   repeats: int, params: dict | None = None) -> dict[str, tuple[float, np.ndarray]]:
+    """`batch_us` of each of `names`, its rounds interleaved: each round runs every estimator
+    once, so that a change in the machine's speed falls on all of them alike and their
+    ratios compare within the run."""
+    best = {name: np.inf for name in names}
+    means: dict[str, np.ndarray] = {}
+    for _ in range(repeats):
+        for name in names:
+            tracker = _core.Tracker(model, name, {**SEED_MODEL, **(params or {})})
+            start = time.perf_counter()
+            means[name], _ = tracker.run(t, z)
+            best[name] = min(best[name], time.perf_counter() - start)
+    return {name: (1e6 * best[name] / len(t), means[name]) for name in names}
+
+
 def streaming_us(model: _core.Model, name: str, t: np.ndarray, z: np.ndarray,
                  params: dict | None = None) -> float:
     """Microseconds per sample of `Tracker.step`, one Python call per sample; `params` go on

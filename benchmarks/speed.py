@@ -2,7 +2,7 @@
 
 On simulated arm5 recordings (`paper` scenario, 100 Hz, model noise), prints Markdown tables of:
 - microseconds per sample of the batch call (`Tracker.run` on the whole recording, best of
-  several repeats) and of the streaming call (one `Tracker.step` per sample) over 60 s, and the
+  several repeats, the estimators' rounds interleaved) and of the streaming call (one `Tracker.step` per sample) over 60 s, and the
   batch call over 1 h (360,000 samples), with each estimator's q RMSE;
 - the peer: a UKF written with filterpy's `UnscentedKalmanFilter` and `MerweScaledSigmaPoints`
   (alpha = 1, beta = 2, kappa = 0), `Model.measure` as h(x) for one sigma point at a time, run on
@@ -35,7 +35,7 @@ import tempfile
 import time
 
 import numpy as np
-from estimators import ESTIMATORS, SEED_MODEL, batch_us, streaming_us
+from estimators import ESTIMATORS, SEED_MODEL, batch_us, interleaved_us, streaming_us
 from machine import describe, load
 
 import limbtrack
@@ -188,7 +188,7 @@ def short_table(model: _core.Model, t: np.ndarray, z: np.ndarray, truth: np.ndar
           f"{RATE_HZ:g} Hz), best of {repeats}\n")
     print("| | " + " | ".join(ESTIMATORS) + " |")
     print("|---|" + "---|" * len(ESTIMATORS))
-    batch = {name: batch_us(model, name, t, z, repeats) for name in ESTIMATORS}
+    batch = interleaved_us(model, ESTIMATORS, t, z, repeats)
     print("| us/sample, batch | " + " | ".join(f"{batch[e][0]:.2f}" for e in ESTIMATORS) + " |")
     streaming = [min(streaming_us(model, name, t, z) for _ in range(repeats))
                  for name in ESTIMATORS]
@@ -196,10 +196,11 @@ def short_table(model: _core.Model, t: np.ndarray, z: np.ndarray, truth: np.ndar
     print("| q RMSE [rad] | " + " | ".join(
         f"{q_rmse(batch[e][1], truth, model.n_joints):.5f}" for e in ESTIMATORS) + " |")
     # The trackers' default adds a gyroscope-bias state per sensor: 21 states, not 15.
-    biased = {name: batch_us(model, name, t, z, repeats, {"gyr_bias_walk": 1e-4})[0]
-              for name in ESTIMATORS}
+    biased = interleaved_us(model, ESTIMATORS, t, z, repeats, {"gyr_bias_walk": 1e-4})
     print("| us/sample, batch, with gyroscope-bias states (the default) | "
-          + " | ".join(f"{biased[e]:.2f}" for e in ESTIMATORS) + " |")
+          + " | ".join(f"{biased[e][0]:.2f}" for e in ESTIMATORS) + " |")
+    print("| the same, / ukf | "
+          + " | ".join(f"{biased[e][0] / biased['ukf'][0]:.2f}" for e in ESTIMATORS) + " |")
     return {name: batch[name][0] for name in ESTIMATORS}
 
 
