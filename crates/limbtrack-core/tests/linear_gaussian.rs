@@ -5,7 +5,9 @@
 //! every estimator's moments the backward pass then equals the Rauch-Tung-Striebel smoother of
 //! that Kalman filter, and with joints started afresh mid-way, the joint Gaussian of all the
 //! states conditioned on all the readings. Expectation maximization over the smoothed
-//! trajectory finds the jerk densities the states were drawn with.
+//! trajectory finds the jerk densities the states were drawn with. On a tree (two branches
+//! from one root joint) every estimator equals the Kalman filter as well, and that filter
+//! couples the branches beyond what their common root explains.
 
 use limbtrack_core::estimators::process::{transition, white_jerk_covariance, BaseProcess, Blocks, BASE_BLOCKS};
 use limbtrack_core::estimators::smoother::{BackStep, Backward, Interval, JerkEvidence, StepMoments};
@@ -18,9 +20,12 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::sync::Arc;
 
-/// Three joints; sensor "root" sees joints 0-1, sensor "leaf" sees joints 0-2, and the base's
-/// translation blocks when there are, each linearly.
+/// Three joints and two sensors, each reading its blocks linearly. On a chain, sensor "root"
+/// sees joints 0-1, sensor "leaf" joints 0-2 and the base's translation blocks when there are;
+/// on a tree, joint 0 is the root of two branches, joints 1 and 2, and sensor "left" sees joints
+/// 0 and 1, sensor "right" joints 0 and 2, each with the base's blocks.
 struct LinearModel {
+    names: [&'static str; 2],
     base_blocks: usize,
     deps: [Vec<usize>; 2],
     h: [DMatrix<f64>; 2],
@@ -43,7 +48,7 @@ impl MeasurementModel for LinearModel {
         2
     }
     fn sensor_name(&self, s: usize) -> &str {
-        ["root", "leaf"][s]
+        self.names[s]
     }
     fn sensor_dim(&self, s: usize) -> usize {
         self.h[s].nrows()
@@ -66,13 +71,30 @@ impl MeasurementModel for LinearModel {
     }
 }
 
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Shape {
+    Chain,
+    Tree,
+}
+
 impl LinearModel {
     fn random(rng: &mut ChaCha8Rng, base_blocks: usize) -> Self {
+        LinearModel::shaped(rng, base_blocks, Shape::Chain)
+    }
+
+    fn shaped(rng: &mut ChaCha8Rng, base_blocks: usize, shape: Shape) -> Self {
         let mut random = |r: usize, c: usize| DMatrix::from_fn(r, c, |_, _| rng.random_range(-1.0..1.0));
-        let leaf: Vec<usize> = (0..3 + base_blocks).collect();
-        let h = [random(6, 6), random(9, 3 * leaf.len())];
+        let base = 3..3 + base_blocks;
+        let (names, deps): ([&'static str; 2], [Vec<usize>; 2]) = match shape {
+            Shape::Chain => (["root", "leaf"], [vec![0, 1], (0..3).chain(base).collect()]),
+            Shape::Tree => (
+                ["left", "right"],
+                [[0, 1].into_iter().chain(base.clone()).collect(), [0, 2].into_iter().chain(base).collect()],
+            ),
+        };
+        let h = [random(6, 3 * deps[0].len()), random(9, 3 * deps[1].len())];
         let c = [random(6, 1).column(0).into_owned(), random(9, 1).column(0).into_owned()];
-        LinearModel { base_blocks, deps: [vec![0, 1], leaf], h, c }
+        LinearModel { names, base_blocks, deps, h, c }
     }
 
     fn dim(&self) -> usize {
@@ -82,7 +104,9 @@ impl LinearModel {
     /// H of sensor `s` padded with zeros to the full state.
     fn full_h(&self, s: usize) -> DMatrix<f64> {
         let mut h = DMatrix::zeros(self.h[s].nrows(), self.dim());
-        h.columns_mut(0, self.h[s].ncols()).copy_from(&self.h[s]);
+        for (k, &b) in self.deps[s].iter().enumerate() {
+            h.columns_mut(3 * b, 3).copy_from(&self.h[s].columns(3 * k, 3));
+        }
         h
     }
 }
@@ -189,15 +213,25 @@ fn assert_moments_close(got: &[Moment], want: &[Moment], what: &str) {
 }
 
 fn check(name: &str, kf_sensor_sequence: &[usize], linearization_error: bool) {
-    check_with(name, kf_sensor_sequence, linearization_error, None);
-    let base = BaseProcess { excursion: 0.4, acceleration: 2.0 };
-    check_with(name, kf_sensor_sequence, linearization_error, Some(base));
+    check_shape(name, kf_sensor_sequence, linearization_error, Shape::Chain);
 }
 
-fn check_with(name: &str, kf_sensor_sequence: &[usize], linearization_error: bool, base: Option<BaseProcess>) {
+fn check_shape(name: &str, kf_sensor_sequence: &[usize], linearization_error: bool, shape: Shape) {
+    check_with(name, kf_sensor_sequence, linearization_error, None, shape);
+    let base = BaseProcess { excursion: 0.4, acceleration: 2.0 };
+    check_with(name, kf_sensor_sequence, linearization_error, Some(base), shape);
+}
+
+fn check_with(
+    name: &str,
+    kf_sensor_sequence: &[usize],
+    linearization_error: bool,
+    base: Option<BaseProcess>,
+    shape: Shape,
+) {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let base_blocks = if base.is_some() { BASE_BLOCKS } else { 0 };
-    let model = Arc::new(LinearModel::random(&mut rng, base_blocks));
+    let model = Arc::new(LinearModel::shaped(&mut rng, base_blocks, shape));
     let std = [DVector::from_element(6, 0.3), DVector::from_element(9, 0.2)];
     let params = linear_params(vec![2.0, 3.0, 5.0], &std, linearization_error, base);
     let n = model.dim();
@@ -228,11 +262,11 @@ fn check_with(name: &str, kf_sensor_sequence: &[usize], linearization_error: boo
         let state = filter.state();
         let mean_error = (&state.mean - &kf.mean).amax() / (1.0 + kf.mean.amax());
         let cov_error = (&state.cov - &kf.cov).amax() / kf.cov.amax();
-        let name = format!("{name}{}", if base.is_some() { ", free base" } else { "" });
+        let name = format!("{name}, {shape:?}{}", if base.is_some() { ", free base" } else { "" });
         assert!(mean_error < 1e-9, "{name}, step {k}: mean differs from the Kalman filter by {mean_error:e}");
         assert!(cov_error < 1e-9, "{name}, step {k}: covariance differs from the Kalman filter by {cov_error:e}");
     }
-    let name = format!("{name}{}, smoothed", if base.is_some() { ", free base" } else { "" });
+    let name = format!("{name}, {shape:?}{}, smoothed", if base.is_some() { ", free base" } else { "" });
     let want = dense_rts(&kalman, &params.jerk_psd, base.as_ref());
     assert_moments_close(&smooth(&params.blocks(), &records).0, &want, &name);
 }
@@ -257,6 +291,54 @@ fn s2s1s2_equals_the_kalman_filter_that_counts_the_leaf_twice() {
 fn s2s1s2_replace_equals_the_kalman_filter() {
     check("s2s1s2-replace", &[1, 0], true);
     check("s2s1s2-replace", &[1, 0], false);
+}
+
+/// On a tree the two sensors are as deep: the sweep sends "left" first (the model's order),
+/// and `s2s1s2` counts it twice.
+#[test]
+fn on_a_tree_every_estimator_equals_the_kalman_filter() {
+    check_shape("ukf", &[0, 1], true, Shape::Tree);
+    for linearization_error in [true, false] {
+        check_shape("s2s1", &[0, 1], linearization_error, Shape::Tree);
+        check_shape("s2s1s2-replace", &[0, 1], linearization_error, Shape::Tree);
+    }
+    check_shape("s2s1s2", &[0, 1, 0], true, Shape::Tree);
+}
+
+/// Why an exact belief on a tree is dense: the Kalman filter's branches are not independent
+/// given their common root. Each reading adds information over its own sensor's blocks only
+/// (root and one branch), so from a prior with independent joints the information matrix's
+/// block between the two branches stays zero through the readings; but a prediction integrates
+/// out the previous root, which both branches' readings saw, and fills that block in. A belief
+/// that keeps the branches independent given the root (a junction tree of root-to-leaf paths,
+/// say) therefore cannot equal the Kalman filter, and an exact one updates a dense covariance.
+#[test]
+fn a_prediction_couples_the_branches_of_a_tree() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let model = LinearModel::shaped(&mut rng, 0, Shape::Tree);
+    let n = model.dim();
+    let r = [DMatrix::identity(6, 6) * 0.09, DMatrix::identity(9, 9) * 0.04];
+    let psd = [2.0, 3.0, 5.0];
+    let mut kf = Moment::new(DVector::zeros(n), DMatrix::identity(n, n) * 0.5);
+    // The information matrix's largest entry between the branches' blocks (joints 1 and 2),
+    // against its largest entry overall.
+    let coupling = |x: &Moment| {
+        let info = x.cov.clone().try_inverse().unwrap();
+        info.view((3, 6), (3, 3)).amax() / info.amax()
+    };
+    let read = |kf: &mut Moment, rng: &mut ChaCha8Rng| {
+        for s in 0..2 {
+            let z = DVector::from_fn(model.h[s].nrows(), |_, _| rng.random_range(-1.0..1.0));
+            kalman_update(kf, &model.full_h(s), &model.c[s], &r[s], &z);
+        }
+    };
+    read(&mut kf, &mut rng);
+    assert!(coupling(&kf) < 1e-12, "the readings alone coupled the branches: {:e}", coupling(&kf));
+    kalman_predict(&mut kf, 0.01, &psd, None);
+    read(&mut kf, &mut rng);
+    // After one prediction at 100 Hz the block is some 5e-3 of the largest entry: small, and
+    // far above the round-off the readings alone leave (below 1e-12).
+    assert!(coupling(&kf) > 1e-6, "a prediction left the branches independent given the root: {:e}", coupling(&kf));
 }
 
 /// A re-acquisition's fresh start of joint 1 at step `RESTART`: its block of the prediction
