@@ -30,13 +30,7 @@ def batch_us(model: _core.Model, name: str, t: np.ndarray, z: np.ndarray, repeat
              params: dict | None = None) -> tuple[float, np.ndarray]:
     """Best microseconds per sample of `Tracker.run` over `repeats` runs, and its estimate;
     `params` go on top of the seed's model."""
-    best = np.inf
-    for _ in range(repeats):
-        tracker = _core.Tracker(model, name, {**SEED_MODEL, **(params or {})})
-        start = time.perf_counter()
-        mean, _ = tracker.run(t, z)
-        best = min(best, time.perf_counter() - start)
-    return 1e6 * best / len(t), mean
+    return interleaved_us(model, (name,), t, z, repeats, params)[name]
 
 
 def interleaved_us(model: _core.Model, names: tuple[str, ...], t: np.ndarray, z: np.ndarray,

@@ -2,8 +2,9 @@
 
 On simulated arm5 recordings (`paper` scenario, 100 Hz, model noise), prints Markdown tables of:
 - microseconds per sample of the batch call (`Tracker.run` on the whole recording, best of
-  several repeats, the estimators' rounds interleaved) and of the streaming call (one `Tracker.step` per sample) over 60 s, and the
-  batch call over 1 h (360,000 samples), with each estimator's q RMSE;
+  several repeats, the estimators' rounds interleaved) and of the streaming call (one
+  `Tracker.step` per sample) over 60 s, and the batch call over 1 h (360,000 samples), with
+  each estimator's q RMSE;
 - the peer: a UKF written with filterpy's `UnscentedKalmanFilter` and `MerweScaledSigmaPoints`
   (alpha = 1, beta = 2, kappa = 0), `Model.measure` as h(x) for one sigma point at a time, run on
   the same data as limbtrack's `ukf` with the same model, noise and initial state (the true state

@@ -344,15 +344,13 @@ def vqf_orientation(
     rec = trial.recording
     gyr = np.ascontiguousarray(rec.z[:, _block(rec, "imu", "gyr")])
     acc = np.ascontiguousarray(rec.z[:, _block(rec, "imu", "acc")])
-    mag = np.ascontiguousarray(rec.z[:, _block(rec, "imu", "mag")]) if magnetometer else None
-    if offline:
-        out = offlineVQF(gyr, acc, mag, 1.0 / trial.rate_hz)
-    elif magnetometer:
-        out = VQF(1.0 / trial.rate_hz).updateBatch(gyr, acc, mag)
-    else:
-        out = VQF(1.0 / trial.rate_hz).updateBatch(gyr, acc)
-    # vqf types offlineVQF's results as those without magnetometer, whatever it is given.
-    return np.asarray(dict(out)["quat9D" if magnetometer else "quat6D"])
+    ts = 1.0 / trial.rate_hz
+    if magnetometer:
+        mag = np.ascontiguousarray(rec.z[:, _block(rec, "imu", "mag")])
+        full = offlineVQF(gyr, acc, mag, ts) if offline else VQF(ts).updateBatch(gyr, acc, mag)
+        return np.asarray(full["quat9D"])
+    six = offlineVQF(gyr, acc, None, ts) if offline else VQF(ts).updateBatch(gyr, acc)
+    return np.asarray(six["quat6D"])
 
 
 #: Columns of the benchmark's CSV output.

@@ -424,7 +424,7 @@ def _estimates(
         waiting.append(chunk.t)
         if len(m):
             yield _take(waiting, len(m)), m, s
-        for note in reacquisition_notes(tracker, chunk.source or "<recording>"):
+        for note in reacquisition_notes(tracker, chunk.source):
             notice(note)
         bar.update(len(chunk))
         first += len(chunk)
@@ -613,9 +613,10 @@ class ReacquisitionWarning(UserWarning):
     fresh start: the estimate before and after are not joined by the motion model."""
 
 
-def reacquisition_notes(tracker: Tracker, source: str) -> list[str]:
+def reacquisition_notes(tracker: Tracker, source: str | None) -> list[str]:
     """One line per re-acquisition since the last call, naming the recording's line (the
     header is line 1)."""
+    source = source or "<recording>"
     return [
         f"{source}: line {index + 2} (t = {t:.3f} s, {gap:.3f} s after the previous sample): "
         f"{', '.join(joints)} less certain than a fresh start; posture re-fitted there"
