@@ -31,7 +31,7 @@ SCENARIOS = ("paper", "functional")
 
 
 def field(heading_deg: float, dip_deg: float, strength: float) -> list[float]:
-    """A field in arm5's base frame (x down, y forward, z left) of that heading from the
+    """A field in arm5's base frame (x down, y forward, z right) of that heading from the
     model's (forward), dip and strength."""
     h, d = math.radians(heading_deg), math.radians(dip_deg)
     return [strength * math.sin(d), strength * math.cos(d) * math.cos(h),

@@ -6,7 +6,7 @@ nothing with an analytic implementation (no Jacobians, no velocity propagation) 
 one.
 
 Conventions of arm5: standard DH, T_i = Rz(q_i + offset_i) Tz(d_i) Tx(a_i) Rx(alpha_i); base x
-down along gravity, y forward, z to the left; sensors aligned with their parent frame.
+down along gravity, y forward, z = x × y to the right; sensors aligned with their parent frame.
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """Smoke test of the two-IMU pipeline on real signals: the qmt left-arm excerpt (no
-magnetometer, no reference), calibrated and tracked with arm5 magnetometer-free."""
+magnetometer, no reference), calibrated and tracked with arm5-left magnetometer-free."""
 
 from __future__ import annotations
 
@@ -41,7 +41,7 @@ def test_arm5_without_magnetometer_tracks_a_plausible_elbow() -> None:
     axis_u, axis_f = hinge_axes(
         gyr["upperarm"][moving] - bias["upperarm"], gyr["forearm"][moving] - bias["forearm"]
     )
-    model = without_channel(limbtrack.load_model("arm5"), "mag")
+    model = without_channel(limbtrack.load_model("arm5-left"), "mag")
     calibrated = apply_calibration(rec, gyr_bias=bias)
     runs = []
     # The hinge axes' common sign is free: flexion is positive for one of the two.

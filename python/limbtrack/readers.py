@@ -208,8 +208,10 @@ def load_broad(path: str | os.PathLike[str], sensor: str = "imu") -> BroadTrial:
     return BroadTrial(name, recording, reference, rate, summary)
 
 
-#: The left arm of the qmt full-body example, as the arm5 model's sensors.
+#: The left arm of the qmt full-body example, as the arm5-left model's sensors.
 QMT_LEFT_ARM = {"upperarm": "upper_arm_left", "forearm": "forearm_left"}
+#: Its right arm, as the arm5 model's sensors.
+QMT_RIGHT_ARM = {"upperarm": "upper_arm_right", "forearm": "forearm_right"}
 
 
 def load_qmt(path: str | os.PathLike[str], segments: Mapping[str, str] | None = None) -> Recording:
@@ -217,8 +219,8 @@ def load_qmt(path: str | os.PathLike[str], segments: Mapping[str, str] | None = 
     segment with ``gyr`` and ``acc``, N x 3) as a recording.
 
     ``segments`` maps limbtrack sensor names to struct names (default: the left arm,
-    ``{"upperarm": "upper_arm_left", "forearm": "forearm_left"}``). Columns are
-    ``<sensor>_gyr_<axis>`` and ``<sensor>_acc_<axis>``; a struct's ``mag``, when present, is
+    :data:`QMT_LEFT_ARM`, for arm5-left; :data:`QMT_RIGHT_ARM` is the right arm, for arm5).
+    Columns are ``<sensor>_gyr_<axis>`` and ``<sensor>_acc_<axis>``; a struct's ``mag``, when present, is
     read too.
     """
     scipy_io = _require("scipy.io", "data", ".mat files")

@@ -7,6 +7,7 @@
 //! all q, all dq, all ddq at the edges (CSV layout); measurements are stacked per sensor in
 //! model order, channels gyr, acc, mag, axes x, y, z.
 
+pub mod anatomy;
 pub mod error;
 pub mod estimators;
 pub mod gaussian;

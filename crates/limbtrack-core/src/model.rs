@@ -1,6 +1,7 @@
 //! Models are data: a TOML document describes joints, sensors, gravity, field and default
 //! noise. `ModelSpec` is that document; `Model` is the validated chain built from it.
 
+use crate::anatomy::Anatomy;
 use crate::error::{Error, Result};
 use crate::estimators::process::{BaseProcess, DEFAULT_BASE};
 use crate::kinematics::{Chain, Channel, DhLink, Joint, Sensor};
@@ -9,11 +10,12 @@ use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 const ARM5_TOML: &str = include_str!("../models/arm5.toml");
+const ARM5_LEFT_TOML: &str = include_str!("../models/arm5-left.toml");
 const UPPER_BODY_TOML: &str = include_str!("../models/upper-body.toml");
 const FULL_BODY_TOML: &str = include_str!("../models/full-body.toml");
 
 /// Names of the models that ship with the library.
-pub const BUILTIN_MODELS: [&str; 3] = ["arm5", "upper-body", "full-body"];
+pub const BUILTIN_MODELS: [&str; 4] = ["arm5", "arm5-left", "upper-body", "full-body"];
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -87,6 +89,10 @@ pub struct BaseSpec {
     /// Standard deviation of the base's acceleration, per axis [m/s^2].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub acceleration: Option<f64>,
+    /// The subject's direction of the base's x, y and z (`["down", "forward", "right"]`):
+    /// which side is left (crate::anatomy).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub axes: Option<Vec<String>>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -126,6 +132,8 @@ pub struct Model {
     pub jerk: Vec<f64>,
     /// The translation of a free base; `None` for a base that stays put.
     pub base: Option<BaseProcess>,
+    /// The base axes' anatomical directions, where `[base] axes` declares them.
+    pub anatomy: Option<Anatomy>,
 }
 
 fn positive(value: Option<f64>, what: &str) -> Result<Option<f64>> {
@@ -149,6 +157,7 @@ impl Model {
     pub fn builtin(name: &str) -> Result<Model> {
         match name {
             "arm5" => Model::from_toml(ARM5_TOML),
+            "arm5-left" => Model::from_toml(ARM5_LEFT_TOML),
             "upper-body" => Model::from_toml(UPPER_BODY_TOML),
             "full-body" => Model::from_toml(FULL_BODY_TOML),
             _ => Err(Error::Input(format!(
@@ -387,7 +396,11 @@ impl Model {
             }
             _ => None,
         };
-        Ok(Model { spec, chain, sensor_noise, jerk, base })
+        let anatomy = match spec.base.as_ref().and_then(|b| b.axes.as_ref()) {
+            Some(words) => Some(Anatomy::from_words(words, &Vector3::from(spec.gravity))?),
+            None => None,
+        };
+        Ok(Model { spec, chain, sensor_noise, jerk, base, anatomy })
     }
 
     pub fn name(&self) -> &str {

@@ -1,8 +1,10 @@
-//! The built-in body models: the neutral posture stands upright by forward kinematics, the
-//! right limbs mirror the left ones; every built-in model simulates within its ranges, and
-//! the bodies are tracked.
+//! The built-in body models: the neutral posture stands upright by forward kinematics, each
+//! limb lies on the side its name says and each joint moves as its label says, the right
+//! limbs mirror the left ones; every built-in model simulates within its ranges, and the
+//! bodies are tracked.
 
 use limbtrack_core::estimators::Algorithm;
+use limbtrack_core::anatomy::Direction;
 use limbtrack_core::model::BUILTIN_MODELS;
 use limbtrack_core::simulate::{simulate, BaseMotion, Scenario, Simulation, SimulationParams};
 use limbtrack_core::tracker::{Init, Outputs, Tracker};
@@ -19,9 +21,32 @@ fn neutral(model: &Model) -> impl Fn(&str) -> Vector3<f64> + '_ {
     }
 }
 
-/// Height above the pelvis (or torso) origin: the base frame's x points along gravity.
+/// A model's anatomical direction in its base frame, from its declared `[base] axes`.
+fn toward(model: &Model, direction: Direction) -> Vector3<f64> {
+    model.anatomy.unwrap_or_else(|| panic!("{}: no [base] axes", model.name())).base_direction(direction)
+}
+
+/// Height above the pelvis (or torso) origin.
 fn up(model: &Model, p: Vector3<f64>) -> f64 {
-    -p.dot(&Vector3::from(model.spec.gravity).normalize())
+    p.dot(&toward(model, Direction::Up))
+}
+
+/// The side of a limb from its name: "l" or "r" before a name its twin shares, or the whole
+/// model's for a single arm.
+fn side(model: &Model, name: &str) -> Option<Direction> {
+    let twin = |prefix: char, other: char| {
+        name.strip_prefix(prefix).is_some_and(|rest| {
+            let twin = format!("{other}{rest}");
+            model.chain.sensors.iter().any(|s| s.name == twin) || model.chain.joints.iter().any(|j| j.name == twin)
+        })
+    };
+    match model.name() {
+        "arm5" => Some(Direction::Right),
+        "arm5-left" => Some(Direction::Left),
+        _ if twin('l', 'r') => Some(Direction::Left),
+        _ if twin('r', 'l') => Some(Direction::Right),
+        _ => None,
+    }
 }
 
 #[test]
@@ -31,26 +56,28 @@ fn the_full_body_stands_upright_at_its_neutral_posture() {
     assert!(model.base.is_some(), "a body walks about: its base is free");
     let at = neutral(&model);
     // de Leva's thigh and shank (0.424 + 0.436 m) below the hip joint centres, feet on
-    // either side of the midline (z to the left).
-    for (side, sign) in [("l", 1.0), ("r", -1.0)] {
-        let foot = at(&format!("{side}foot"));
-        assert!((up(&model, foot) + 0.92).abs() < 0.03, "{side}foot at {foot:?}");
-        assert!(sign * foot.z > 0.05, "{side}foot on its side: {foot:?}");
-        let (thigh, shank) = (at(&format!("{side}thigh")), at(&format!("{side}shank")));
+    // either side of the midline.
+    for (prefix, direction) in [("l", Direction::Left), ("r", Direction::Right)] {
+        let outward = |p: Vector3<f64>| p.dot(&toward(&model, direction));
+        let foot = at(&format!("{prefix}foot"));
+        assert!((up(&model, foot) + 0.92).abs() < 0.03, "{prefix}foot at {foot:?}");
+        assert!(outward(foot) > 0.05, "{prefix}foot on its side: {foot:?}");
+        let (thigh, shank) = (at(&format!("{prefix}thigh")), at(&format!("{prefix}shank")));
         assert!(up(&model, thigh) > up(&model, shank) && up(&model, shank) > up(&model, foot));
         // The hands hang at the sides, near hip height, outside the thighs.
-        let hand = at(&format!("{side}hand"));
-        assert!(up(&model, hand).abs() < 0.1, "{side}hand at {hand:?}");
-        assert!(sign * hand.z > 0.18, "{side}hand at the side: {hand:?}");
-        let (upper, fore) = (at(&format!("{side}upperarm")), at(&format!("{side}forearm")));
+        let hand = at(&format!("{prefix}hand"));
+        assert!(up(&model, hand).abs() < 0.1, "{prefix}hand at {hand:?}");
+        assert!(outward(hand) > 0.18, "{prefix}hand at the side: {hand:?}");
+        let (upper, fore) = (at(&format!("{prefix}upperarm")), at(&format!("{prefix}forearm")));
         assert!(up(&model, upper) > up(&model, fore) && up(&model, fore) > up(&model, hand));
     }
     let (head, sternum, pelvis) = (at("head"), at("sternum"), at("pelvis"));
     assert!(up(&model, head) > 0.7 && up(&model, head) < 0.9, "head at {head:?}");
     assert!(up(&model, sternum) > 0.3 && up(&model, sternum) < up(&model, head));
     assert!(pelvis.norm() < 0.2, "pelvis sensor near the pelvis origin: {pelvis:?}");
-    // Sternum and forehead on the front (y forward), the pelvis sensor on the back.
-    assert!(sternum.y > 0.05 && head.y > 0.05 && pelvis.y < -0.05);
+    // Sternum and forehead on the front, the pelvis sensor on the back.
+    let front = |p: Vector3<f64>| p.dot(&toward(&model, Direction::Forward));
+    assert!(front(sternum) > 0.05 && front(head) > 0.05 && front(pelvis) < -0.05);
 }
 
 #[test]
@@ -59,12 +86,130 @@ fn the_upper_body_hangs_its_arms_from_a_floating_torso() {
     assert_eq!((model.chain.n_joints(), model.chain.sensors.len()), (13, 5));
     assert!(model.base.is_some());
     let at = neutral(&model);
-    for (side, sign) in [("l", 1.0), ("r", -1.0)] {
-        let (upper, fore) = (at(&format!("{side}upperarm")), at(&format!("{side}forearm")));
-        assert!(up(&model, upper) < -0.1 && up(&model, fore) < up(&model, upper) - 0.2, "{side}: {upper:?} {fore:?}");
-        assert!(sign * upper.z > 0.18 && sign * fore.z > 0.18);
+    for (prefix, direction) in [("l", Direction::Left), ("r", Direction::Right)] {
+        let outward = |p: Vector3<f64>| p.dot(&toward(&model, direction));
+        let (upper, fore) = (at(&format!("{prefix}upperarm")), at(&format!("{prefix}forearm")));
+        assert!(up(&model, upper) < -0.1 && up(&model, fore) < up(&model, upper) - 0.2, "{prefix}: {upper:?} {fore:?}");
+        assert!(outward(upper) > 0.18 && outward(fore) > 0.18);
     }
-    assert!(at("sternum").y > 0.05);
+    assert!(at("sternum").dot(&toward(&model, Direction::Forward)) > 0.05);
+}
+
+/// Every built-in model declares its base axes, and every sided name is true: a limb lies on
+/// the side its name says, at the neutral posture and wherever its joints take it within their
+/// ranges, on the outside of its own first joint; the torso's sensors stack upwards.
+#[test]
+fn every_builtin_limb_lies_on_the_side_its_name_says() {
+    for name in BUILTIN_MODELS {
+        let model = Model::builtin(name).unwrap();
+        let chain = &model.chain;
+        let anatomy = model.anatomy.unwrap_or_else(|| panic!("{name}: no [base] axes"));
+        let (left, right) = (anatomy.base_direction(Direction::Left), anatomy.base_direction(Direction::Right));
+        assert_eq!(left, -right);
+        let mut sided = 0;
+        for (s, sensor) in chain.sensors.iter().enumerate() {
+            let Some(direction) = side(&model, &sensor.name) else { continue };
+            let outward = anatomy.base_direction(direction);
+            // The limb's root: the first joint the sensor depends on that has a side.
+            let root = *chain.depends_on(s).iter().find(|&&j| side(&model, &chain.joints[j].name).is_some()).unwrap();
+            let mut rng = 0x9e3779b97f4a7c15_u64;
+            for draw in 0..50 {
+                let q: Vec<f64> = chain
+                    .joints
+                    .iter()
+                    .map(|j| {
+                        rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                        let u = (rng >> 11) as f64 / (1u64 << 53) as f64;
+                        match (draw, side(&model, &j.name), j.range) {
+                            (0, _, _) | (_, None, _) => 0.0,
+                            (_, Some(_), Some((lo, hi))) => lo + u * (hi - lo),
+                            (_, Some(_), None) => 0.0,
+                        }
+                    })
+                    .collect();
+                let poses = chain.frame_poses(&q);
+                let shoulder = poses[chain.joints[root].parent].translation.vector;
+                let p = chain.sensor_pose(s, &q).translation.vector;
+                // The limb's root joint centre is on its side of the midline (or is the
+                // base's origin, for a single arm), and at the neutral posture the sensor
+                // lies outside it.
+                assert!(shoulder.dot(&outward) >= -1e-12, "{name}: {}'s limb starts on the other side", sensor.name);
+                if draw == 0 {
+                    assert!(p.dot(&outward) > 0.0, "{name}: {} lies {:.3} m to its {}", sensor.name, p.dot(&-outward), if direction == Direction::Left { "right" } else { "left" });
+                }
+            }
+            sided += 1;
+        }
+        assert!(sided >= 2, "{name}: {sided} sided sensors");
+        let at = neutral(&model);
+        let has = |n: &str| chain.sensors.iter().any(|s| s.name == n);
+        let column: Vec<&str> = ["pelvis", "sternum", "head"].into_iter().filter(|n| has(n)).collect();
+        for pair in column.windows(2) {
+            assert!(up(&model, at(pair[0])) < up(&model, at(pair[1])), "{name}: {} is not below {}", pair[0], pair[1]);
+        }
+        if has("sternum") {
+            assert!(at("sternum").dot(&anatomy.base_direction(Direction::Forward)) > 0.05, "{name}: sternum not on the front");
+        }
+    }
+}
+
+/// Each joint's label says which way its positive angle moves the segments after it; forward
+/// kinematics from the neutral posture (the elbow bent a right angle for a shoulder's axial
+/// rotation) moves them that way.
+#[test]
+fn every_builtin_joint_moves_as_its_label_says() {
+    use Direction::*;
+    for name in BUILTIN_MODELS {
+        let model = Model::builtin(name).unwrap();
+        let chain = &model.chain;
+        let mut checked = 0;
+        for (j, joint) in chain.joints.iter().enumerate() {
+            let label = joint.label.as_str();
+            let outward = side(&model, &joint.name);
+            // What a label says of the positive angle: the segments after the joint move
+            // this way; None where the limb's own side is meant.
+            const SAYS: [(&str, Option<Direction>); 11] = [
+                ("shoulder flexion (+)", Some(Forward)),
+                ("hip flexion (+)", Some(Forward)),
+                ("elbow flexion (+)", Some(Forward)),
+                ("knee flexion (+)", Some(Backward)),
+                ("abduction (+)", None),
+                ("shoulder external (+)", None),
+                ("extension (+) / flexion", Some(Backward)),
+                ("lateral bending, right (+)", Some(Right)),
+                ("lateral bending, left (+)", Some(Left)),
+                ("axial rotation, left (+)", Some(Left)),
+                ("axial rotation, right (+)", Some(Right)),
+            ];
+            let expected = SAYS.iter().find(|(says, _)| label.contains(says)).and_then(|(_, d)| d.or(outward));
+            let Some(expected) = expected else { continue };
+            let mut q = vec![0.0; chain.n_joints()];
+            if label.contains("external (+)") {
+                // Bend the elbow after this joint, so that the axial rotation swings the
+                // forearm sideways.
+                let elbow = (j + 1..chain.n_joints()).find(|&k| chain.joints[k].label.starts_with("elbow flexion")).unwrap();
+                q[elbow] = std::f64::consts::FRAC_PI_2;
+            }
+            let before: Vec<Vector3<f64>> = (0..chain.sensors.len()).map(|s| chain.sensor_pose(s, &q).translation.vector).collect();
+            q[j] += 0.2;
+            let mut moved = Vector3::zeros();
+            for (s, p) in before.iter().enumerate() {
+                if chain.depends_on(s).contains(&j) {
+                    let after = chain.sensor_pose(s, &q).translation.vector;
+                    // Axial rotations move what is in front (the sternum, the head) and no
+                    // lever arm further out.
+                    if label.contains("axial rotation") && p.dot(&toward(&model, Forward)) <= 0.0 {
+                        continue;
+                    }
+                    moved += after - p;
+                }
+            }
+            let along = moved.dot(&toward(&model, expected));
+            assert!(along > 0.5 * moved.norm(), "{name}: {} ({label}) moves its segments {moved:?}, not {}", joint.name, expected.name());
+            checked += 1;
+        }
+        assert!(checked >= 3, "{name}: {checked} joints checked");
+    }
 }
 
 /// A mirror image through the sagittal plane (z -> -z) of a left limb's posture is the right
@@ -101,6 +246,30 @@ fn right_limbs_mirror_left_limbs_at_equal_angles() {
             pairs += 1;
         }
         assert_eq!(pairs, if name == "full-body" { 6 } else { 2 });
+    }
+}
+
+/// arm5-left is arm5's mirror image: at equal angles each sensor sits at the mirror point
+/// of arm5's (z -> -z), in postures over the joints' ranges.
+#[test]
+fn arm5_left_mirrors_arm5_at_equal_angles() {
+    let (right, left) = (Model::builtin("arm5").unwrap(), Model::builtin("arm5-left").unwrap());
+    for k in 0..20 {
+        let q: Vec<f64> = right
+            .chain
+            .joints
+            .iter()
+            .enumerate()
+            .map(|(j, joint)| {
+                let (lo, hi) = joint.range.unwrap();
+                lo + ((0.37 * (k * 5 + j) as f64).sin() * 0.5 + 0.5) * (hi - lo)
+            })
+            .collect();
+        for s in 0..right.chain.sensors.len() {
+            let mirrored = right.chain.sensor_pose(s, &q).translation.vector.component_mul(&Vector3::new(1.0, 1.0, -1.0));
+            let at = left.chain.sensor_pose(s, &q).translation.vector;
+            assert!((mirrored - at).norm() < 1e-12, "posture {k}, sensor {s}: {mirrored:?} against {at:?}");
+        }
     }
 }
 
