@@ -67,8 +67,7 @@ impl Anatomy {
             )));
         };
         let parse = |word: &String| {
-            Direction::parse(word)
-                .ok_or_else(|| Error::Model(format!("[base] axes: {word:?} is not one of {choices}")))
+            Direction::parse(word).ok_or_else(|| Error::Model(format!("[base] axes: {word:?} is not one of {choices}")))
         };
         let anatomy = Anatomy { axes: [parse(x)?, parse(y)?, parse(z)?] };
         let [ex, ey, ez] = anatomy.axes.map(Direction::in_subject_frame);

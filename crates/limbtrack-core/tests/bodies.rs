@@ -3,8 +3,8 @@
 //! limbs mirror the left ones; every built-in model simulates within its ranges, and the
 //! bodies are tracked.
 
-use limbtrack_core::estimators::Algorithm;
 use limbtrack_core::anatomy::Direction;
+use limbtrack_core::estimators::Algorithm;
 use limbtrack_core::model::BUILTIN_MODELS;
 use limbtrack_core::simulate::{simulate, BaseMotion, Scenario, Simulation, SimulationParams};
 use limbtrack_core::tracker::{Init, Outputs, Tracker};
@@ -135,7 +135,13 @@ fn every_builtin_limb_lies_on_the_side_its_name_says() {
                 // lies outside it.
                 assert!(shoulder.dot(&outward) >= -1e-12, "{name}: {}'s limb starts on the other side", sensor.name);
                 if draw == 0 {
-                    assert!(p.dot(&outward) > 0.0, "{name}: {} lies {:.3} m to its {}", sensor.name, p.dot(&-outward), if direction == Direction::Left { "right" } else { "left" });
+                    assert!(
+                        p.dot(&outward) > 0.0,
+                        "{name}: {} lies {:.3} m to its {}",
+                        sensor.name,
+                        p.dot(&-outward),
+                        if direction == Direction::Left { "right" } else { "left" }
+                    );
                 }
             }
             sided += 1;
@@ -148,7 +154,10 @@ fn every_builtin_limb_lies_on_the_side_its_name_says() {
             assert!(up(&model, at(pair[0])) < up(&model, at(pair[1])), "{name}: {} is not below {}", pair[0], pair[1]);
         }
         if has("sternum") {
-            assert!(at("sternum").dot(&anatomy.base_direction(Direction::Forward)) > 0.05, "{name}: sternum not on the front");
+            assert!(
+                at("sternum").dot(&anatomy.base_direction(Direction::Forward)) > 0.05,
+                "{name}: sternum not on the front"
+            );
         }
     }
 }
@@ -187,10 +196,12 @@ fn every_builtin_joint_moves_as_its_label_says() {
             if label.contains("external (+)") {
                 // Bend the elbow after this joint, so that the axial rotation swings the
                 // forearm sideways.
-                let elbow = (j + 1..chain.n_joints()).find(|&k| chain.joints[k].label.starts_with("elbow flexion")).unwrap();
+                let elbow =
+                    (j + 1..chain.n_joints()).find(|&k| chain.joints[k].label.starts_with("elbow flexion")).unwrap();
                 q[elbow] = std::f64::consts::FRAC_PI_2;
             }
-            let before: Vec<Vector3<f64>> = (0..chain.sensors.len()).map(|s| chain.sensor_pose(s, &q).translation.vector).collect();
+            let before: Vec<Vector3<f64>> =
+                (0..chain.sensors.len()).map(|s| chain.sensor_pose(s, &q).translation.vector).collect();
             q[j] += 0.2;
             let mut moved = Vector3::zeros();
             for (s, p) in before.iter().enumerate() {
@@ -205,7 +216,12 @@ fn every_builtin_joint_moves_as_its_label_says() {
                 }
             }
             let along = moved.dot(&toward(&model, expected));
-            assert!(along > 0.5 * moved.norm(), "{name}: {} ({label}) moves its segments {moved:?}, not {}", joint.name, expected.name());
+            assert!(
+                along > 0.5 * moved.norm(),
+                "{name}: {} ({label}) moves its segments {moved:?}, not {}",
+                joint.name,
+                expected.name()
+            );
             checked += 1;
         }
         assert!(checked >= 3, "{name}: {checked} joints checked");
@@ -266,7 +282,8 @@ fn arm5_left_mirrors_arm5_at_equal_angles() {
             })
             .collect();
         for s in 0..right.chain.sensors.len() {
-            let mirrored = right.chain.sensor_pose(s, &q).translation.vector.component_mul(&Vector3::new(1.0, 1.0, -1.0));
+            let mirrored =
+                right.chain.sensor_pose(s, &q).translation.vector.component_mul(&Vector3::new(1.0, 1.0, -1.0));
             let at = left.chain.sensor_pose(s, &q).translation.vector;
             assert!((mirrored - at).norm() < 1e-12, "posture {k}, sensor {s}: {mirrored:?} against {at:?}");
         }
