@@ -510,7 +510,9 @@ def benchmark_and_report(
     import sys
 
     if plots:
-        os.makedirs(plots, exist_ok=True)
+        from limbtrack.streams import output_folder
+
+        os.makedirs(output_folder(plots), exist_ok=True)
 
     def report(result: BroadResult) -> None:
         ours, theirs = result.names

@@ -31,6 +31,7 @@ from limbtrack.io import open_output
 from limbtrack.model import load_model
 from limbtrack.params import TrackerParams
 from limbtrack.simulation import simulate
+from limbtrack.streams import output_folder
 from limbtrack.tracking import _progress_bar, estimate_process_noise
 
 __all__ = [
@@ -986,7 +987,7 @@ def write_outputs(
 ) -> list[str]:
     """Write ``<prefix>.md`` (every table with rows) and one ``<prefix>_<table>.csv`` per
     table into ``directory`` (created if need be); returns the paths written."""
-    os.makedirs(directory, exist_ok=True)
+    os.makedirs(output_folder(directory), exist_ok=True)
     markdown = os.path.join(directory, f"{prefix}.md")
     with open_output(markdown) as f:
         f.write(to_markdown(tables))

@@ -7,7 +7,7 @@ from importlib import resources
 
 from limbtrack._core import Model
 
-__all__ = ["Model", "default_algorithm", "is_tree", "load_model", "model_names"]
+__all__ = ["Model", "default_algorithm", "is_tree", "load_model", "model_file", "model_names"]
 
 
 def _packaged() -> dict[str, str]:
@@ -54,22 +54,32 @@ def load_model(name_or_path: str | os.PathLike[str] | Model) -> Model:
     if isinstance(name_or_path, Model):
         return name_or_path
     text = os.fspath(name_or_path)
-    builtin = list(Model.builtin_names())
-    looks_like_path = text.endswith(".toml") or os.sep in text or (os.altsep or os.sep) in text
-    if not looks_like_path:
-        if text in builtin:
+    path = model_file(text)
+    if path is None:
+        if text in Model.builtin_names():
             return Model.builtin(text)
-        packaged = _packaged()
-        if text in packaged:
-            return _parse(packaged[text], f"<model {text}>")
-        if not os.path.exists(text):
-            raise ValueError(
-                f"unknown model {text!r}: not a known model ({', '.join(model_names())}) nor "
-                "an existing .toml file"
-            )
-    with open(text, encoding="utf-8") as f:
+        return _parse(_packaged()[text], f"<model {text}>")
+    if not _looks_like_path(path) and not os.path.exists(path):
+        raise ValueError(
+            f"unknown model {text!r}: not a known model ({', '.join(model_names())}) nor "
+            "an existing .toml file"
+        )
+    with open(path, encoding="utf-8") as f:
         source = f.read()
-    return _parse(source, text)
+    return _parse(source, path)
+
+
+def model_file(name_or_path: str | os.PathLike[str]) -> str | None:
+    """The file :func:`load_model` reads for ``name_or_path``, or None for the name of a
+    builtin or packaged model."""
+    text = os.fspath(name_or_path)
+    if not _looks_like_path(text) and (text in Model.builtin_names() or text in _packaged()):
+        return None
+    return text
+
+
+def _looks_like_path(text: str) -> bool:
+    return text.endswith(".toml") or os.sep in text or (os.altsep or os.sep) in text
 
 
 def _parse(source: str, where: str) -> Model:

@@ -25,6 +25,8 @@ __all__ = [
     "open_seekable_input",
     "open_output",
     "output_path",
+    "output_target",
+    "output_folder",
     "file_identity",
     "same_file",
     "stdout_stream",
@@ -123,6 +125,80 @@ def same_file(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:
     return file_identity(a) == file_identity(b)
 
 
+_SEPARATORS = tuple(sep for sep in (os.sep, os.altsep) if sep)
+
+
+def output_target(path: str | os.PathLike[str], parents: bool = False) -> str:
+    """The file that a write to ``path`` replaces, symbolic links followed.
+
+    ``os.path.realpath`` drops ``sub/..`` whether or not ``sub`` is a folder, where the
+    system refuses to open the path: a write by the resolved name would land on a file that
+    the path, as the system reads it, does not name. So a path the system would not open as
+    a file is an ``OSError`` naming ``path``, the reason and the fix: one that ends in a
+    slash, one under a folder that does not exist or under a file, one with ``..`` after
+    such a component, and a folder. With ``parents``, the missing folders are allowed, to be
+    made as ``os.makedirs`` makes them (see :func:`output_folder`).
+    """
+    text = os.fspath(path)
+    if text.endswith(_SEPARATORS):
+        if os.path.isdir(text):
+            raise IsADirectoryError(errno.EISDIR, "Is a directory", text)
+        raise NotADirectoryError(
+            errno.ENOTDIR, "a name ending in a slash is a folder's; give the file's name "
+            "without the slash", text)
+    folder = os.path.dirname(text)
+    if folder and not os.path.isdir(folder):
+        _reach(folder, text, parents)
+    target = os.path.realpath(text)
+    if os.path.isdir(target):
+        raise IsADirectoryError(errno.EISDIR, "Is a directory", text)
+    return target
+
+
+def output_folder(path: str | os.PathLike[str]) -> str:
+    """The folder ``path`` as ``os.makedirs`` would make it, refused (an ``OSError`` naming
+    the path, the reason and the fix) where that is not the folder it reads as: a file on
+    the way or at its end, and a ``..`` after a folder that is not there (makedirs would make
+    that folder, stray, and go back out of it)."""
+    text = os.fspath(path)
+    if not os.path.isdir(text):
+        _reach(text, text, parents=True)
+    return os.path.realpath(text)
+
+
+def _reach(folder: str, path: str, parents: bool) -> None:
+    """Raise why ``folder`` (of the output ``path``) is no folder the system reaches: the
+    first of its components that is a file, or that is missing (with ``parents``, only where
+    a ``..`` follows it)."""
+    prefixes = []
+    while folder and folder != os.path.dirname(folder):
+        prefixes.append(folder)
+        folder = os.path.dirname(folder)
+    missing = None
+    for prefix in reversed(prefixes):
+        if missing is not None:
+            if os.path.basename(prefix) == os.pardir:
+                raise FileNotFoundError(
+                    errno.ENOENT, f"no folder {missing}, and '..' after a folder that does not "
+                    "exist leads nowhere; give the path without it", path)
+            continue
+        try:
+            status = os.stat(prefix)
+        except FileNotFoundError:
+            missing = prefix
+            continue
+        except OSError as e:
+            raise type(e)(e.errno, f"{prefix}: {e.strerror}", path) from None
+        if not stat.S_ISDIR(status.st_mode):
+            raise NotADirectoryError(
+                errno.ENOTDIR, f"{prefix} is a file, not a folder; give a path through folders "
+                "only", path)
+    if missing is not None and not parents:
+        raise FileNotFoundError(
+            errno.ENOENT, f"no folder {missing}; make it first, or give a folder that exists",
+            path)
+
+
 def stdout_stream() -> IO[str]:
     """Standard output, or an ``OSError`` saying what to do when it was closed (``>&-``),
     where Python leaves ``sys.stdout`` None."""
@@ -162,17 +238,16 @@ def output_path(path: str | os.PathLike[str]) -> Iterator[str]:
     ended without an exception, so a failure leaves any existing file untouched and no
     partial file. A symbolic link is followed: the file it points to is replaced, and the
     link kept. What is not a regular file (``/dev/null``, a named pipe) is written in place,
-    as a shell's ``>`` would: replacing it would turn a device into a plain file.
+    as a shell's ``>`` would: replacing it would turn a device into a plain file. A path the
+    system would not open as the file it reads as is refused (:func:`output_target`).
     """
-    target = os.path.realpath(path)
+    target = output_target(path)
     directory = os.path.dirname(target)
     try:
         status = os.stat(target)
     except FileNotFoundError:
         mode = _default_mode()
     else:
-        if stat.S_ISDIR(status.st_mode):
-            raise IsADirectoryError(errno.EISDIR, "Is a directory", os.fspath(path))
         if not stat.S_ISREG(status.st_mode):
             yield target
             return

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from limbtrack.cli.common import add_model, check_output, command
+from limbtrack.cli.common import add_model, check_writes, command, model_input
 
 
 def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -39,8 +39,8 @@ def _angles(args: argparse.Namespace) -> int:
     from limbtrack.io import load_trajectory
     from limbtrack.model import load_model
 
-    check_output(args.output, args.trajectory, clash="the angles would replace the file they "
-                 "are converted from; choose another output name")
+    check_writes([("the angles", args.output)],
+                 [("the trajectory", args.trajectory), model_input(args.model)])
     model = load_model(args.model)
     # Before the file is read: a model the conversion does not know fails any file.
     isb_chain(model)

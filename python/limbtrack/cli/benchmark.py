@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from limbtrack.cli.common import check_output, choose_one, command
+from limbtrack.cli.common import check_writes, choose_one, command
 
 
 def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -47,9 +47,10 @@ def _benchmark_broad(args: argparse.Namespace) -> int:
 
     from limbtrack.broad import BroadSettings, benchmark_and_report, trial_files
 
-    check_output(args.out)
+    trials = trial_files(args.path)
+    check_writes([("the table", args.out)], [("a trial", t) for t in trials])
     settings = BroadSettings(model=args.model)
     if args.smooth:
         settings = replace(settings, params=replace(settings.params, smooth=True))
-    benchmark_and_report(trial_files(args.path), settings, args.plots, args.out)
+    benchmark_and_report(trials, settings, args.plots, args.out)
     return 0

@@ -9,18 +9,25 @@ import numpy as np
 
 from limbtrack.cli.common import (
     UsageError,
-    check_output,
+    check_writes,
     choose_one,
     command,
+    model_input,
     numbers,
 )
 from limbtrack.cli.evaluate import estimate_orientation, on_times
 
-#: Why -o may not name the recording a calibration reads.
-_REPLACES_INPUT = (
-    "the calibrated recording would replace the recording it is calibrated from; choose "
-    "another output name"
-)
+
+def _check_calibrated(args: argparse.Namespace) -> None:
+    check_writes([("the calibrated recording", args.output)],
+                 [("the recording", args.recording), model_input(args.model)])
+
+
+def _check_model_update(args: argparse.Namespace) -> None:
+    # The model is no input here: the calibrated model written over the file it was read
+    # from is an update in place, which --write-model's help offers.
+    check_writes([("the calibrated model", args.write_model)],
+                 [("the recording", args.recording)])
 
 
 def _span(text: str) -> tuple[float, float]:
@@ -101,7 +108,7 @@ def _gyro_bias(args: argparse.Namespace) -> int:
     from limbtrack.io import save_recording
     from limbtrack.model import load_model
 
-    check_output(args.output, args.recording, clash=_REPLACES_INPUT)
+    _check_calibrated(args)
     recording = _load(args.recording, load_model(args.model))
     biases = {}
     for sensor in _sensors_with(recording, "gyr"):
@@ -119,7 +126,7 @@ def _mag(args: argparse.Namespace) -> int:
     from limbtrack.io import save_recording
     from limbtrack.model import load_model
 
-    check_output(args.output, args.recording, clash=_REPLACES_INPUT)
+    _check_calibrated(args)
     recording = _load(args.recording, load_model(args.model))
     sensors = _sensors_with(recording, "mag")
     if not sensors:
@@ -145,7 +152,7 @@ def _field(args: argparse.Namespace) -> int:
     from limbtrack.calibration import estimate_dip, with_dip
     from limbtrack.model import load_model
 
-    check_output(args.write_model)
+    _check_model_update(args)
     model = load_model(args.model)
     recording = _load(args.recording, model)
     sensors = _sensors_with(recording, "mag")
@@ -170,7 +177,7 @@ def _mounting(args: argparse.Namespace) -> int:
     from limbtrack.orientation import quat_angle
     from limbtrack.spec import with_sensor_rotation
 
-    check_output(args.write_model)
+    _check_model_update(args)
     model = load_model(args.model)
     if args.sensor not in model.sensor_names:
         raise ValueError(
@@ -309,7 +316,8 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
     fd.add_argument(
         "--write-model",
         metavar="OUT.toml",
-        help="write the model with its field turned to this dip",
+        help="write the model with its field turned to this dip (the --model file itself "
+        "to update it in place)",
     )
 
     mt = step(
@@ -338,7 +346,8 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
     )
     mt.add_argument("--joint", help="the joint moved during --move, e.g. q4")
     mt.add_argument(
-        "--write-model", metavar="OUT.toml", help="write the model with this sensor's rotation"
+        "--write-model", metavar="OUT.toml", help="write the model with this sensor's "
+        "rotation (the --model file itself to update it in place)"
     )
 
     hd = step(

@@ -1,12 +1,11 @@
-"""What the command groups share: argument types, the model option, output checks."""
+"""What the command groups share: argument types, the model option, the guard of writes."""
 
 from __future__ import annotations
 
 import argparse
 import math
-import os
 import textwrap
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 
@@ -108,21 +107,43 @@ def add_model(parser: argparse.ArgumentParser) -> None:
                         help="builtin model name or TOML model file (default: arm5)")
 
 
-def check_output(path: str | None, *inputs: str | None, clash: str = "") -> None:
-    """Refuse an output that cannot be written before doing the work, not after, and one
-    that is one of ``inputs`` (the same file by another path or a hard link): the atomic
-    write would replace that file with the result, and the input would be lost."""
-    from limbtrack.io import same_file
+def check_writes(
+    outputs: Sequence[tuple[str, str | None]],
+    inputs: Sequence[tuple[str, str | None]] = (),
+    parents: bool = False,
+) -> None:
+    """Refuse, before the command does any work, what its writes would do wrong: an output
+    the system would not open as the file it reads as (:func:`limbtrack.streams.output_target`;
+    with ``parents``, its missing folders are to be made), one that is an input (the same file
+    by another path or a hard link: the atomic write would replace the input with the
+    result), and two outputs that are one file (one would be lost). ``outputs`` and
+    ``inputs`` are pairs of what the file is ("the estimate", "the model") and its path;
+    None and ``"-"`` (standard input or output) are no file."""
+    from limbtrack.streams import file_identity, output_target
 
-    if path is None or path == "-":
-        return
-    if os.path.isdir(path):
-        raise IsADirectoryError(21, "Is a directory", path)
-    if not os.path.isdir(os.path.dirname(os.path.realpath(path))):
-        raise FileNotFoundError(2, "No such file or directory", path)
-    for source in inputs:
-        if source is not None and source != "-" and same_file(path, source):
-            raise ValueError(f"{path} is the same file as {source}: {clash}")
+    read = [(what, path, file_identity(path)) for what, path in inputs if path not in (None, "-")]
+    written: dict[tuple[object, ...], tuple[str, str]] = {}
+    for what, path in outputs:
+        if path is None or path == "-":
+            continue
+        key = file_identity(output_target(path, parents))
+        for role, source, identity in read:
+            if key == identity:
+                raise ValueError(f"{path} is the same file as {source}: {what} would replace "
+                                 f"{role}; choose another name")
+        if key in written:
+            other_what, other = written[key]
+            raise ValueError(f"{path} is the same file as {other}: {other_what} and {what} "
+                             "would overwrite each other; give them different names")
+        written[key] = (what, path)
+
+
+def model_input(name_or_path: str | None) -> tuple[str, str | None]:
+    """The ``--model`` option as an input of :func:`check_writes`: its file, or no file for a
+    builtin model's name or none given."""
+    from limbtrack.model import model_file
+
+    return ("the model", None if name_or_path is None else model_file(name_or_path))
 
 
 def choose_one(name: str, choices: str):  # type: ignore[no-untyped-def]

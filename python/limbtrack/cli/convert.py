@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from limbtrack.cli.common import add_model, check_output, command, positive
+from limbtrack.cli.common import add_model, check_writes, command, model_input, positive
 
 
 def _pair(what: str):  # type: ignore[no-untyped-def]
@@ -86,8 +86,9 @@ def _convert(args: argparse.Namespace) -> int:
     from limbtrack.spec import without_channels
 
     inputs = [Input.parse(text) for text in args.inputs]
-    check_output(args.output, *(i.path for i in inputs),
-                 clash="the recording would replace one of the files it is made from")
+    check_writes([("the recording", args.output)],
+                 [*(("a file it is made from", i.path) for i in inputs),
+                  ("the mapping", args.mapping), model_input(args.model)])
     names: dict[str, str] = {}
     for sensor, label in args.sensor:
         if sensor in names:

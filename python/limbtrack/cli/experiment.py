@@ -9,8 +9,10 @@ import sys
 from limbtrack.cli.common import (
     UsageError,
     add_model,
+    check_writes,
     command,
     count,
+    model_input,
     names,
     non_negative,
     numbers,
@@ -114,14 +116,20 @@ def _experiment_synthetic(args: argparse.Namespace) -> int:
     import time
 
     from limbtrack import experiment
+    from limbtrack.streams import output_folder
 
+    figure = os.path.join(args.figures, args.name) if args.figures else None
+    markdown = os.path.join(args.output_dir, f"{args.name}.md") if args.output_dir else None
+    figures = [f"{figure}_{kind}.png" for kind in ("tracking", "errors")] if figure else []
+    check_writes([("the tables", markdown), *(("a figure", f) for f in figures)],
+                 [model_input(args.model)], parents=True)
     if args.figures:
         from limbtrack.plots import require_matplotlib
 
         require_matplotlib()
     for directory in (args.output_dir, args.figures):
         if directory:
-            os.makedirs(directory, exist_ok=True)
+            os.makedirs(output_folder(directory), exist_ok=True)
     condition = experiment.Condition(
         scenario=args.scenario, duration=args.duration, rate_hz=args.rate, gamma=args.gamma,
         noise_scale=args.noise_scale, assumed_noise_scale=args.assumed_noise_scale,
@@ -154,10 +162,9 @@ def _experiment_synthetic(args: argparse.Namespace) -> int:
     sys.stdout.write(experiment.to_markdown(tables))
     if args.output_dir:
         experiment.write_outputs(args.output_dir, tables, args.name)
-    if args.figures:
+    if figure:
         from limbtrack import plots
 
-        figure = os.path.join(args.figures, args.name)
         plots.plot_tracking(result, f"{figure}_tracking.png")
         plots.plot_errors_over_time(result, f"{figure}_errors.png")
         for s in sweeps:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from limbtrack.cli.common import add_model, check_output, command, positive
+from limbtrack.cli.common import add_model, check_writes, command, model_input, positive
 from limbtrack.cli.track import add_tracker_options, tracker_settings
 
 
@@ -59,8 +59,8 @@ def _live(args: argparse.Namespace) -> int:
 
     from limbtrack.live import track_live
 
+    check_writes([("the view", args.view_save)], [model_input(args.model)])
     model, algorithm, params = tracker_settings(args)
-    check_output(args.view_save)
     with contextlib.ExitStack() as stack:
         view = None
         if args.view or args.view_save:

@@ -6,9 +6,10 @@ import argparse
 
 from limbtrack.cli.common import (
     add_model,
-    check_output,
+    check_writes,
     command,
     gyr_bias,
+    model_input,
     non_negative,
     numbers,
     positive,
@@ -90,9 +91,8 @@ def _simulate(args: argparse.Namespace) -> int:
     from limbtrack.model import load_model
     from limbtrack.simulation import simulate
 
-    check_output(args.output)
-    check_output(args.truth, args.output, clash="the recording (-o) and its --truth would "
-                  "overwrite each other; give them different names")
+    check_writes([("the recording", args.output), ("the truth", args.truth)],
+                 [model_input(args.model)])
     model = load_model(args.model)
     motion = args.base_motion
     if motion is None:

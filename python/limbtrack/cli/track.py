@@ -14,9 +14,10 @@ if TYPE_CHECKING:
 from limbtrack.cli.common import (
     UsageError,
     add_model,
-    check_output,
+    check_writes,
     command,
     count,
+    model_input,
     names,
     non_negative,
     numbers,
@@ -231,8 +232,8 @@ def _track(args: argparse.Namespace) -> int:
 
     batch = many(args)
     if not batch:
-        check_output(args.output, args.recordings[0], clash="the estimate would replace the "
-                      "recording being tracked; choose another output name")
+        check_writes([("the estimate", args.output)],
+                     [("the recording", args.recordings[0]), model_input(args.model)])
     if args.smooth_memory is not None and not args.smooth:
         raise UsageError("--smooth-memory sizes what --smooth keeps; give --smooth with it")
     if args.em_iterations and not args.smooth:
@@ -348,6 +349,8 @@ def _track_many(
     from tqdm import tqdm
 
     from limbtrack.batch import expand_inputs, output_paths, track_files
+    from limbtrack.formats import BY_EXTENSION
+    from limbtrack.streams import output_folder
 
     if "-" in args.recordings:
         raise UsageError("standard input ('-') is tracked only on its own, without --suffix")
@@ -362,7 +365,17 @@ def _track_many(
         if os.path.exists(args.output) and not os.path.isdir(args.output):
             raise NotADirectoryError(20, "Not a directory (several estimates need a folder)",
                                      args.output)
-        os.makedirs(args.output, exist_ok=True)
+        if not os.path.exists(args.output) and \
+                os.path.splitext(args.output)[1].lower() in BY_EXTENSION:
+            raise ValueError(f"{args.output}: several estimates go into a folder, and this is "
+                             "a file's name; give a folder (-o DIR) or one recording")
+    # parents: -o is made if missing; an estimate beside a recording that is not there fails
+    # with that file alone, as a batch's files do.
+    check_writes([(f"the estimate of {s}", o) for s, o in zip(sources, outputs, strict=True)],
+                 [*(("a recording", s) for s in sources), model_input(args.model)],
+                 parents=True)
+    if args.output is not None:
+        os.makedirs(output_folder(args.output), exist_ok=True)
     if args.scheduler is not None:
         if args.jobs is not None:
             raise UsageError("--jobs sets local worker processes; with --scheduler the "

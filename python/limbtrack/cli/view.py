@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from limbtrack.cli.common import add_model, check_output, command, count
+from limbtrack.cli.common import add_model, check_writes, command, count, model_input
 
 
 def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -45,10 +45,9 @@ def _view(args: argparse.Namespace) -> int:
     from limbtrack.model import load_model
     from limbtrack.view import plot_chain, write_view
 
-    inputs = (args.estimate, args.truth, args.recording)
-    check_output(args.save, *inputs, clash="the view would replace an input; choose another name")
-    check_output(args.figure, *inputs, clash="the figure would replace an input; choose another "
-                 "name")
+    check_writes([("the view", args.save), ("the figure", args.figure)],
+                 [("the estimate", args.estimate), ("the truth", args.truth),
+                  ("the recording", args.recording), model_input(args.model)])
     model = load_model(args.model)
     estimate = load_estimate(args.estimate, model)
     truth = load_truth(args.truth, model) if args.truth else None
