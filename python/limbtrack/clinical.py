@@ -1,19 +1,37 @@
-"""Clinical joint angles: the ISB recommendation for the shoulder, elbow and forearm (Wu et al.
-2005, J Biomech 38:981-992), from a chain's joint angles by forward kinematics.
+"""Clinical joint angles: the ISB recommendations for the hip, ankle and spine (Wu et al.
+2002, J Biomech 35:543-548) and for the shoulder, elbow and forearm (Wu et al. 2005, J Biomech
+38:981-992), from a body's joint angles by forward kinematics.
 
 ISB defines segment frames (X forward, Y up along the segment, Z to the right) and the
-rotation sequences between them. A chain's joint angles are converted through the frames of
-its joints that the segments are rigid with, so the conversion is defined per chain:
-:data:`ARM5` says where arm5's segments are, and a model whose chain is not one of
-:data:`CHAINS` is refused (docs/opensim.md, "Clinical angles").
+rotation sequences between them. A body's joint angles are converted through the frames of
+its joints that the segments are rigid with, so the conversion is defined per body:
+:data:`CHAINS` names, for each built-in body, the joint frame of every segment, and a model
+whose joints are not one of theirs is refused (docs/opensim.md, "Clinical angles"). How
+ISB's axes lie in those frames comes from the neutral posture q = 0, where every built-in
+body stands upright, arms hanging with the palms towards the thighs, and each segment's
+frame is the lab's: X forward, Y up and Z right as the model's ``[base] axes`` name them.
+
+ISB's frames are the right side's. A left joint's rotation is mirrored through the sagittal
+plane (Z to -Z) before it is decomposed, as if the left limb's frames had their Z pointing
+laterally, so that each angle has the same clinical meaning and sign on both sides.
 
 - Humerothoracic, Y-X-Y: ``thorax_from_humerus = Ry(plane) Rx(-elevation) Ry(axial)``: the
   ISB sequence with its second angle taken in [-180, 0] deg and its size reported as the
   elevation, so that the elevation is the angle between the humerus and the thorax's
   downward -Y, 0 hanging and 180 overhead; plane of elevation 0 is abduction (the humerus
-  moving to +Z), 90 forward flexion; axial rotation positive inward. At an elevation of 0
-  or 180 deg the plane and the axial rotation turn about one axis; the plane is then 0.
+  moving laterally), 90 forward flexion; axial rotation positive inward. At an elevation of
+  0 or 180 deg the plane and the axial rotation turn about one axis; the plane is then 0.
 - Elbow, Z-X-Y: ``humerus_from_forearm = Rz(flexion) Rx(carrying) Ry(pronation)``.
+- Hip, Z-X-Y: ``pelvis_from_femur = Rz(flexion) Rx(adduction) Ry(internal rotation)``.
+- Knee, Z-X-Y: ``femur_from_tibia = Rz(-flexion) Rx(adduction) Ry(internal rotation)``:
+  flexion is positive (Grood and Suntay), a turn of the tibia backwards about the femur's Z.
+- Ankle, Z-X-Y: ``tibia_from_foot = Rz(dorsiflexion) Rx(inversion) Ry(internal rotation)``.
+- Trunk, Z-X-Y: ``pelvis_from_thorax = Rz(extension) Rx(lateral bending) Ry(axial rotation)``.
+- Pelvis, Z-X-Y: ``lab_from_pelvis = Rz(tilt) Rx(obliquity) Ry(rotation)``.
+
+The trunk and the pelvis have no side: their signs are the right-hand rule's about ISB's axes
+(extension, bending to the right, turning to the left; posterior tilt, the right side
+dropping, turning to the left).
 
 Angles are in degrees. Standard deviations are propagated from the joint angles' by the
 unscented transform.
@@ -21,7 +39,9 @@ unscented transform.
 
 from __future__ import annotations
 
+import functools
 import math
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -32,92 +52,26 @@ from limbtrack.formats import write_table
 from limbtrack.formats.table import BLOCK_ROWS
 from limbtrack.io import STD_SUFFIX, Estimate, PathOrFile, angles_of
 from limbtrack.orientation import frame_rotations
-from limbtrack.spec import model_spec
 
-__all__ = ["ARM5", "CHAINS", "CONVENTIONS", "ISB_ANGLES", "ClinicalAngles", "IsbChain",
-           "clinical_angles", "isb_angles", "isb_chain", "save_angles"]
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
+
+__all__ = ["ARM5", "ARM5_LEFT", "CHAINS", "CONVENTIONS", "FULL_BODY", "ISB_ANGLES", "SEQUENCES",
+           "UPPER_BODY", "ClinicalAngles", "IsbChain", "IsbJoint", "clinical_angles",
+           "isb_angle_names", "isb_angles", "isb_chain", "save_angles"]
 
 #: Conventions :func:`clinical_angles` knows.
 CONVENTIONS = ("isb",)
 
-#: The angles of the ISB conversion, in their order.
-ISB_ANGLES = ("shoulder_plane_of_elevation", "shoulder_elevation", "shoulder_axial_rotation",
-              "elbow_flexion", "forearm_pronation")
 
-
-def _axes(*columns: Sequence[float]) -> np.ndarray:
-    return np.array(columns, dtype=np.float64).T
-
-
-@dataclass(frozen=True)
-class IsbChain:
-    """Where the ISB segments are in a chain.
-
-    Attributes:
-        name: the chain's name, for messages.
-        rotations: ``(alpha_deg, offset_deg)`` of each joint of the serial chain: what sets
-            the orientation of its frames (lengths and sensors do not).
-        thorax: the thorax's axes X, Y, Z as columns, in base coordinates: the base frame
-            stands in for the thorax.
-        humerus, forearm: the 0-based index of the joint whose frame the segment is rigid
-            with, and the segment's axes X, Y, Z as columns in that frame's coordinates.
-    """
-
-    name: str
-    rotations: tuple[tuple[float, float], ...]
-    thorax: np.ndarray
-    humerus: tuple[int, np.ndarray]
-    forearm: tuple[int, np.ndarray]
-
-    def matches(self, model: Model) -> bool:
-        joints = model_spec(model)["joint"]
-        if len(joints) != len(self.rotations):
-            return False
-        for k, (joint, (alpha, offset)) in enumerate(zip(joints, self.rotations, strict=True)):
-            serial = joint.get("parent", "base" if k == 0 else joints[k - 1]["name"])
-            if serial != ("base" if k == 0 else joints[k - 1]["name"]):
-                return False
-            if not (math.isclose(joint.get("alpha_deg", 0.0), alpha, abs_tol=1e-9)
-                    and math.isclose(joint.get("offset_deg", 0.0), offset, abs_tol=1e-9)):
-                return False
-        return True
-
-
-#: arm5 (crates/limbtrack-core/models/arm5.toml). Base: x down, y forward, z = x * y to the
-#: right. The humerus is rigid with frame 3, at the elbow, whose y runs down the humerus and
-#: whose z is the elbow's axis; the forearm with frame 5, at the wrist, whose z runs down the
-#: forearm. At q = 0 (hanging, the N-pose) every segment's axes are the thorax's.
-ARM5 = IsbChain(
-    name="arm5",
-    rotations=((90.0, 0.0), (90.0, 90.0), (90.0, 90.0), (-90.0, 0.0), (0.0, 0.0)),
-    # X forward = y0, Y up = -x0 (against gravity), Z = X x Y = z0.
-    thorax=_axes((0, 1, 0), (-1, 0, 0), (0, 0, 1)),
-    # X = -x3, Y = -y3 (up the humerus), Z = z3 (the elbow's axis, flexion positive).
-    humerus=(2, _axes((-1, 0, 0), (0, -1, 0), (0, 0, 1))),
-    # X = -x5, Y = -z5 (up the forearm), Z = -y5.
-    forearm=(4, _axes((-1, 0, 0), (0, 0, -1), (0, -1, 0))),
-)
-
-#: The chains the ISB conversion knows.
-CHAINS = (ARM5,)
-
-
-def isb_chain(model: Model) -> IsbChain:
-    """The entry of :data:`CHAINS` that ``model``'s chain is, or a ``ValueError`` saying what
-    the conversion needs."""
-    for chain in CHAINS:
-        if chain.matches(model):
-            return chain
-    known = "; ".join(
-        f"{c.name}, a serial chain of joints with (alpha_deg, offset_deg) "
-        + ", ".join(f"({a:g}, {o:g})" for a, o in c.rotations)
-        for c in CHAINS
-    )
-    raise ValueError(
-        f"model {model.name!r}: no ISB conversion for its chain: the conversion is defined by "
-        f"which joint frames are the humerus and the forearm, known for {known}; give such "
-        "a model (--model), or add the chain's segments to limbtrack.clinical.CHAINS"
-    )
+def _zxy(r: np.ndarray) -> np.ndarray:
+    """(a, b, c) of rotations ``r`` (..., 3, 3) = Rz(a) Rx(b) Ry(c), b in [-pi/2, pi/2]."""
+    a = np.arctan2(-r[..., 0, 1], r[..., 1, 1])
+    b = np.arctan2(r[..., 2, 1], np.hypot(r[..., 2, 0], r[..., 2, 2]))
+    c = np.arctan2(-r[..., 2, 0], r[..., 2, 2])
+    return np.stack([a, b, c], axis=-1)
 
 
 def _wrap(angle: np.ndarray) -> np.ndarray:
@@ -140,26 +94,221 @@ def _humerothoracic(r: np.ndarray) -> np.ndarray:
     return np.stack([_wrap(a - np.pi), b, _wrap(c + np.pi)], axis=-1)
 
 
-def _elbow(r: np.ndarray) -> np.ndarray:
-    """(flexion, pronation) of rotations ``r`` = Rz(flexion) Rx(carrying) Ry(pronation)."""
-    flexion = np.arctan2(-r[..., 0, 1], r[..., 1, 1])
-    pronation = np.arctan2(-r[..., 2, 0], r[..., 2, 2])
-    return np.stack([flexion, pronation], axis=-1)
+#: Each ISB joint's angles, in their order, and how they come from the rotation of its distal
+#: segment's frame in its proximal segment's, ``proximal_from_distal``. The elbow's carrying
+#: angle is left out: every built-in elbow is a hinge square to the forearm, so it is 0.
+SEQUENCES = {
+    "shoulder": (("shoulder_plane_of_elevation", "shoulder_elevation",
+                  "shoulder_axial_rotation"), _humerothoracic),
+    "elbow": (("elbow_flexion", "forearm_pronation"), lambda r: _zxy(r)[..., [0, 2]]),
+    "hip": (("hip_flexion", "hip_adduction", "hip_internal_rotation"), _zxy),
+    "knee": (("knee_flexion", "knee_adduction", "knee_internal_rotation"),
+             lambda r: _zxy(r) * np.array([-1.0, 1.0, 1.0])),
+    "ankle": (("ankle_dorsiflexion", "ankle_inversion", "ankle_internal_rotation"), _zxy),
+    "trunk": (("trunk_extension", "trunk_lateral_bending", "trunk_axial_rotation"), _zxy),
+    "pelvis": (("pelvis_tilt", "pelvis_obliquity", "pelvis_rotation"), _zxy),
+}
+
+#: ``M r M`` for M = diag(1, 1, -1): a rotation seen in the mirror image through the sagittal
+#: plane, elementwise.
+_MIRROR = np.array([[1.0, 1.0, -1.0], [1.0, 1.0, -1.0], [-1.0, -1.0, 1.0]])
+
+
+@dataclass(frozen=True)
+class IsbJoint:
+    """One ISB joint of a body.
+
+    Attributes:
+        kind: its rotation sequence and angles, a key of :data:`SEQUENCES`.
+        proximal, distal: the frames its two segments are rigid with: ``"base"`` (the lab
+            for the pelvis, the thorax of a fixed arm) or a joint's name, the joint's frame
+            after its rotation.
+        prefix: put before its angles' names (``"l_"``, ``"r_"``, or ``""``).
+        left: a left joint, whose rotation is mirrored.
+    """
+
+    kind: str
+    proximal: str
+    distal: str
+    prefix: str = ""
+    left: bool = False
+
+    @property
+    def names(self) -> list[str]:
+        return [self.prefix + name for name in SEQUENCES[self.kind][0]]
+
+
+def _arm(prefix: str, left: bool, thorax: str, humerus: str, forearm: str) -> tuple[IsbJoint, ...]:
+    return (IsbJoint("shoulder", thorax, humerus, prefix, left),
+            IsbJoint("elbow", humerus, forearm, prefix, left))
+
+
+def _leg(prefix: str, left: bool, pelvis: str, femur: str, tibia: str,
+         foot: str) -> tuple[IsbJoint, ...]:
+    return (IsbJoint("hip", pelvis, femur, prefix, left),
+            IsbJoint("knee", femur, tibia, prefix, left),
+            IsbJoint("ankle", tibia, foot, prefix, left))
+
+
+@dataclass(frozen=True)
+class IsbChain:
+    """Where the ISB segments are in a built-in body.
+
+    Attributes:
+        name: the built-in model (crates/limbtrack-core/models/) whose joints' frames
+            ``joints`` names. A model matches when each of its joints has the same parent,
+            ``alpha_deg`` and ``offset_deg`` as the built-in's, joint by joint, and its
+            ``[base] axes`` are the built-in's: what sets the orientation of its frames at
+            every posture and the subject's directions at q = 0 (lengths, sensors and names
+            do not).
+        joints: the ISB joints, in the order of their angles.
+    """
+
+    name: str
+    joints: tuple[IsbJoint, ...]
+
+    @property
+    def names(self) -> list[str]:
+        """The angles, in their order."""
+        return [name for joint in self.joints for name in joint.names]
+
+    def matches(self, model: Model) -> bool:
+        ours, theirs = _joints(model.to_toml()).rotations, _builtin(self.name).rotations
+        return len(ours) == len(theirs) and all(
+            p == q and math.isclose(a, b, abs_tol=1e-9) and math.isclose(o, f, abs_tol=1e-9)
+            for (p, a, o), (q, b, f) in zip(ours, theirs, strict=True)
+        )
+
+
+@dataclass(frozen=True)
+class _Joints:
+    """What the conversion reads of a model: its joints' names; each joint's parent's index
+    (-1 for the base), ``alpha_deg`` and ``offset_deg``; its ``[base] axes`` (none if not
+    declared)."""
+
+    names: tuple[str, ...]
+    rotations: tuple[tuple[int, float, float], ...]
+    axes: tuple[str, ...]
+
+
+@functools.lru_cache(maxsize=16)
+def _joints(toml: str) -> _Joints:
+    # Parsed once per model text: the conversion runs per block of a file, and parsing a
+    # body's TOML would cost more than its kinematics.
+    spec = tomllib.loads(toml)
+    names = tuple(joint["name"] for joint in spec["joint"])
+    rotations = []
+    for k, joint in enumerate(spec["joint"]):
+        parent = joint.get("parent", names[k - 1] if k else "base")
+        rotations.append((names.index(parent) if parent in names else -1,
+                          joint.get("alpha_deg", 0.0), joint.get("offset_deg", 0.0)))
+    return _Joints(names, tuple(rotations), tuple(spec.get("base", {}).get("axes", ())))
+
+
+@functools.lru_cache(maxsize=None)
+def _builtin(name: str) -> _Joints:
+    return _joints(Model.builtin(name).to_toml())
+
+
+#: arm5 (crates/limbtrack-core/models/arm5.toml): the base stands in for the thorax; the
+#: humerus is rigid with frame q3, at the elbow, the forearm with frame q5, at the wrist.
+ARM5 = IsbChain("arm5", _arm("", False, "base", "q3", "q5"))
+
+#: arm5-left, arm5's mirror image: a left arm, its angles named as arm5's.
+ARM5_LEFT = IsbChain("arm5-left", _arm("", True, "base", "q3", "q5"))
+
+#: upper-body: the torso after its orientation joints is the thorax.
+UPPER_BODY = IsbChain(
+    "upper-body",
+    _arm("l_", True, "t3", "lsh3", "lpro") + _arm("r_", False, "t3", "rsh3", "rpro"),
+)
+
+#: full-body: the pelvis is the frame after its orientation joints, the thorax the trunk's top
+#: after the lumbar joints; the femur is rigid with the frame the knee turns in, the tibia
+#: with the one the ankle turns in, the foot with the last.
+FULL_BODY = IsbChain(
+    "full-body",
+    (IsbJoint("pelvis", "base", "p3"), IsbJoint("trunk", "p3", "lb3"))
+    + _arm("l_", True, "lb3", "lsh3", "lpro") + _arm("r_", False, "lb3", "rsh3", "rpro")
+    + _leg("l_", True, "p3", "lhip3", "lknee", "lank2")
+    + _leg("r_", False, "p3", "rhip3", "rknee", "rank2"),
+)
+
+#: The bodies the ISB conversion knows.
+CHAINS = (ARM5, ARM5_LEFT, UPPER_BODY, FULL_BODY)
+
+#: arm5's angles (and arm5-left's), in their order; :func:`isb_angle_names` gives any body's.
+ISB_ANGLES = tuple(ARM5.names)
+
+
+def isb_chain(model: Model) -> IsbChain:
+    """The entry of :data:`CHAINS` that ``model``'s joints are, or a ``ValueError`` saying
+    what the conversion needs."""
+    for chain in CHAINS:
+        if chain.matches(model):
+            axes, wanted = _joints(model.to_toml()).axes, _builtin(chain.name).axes
+            if axes != wanted:
+                said = list(axes) if axes else "not declared"
+                raise ValueError(
+                    f"model {model.name!r} has the joints of {chain.name}, whose ISB segments "
+                    f"the conversion knows, but its [base] axes are {said}: the conversion "
+                    f"takes the subject's directions from them; declare [base] axes = "
+                    f"{list(wanted)} as {chain.name} does"
+                )
+            return chain
+    known = ", ".join(c.name for c in CHAINS)
+    raise ValueError(
+        f"model {model.name!r}: no ISB conversion for its joints: the conversion is defined by "
+        "which joint frames are the thorax, the humerus and the forearm (and the pelvis, "
+        f"femur, tibia and foot), known for the joints of the built-in {known} (each joint's "
+        "parent, alpha_deg and offset_deg; lengths, sensors and names may differ); give "
+        "such a model (--model), or add the body's segments to limbtrack.clinical.CHAINS"
+    )
+
+
+def isb_angle_names(model: Model) -> list[str]:
+    """The names of ``model``'s ISB angles, in the order :func:`isb_angles` gives them."""
+    return isb_chain(model).names
+
+
+def _lab_axes(words: Sequence[str]) -> np.ndarray:
+    """ISB's X forward, Y up and Z right as columns, in the coordinates of a base whose axes
+    point as ``words`` (``[base] axes``) say."""
+    opposite = {"forward": "backward", "up": "down", "right": "left"}
+    return np.array(
+        [[(word == direction) - (word == opposite[direction]) for direction in opposite]
+         for word in words],
+        dtype=np.float64,
+    )
+
+
+def _segment_axes(model: Model, frames: set[str]) -> dict[str, np.ndarray]:
+    """ISB's axes as columns in the coordinates of each of ``frames``: the lab's at q = 0."""
+    lab = _lab_axes(_joints(model.to_toml()).axes)
+    neutral = frame_rotations(model, np.zeros((1, model.n_joints)))
+    # The built-in bodies' frames at q = 0 are the base's axes permuted and signed (their
+    # alpha_deg and offset_deg are multiples of 90); rounding drops cos(pi / 2)'s 6e-17,
+    # which would otherwise reach every angle (+ 0.0 turns -0.0 into 0.0).
+    return {f: np.round(neutral[f][0].T @ lab, 12) + 0.0 for f in frames}
 
 
 def isb_angles(model: Model, q: np.ndarray) -> np.ndarray:
-    """The :data:`ISB_ANGLES` [rad], (N, 5), at joint angles ``q`` [rad], (N, n) in the
-    model's joint order."""
+    """The angles of :func:`isb_angle_names` [rad], (N, k), at joint angles ``q`` [rad],
+    (N, n) in the model's joint order."""
     chain = isb_chain(model)
+    # The chain names the built-in's frames; a matching model's are its joints in that order.
+    own = dict(zip(_builtin(chain.name).names, model.joint_names, strict=True))
+    own["base"] = "base"
+    segments = {f for joint in chain.joints for f in (joint.proximal, joint.distal)}
+    axes = _segment_axes(model, {own[f] for f in segments})
     frames = frame_rotations(model, q)
-    names = model.joint_names
-    humerus = frames[names[chain.humerus[0]]] @ chain.humerus[1]
-    forearm = frames[names[chain.forearm[0]]] @ chain.forearm[1]
-    thorax_from_humerus = chain.thorax.T @ humerus
-    humerus_from_forearm = np.swapaxes(humerus, -1, -2) @ forearm
-    return np.concatenate(
-        [_humerothoracic(thorax_from_humerus), _elbow(humerus_from_forearm)], axis=-1
-    )
+    out = []
+    for joint in chain.joints:
+        proximal = frames[own[joint.proximal]] @ axes[own[joint.proximal]]
+        distal = frames[own[joint.distal]] @ axes[own[joint.distal]]
+        rotation = np.swapaxes(proximal, -1, -2) @ distal
+        out.append(SEQUENCES[joint.kind][1](rotation * _MIRROR if joint.left else rotation))
+    return np.concatenate(out, axis=-1)
 
 
 def _unscented_std(model: Model, q: np.ndarray, q_std: np.ndarray) -> np.ndarray:
@@ -189,7 +338,7 @@ class ClinicalAngles:
 
     Attributes:
         t: sample times [s], (N,).
-        names: the angles' names, e.g. :data:`ISB_ANGLES`.
+        names: the angles' names, :func:`isb_angle_names`.
         angles: [deg], (N, len(names)), at the trajectory's joint angles.
         std: their standard deviations [deg], same shape, or None for a ground truth.
         source: where the trajectory came from.
@@ -213,22 +362,26 @@ def clinical_angles(model: Model, trajectory: Estimate, convention: str = "isb")
         raise ValueError(
             f"unknown convention {convention!r}; conventions are {', '.join(CONVENTIONS)}"
         )
-    isb_chain(model)
+    names = isb_angle_names(model)
     whose = f"model {model.name!r}"
     q = angles_of(trajectory, model.joint_names, "trajectory", whose)
     q_std = None
     if trajectory.std is not None:
         # The std columns are laid out as the state's, the joint angles' first.
         q_std = trajectory.std[:, [trajectory.joint_names.index(j) for j in model.joint_names]]
-    angles = np.empty((len(q), len(ISB_ANGLES)))
+    angles = np.empty((len(q), len(names)))
     spread = None if q_std is None else np.empty_like(angles)
-    for start in range(0, len(q), BLOCK_ROWS):
-        rows = slice(start, start + BLOCK_ROWS)
+    # A block's forward kinematics holds every frame of every point at once: with the sigma
+    # points (2n + 1 per row), as many points as a block of angles has rows.
+    block = BLOCK_ROWS if q_std is None else max(1, BLOCK_ROWS // (2 * q.shape[1] + 1))
+    for start in range(0, len(q), block):
+        rows = slice(start, start + block)
         angles[rows] = isb_angles(model, q[rows])
         if spread is not None and q_std is not None:
             spread[rows] = _unscented_std(model, q[rows], q_std[rows])
+    # + 0.0: a zero negated (a knee's flexion at q = 0) would be written as -0.
     return ClinicalAngles(
-        trajectory.t, list(ISB_ANGLES), np.degrees(angles),
+        trajectory.t, names, np.degrees(angles) + 0.0,
         None if spread is None else np.degrees(spread), trajectory.source,
     )
 
