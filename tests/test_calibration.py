@@ -80,6 +80,47 @@ def test_gyro_bias_refuses_too_little_rest() -> None:
         gyro_bias(np.zeros((3, 3)))
 
 
+def test_gyro_bias_refuses_a_moving_window_naming_its_spread() -> None:
+    rec, _ = limbtrack.simulate(SEGMENT, "random", duration=2.0, rate_hz=100.0, seed=3)
+    with pytest.raises(ValueError, match=r"not at rest: the angular rate spreads by [0-9.]+ "
+                       r"rad/s .* more than 0.025 \(5 times the gyroscope noise, 0.005\)"):
+        gyro_bias(rec.z[:, 0:3], gyr_noise=0.005)
+
+
+def test_gyro_bias_refuses_an_accelerometer_away_from_gravity() -> None:
+    rng = np.random.default_rng(0)
+    gyr = 0.02 + 0.01 * rng.standard_normal((100, 3))
+    # Still by the gyroscope, but turning at a steady rate about an axis off the sensor would
+    # read a steady centripetal acceleration too.
+    still = np.array([0.0, 0.0, 9.81]) + 0.05 * rng.standard_normal((100, 3))
+    np.testing.assert_allclose(gyro_bias(gyr, acc=still), 0.02, atol=0.005)
+    acc = still + [0.0, 0.0, 1.69]
+    with pytest.raises(ValueError, match=r"the accelerometer's norm is 1.69 m/s\^2 from gravity "
+                       r"\(9.81; RMS\), more than 0.544"):
+        gyro_bias(gyr, acc=acc)
+
+
+def test_calibrate_gyro_bias_refuses_a_moving_rest_window(tmp_path, capsys) -> None:
+    from limbtrack.cli import main
+
+    recording = tmp_path / "rec.csv"
+    assert main(["simulate", "--duration", "3", "-o", str(recording)]) == 0
+    corrected = tmp_path / "corrected.csv"
+    assert main(["calibrate", "gyro-bias", str(recording), "--rest", "0:2",
+                 "-o", str(corrected)]) == 2
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert "sensor 'upperarm', --rest 0:2: the 201 samples are not at rest: the angular rate " \
+        "spreads by" in err
+    assert "give --rest a still part" in err
+    assert not corrected.exists()
+    still = tmp_path / "still.csv"
+    assert main(["simulate", "--scenario", "static", "--duration", "3", "--gyr-bias",
+                 "0.02,0,0", "-o", str(still)]) == 0
+    assert main(["calibrate", "gyro-bias", str(still), "--rest", "0:2"]) == 0
+    assert "upperarm: gyroscope bias [0.020" in capsys.readouterr().out
+
+
 def _many_poses(
     model: limbtrack.Model, count: int, seed: int, **options: object
 ) -> limbtrack.Recording:

@@ -65,6 +65,14 @@ MIN_REST_SAMPLES = 20
 MIN_DIRECTION_SPREAD = 0.05
 #: Largest relative spread of the corrected field strength that :func:`fit_ellipsoid` accepts.
 MAX_NORM_MISFIT = 0.1
+#: Spread of the angular rate at rest, as a multiple of the gyroscope's noise std, above which
+#: :func:`gyro_bias` takes its samples to be moving. At rest, the BROAD and qmt recordings
+#: (in the qmt, a subject standing still) spread by up to 2.5 times their model's noise; the
+#: paper scenario's motion spreads by 30 times arm5's over its first 2 s.
+REST_NOISE_FACTOR = 5.0
+#: How far from gravity an accelerometer at rest reads, beyond its noise, as a share of
+#: gravity: the scale error of an uncalibrated MEMS accelerometer.
+ACC_SCALE_TOLERANCE = 0.03
 
 
 def _rows(name: str, values: np.ndarray | Sequence[Sequence[float]]) -> np.ndarray:
@@ -120,21 +128,64 @@ def detect_rest(
     return still
 
 
-def gyro_bias(gyr: np.ndarray, rest: np.ndarray | None = None) -> np.ndarray:
+def gyro_bias(
+    gyr: np.ndarray,
+    rest: np.ndarray | None = None,
+    acc: np.ndarray | None = None,
+    gyr_noise: float = 0.01,
+    acc_noise: float = 0.05,
+    gravity: float = 9.81,
+) -> np.ndarray:
     """Gyroscope bias [rad/s]: the mean angular rate over the samples at rest (all samples
-    when ``rest`` is None; see :func:`detect_rest`)."""
+    when ``rest`` is None; see :func:`detect_rest`).
+
+    A mean over moving samples is the movement's, not the bias: samples whose angular rate
+    spreads (RMS deviation from its mean, per axis) more than :data:`REST_NOISE_FACTOR` times
+    ``gyr_noise`` [rad/s], or, with ``acc`` (the same samples' accelerometer readings), whose
+    specific force's norm is farther from ``gravity`` [m/s^2] (RMS) than that many times
+    ``acc_noise`` plus :data:`ACC_SCALE_TOLERANCE` of gravity, are a ``ValueError`` giving
+    those numbers. The defaults are the arm5 model's noise.
+    """
     gyr = _rows("gyr", gyr)
+    if acc is not None:
+        acc = _rows("acc", acc)
+        if len(acc) != len(gyr):
+            raise ValueError(f"gyr has {len(gyr)} samples but acc has {len(acc)}")
     if rest is not None:
         rest = np.asarray(rest, dtype=bool)
         if rest.shape != (len(gyr),):
             raise ValueError(f"rest: expected shape ({len(gyr)},), got {rest.shape}")
         gyr = gyr[rest]
+        acc = None if acc is None else acc[rest]
     if len(gyr) < MIN_REST_SAMPLES:
         raise ValueError(
             f"only {len(gyr)} samples at rest; the gyroscope bias needs at least "
             f"{MIN_REST_SAMPLES} (record the sensor lying still for a second or two)"
         )
-    return gyr.mean(axis=0)
+    bias = gyr.mean(axis=0)
+    moving = []
+    spread = float(np.sqrt(np.mean((gyr - bias) ** 2)))
+    limit = REST_NOISE_FACTOR * gyr_noise
+    if spread > limit:
+        moving.append(
+            f"the angular rate spreads by {spread:.3g} rad/s (RMS about its mean), more than "
+            f"{limit:.3g} ({REST_NOISE_FACTOR:g} times the gyroscope noise, {gyr_noise:g})"
+        )
+    if acc is not None:
+        off = float(np.sqrt(np.mean((np.linalg.norm(acc, axis=1) - gravity) ** 2)))
+        limit = REST_NOISE_FACTOR * acc_noise + ACC_SCALE_TOLERANCE * gravity
+        if off > limit:
+            moving.append(
+                f"the accelerometer's norm is {off:.3g} m/s^2 from gravity ({gravity:g}; "
+                f"RMS), more than {limit:.3g} ({REST_NOISE_FACTOR:g} times its noise, "
+                f"{acc_noise:g}, plus {100 * ACC_SCALE_TOLERANCE:g} % of gravity)"
+            )
+    if moving:
+        raise ValueError(
+            f"the {len(gyr)} samples are not at rest: {'; '.join(moving)}; the bias needs "
+            "samples where the sensor lies still"
+        )
+    return bias
 
 
 @dataclass(frozen=True)

@@ -95,6 +95,18 @@ def _rest(recording, sensor: str, span):  # type: ignore[no-untyped-def]
     return rest
 
 
+def _rest_noise(model, sensor: str) -> dict[str, float]:  # type: ignore[no-untyped-def]
+    """What :func:`~limbtrack.calibration.gyro_bias` takes rest to look like on ``sensor``:
+    the model's noise, the sensor's own where it sets one, and its gravity."""
+    from limbtrack.spec import model_spec
+
+    spec = model_spec(model)
+    noise = dict(spec["noise"])
+    noise.update(next((e.get("noise", {}) for e in spec["sensor"] if e["name"] == sensor), {}))
+    return {"gyr_noise": noise["gyr"], "acc_noise": noise["acc"],
+            "gravity": float(np.linalg.norm(spec["gravity"]))}
+
+
 def _write_model(model, path: str | None) -> None:  # type: ignore[no-untyped-def]
     from limbtrack.io import open_output
 
@@ -109,13 +121,26 @@ def _gyro_bias(args: argparse.Namespace) -> int:
     from limbtrack.model import load_model
 
     _check_calibrated(args)
-    recording = _load(args.recording, load_model(args.model))
-    biases = {}
+    model = load_model(args.model)
+    recording = _load(args.recording, model)
+    biases, rests = {}, {}
+    # Every sensor before any line: a window that is not at rest fails the whole calibration.
     for sensor in _sensors_with(recording, "gyr"):
-        rest = _rest(recording, sensor, args.rest)
-        biases[sensor] = gyro_bias(_block(recording, sensor, "gyr"), rest)
-        bias = ", ".join(f"{v:.5f}" for v in biases[sensor])
-        print(f"{sensor}: gyroscope bias [{bias}] rad/s from {int(rest.sum())} samples at rest")
+        rests[sensor] = _rest(recording, sensor, args.rest)
+        has_acc = sensor in _sensors_with(recording, "acc")
+        acc = _block(recording, sensor, "acc") if has_acc else None
+        try:
+            biases[sensor] = gyro_bias(_block(recording, sensor, "gyr"), rests[sensor], acc,
+                                       **_rest_noise(model, sensor))
+        except ValueError as e:
+            where = "the samples found at rest" if args.rest is None else (
+                f"--rest {args.rest[0]:g}:{args.rest[1]:g}")
+            raise ValueError(f"sensor {sensor!r}, {where}: {e} (give --rest a still part, "
+                             "or a --model with the sensor's own noise)") from None
+    for sensor, bias in biases.items():
+        values = ", ".join(f"{v:.5f}" for v in bias)
+        print(f"{sensor}: gyroscope bias [{values}] rad/s from {int(rests[sensor].sum())} "
+              "samples at rest")
     if args.output:
         save_recording(args.output, apply_calibration(recording, gyr_bias=biases))
     return 0
@@ -249,7 +274,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "calibrate",
         help="calibrate real sensors: gyroscope bias, magnetometer, field, mounting, heading",
         description=(
-            "Estimate what differs between real sensors and the model. Recordings "
+            "Calibrate real sensors: estimate what differs between them and the model. Recordings "
             "are CSV files, BROAD trials (.hdf5) or qmt .mat files; times are "
             "the recording's own, in seconds."
         ),
@@ -267,7 +292,8 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
     steps = cal.add_subparsers(dest="calibrate_command", metavar="STEP")
 
     def step(name: str, help_text: str, run) -> argparse.ArgumentParser:  # type: ignore[no-untyped-def]
-        p = command(steps, name, help=help_text, description=help_text + ".")
+        p = command(steps, name, help=help_text,
+                    description=help_text[0].upper() + help_text[1:] + ".")
         p.set_defaults(run=run)
         return p
 
@@ -280,7 +306,8 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
             help=f"model whose columns a CSV recording has (default: {default_model})",
         )
 
-    gb = step("gyro-bias", "Gyroscope bias of every sensor from samples at rest", _gyro_bias)
+    gb = step("gyro-bias", "estimate the gyroscope bias of every sensor from samples at rest",
+              _gyro_bias)
     recording_args(gb)
     gb.add_argument(
         "--rest",
@@ -290,7 +317,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
     )
     gb.add_argument("-o", "--output", metavar="OUT.csv", help="write the recording less the bias")
 
-    mg = step("mag", "Magnetometer hard and soft iron by an ellipsoid fit", _mag)
+    mg = step("mag", "fit each magnetometer's hard and soft iron by an ellipsoid", _mag)
     recording_args(mg, "segment3")
     mg.add_argument("-o", "--output", metavar="OUT.csv", help="write the corrected recording")
     mg.add_argument(
@@ -301,7 +328,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
 
     fd = step(
         "field",
-        "Dip of the local field below the horizontal, from the angle between "
+        "estimate the dip of the local field below the horizontal, from the angle between "
         "accelerometer and magnetometer at rest",
         _field,
     )
@@ -322,7 +349,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
 
     mt = step(
         "mounting",
-        "Rotation of a sensor on its segment, from an N-pose and a T-pose or "
+        "estimate the rotation of a sensor on its segment, from an N-pose and a T-pose or "
         "from rest plus a movement of one joint",
         _mounting,
     )
@@ -352,7 +379,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
 
     hd = step(
         "heading",
-        "Rotation about the vertical between an estimate's earth frame and a "
+        "estimate the rotation about the vertical between an estimate's earth frame and a "
         "reference's (e.g. the optical frame)",
         _heading,
     )
