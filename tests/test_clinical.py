@@ -192,3 +192,14 @@ def test_the_command_converts_estimates_and_truths(tmp_path):
     assert header == ",".join(["t", *ISB_ANGLES])
     assert load_trajectory(str(tmp_path / "est.csv")).std is not None
     assert load_trajectory(str(tmp_path / "truth.csv")).std is None
+
+
+def test_the_model_of_a_file_comes_from_its_header(tmp_path, capsys):
+    _, truth = simulate(load_model("upper-body"), "static", duration=0.1)
+    path = str(tmp_path / "upper.csv")
+    save_truth(path, truth)
+    # Without --model, the upper body's joints in the header make the model upper-body's.
+    assert main(["angles", path]) == 0
+    assert capsys.readouterr().out.startswith("t,l_shoulder_plane_of_elevation,")
+    assert main(["angles", path, "--model", "arm5"]) == 2
+    assert "its columns fit model 'upper-body' (--model upper-body)" in capsys.readouterr().err

@@ -155,3 +155,17 @@ def test_view_refuses_an_estimate_of_another_model(files):
     assert "Traceback" not in result.stderr
     assert "wrist" in result.stderr
     assert not (files / "x.rrd").exists()
+
+
+def test_view_takes_the_model_from_the_estimate_s_header(tmp_path):
+    pytest.importorskip("matplotlib")
+    from limbtrack import Estimate
+    from limbtrack.cli import main
+
+    _, truth = simulate(load_model("upper-body"), "random", duration=0.5)
+    estimate = tmp_path / "est.csv"
+    save_estimate(estimate, Estimate(truth.t, truth.mean, np.ones_like(truth.mean),
+                                     truth.columns))
+    figure = tmp_path / "chain.png"
+    assert main(["view", str(estimate), "--figure", str(figure), "--instants", "2"]) == 0
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -26,7 +26,13 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 
 from limbtrack.formats import format_of, write_table
-from limbtrack.formats.table import Header, RecordingError, whole
+from limbtrack.formats.table import (
+    Header,
+    RecordingError,
+    abbreviated,
+    first_out_of_order,
+    whole,
+)
 from limbtrack.streams import (
     PathOrFile,
     Terminated,
@@ -57,6 +63,11 @@ __all__ = [
     "estimate_writer",
     "load_truth",
     "save_truth",
+    "joints_of",
+    "fitting_models",
+    "fit_note",
+    "model_of",
+    "table_columns",
     "open_output",
     "file_identity",
     "same_file",
@@ -260,15 +271,9 @@ def _check_required(
         raise header.error(
             f"missing {'column' if len(missing) == 1 else f'{len(missing)} columns'}: "
             f"{', '.join(missing)}",
-            fix=f"{what} needs the columns {_abbreviate(required)}{other_fix}",
+            fix=f"{what} needs the columns {abbreviated(required)}{other_fix}",
         )
     return [header.names.index(c) for c in required]
-
-
-def _abbreviate(names: Sequence[str], limit: int = 8) -> str:
-    if len(names) <= limit:
-        return ", ".join(names)
-    return ", ".join(names[: limit - 2]) + ", ..., " + names[-1]
 
 
 def _check_time(header: Header, t: np.ndarray, lines: np.ndarray | None, t_col: int) -> None:
@@ -282,12 +287,10 @@ def _time_error(
 ) -> RecordingError | None:
     """The error for the first sample of ``t`` out of time order, or None; ``first_row``
     is the row of ``t[0]`` in the file, counted from 0."""
-    step = np.diff(t)
-    bad = np.flatnonzero(step <= 0)
-    if not bad.size:
+    r = first_out_of_order(t)
+    if r is None:
         return None
-    r = int(bad[0]) + 1
-    relation = "repeats" if step[r - 1] == 0 else "comes before"
+    relation = "repeats" if t[r] == t[r - 1] else "comes before"
     now, before = float(t[r]), float(t[r - 1])
     # Rows of a file without lines (Parquet) are counted from 1.
     row = first_row + r
@@ -327,15 +330,20 @@ def load_recording(
 
 def recording_blocks(
     path_or_file: PathOrFile, model: Model, missing: Literal["error", "skip"] = "error",
-    warn: bool = True,
+    warn: bool = True, length: Callable[[int], None] | None = None,
 ) -> Iterator[Recording]:
     """The recording :func:`load_recording` reads, a block of samples at a time, so that a
     recording longer than memory can be gone through; each block is a :class:`Recording`
     of its own. The checks are those of :func:`load_recording`, with the same errors; the
     first sample out of time order is an error after the last block, so that a bad cell
     further on is named first, as there. ``warn=False`` leaves out the
-    :class:`IgnoredColumnsWarning`, for a second pass over a file."""
+    :class:`IgnoredColumnsWarning`, for a second pass over a file. ``length`` is told, before
+    the first block, how many samples there are at most, where the format knows it before
+    the rows (a CSV file's lines, a Parquet file's metadata)."""
     for header, values, lines in _measurement_blocks(path_or_file, model, missing, warn):
+        if length is not None and header.rows is not None:
+            length(header.rows)
+        length = None
         yield Recording(values[:, 0], values[:, 1:], list(model.measurement_columns()),
                         header.source, lines)
 
@@ -421,8 +429,8 @@ def _check_measurement_header(
             unused.append(name)
     if unknown_form:
         i = unknown_form[0]
-        others = [repr(header.names[j]) for j in unknown_form[1:]]
-        more = f" (nor are {', '.join(others)})" if others else ""
+        others = [header.names[j] for j in unknown_form[1:]]
+        more = f" (nor are {abbreviated(others, quoted=True)})" if others else ""
         raise header.error(
             f"{header.names[i]!r} is not a measurement column{more}",
             col=i,
@@ -430,13 +438,14 @@ def _check_measurement_header(
         )
     if unknown_sensor:
         sensor, cols = next(iter(unknown_sensor.items()))
-        others = [repr(s) for s in unknown_sensor if s != sensor]
-        also = f" (nor {', '.join(others)})" if others else ""
+        others = [s for s in unknown_sensor if s != sensor]
+        also = f" (nor {abbreviated(others, quoted=True)})" if others else ""
         raise header.error(
             f"model {model.name!r} has no sensor {sensor!r}{also}; its sensors are "
             f"{', '.join(sensors)}",
             col=cols[0],
-            fix="remove the columns of that sensor or use a model that has it",
+            fix="remove the columns of that sensor or use a model that has it"
+            + fit_note(header.names),
         )
     absent = list(dict.fromkeys(c[:-2] for c in wanted if c not in header.names))
     other_fix = (
@@ -448,13 +457,87 @@ def _check_measurement_header(
     return _check_required(header, ["t", *wanted], f"model {model.name!r}", other_fix)
 
 
-def _state_columns_from_header(header: Header) -> list[str]:
-    names = set(header.names)
-    joints = [
+def joints_of(columns: Sequence[str]) -> list[str]:
+    """The joints whose state columns (``X``, ``dX``, ``ddX``) are among ``columns``, in
+    their order: those a truth's or an estimate's header names."""
+    present = set(columns)
+    return [
         c
-        for c in header.names
-        if c != "t" and not c.endswith(STD_SUFFIX) and "d" + c in names and "dd" + c in names
+        for c in columns
+        if c != "t" and not c.endswith(STD_SUFFIX) and "d" + c in present and "dd" + c in present
     ]
+
+
+def fitting_models(columns: Sequence[str]) -> list[str]:
+    """The known models (:func:`limbtrack.model.model_names`) that a file with these columns
+    is a recording or a joint trajectory of: it holds every measurement column of the model,
+    or every state column, and no sensor or joint the model lacks; the models more of whose
+    columns it holds first."""
+    from limbtrack.model import load_model, model_names
+
+    present = set(columns)
+    sensors = {
+        parts[0] for parts in (c.rsplit("_", 2) for c in columns)
+        if len(parts) == 3 and parts[1] in CHANNELS and parts[2] in AXES
+    }
+    joints = set(joints_of(columns))
+    fits: list[tuple[int, str]] = []
+    for name in model_names():
+        model = load_model(name)
+        for own, named, known in ((model.measurement_columns(), sensors, model.sensor_names),
+                                  (model.state_columns(), joints, model.joint_names)):
+            if present.issuperset(own) and named.issubset(known):
+                fits.append((len(own), name))
+                break
+    return [name for _, name in sorted(fits, key=lambda fit: -fit[0])]
+
+
+def model_of(trajectory: Estimate) -> Model:
+    """The known model a trajectory read without one (its joints as its header names them)
+    is of, the first of :func:`fitting_models`; a ``ValueError`` naming its joints when
+    there is none."""
+    from limbtrack.model import load_model
+
+    fits = fitting_models(trajectory.columns)
+    if not fits:
+        raise ValueError(
+            f"{trajectory.source or 'the trajectory'}: its joints "
+            f"{abbreviated(trajectory.joint_names)} are those of no known model; give its "
+            "model (--model FILE.toml)"
+        )
+    return load_model(fits[0])
+
+
+class _Named(Exception):
+    """Stops a reader at the header, which is all :func:`table_columns` wants."""
+
+    def __init__(self, names: list[str]) -> None:
+        self.names = names
+
+
+def table_columns(path: str | os.PathLike[str]) -> list[str]:
+    """The column names of a table file (CSV; Parquet for a ``.parquet`` path), from its
+    header alone; a file without one is a :class:`RecordingError`."""
+
+    def named(header: Header) -> list[int]:
+        raise _Named(header.names)
+
+    try:
+        next(format_of(path).read_blocks(path, "t,...", named, False, _MISSING_FIX))
+    except _Named as e:
+        return e.names
+    raise AssertionError("the reader gave rows before their header")
+
+
+def fit_note(columns: Sequence[str]) -> str:
+    """The end of a message that names the model a file with these columns fits, if one does
+    (:func:`fitting_models`)."""
+    fits = fitting_models(columns)
+    return f"; its columns fit model {fits[0]!r} (--model {fits[0]})" if fits else ""
+
+
+def _state_columns_from_header(header: Header) -> list[str]:
+    joints = joints_of(header.names)
     if not joints:
         raise header.error(
             "no joint state columns found",
@@ -480,10 +563,11 @@ def _load_states(
             model.state_columns() if model is not None else _state_columns_from_header(header)
         )
         required = ["t", *state]
+        fit = "" if set(state).issubset(header.names) else fit_note(header.names)
         if with_std is None:
             has_std[0] = any(c + STD_SUFFIX in header.names for c in state)
         if has_std[0]:
-            _check_required(header, required, what)
+            _check_required(header, required, what, fit)
             required += [c + STD_SUFFIX for c in state]
             if not any(c + STD_SUFFIX in header.names for c in state):
                 raise header.error(
@@ -491,7 +575,7 @@ def _load_states(
                     fix="an estimate has one '<column>_std' per state column; read a ground "
                     "truth with load_truth instead",
                 )
-        return _check_required(header, required, what)
+        return _check_required(header, required, what, fit)
 
     if model is not None:
         example = ",".join(["t", *model.state_columns()[:2], "..."])

@@ -25,7 +25,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
     )
     ang.add_argument("trajectory", metavar="FILE",
                      help="estimate or ground truth (.csv or .parquet; '-' for stdin)")
-    add_model(ang)
+    add_model(ang, of_file=True)
     ang.add_argument("--convention", choices=["isb"], default="isb",
                      help="the angles to give (default: isb)")
     ang.add_argument("-o", "--output", default="-", metavar="OUT.csv",
@@ -36,14 +36,16 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
 
 def _angles(args: argparse.Namespace) -> int:
     from limbtrack.clinical import clinical_angles, isb_chain, save_angles
-    from limbtrack.io import load_trajectory
+    from limbtrack.io import load_trajectory, model_of
     from limbtrack.model import load_model
 
     check_writes([("the angles", args.output)],
                  [("the trajectory", args.trajectory), model_input(args.model)])
-    model = load_model(args.model)
-    # Before the file is read: a model the conversion does not know fails any file.
-    isb_chain(model)
-    trajectory = load_trajectory(args.trajectory, model)
+    given = load_model(args.model) if args.model is not None else None
+    if given is not None:
+        # Before the file is read: a model the conversion does not know fails any file.
+        isb_chain(given)
+    trajectory = load_trajectory(args.trajectory, given)
+    model = given or model_of(trajectory)
     save_angles(args.output, clinical_angles(model, trajectory, args.convention))
     return 0

@@ -102,9 +102,16 @@ def count(text: str) -> int:
     return value
 
 
-def add_model(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--model", default="arm5", metavar="NAME|FILE.toml",
-                        help="builtin model name or TOML model file (default: arm5)")
+def add_model(parser: argparse.ArgumentParser, of_file: bool = False) -> None:
+    """``--model``; ``of_file``: a file's joint states are read by its header without it, as
+    ``evaluate`` reads them (see :func:`limbtrack.io.model_of`)."""
+    if of_file:
+        parser.add_argument("--model", metavar="NAME|FILE.toml",
+                            help="builtin model name or TOML model file (default: the builtin "
+                            "model whose joints the file's header names)")
+    else:
+        parser.add_argument("--model", default="arm5", metavar="NAME|FILE.toml",
+                            help="builtin model name or TOML model file (default: arm5)")
 
 
 def check_writes(

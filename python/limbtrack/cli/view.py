@@ -13,7 +13,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
         commands,
         "view",
         help="show an estimate in 3D: the chain, the IMUs, the uncertainty (rerun)",
-        description=("Draw an estimate with rerun: the chain as segments and the IMUs as "
+        description=("Show an estimate in 3D with rerun: the chain as segments and the IMUs as "
         "frames over time, by forward kinematics of the joint angles, in the earth frame (z "
         "up); the ellipsoid of two standard deviations of each IMU's position and the joint "
         "angles with their band of two standard deviations; the truth beside it, and the "
@@ -26,7 +26,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "  limbtrack view est.csv --truth truth.csv --figure chain.png",
     )
     view.add_argument("estimate", metavar="EST.csv", help="estimate to draw ('-' for stdin)")
-    add_model(view)
+    add_model(view, of_file=True)
     view.add_argument("--truth", metavar="TRUTH.csv", help="true joint state to draw beside it")
     view.add_argument("--recording", metavar="REC.csv",
                       help="recording whose readings to draw in the estimated sensor frames")
@@ -41,15 +41,16 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
 
 
 def _view(args: argparse.Namespace) -> int:
-    from limbtrack.io import load_estimate, load_recording, load_truth
+    from limbtrack.io import load_estimate, load_recording, load_truth, model_of
     from limbtrack.model import load_model
     from limbtrack.view import plot_chain, write_view
 
     check_writes([("the view", args.save), ("the figure", args.figure)],
                  [("the estimate", args.estimate), ("the truth", args.truth),
                   ("the recording", args.recording), model_input(args.model)])
-    model = load_model(args.model)
-    estimate = load_estimate(args.estimate, model)
+    given = load_model(args.model) if args.model is not None else None
+    estimate = load_estimate(args.estimate, given)
+    model = given or model_of(estimate)
     truth = load_truth(args.truth, model) if args.truth else None
     recording = load_recording(args.recording, model, missing="skip") if args.recording else None
     if args.figure:
