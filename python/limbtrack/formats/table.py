@@ -15,15 +15,22 @@ import functools
 import itertools
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
+from typing import IO
 
 import numpy as np
 
-__all__ = ["BLOCK_ROWS", "Header", "RecordingError", "bad_value", "check_names", "float_arrays",
-           "from_arrow", "is_number", "row_blocks", "to_arrow", "whole"]
+__all__ = ["BLOCK_ROWS", "MAX_LINE", "Header", "RecordingError", "abbreviated", "bad_value",
+           "bounded_lines", "check_names", "first_out_of_order", "float_arrays", "from_arrow",
+           "is_number", "line_too_long", "row_blocks", "to_arrow", "whole"]
 
 #: Rows converted or written at a time: a long recording never sits in memory as text or as
 #: Python floats (an hour's estimate, 360,000 rows, would take some 360 MB as floats).
 BLOCK_ROWS = 8192
+
+#: The longest line of a text table read, its end included, in characters (bytes where read
+#: as bytes): a file without line ends (a binary file, a damaged export) would otherwise be
+#: read whole into memory as one line before anything could be said about it.
+MAX_LINE = 1 << 20
 
 
 class RecordingError(ValueError):
@@ -107,6 +114,43 @@ def check_names(header: Header) -> None:
                 fix="each column must appear once; remove or rename one of them",
             )
         first[name] = i
+
+
+def bounded_lines(text: IO[str], source: str) -> Iterator[str]:
+    """The lines of the text stream ``text`` as a ``csv.reader`` takes them, each of at most
+    :data:`MAX_LINE` characters; a longer one is a :class:`RecordingError`."""
+    for number, line in enumerate(iter(lambda: text.readline(MAX_LINE + 1), ""), 1):
+        if len(line) > MAX_LINE:
+            raise line_too_long(source, number)
+        yield line
+
+
+def line_too_long(source: str, line: int) -> RecordingError:
+    return RecordingError(
+        source, f"longer than {MAX_LINE:,} characters", line=line,
+        fix="a header or a row is far shorter: a file without line ends (a binary or "
+        "damaged file) is no text table",
+    )
+
+
+def abbreviated(names: Sequence[str], limit: int = 8, quoted: bool = False) -> str:
+    """``names`` joined by commas, with ``...`` for those between the first ``limit - 2`` and
+    the last where there are more than ``limit``: a message stays one short line whatever
+    the header (one of a million columns would make it megabytes)."""
+    shown = list(names) if len(names) <= limit else [*names[: limit - 2], names[-1]]
+    if quoted:
+        shown = [repr(name) for name in shown]
+    if len(names) > limit:
+        shown.insert(limit - 2, "...")
+    return ", ".join(shown)
+
+
+def first_out_of_order(values: np.ndarray) -> int | None:
+    """The index of the first value that is not above the one before it, or None. Compared,
+    not subtracted: the difference of two large values overflows (1e308 after -1e308, in
+    floats; times 2^63 apart, in integers), with a warning or silently."""
+    bad = np.flatnonzero(values[1:] <= values[:-1])
+    return int(bad[0]) + 1 if bad.size else None
 
 
 def is_number(text: str) -> bool:
