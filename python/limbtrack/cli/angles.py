@@ -14,14 +14,19 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "angles",
         help="convert joint angles into clinical angles (ISB)",
         description=("Convert the joint angles of an estimate or a ground truth into the ISB "
-        "recommendation (Wu et al. 2005), in degrees: humerothoracic Y-X-Y plane of "
-        "elevation, elevation (from the downward vertical) and axial rotation, elbow "
-        "flexion and forearm pronation, the model's base frame standing in for the thorax. "
-        "An estimate's standard deviations are propagated by the unscented transform into "
-        "'<angle>_std' columns, its joint angles' errors taken as independent. The model "
-        "must be a chain whose segments the conversion knows (arm5's)."),
+        "recommendations (Wu et al. 2002 and 2005), in degrees: for each arm the "
+        "humerothoracic Y-X-Y plane of elevation, elevation (from the downward vertical) "
+        "and axial rotation, elbow flexion and forearm pronation; for full-body also the "
+        "pelvis in the lab, the trunk on the pelvis and each leg's hip, knee and ankle "
+        "(Z-X-Y). A body's angles carry their side (l_, r_); a left joint's are mirrored, so "
+        "that an angle has the same sign on both sides. An estimate's standard deviations "
+        "are propagated by the unscented transform into '<angle>_std' columns, its joint "
+        "angles' errors taken as independent. The model must be one whose segments the "
+        "conversion knows: arm5, arm5-left, upper-body, full-body, or a model with the "
+        "joint tree of one of them (lengths and names may differ)."),
         epilog="examples:\n  limbtrack angles est.csv --convention isb -o est.isb.csv\n"
-        "  limbtrack angles truth.csv -o truth.isb.csv",
+        "  limbtrack angles truth.csv -o truth.isb.csv\n"
+        "  limbtrack angles body.csv --model full-body -o body.isb.csv",
     )
     ang.add_argument("trajectory", metavar="FILE",
                      help="estimate or ground truth (.csv or .parquet; '-' for stdin)")
