@@ -99,7 +99,7 @@ def test_a_refused_sample_keeps_the_rows_made_final_before_it(paper):
         ({"smooth": True, "lag": 0.1}, "give one of them"),
         ({"lag": -0.5}, "lag must be >= 0 s"),
         ({"lag": float("nan")}, "lag must be >= 0 s"),
-        ({"smooth_memory": 10}, "set smooth=True with it"),
+        ({"smooth_memory": 10}, "set smooth=True or lag with it"),
         ({"smooth": True, "smooth_memory": 0}, "smooth_memory must be a positive size"),
         ({"em_iterations": 3}, "set smooth=True with it"),
         ({"smooth": True, "em_iterations": -1}, "em_iterations must be >= 0"),
@@ -143,7 +143,7 @@ def test_command_line_smooth_and_lag(tmp_path, paper, capsys):
     for flags, message in [(["--smooth", "--lag", "1"], "not allowed with"),
                            (["--lag", "-1"], "negative"),
                            (["--lag", "soon"], "not a number"),
-                           (["--smooth-memory", "10"], "give --smooth with it"),
+                           (["--smooth-memory", "10"], "--smooth or --lag keeps; give one with it"),
                            (["--smooth", "--smooth-memory", "0"], "not positive")]:
         capsys.readouterr()
         assert main(["track", str(tmp_path / "rec.csv"), *flags]) == 2

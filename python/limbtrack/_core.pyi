@@ -48,6 +48,11 @@ class Model:
         """Whether the base translates (``[base] free = true`` in the model file)."""
 
     @property
+    def unobserved_joints(self) -> list[str]:
+        """Joints whose rates turn no sensor: no reading tells them apart but through lever
+        arms, if at all."""
+
+    @property
     def joint_names(self) -> list[str]:
         """Joint names in chain order, e.g. ``["q1", ..., "q5"]``."""
 
@@ -232,6 +237,8 @@ SCENARIOS: list[str]
 #: Length of the start whose readings ``init="samples"`` fits the initial posture to, s, when
 #: ``init_window`` is not given.
 DEFAULT_INIT_WINDOW: float
+#: The most samples of that window the posture is fitted to (the first ones).
+MAX_START_SAMPLES: int
 
 def csv_rows(t: _Array, *blocks: _Array) -> bytes:
     """The CSV lines of ``t`` (N,) and the 2-D ``blocks`` (N, k) side by side, each double

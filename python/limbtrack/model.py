@@ -3,11 +3,29 @@
 from __future__ import annotations
 
 import os
+import warnings
 from importlib import resources
 
 from limbtrack._core import Model
 
-__all__ = ["Model", "default_algorithm", "is_tree", "load_model", "model_file", "model_names"]
+__all__ = ["Model", "ModelWarning", "default_algorithm", "is_tree", "load_model", "model_file",
+           "model_names", "warn_unobserved"]
+
+
+class ModelWarning(UserWarning):
+    """A model that tracks, but not all of what it describes."""
+
+
+def warn_unobserved(model: Model) -> None:
+    """Warn when some of ``model``'s joints turn no sensor: their estimates then rest on the
+    process model (and lever arms, if any), and their standard deviations grow to say so."""
+    hidden = model.unobserved_joints
+    if hidden:
+        warnings.warn(ModelWarning(
+            f"model {model.name!r}: {len(hidden)} of {model.n_joints} joints turn no sensor "
+            f"({', '.join(hidden[:8])}{', ...' if len(hidden) > 8 else ''}): no reading tells "
+            "their angles apart; add a sensor beyond each, or fix them (a model without them)"),
+            stacklevel=3)
 
 
 def _packaged() -> dict[str, str]:

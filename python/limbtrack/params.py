@@ -131,7 +131,8 @@ class TrackerParams:
     lag: float | None = None
     #: With ``smooth``: memory for the filter's moments, MB (default 100). A recording whose
     #: moments need more is smoothed in segments, each recomputed from a checkpoint in the
-    #: backward pass: the same estimates, at the cost of a second forward pass.
+    #: backward pass: the same estimates, at the cost of a second forward pass. With ``lag``:
+    #: the most the lag's window may take; a longer lag at the recording's rate is an error.
     smooth_memory: float | None = None
     #: With ``smooth``: rounds of expectation maximization of each joint's white-jerk density
     #: before the smoothing that is reported. Each round tracks and smooths the recording
@@ -207,8 +208,10 @@ class TrackerParams:
                 "the readings up to that long after it; give one of them"
             )
         _check_positive("smooth_memory", self.smooth_memory, "size in MB")
-        if self.smooth_memory is not None and not self.smooth:
-            raise ValueError("smooth_memory sizes what smooth=True keeps; set smooth=True with it")
+        if self.smooth_memory is not None and not (self.smooth or self.lag):
+            raise ValueError(
+                "smooth_memory sizes what smooth=True or a lag keeps; set smooth=True or lag with it"
+            )
         if self.em_iterations is not None:
             if isinstance(self.em_iterations, bool) or not isinstance(self.em_iterations, int):
                 raise TypeError(

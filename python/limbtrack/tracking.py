@@ -20,10 +20,10 @@ from typing import Any, Literal
 
 import numpy as np
 
-from limbtrack._core import Model, Tracker, TrackingError
+from limbtrack._core import MAX_START_SAMPLES, Model, Tracker, TrackingError
 from limbtrack.checks import Finding, InputWarning, ReadingChecks, check_readings, leave_out
 from limbtrack.io import Estimate, Recording, RecordingError
-from limbtrack.model import default_algorithm
+from limbtrack.model import default_algorithm, warn_unobserved
 from limbtrack.params import TrackerParams
 from limbtrack.streams import write_behind
 
@@ -69,6 +69,7 @@ def track(
     _check_types(model, recording, params)
     if chunk_size < 1:
         raise ValueError(f"chunk_size must be at least 1, not {chunk_size}")
+    warn_unobserved(model)
     if isinstance(params, Mapping):
         params = TrackerParams.from_dict(params)
     if params is not None:
@@ -223,6 +224,7 @@ def track_file(
     def again() -> Iterator[Recording]:
         return recording_blocks(source, model, missing, warn=False)
 
+    warn_unobserved(model)
     window = _init_window(params)
     # The tracking pass starts with the checks' pass, on a thread of its own, as if the checks
     # will find nothing (they nearly always do): what it writes is kept only if they do not.
@@ -476,14 +478,16 @@ def _first_chunks(
     initialization ``window`` has come."""
     blocks = iter(blocks)
     head: list[Recording] = []
+    held = 0
     for block in blocks:
         head.append(block)
-        if len(block) and block.t[-1] > head[0].t[0] + window:
+        held += len(block)
+        if (len(block) and block.t[-1] > head[0].t[0] + window) or held > MAX_START_SAMPLES:
             break
     if not head:
         return
     t = np.concatenate([b.t for b in head])
-    first = int(np.searchsorted(t, t[0] + window, side="right")) + 1
+    first = _start_rows(t, window)
     sizes = itertools.chain([max(first, chunk_size)], itertools.repeat(chunk_size))
     yield from _cut(itertools.chain(head, blocks), sizes)
 
@@ -647,14 +651,21 @@ def _init_window(params: TrackerParams | None) -> float:
     return _DEFAULT_INIT_WINDOW_BOUND
 
 
+def _start_rows(t: np.ndarray, window: float) -> int:
+    """How many samples of times ``t`` the first call needs for the start's fit: the window's,
+    at most the core's MAX_START_SAMPLES, and one past them, in case t0 + window rounds
+    differently from t - t0."""
+    inside = int(np.searchsorted(t, t[0] + window, side="right"))
+    return min(inside, MAX_START_SAMPLES) + 1
+
+
 def _chunks(
     t: np.ndarray, chunk_size: int, params: TrackerParams | None
 ) -> list[tuple[int, int]]:
     """Sample ranges for successive ``Tracker.run`` calls over the samples at times ``t``
     (see :func:`_bounds`)."""
     n = len(t)
-    # One sample past the window, in case t0 + window rounds differently from t - t0.
-    first = int(np.searchsorted(t, t[0] + _init_window(params), side="right")) + 1 if n else 0
+    first = _start_rows(t, _init_window(params)) if n else 0
     bounds = _bounds(n, first, chunk_size)
     return list(zip(bounds[:-1], bounds[1:], strict=True))
 

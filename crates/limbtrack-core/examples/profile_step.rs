@@ -24,7 +24,7 @@ fn main() -> Result<(), limbtrack_core::Error> {
     let name = args.next().unwrap_or_else(|| "ukf".into());
     let duration: f64 = args.next().and_then(|s| s.parse().ok()).unwrap_or(20.0);
     let smoothing = args.next().map(|s| match s.strip_prefix("lag:") {
-        Some(lag) => Smoothing::Lag(lag.parse().expect("lag:SECONDS")),
+        Some(lag) => Smoothing::lag(lag.parse().expect("lag:SECONDS")),
         None => Smoothing::Whole { segment: s.parse().expect("a segment length in samples") },
     });
     let model_name = std::env::var("LIMBTRACK_MODEL").unwrap_or_else(|_| "arm5".into());

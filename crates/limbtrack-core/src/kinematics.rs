@@ -2,7 +2,7 @@
 //! as ramifications (seed Sec. II-A). The chain is immutable model data; algorithms take it
 //! by reference together with a joint state.
 
-use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{DMatrix, Isometry3, Matrix3, Rotation3, SymmetricEigen, Translation3, UnitQuaternion, Vector3};
 
 /// Standard DH parameters of one revolute joint (seed eq. 1):
 /// `T = Rz(q + offset) Tz(d) Tx(a) Rx(alpha)`.
@@ -302,5 +302,36 @@ impl Chain {
                 Translation3::from(sensor.position),
                 UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(sensor.frame_from_sensor)),
             )
+    }
+
+    /// Joints whose rates the sensors' angular velocities leave undetermined: each sensor
+    /// turns at the sum of its joints' axes times their rates, so a combination of rates in
+    /// the null space of that map turns no sensor. Gyroscopes, and accelerometers and
+    /// magnetometers through the orientation, then see such joints only through lever arms,
+    /// if at all. Taken at two generic postures, so that a singular one does not count.
+    pub fn unobserved_joints(&self) -> Vec<usize> {
+        let n = self.n_joints();
+        let mut unobserved = vec![true; n];
+        for draw in 0..2 {
+            let q: Vec<f64> = (0..n).map(|j| (1.3 * (j + 7 * draw) as f64 + 0.4).sin()).collect();
+            let poses = self.frame_poses(&q);
+            let mut rates = DMatrix::zeros(3 * self.sensors.len(), n);
+            for s in 0..self.sensors.len() {
+                for &j in self.depends_on(s) {
+                    let axis = poses[self.joints[j].parent].rotation * Vector3::z();
+                    rates.fixed_view_mut::<3, 1>(3 * s, j).copy_from(&axis);
+                }
+            }
+            let eigen = SymmetricEigen::new(rates.transpose() * &rates);
+            let scale = eigen.eigenvalues.iter().fold(1.0_f64, |a, &v| a.max(v));
+            for j in 0..n {
+                let hidden: f64 = (0..n)
+                    .filter(|&k| eigen.eigenvalues[k] < 1e-9 * scale)
+                    .map(|k| eigen.eigenvectors[(j, k)].powi(2))
+                    .sum();
+                unobserved[j] &= hidden > 1e-6;
+            }
+        }
+        (0..n).filter(|&j| unobserved[j]).collect()
     }
 }

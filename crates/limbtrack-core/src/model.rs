@@ -14,6 +14,11 @@ const ARM5_LEFT_TOML: &str = include_str!("../models/arm5-left.toml");
 const UPPER_BODY_TOML: &str = include_str!("../models/upper-body.toml");
 const FULL_BODY_TOML: &str = include_str!("../models/full-body.toml");
 
+/// The least angle [deg] between the field and the line of gravity: within 1 degree of the
+/// vertical (a dip above 89 degrees, met only at the magnetic poles) the heading a field
+/// gives is lost in a magnetometer's noise.
+const MIN_FIELD_TILT: f64 = 1.0;
+
 /// Names of the models that ship with the library.
 pub const BUILTIN_MODELS: [&str; 4] = ["arm5", "arm5-left", "upper-body", "full-body"];
 
@@ -379,6 +384,20 @@ impl Model {
         }
         let chain = Chain::new(joints, sensors, Vector3::from(spec.gravity), Vector3::from(spec.field))
             .map_err(Error::Model)?;
+        // A magnetometer reads the heading from the field's horizontal part; a field along
+        // gravity has none, and its readings would say only what the accelerometers do.
+        let reads_field = chain.sensors.iter().any(|s| s.channels.contains(&Channel::Mag));
+        let dip = chain.field_base.angle(&chain.gravity_base).to_degrees();
+        if reads_field && (dip < MIN_FIELD_TILT || dip > 180.0 - MIN_FIELD_TILT) {
+            return Err(Error::Model(format!(
+                "field = {:?} lies {:.2} degrees off the line of gravity = {:?}: a vertical field tells no \
+                 heading; give the field's direction in the base frame (away from the magnetic poles \
+                 its dip is well below 90 degrees), or leave the magnetometers out (--no-mag)",
+                spec.field,
+                dip.min(180.0 - dip),
+                spec.gravity
+            )));
+        }
         let base = match &spec.base {
             Some(b) if b.free => {
                 let base = BaseProcess {

@@ -20,8 +20,10 @@ pub enum Smoothing {
     /// Each estimate uses the readings up to its sample: the filter.
     Off,
     /// Each estimate uses the readings up to `lag` seconds after its sample, and is reported
-    /// at the first sample that far on (fixed-lag smoothing).
-    Lag(f64),
+    /// at the first sample that far on (fixed-lag smoothing). The moments of the samples
+    /// within the lag take at most `memory` bytes: a lag longer than that at the recording's
+    /// rate is refused when its second sample comes.
+    Lag { lag: f64, memory: f64 },
     /// Each estimate uses the whole recording and is reported at its end. The forward pass
     /// keeps the moments of up to `segment` samples; before that, the tracker's state at the
     /// first sample of each segment (a checkpoint) and the readings, from which the backward
@@ -33,6 +35,19 @@ pub enum Smoothing {
 /// 26,000 samples (4 minutes at 100 Hz) are smoothed without recomputing; a longer recording
 /// is recomputed segment by segment in the backward pass.
 pub const DEFAULT_SMOOTH_MEMORY: f64 = 100e6;
+
+impl Smoothing {
+    /// Fixed-lag smoothing within the default memory.
+    pub fn lag(lag: f64) -> Smoothing {
+        Smoothing::Lag { lag, memory: DEFAULT_SMOOTH_MEMORY }
+    }
+}
+
+/// Bytes a lag's window keeps per sample for a state of dimension `dim`: a segment's record
+/// and the step's predicted covariance and smoothing gain.
+pub fn lag_bytes(dim: usize) -> usize {
+    record_bytes(dim) + 2 * dim * dim * std::mem::size_of::<f64>()
+}
 
 /// Bytes the forward pass keeps per sample of a segment for a state of dimension `dim`: the
 /// filtered covariance and two means.
@@ -147,8 +162,14 @@ pub(crate) struct Smoother {
 impl Smoother {
     pub fn new(mode: Smoothing, dim: usize, channels: usize) -> Result<Self> {
         match mode {
-            Smoothing::Lag(lag) if !(lag.is_finite() && lag > 0.0) => {
+            Smoothing::Lag { lag, .. } if !(lag.is_finite() && lag > 0.0) => {
                 return Err(Error::Input(format!("the smoothing lag must be > 0 s (0: no smoothing), got {lag}")))
+            }
+            Smoothing::Lag { memory, .. } if !(memory.is_finite() && memory >= lag_bytes(dim) as f64) => {
+                return Err(Error::Input(format!(
+                    "a lag's window holds at least one sample, {} bytes for this state, got {memory} bytes",
+                    lag_bytes(dim)
+                )))
             }
             Smoothing::Whole { segment } if segment < 2 => {
                 return Err(Error::Input(format!(
@@ -199,7 +220,8 @@ impl Smoother {
         let t = record.t;
         match self.mode {
             Smoothing::Off => unreachable!("a smoother is made for a smoothing mode"),
-            Smoothing::Lag(lag) => {
+            Smoothing::Lag { lag, memory } => {
+                self.check_lag_memory(lag, memory, t, record.filtered.dim())?;
                 if let Some(last) = self.records.back() {
                     let mut interval = Interval::zeros(record.filtered.dim());
                     self.backward.interval(&context.blocks, last, &record, &mut interval)?;
@@ -221,6 +243,24 @@ impl Smoother {
                 Ok(())
             }
         }
+    }
+
+    /// Refuses to hold one sample more in a lag's window than `memory` bytes take: a lag
+    /// longer than the recording would otherwise keep all of it.
+    fn check_lag_memory(&self, lag: f64, memory: f64, t: f64, dim: usize) -> Result<()> {
+        let room = (memory / lag_bytes(dim) as f64).floor() as usize;
+        let Some(&oldest) = self.times.front() else { return Ok(()) };
+        if self.records.len() < room {
+            return Ok(());
+        }
+        let rate = self.records.len() as f64 / (t - oldest);
+        Err(Error::Input(format!(
+            "a smoothing lag of {lag} s holds {room} samples at t = {t} s, the {:.0} MB its window may take; \
+             at this recording's {rate:.4} Hz give a lag of at most {:.3} s, more memory for it, or smooth \
+             the whole recording, whose memory stays bounded",
+            memory / 1e6,
+            room as f64 / rate
+        )))
     }
 
     fn record(&mut self, record: StepMoments, rejected: &[bool]) {

@@ -59,6 +59,14 @@ impl Init {
     }
 }
 
+/// The longest latency the estimates are predicted over [s].
+pub const MAX_LATENCY: f64 = 0.5;
+
+/// The most samples a start is fitted to: its directions average the readings' noise
+/// down by sqrt(1000) already, and a window of a fast recording (1 s at 1 kHz and more) need
+/// not be held whole.
+pub const MAX_START_SAMPLES: usize = 1000;
+
 /// Default initialization window [s].
 pub const DEFAULT_INIT_WINDOW: f64 = 0.1;
 
@@ -226,8 +234,12 @@ impl Tracker {
     /// predicted that far ahead by the process model, mean and covariance, so it refers to
     /// the sample's time stamp. The filter itself is unchanged. 0 turns it off.
     pub fn set_latency(&mut self, latency: f64) -> Result<()> {
-        if !(latency.is_finite() && latency >= 0.0) {
-            return Err(Error::Input(format!("latency must be >= 0 s, got {latency}")));
+        if !(latency.is_finite() && (0.0..=MAX_LATENCY).contains(&latency)) {
+            return Err(Error::Input(format!(
+                "latency must be within [0, {MAX_LATENCY}] s, got {latency}: sensors' filters and clock \
+                 offsets lag by milliseconds to tens of them, and a constant-acceleration prediction \
+                 further ahead says nothing of the motion"
+            )));
         }
         self.latency = latency;
         Ok(())
@@ -337,16 +349,16 @@ impl Tracker {
         Ok(Moment::new(mean, cov))
     }
 
-    /// Rows at the start of `t`, `z` that the start is fitted to: those of the init window
-    /// (the first alone when the start is given), up to the first invalid one, past which
-    /// the batch will stop anyway.
+    /// Rows at the start of `t`, `z` that the start is fitted to: those of the init window,
+    /// at most MAX_START_SAMPLES (the first alone when the start is given), up to the first
+    /// invalid one, past which the batch will stop anyway.
     fn window_rows(&self, t: &[f64], z: &[f64]) -> usize {
         let m = self.graph.chain().measurement_dim();
         let window = match self.init {
             Init::FromSamples { window } => window,
             Init::Zero | Init::State(_) => 0.0,
         };
-        let count = t.iter().take_while(|&&ti| ti - t[0] <= window).count().max(1);
+        let count = t.iter().take_while(|&&ti| ti - t[0] <= window).count().clamp(1, MAX_START_SAMPLES);
         (0..count)
             .take_while(|&r| {
                 t[r].is_finite() && (self.skip_missing || z[r * m..(r + 1) * m].iter().all(|v| v.is_finite()))
@@ -454,6 +466,7 @@ fn check_rows(t: &[f64], z: &[f64], m: usize) -> Result<()> {
 fn with_index(e: Error, index: usize) -> Error {
     match e {
         Error::NonIncreasingTime { previous, t, .. } => Error::NonIncreasingTime { index, previous, t },
+        Error::TimeGap { previous, t, .. } => Error::TimeGap { index, previous, t },
         Error::NotPositiveDefinite { what, .. } => {
             Error::NotPositiveDefinite { what, context: format!(" at sample {index}") }
         }

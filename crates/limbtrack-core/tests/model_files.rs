@@ -57,3 +57,46 @@ fn opensim_coordinates_default_to_joint_names_and_must_be_distinct() {
     let message = error_of(&base.replacen("name = \"q4\"", "name = \"q4\"\nopensim_coordinate = \"elbow flexion\"", 1));
     assert!(message.contains("without spaces"), "{message}");
 }
+
+#[test]
+fn a_field_along_gravity_is_refused_where_a_magnetometer_reads_it() {
+    let base = Model::builtin("arm5").unwrap().to_toml();
+    let vertical = base.replacen("field = [0.848048096156426, 0.529919264233205, 0.0]", "field = [1.0, 0.0, 0.0001]", 1);
+    assert_ne!(vertical, base);
+    let message = error_of(&vertical);
+    assert!(message.contains("off the line of gravity") && message.contains("--no-mag"), "{message}");
+    let upward = base.replacen("field = [0.848048096156426, 0.529919264233205, 0.0]", "field = [-1.0, 0.0, 0.0]", 1);
+    assert!(error_of(&upward).contains("0.00 degrees off the line of gravity"));
+    // Without a magnetometer the field is never read.
+    let no_mag = vertical.replace("[[sensor]]", "[[sensor]]\nchannels = [\"gyr\", \"acc\"]");
+    Model::from_toml(&no_mag).unwrap();
+}
+
+#[test]
+fn a_model_file_names_its_base_axes_or_is_refused_as_a_mirror() {
+    let base = Model::builtin("arm5").unwrap().to_toml();
+    assert!(base.contains("axes = [\"down\", \"forward\", \"right\"]"), "{base}");
+    let mirrored = base.replacen("\"right\"]", "\"left\"]", 1);
+    assert!(error_of(&mirrored).contains("left-handed"));
+    // Users' files without the key load as before.
+    let without = base.replacen("axes = [\"down\", \"forward\", \"right\"]", "", 1);
+    assert!(Model::from_toml(&without).unwrap().anatomy.is_none());
+}
+
+/// A joint whose rate turns no sensor (one past the last sensor, or one of two parallel
+/// hinges that a single sensor follows) is named; every built-in model observes all its joints.
+#[test]
+fn joints_no_sensor_turns_with_are_named() {
+    for name in limbtrack_core::model::BUILTIN_MODELS {
+        let model = Model::builtin(name).unwrap();
+        assert_eq!(model.chain.unobserved_joints(), Vec::<usize>::new(), "{name}");
+    }
+    let arm5 = Model::builtin("arm5").unwrap().to_toml();
+    // Without the forearm sensor, the elbow and the forearm's rotation turn nothing.
+    let cut = arm5.find("[[sensor]]\nname = \"forearm\"").unwrap();
+    let upper_only = Model::from_toml(&arm5[..cut]).unwrap();
+    assert_eq!(upper_only.chain.unobserved_joints(), vec![3, 4]);
+    // The forearm's sensor on the elbow's frame, before the forearm's rotation.
+    let on_elbow = arm5.replacen("frame = \"q5\"", "frame = \"q4\"", 1);
+    assert_eq!(Model::from_toml(&on_elbow).unwrap().chain.unobserved_joints(), vec![4]);
+}

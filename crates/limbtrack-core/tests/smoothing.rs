@@ -55,7 +55,7 @@ fn smoothed(
     tracker.set_smoothing(smoothing).unwrap();
     assert_eq!(tracker.jerk_density_estimate(), None, "before anything is smoothed");
     let m = z.len() / t.len();
-    let mut ready = Ready::wanting(true, true, setting.bias);
+    let mut ready = Ready::wanting(true, true, setting.bias, false);
     for (tc, zc) in t.chunks(chunk).zip(z.chunks(chunk * m)) {
         tracker.run_smoothed(tc, zc, &mut ready).unwrap();
     }
@@ -67,7 +67,9 @@ fn smoothed(
 fn filtered(model: &Arc<Model>, name: &str, t: &[f64], z: &[f64]) -> Vec<f64> {
     let mut tracker = tracker(model, name, Setting::default());
     let (mut mean, mut std) = (vec![0.0; t.len() * 15], vec![0.0; t.len() * 15]);
-    tracker.run(t, z, Some(Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: None, bias: None })).unwrap();
+    tracker
+        .run(t, z, Some(Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: None, bias: None, base: None }))
+        .unwrap();
     mean
 }
 
@@ -113,7 +115,7 @@ fn a_lag_as_long_as_the_recording_is_the_whole_recording() {
     for name in ESTIMATORS {
         let setting = Setting { bias: true, latency: 0.004, heading: false };
         let whole = smoothed(&model, name, setting, Smoothing::Whole { segment: 50 }, &t, &sim.z, 1000).0;
-        let lagged = smoothed(&model, name, setting, Smoothing::Lag(10.0), &t, &sim.z, 61).0;
+        let lagged = smoothed(&model, name, setting, Smoothing::lag(10.0), &t, &sim.z, 61).0;
         assert!(lagged == whole, "{name}: a 10 s lag differs from the whole recording's smoother");
     }
 }
@@ -124,9 +126,9 @@ fn a_lag_reports_each_estimate_that_long_after_its_sample() {
     let sim = paper(&model, 2.0, 6);
     let lag = 0.25;
     let mut tracker = tracker(&model, "s2s1", Setting::default());
-    tracker.set_smoothing(Smoothing::Lag(lag)).unwrap();
+    tracker.set_smoothing(Smoothing::lag(lag)).unwrap();
     let m = sim.z.len() / sim.t.len();
-    let mut ready = Ready::wanting(false, false, false);
+    let mut ready = Ready::wanting(false, false, false, false);
     for (k, &tk) in sim.t.iter().enumerate() {
         let before = ready.rows;
         tracker.run_smoothed(&[tk], &sim.z[k * m..(k + 1) * m], &mut ready).unwrap();
@@ -218,7 +220,7 @@ fn bad_smoothing_settings_are_refused() {
     let model = Arc::new(Model::builtin("arm5").unwrap());
     let mut tracker = tracker(&model, "ukf", Setting::default());
     for smoothing in
-        [Smoothing::Lag(0.0), Smoothing::Lag(f64::NAN), Smoothing::Lag(-1.0), Smoothing::Whole { segment: 1 }]
+        [Smoothing::lag(0.0), Smoothing::lag(f64::NAN), Smoothing::lag(-1.0), Smoothing::Whole { segment: 1 }]
     {
         assert!(tracker.set_smoothing(smoothing).is_err(), "{smoothing:?}");
     }

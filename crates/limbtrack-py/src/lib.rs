@@ -14,7 +14,7 @@ use limbtrack_core::simulate::{
 use limbtrack_core::smoothing::{segment_within, Ready, Smoothing, DEFAULT_SMOOTH_MEMORY};
 use limbtrack_core::tracker::{
     csv_order, FilterState, Init, InitStd, Magnetometer, Outputs, Tracker, TrackerState, DEFAULT_BIAS_STD,
-    DEFAULT_GYR_BIAS_WALK, DEFAULT_INIT_WINDOW,
+    DEFAULT_GYR_BIAS_WALK, DEFAULT_INIT_WINDOW, MAX_START_SAMPLES,
 };
 use limbtrack_core::{imu, Error, FilterParams, Model};
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
@@ -175,6 +175,12 @@ impl PyModel {
     #[getter]
     fn free_base(&self) -> bool {
         self.inner.base.is_some()
+    }
+
+    /// Names of the joints whose rates turn no sensor (Chain::unobserved_joints).
+    #[getter]
+    fn unobserved_joints(&self) -> Vec<String> {
+        self.inner.chain.unobserved_joints().into_iter().map(|j| self.inner.chain.joints[j].name.clone()).collect()
     }
 
     #[getter]
@@ -433,19 +439,17 @@ fn smoothing(params: Option<&Bound<'_, PyDict>>, dim: usize) -> PyResult<Smoothi
         return Err(input_error(format!("parameter 'smooth_memory': expected a size > 0 MB, got {megabytes}")));
     }
     let lag = lag.filter(|l| *l > 0.0);
+    let bytes = memory.map_or(DEFAULT_SMOOTH_MEMORY, |megabytes| megabytes * 1e6);
     match (smooth, lag) {
         (true, Some(lag)) => Err(input_error(format!(
             "parameters 'smooth' and 'lag': smooth=True uses the whole recording for every estimate, a lag of {lag} s \
              the readings that far after it; give one of them"
         ))),
-        (false, _) if memory.is_some() => Err(input_error(
-            "parameter 'smooth_memory' sizes what smooth=True keeps of the recording; set smooth=True with it".into(),
+        (false, None) if memory.is_some() => Err(input_error(
+            "parameter 'smooth_memory' sizes what smooth=True or a lag keeps of the recording; set one with it".into(),
         )),
-        (true, None) => {
-            let bytes = memory.map_or(DEFAULT_SMOOTH_MEMORY, |megabytes| megabytes * 1e6);
-            Ok(Smoothing::Whole { segment: segment_within(bytes, dim) })
-        }
-        (false, Some(lag)) => Ok(Smoothing::Lag(lag)),
+        (true, None) => Ok(Smoothing::Whole { segment: segment_within(bytes, dim) }),
+        (false, Some(lag)) => Ok(Smoothing::Lag { lag, memory: bytes }),
         (false, None) => Ok(Smoothing::Off),
     }
 }
@@ -536,7 +540,10 @@ impl PyTracker {
         match outcome {
             Ok(Ok(())) => Ok(()),
             Ok(Err(
-                e @ (Error::NotFinite { .. } | Error::NonIncreasingTime { .. } | Error::NotPositiveDefinite { .. }),
+                e @ (Error::NotFinite { .. }
+                | Error::NonIncreasingTime { .. }
+                | Error::TimeGap { .. }
+                | Error::NotPositiveDefinite { .. }),
             )) => {
                 let err = TrackingError::new_err(e.to_string());
                 // The samples before the refused one stay processed, so it is the next.
@@ -993,5 +1000,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("ALGORITHMS", limbtrack_core::estimators::ALGORITHMS.to_vec())?;
     m.add("SCENARIOS", limbtrack_core::simulate::SCENARIOS.to_vec())?;
     m.add("DEFAULT_INIT_WINDOW", DEFAULT_INIT_WINDOW)?;
+    m.add("MAX_START_SAMPLES", MAX_START_SAMPLES)?;
     Ok(())
 }

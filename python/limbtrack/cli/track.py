@@ -111,7 +111,8 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
     trk.add_argument("--smooth-memory", type=positive, metavar="MB",
                      help="with --smooth: memory for the filter's moments (default 100); a "
                      "longer recording is smoothed in segments, each recomputed in the "
-                     "backward pass, with the same result")
+                     "backward pass, with the same result; with --lag: the most its window "
+                     "may take (a longer lag is refused)")
     trk.add_argument("--em-iterations", type=count, metavar="N",
                      help="with --smooth: estimate each joint's jerk density (the process "
                      "noise) from the smoothed recording by N rounds of expectation "
@@ -234,8 +235,8 @@ def _track(args: argparse.Namespace) -> int:
     if not batch:
         check_writes([("the estimate", args.output)],
                      [("the recording", args.recordings[0]), model_input(args.model)])
-    if args.smooth_memory is not None and not args.smooth:
-        raise UsageError("--smooth-memory sizes what --smooth keeps; give --smooth with it")
+    if args.smooth_memory is not None and not (args.smooth or args.lag):
+        raise UsageError("--smooth-memory sizes what --smooth or --lag keeps; give one with it")
     if args.em_iterations and not args.smooth:
         raise UsageError("--em-iterations estimates the jerk from the smoothed recording; give "
                          "--smooth with it")

@@ -363,6 +363,10 @@ impl<M: MeasurementModel> Filter<M> {
         self.saved.cov.copy_from(&self.state.cov);
         if let Some(previous) = self.time {
             self.predict(t - previous);
+            if !(0..self.state.cov.nrows()).all(|i| self.state.cov[(i, i)].is_finite()) {
+                self.restore();
+                return Err(Error::TimeGap { index: 0, previous, t });
+            }
         }
         self.pending = Some(t);
         Ok(())
