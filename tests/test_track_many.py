@@ -113,6 +113,51 @@ def test_folder_expansion(tmp_path):
         expand_inputs([str(empty)], ".est.csv")
 
 
+def test_a_folder_s_files_that_are_not_recordings_are_skipped_with_a_note(recordings, tmp_path):
+    folder = tmp_path / "day"
+    (folder / "calib").mkdir(parents=True)
+    for name in ("walk1.csv", "calib/still.csv", "walk3_calib.csv"):
+        (folder / name).write_text((recordings / "walk1.csv").read_text())
+    (folder / "truth.csv").write_text("t,q1,q2,dq1,dq2,ddq1,ddq2\n0,0,0,0,0,0,0\n")
+    (folder / "upper.csv").write_text("t,sternum_gyr_x,sternum_gyr_y,sternum_gyr_z\n0,0,0,0\n")
+    out = tmp_path / "out"
+    result = run("track", folder, "--glob", "**/*.csv", "--exclude", "*_calib.csv", "-o", out)
+    assert result.returncode == 0, result.stderr
+    assert result.stderr.splitlines() == [
+        f"limbtrack: skipping {folder / 'truth.csv'}: its columns are the joint states of a "
+        "truth or an estimate (q1, dq1, ...), not readings",
+        f"limbtrack: skipping {folder / 'upper.csv'}: it has no column of model 'arm5'",
+    ]
+    assert result.stdout.splitlines()[-1] == "2 of 2 recordings tracked"
+    assert sorted(p.name for p in out.iterdir()) == ["still.est.csv", "walk1.est.csv"]
+
+
+def test_folder_selection_by_glob_and_exclude(tmp_path):
+    from limbtrack import Model
+
+    arm5 = Model.builtin("arm5")
+    header = "t," + ",".join(arm5.measurement_columns()) + "\n"
+    for name in ("a.csv", "b.csv", "a.parquet.txt", "truth.csv"):
+        (tmp_path / name).write_text(header)
+    (tmp_path / "truth.csv").write_text("t,q1,dq1,ddq1\n")
+    notes: list[str] = []
+    folder = str(tmp_path)
+    assert expand_inputs([folder], ".est.csv", arm5, "?.csv", note=notes.append) == [
+        str(tmp_path / "a.csv"), str(tmp_path / "b.csv")
+    ]
+    assert notes == []
+    assert expand_inputs([folder], ".est.csv", arm5, exclude=["b*"], note=notes.append) == [
+        str(tmp_path / "a.csv")
+    ]
+    assert notes == [f"skipping {tmp_path / 'truth.csv'}: its columns are the joint states of "
+                     "a truth or an estimate (q1, dq1, ...), not readings"]
+    with pytest.raises(ValueError, match="no file of the folder matches --glob '\\*.mat'"):
+        expand_inputs([folder], ".est.csv", arm5, "*.mat")
+    with pytest.raises(ValueError, match="nothing left to track of the 3 files found: 2 left out "
+                       "by --exclude, 1 not recordings of model 'arm5'"):
+        expand_inputs([folder], ".est.csv", arm5, exclude=["a.csv", "b.csv"])
+
+
 def test_two_recordings_of_the_same_name_do_not_share_an_estimate(tmp_path):
     assert output_paths(["d1/rec.csv", "d2/rec.csv"], None, ".est.csv") == [
         "d1/rec.est.csv", "d2/rec.est.csv"

@@ -10,13 +10,15 @@ interpreter lock while it tracks, but reading and writing CSV is Python work tha
 from __future__ import annotations
 
 import concurrent.futures
+import fnmatch
+import glob
 import multiprocessing
 import multiprocessing.queues
 import os
 import signal
 import time
 import warnings
-from collections.abc import Generator, Iterator, Sequence
+from collections.abc import Callable, Generator, Iterator, Sequence
 from dataclasses import dataclass, field
 
 from limbtrack._core import Model
@@ -54,9 +56,21 @@ class FileResult:
         return self.error is None
 
 
-def expand_inputs(paths: Sequence[str], skip_suffix: str) -> list[str]:
-    """The recordings named by ``paths``: files as given, and for a folder its ``*.csv`` files
-    in name order, except those ending in ``skip_suffix`` (estimates of an earlier run).
+def expand_inputs(
+    paths: Sequence[str],
+    skip_suffix: str,
+    model: Model | None = None,
+    pattern: str | None = None,
+    exclude: Sequence[str] = (),
+    note: Callable[[str], None] | None = None,
+) -> list[str]:
+    """The recordings named by ``paths``: files as given, and for a folder the files that
+    ``pattern`` matches in it (a glob, ``**`` for any depth of subfolders; default: its
+    ``*.csv`` files, in any case), in name order, except those ending in ``skip_suffix``
+    (estimates of an earlier run) and those an ``exclude`` glob matches (by their path in
+    the folder). With a ``model``, a folder's file whose header is no recording of it (a
+    truth, an estimate, another model's recording) is left out too, and ``note`` given a line
+    naming it and why. A folder that leaves nothing to track is a ``ValueError``.
 
     A path that does not exist is kept, to be reported with the others' results.
     """
@@ -65,17 +79,52 @@ def expand_inputs(paths: Sequence[str], skip_suffix: str) -> list[str]:
         if not os.path.isdir(path):
             files.append(path)
             continue
-        found = sorted(
-            os.path.join(path, name)
-            for name in os.listdir(path)
-            if name.lower().endswith(".csv")
-            and not name.endswith(skip_suffix)
-            and os.path.isfile(os.path.join(path, name))
+        if pattern is None:
+            names = [name for name in os.listdir(path) if name.lower().endswith(".csv")]
+        else:
+            names = glob.glob(pattern, root_dir=path, recursive=True)
+        matched = sorted(
+            name for name in names
+            if not name.endswith(skip_suffix) and os.path.isfile(os.path.join(path, name))
         )
+        if not matched:
+            raise ValueError(f"{path}: the folder has no .csv recordings" if pattern is None
+                             else f"{path}: no file of the folder matches --glob {pattern!r}")
+        kept = [name for name in matched if not any(fnmatch.fnmatch(name, p) for p in exclude)]
+        found = []
+        for name in kept:
+            source = os.path.join(path, name)
+            why = None if model is None else _not_a_recording(source, model)
+            if why is None:
+                found.append(source)
+            elif note is not None:
+                note(f"skipping {source}: {why}")
         if not found:
-            raise ValueError(f"{path}: the folder has no .csv recordings")
+            left_out = [f"{len(matched) - len(kept)} left out by --exclude"] if exclude else []
+            if model is not None:
+                left_out.append(f"{len(kept)} not recordings of model {model.name!r}")
+            raise ValueError(f"{path}: nothing left to track of the {len(matched)} files "
+                             f"found: {', '.join(left_out)}")
         files.extend(found)
     return files
+
+
+def _not_a_recording(path: str, model: Model) -> str | None:
+    """Why, by its header, the file at ``path`` is no recording of ``model``; None when it
+    may be one. A file whose header cannot be read is tracked, to fail with its reason."""
+    from limbtrack.io import fit_note, joints_of, table_columns
+
+    try:
+        columns = table_columns(path)
+    except (OSError, ValueError):
+        return None
+    if not set(columns).isdisjoint(model.measurement_columns()):
+        return None
+    joints = joints_of(columns)
+    if joints:
+        return (f"its columns are the joint states of a truth or an estimate ({joints[0]}, "
+                f"d{joints[0]}, ...), not readings")
+    return f"it has no column of model {model.name!r}{fit_note(columns)}"
 
 
 def output_paths(sources: Sequence[str], folder: str | None, suffix: str) -> list[str]:

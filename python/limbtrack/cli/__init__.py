@@ -6,9 +6,11 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
+import re
 import sys
 import warnings
 from collections.abc import Sequence
+from typing import Any
 
 from limbtrack.cli import (
     angles,
@@ -63,8 +65,32 @@ def _version() -> str:
         return "unknown"
 
 
+class Parser(argparse.ArgumentParser):
+    """The parser of ``limbtrack`` and, as argparse makes subparsers of their parent's class,
+    of each command: a mistake is reported with the usage of the command it was made in."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        # A subparser's defaults override its parent's, so this is the command that was run,
+        # for a usage error found after parsing.
+        self.set_defaults(parser=self)
+        # A value such as -48uT or -0.3,0.2 is a value, not an option: no option of limbtrack
+        # starts with a digit, and argparse alone takes only a bare negative number for one.
+        self._negative_number_matcher = re.compile(r"^-\.?\d")
+
+    def parse_known_args(  # type: ignore[override]
+        self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
+    ) -> tuple[argparse.Namespace, list[str]]:
+        # An argument a command does not know is its error: left over, it would reach the
+        # top-level parser, whose usage does not show the command's options.
+        namespace, extras = super().parse_known_args(args, namespace)
+        if extras:
+            self.error(f"unrecognized arguments: {' '.join(extras)}")
+        return namespace, extras
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="limbtrack",
         description=wrap("Track human arm motion from wearable IMUs (gyroscope, accelerometer, "
         "magnetometer) on a kinematic chain, and simulate and evaluate such tracking."),
@@ -114,7 +140,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             warnings.simplefilter("always", ConvertWarning)
             return int(args.run(args))
     except UsageError as e:
-        parser.print_usage(sys.stderr)
+        args.parser.print_usage(sys.stderr)
         return _fail(str(e))
     except BrokenPipeError:
         # The reader of our output went away (e.g. `| head`): nothing left to report to.

@@ -14,7 +14,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "benchmark",
         help="run limbtrack and VQF side by side on BROAD",
         description=(
-            "Benchmarks on real recordings. 'broad' runs limbtrack and VQF on "
+            "Run benchmarks on real recordings. 'broad' runs limbtrack and VQF on "
             "every BROAD trial (*.hdf5) in PATH and prints the orientation RMSE of "
             "both per trial (needs h5py and vqf: pip install "
             "'limbtrack[data,benchmark]')."
@@ -22,12 +22,13 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
         epilog="example:\n  limbtrack benchmark broad data_hdf5 --out broad.csv --plots plots",
     )
     bench.set_defaults(run=choose_one("benchmark", "broad"))
-    benches = bench.add_subparsers(dest="benchmark_command", metavar="broad")
+    benches = bench.add_subparsers(dest="benchmark_command", metavar="COMMAND")
     br = command(
         benches,
         "broad",
-        help="BROAD orientation benchmark",
-        description=("limbtrack and VQF on every BROAD trial in PATH."),
+        help="run limbtrack and VQF on every BROAD trial in PATH: the orientation "
+        "benchmark",
+        description="Run limbtrack and VQF on every BROAD trial in PATH.",
     )
     br.add_argument("path", metavar="PATH", help="folder with the BROAD trials (*.hdf5)")
     br.add_argument("--out", metavar="FILE.csv", help="write one row per trial")

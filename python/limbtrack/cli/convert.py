@@ -26,8 +26,8 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
     cnv = command(
         commands,
         "convert",
-        help="turn Xsens, APDM or other tools' recordings into a limbtrack recording",
-        description=("Read other tools' recordings and write them as one limbtrack recording "
+        help="convert Xsens, APDM or other tools' recordings into a limbtrack recording",
+        description=("Convert other tools' recordings into one limbtrack recording "
         "(CSV, or Parquet for a name ending in .parquet) for the model's sensors: readings in "
         "rad/s and m/s^2, magnetometers divided by the local field strength (each sensor's "
         "median norm, or --field-strength) and multiplied by the norm of the model's field. "

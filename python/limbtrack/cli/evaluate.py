@@ -15,8 +15,8 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
         commands,
         "evaluate",
         help="compare an estimate with the ground truth",
-        description=("Print the RMSE (in degrees) and the Pearson correlation of each joint "
-        "angle of an estimate against a reference sampled at the same times. Angle errors are "
+        description=("Compare an estimate with a reference sampled at the same times: print "
+        "the RMSE (in degrees) and the Pearson correlation of each joint angle. Angle errors are "
         "wrapped to (-180, 180] deg; samples where the --truth file has an empty or NaN joint "
         "angle (a gap) are left out and counted."),
         epilog="examples:\n  limbtrack evaluate est.csv --truth truth.csv --skip 10\n"

@@ -27,17 +27,17 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
     exp = command(
         commands,
         "experiment",
-        help="Monte Carlo experiments on simulated recordings",
-        description=("Monte Carlo experiments on simulated recordings. 'synthetic' is the "
+        help="run Monte Carlo experiments on simulated recordings",
+        description=("Run Monte Carlo experiments on simulated recordings. 'synthetic' is the "
         "seed paper's test: accuracy (Table I), consistency (NEES) and sweeps."),
         epilog="example:\n  limbtrack experiment synthetic --runs 10 --sweep-noise",
     )
     exp.set_defaults(run=_experiment_missing)
-    exp_commands = exp.add_subparsers(dest="experiment_command", metavar="synthetic")
+    exp_commands = exp.add_subparsers(dest="experiment_command", metavar="COMMAND")
     syn = command(
         exp_commands,
         "synthetic",
-        help="the seed's synthetic test: Table I, NEES, sweeps",
+        help="simulate and track the seed's synthetic test: Table I, NEES, sweeps",
         description=("Simulate --runs recordings (run i with seed --seed + i), track each "
         "with every estimator, and print as Markdown: the RMSE of q, dq and ddq averaged over "
         "the joints (the seed's Table I) with its spread across runs, the RMSE per joint, and "
@@ -75,7 +75,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
                      "the trackers (default: 0)")
     syn.add_argument("--init-error", type=non_negative, metavar="RAD",
                      help="start the trackers this far from the true joint angles instead of "
-                     "fitting the first samples")
+                     "fitting the first samples (default: fitted)")
     syn.add_argument("--process-noise", type=positive, metavar="PSD",
                      help="the trackers' white-jerk spectral density, rad^2/s^5 (default: the "
                      "model's)")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from limbtrack.cli.common import command, wrap
+from limbtrack.cli.common import command
 
 
 def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -15,12 +15,17 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
         help="list the builtin models or print one",
         description=("List the builtin models, or print a model as TOML, a starting point "
         "for a model of one's own."),
-        epilog="examples:\n  limbtrack models\n  limbtrack models show arm5 > my_arm.toml",
+        epilog="examples:\n  limbtrack models\n  limbtrack models list\n"
+        "  limbtrack models show arm5 > my_arm.toml",
     )
     mod.set_defaults(run=_models_list)
-    mod_commands = mod.add_subparsers(dest="models_command", metavar="show")
-    show = mod_commands.add_parser("show", help="print a model as TOML",
-                                   description=wrap("Print a model as TOML."))
+    mod_commands = mod.add_subparsers(dest="models_command", metavar="COMMAND")
+    listing = command(mod_commands, "list", help="list the builtin models, as "
+                      "'limbtrack models' alone does",
+                      description="List the builtin models: their joints and sensors.")
+    listing.set_defaults(run=_models_list)
+    show = command(mod_commands, "show", help="print a model as TOML",
+                   description="Print a model as TOML.")
     show.add_argument("model", metavar="NAME|FILE.toml", help="builtin name or TOML file")
     show.set_defaults(run=_models_show)
 

@@ -35,7 +35,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
     sim = command(
         commands,
         "simulate",
-        help="make a synthetic recording and its ground truth",
+        help="simulate a recording and its ground truth",
         description=("Simulate limb motion and the IMU readings it produces. The recording "
         "goes to standard output unless -o is given; the true joint state goes to --truth. "
         "Any model simulates, chains and trees (limbtrack models): random and functional "
@@ -55,18 +55,18 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
                      help="sampling rate, Hz (default: 100)")
     sim.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     sim.add_argument("--gamma", type=positive, metavar="RAD_S",
-                     help="speed of the paper scenario's motion, rad/s")
+                     help="speed of the paper scenario's motion, rad/s (default: 0.5)")
     sim.add_argument("--gyr-noise", type=non_negative, metavar="STD",
-                     help="gyroscope noise std, rad/s")
+                     help="gyroscope noise std, rad/s (default: the model's)")
     sim.add_argument("--acc-noise", type=non_negative, metavar="STD",
-                     help="accelerometer noise std, m/s^2")
+                     help="accelerometer noise std, m/s^2 (default: the model's)")
     sim.add_argument("--mag-noise", type=non_negative, metavar="STD",
-                     help="magnetometer noise std (unit-free)")
+                     help="magnetometer noise std, unit-free (default: the model's)")
     sim.add_argument("--gyr-bias", type=gyr_bias, metavar="STD|BX,BY,BZ",
                      help="constant gyroscope bias, rad/s: the std of a random bias per sensor, "
-                     "or the bias x,y,z itself")
+                     "or the bias x,y,z itself (default: 0)")
     sim.add_argument("--bandwidth", type=positive, metavar="HZ",
-                     help="highest frequency of the random scenario's motion, Hz")
+                     help="highest frequency of the random scenario's motion, Hz (default: 0.5)")
     sim.add_argument("--time-jitter", type=non_negative, default=0.0, metavar="FRACTION",
                      help="move each time stamp at random by up to this fraction of the "
                      "sampling step (below 0.5; default: 0)")
@@ -77,7 +77,8 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
                      "on a model with a free base, except in the static scenario; still "
                      "otherwise)")
     sim.add_argument("--pose", type=numbers, metavar="Q1,...",
-                     help="joint angles held in the static scenario, rad")
+                     help="joint angles held in the static scenario, rad (default: 0 for every "
+                     "joint)")
     sim.add_argument("-o", "--output", default="-", metavar="REC.csv",
                      help="where to write the recording (default: standard output)")
     sim.add_argument("--truth", metavar="TRUTH.csv",

@@ -76,13 +76,15 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "standard deviations) at every sample of a recording. Noise levels left out take "
         "the tracker's defaults. A recording file tracked into a CSV or Parquet file is read "
         "a block at a time, twice (its checks, then the tracking), and the estimate written "
-        "as it comes, so memory does not grow with its length. A progress bar is shown on "
-        "standard error when it is a terminal. Several recordings, or a folder of them (its "
-        "*.csv files, less those ending in the suffix: earlier estimates), are tracked in "
-        "parallel, each into a file "
-        "<name><suffix> of its own in the folder -o or beside "
-        "the recording, with a line per file; a file that fails is reported and the others "
-        "go on, and the exit status is then 2."),
+        "as it comes, so memory does not grow with its length. A progress bar, with the "
+        "share done and the time left, is shown on standard error when it is a terminal, and "
+        "stays as a line at the end. Several recordings, or a folder of them (its *.csv files "
+        "or those --glob matches, less those ending in the suffix (earlier estimates), those "
+        "--exclude matches and those whose header is no recording of the model, such as a "
+        "truth, each named on standard error), are tracked in parallel, each into a file "
+        "<name><suffix> of its own in the folder -o or beside the recording, with a line per "
+        "file; a file that fails is reported and the others go on, and the exit status is "
+        "then 2."),
         epilog="examples:\n  limbtrack track rec.csv -o est.csv\n"
         "  limbtrack track rec.csv -o est.mot\n"
         "  limbtrack track rec.csv --algorithm ukf --acc-noise 0.5 -o est.csv\n"
@@ -93,6 +95,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "  limbtrack track rec.csv --lag 0.1 -o est.csv\n"
         "  cat rec.csv | limbtrack track - > est.csv\n"
         "  limbtrack track recordings/ -o estimates/\n"
+        "  limbtrack track day1/ --glob '**/*.csv' --exclude '*_calib.csv' -o estimates/\n"
         "  limbtrack track day1/*.csv day2/*.csv --suffix .ukf.csv --algorithm ukf\n"
         "  limbtrack track recordings/ -o estimates/ --scheduler tcp://10.0.0.5:8786",
     )
@@ -126,6 +129,12 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
     trk.add_argument("--suffix", metavar="SUFFIX",
                      help="name of each estimate: the recording's name with .csv replaced by "
                      f"SUFFIX (default: {_ESTIMATE_SUFFIX}); also for a single recording")
+    trk.add_argument("--glob", metavar="PATTERN",
+                     help="the files of a folder to track, e.g. 'trial_*.csv' or '**/*.csv' "
+                     "(with its subfolders; default: *.csv, in any case)")
+    trk.add_argument("--exclude", action="append", default=[], metavar="PATTERN",
+                     help="leave out the files of a folder whose path in it matches, e.g. "
+                     "'*_calib.csv'; repeatable")
     trk.add_argument("--jobs", type=count, metavar="N",
                      help="recordings tracked at once (default: one per core)")
     trk.add_argument("--scheduler", metavar="ADDRESS",
@@ -144,6 +153,8 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
 def add_tracker_options(parser: argparse.ArgumentParser) -> None:
     """The tracker's options, which ``track`` and ``live`` share (read by
     :func:`tracker_settings`)."""
+    from limbtrack._core import DEFAULT_INIT_WINDOW
+
     parser.add_argument(
         "--algorithm", choices=["ukf", "s2s1", "s2s1s2", "s2s1s2-replace", "schedule"],
         help="estimator (default: s2s1 on a tree model, whose sensors sit on branches "
@@ -158,27 +169,30 @@ def add_tracker_options(parser: argparse.ArgumentParser) -> None:
                      "forearm,upperarm,forearm")
     parser.add_argument("--reapply", choices=["add", "replace"],
                      help="a sensor met again in the schedule adds its information once more "
-                     "or replaces its earlier update")
+                     "or replaces its earlier update (default: add)")
     parser.add_argument("--init", choices=["samples", "zero"],
-                     help="start from the first samples or from the zero pose")
+                     help="start from the first samples or from the zero pose (default: "
+                     "samples)")
     parser.add_argument("--init-window", type=positive, metavar="S",
-                     help="length of the start used by --init samples, s")
+                     help="length of the start used by --init samples, s (default: "
+                     f"{DEFAULT_INIT_WINDOW:g})")
     parser.add_argument("--init-state", type=numbers, metavar="Q1,...,QN",
                      help="start from these joint angles, rad, at rest (dq = ddq = 0), in "
                      "place of --init")
     parser.add_argument("--init-std", type=_init_std, metavar="q=STD,dq=STD,ddq=STD,bias=STD",
                      help="standard deviations of the starting state: joint angle, velocity "
                      "and acceleration (rad, rad/s, rad/s^2; the three together) and "
-                     "gyroscope bias (rad/s); either group alone")
+                     "gyroscope bias (rad/s); either group alone (default: q=0.1, or 0.5 "
+                     "from the zero pose or --init-state, dq=1, ddq=5, bias=0.05)")
     parser.add_argument("--process-noise", type=one_or_list(positive), metavar="PSD[,...]",
                      help="white-jerk spectral density driving the joints, rad^2/s^5: one "
-                     "for all joints or one per joint")
+                     "for all joints or one per joint (default: the model's)")
     parser.add_argument("--gyr-noise", type=positive, metavar="STD",
-                     help="gyroscope noise std, rad/s")
+                     help="gyroscope noise std, rad/s (default: the model's)")
     parser.add_argument("--acc-noise", type=positive, metavar="STD",
-                     help="accelerometer noise std, m/s^2")
+                     help="accelerometer noise std, m/s^2 (default: the model's)")
     parser.add_argument("--mag-noise", type=positive, metavar="STD",
-                     help="magnetometer noise std (unit-free)")
+                     help="magnetometer noise std, unit-free (default: the model's)")
     parser.add_argument("--noise", type=_sensor_noise, action="append", default=[],
                      metavar="SENSOR.CHANNEL=STD",
                      help="noise std of one sensor's channel (gyr, acc or mag), over "
@@ -231,6 +245,8 @@ def add_tracker_options(parser: argparse.ArgumentParser) -> None:
 def _track(args: argparse.Namespace) -> int:
     from limbtrack.tracking import track_file
 
+    if (args.glob is not None or args.exclude) and not any(map(os.path.isdir, args.recordings)):
+        raise UsageError("--glob and --exclude choose the files of a folder; give one")
     batch = many(args)
     if not batch:
         check_writes([("the estimate", args.output)],
@@ -360,7 +376,8 @@ def _track_many(
         raise UsageError(f"--suffix {suffix!r} is not a file name ending")
     if args.output == "-":
         raise UsageError("several estimates cannot go to standard output; give -o DIR")
-    sources = expand_inputs(args.recordings, suffix)
+    sources = expand_inputs(args.recordings, suffix, model, args.glob, args.exclude,
+                            lambda note: print(f"limbtrack: {note}", file=sys.stderr))
     outputs = output_paths(sources, args.output, suffix)
     if args.output is not None:
         if os.path.exists(args.output) and not os.path.isdir(args.output):
