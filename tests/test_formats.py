@@ -170,6 +170,32 @@ def test_fast_path_reads_what_is_written_and_stdin(tmp_path, arm5, simulated, no
     np.testing.assert_array_equal(bits(from_stdin.std), bits(estimate.std))
 
 
+def test_pyarrow_reads_the_csv_file_natively(tmp_path, arm5, simulated, monkeypatch):
+    """pyarrow's CSV reader reads blocks ahead on threads of its own, even after the reader is
+    left: from a Python file, such a thread releases the blocks it read at the interpreter's
+    exit and aborts it (apache/arrow#34314); from a file of pyarrow's own, it holds nothing of
+    Python's."""
+    import pyarrow as pa
+    import pyarrow.csv as pa_csv
+
+    inputs = []
+    open_csv = pa_csv.open_csv
+
+    def spy(input_file, *args, **kwargs):
+        inputs.append(input_file)
+        return open_csv(input_file, *args, **kwargs)
+
+    monkeypatch.setattr(pa_csv, "open_csv", spy)
+    path = tmp_path / "rec.csv"
+    save_recording(path, simulated[0])
+    from_file = load_recording(path, arm5, missing="skip")
+    monkeypatch.setattr(sys, "stdin", io.StringIO(path.read_text()))
+    from_stdin = load_recording("-", arm5, missing="skip")
+    assert len(inputs) == 2
+    assert all(isinstance(stream, pa.NativeFile) for stream in inputs)
+    np.testing.assert_array_equal(bits(from_stdin.z), bits(from_file.z))
+
+
 def test_writing_by_blocks_changes_no_byte(tmp_path, simulated, monkeypatch):
     _, _, estimate = simulated
     save_estimate(tmp_path / "whole.csv", estimate)

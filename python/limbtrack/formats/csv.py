@@ -14,7 +14,7 @@ import csv
 import io
 import math
 import operator
-import threading
+import os
 from collections.abc import Callable, Generator, Iterator, Sequence
 from typing import IO
 
@@ -22,12 +22,15 @@ import numpy as np
 
 from limbtrack.formats.table import (
     BLOCK_ROWS,
+    MAX_LINE,
     Header,
     RecordingError,
     bad_value,
+    bounded_lines,
     check_names,
     from_arrow,
     is_number,
+    line_too_long,
 )
 from limbtrack.streams import PathOrFile, open_output, open_seekable_input
 
@@ -58,8 +61,8 @@ def read_blocks(
         f.seek(0)
         text = io.TextIOWrapper(f, encoding="utf-8-sig", newline="")
         try:
-            yield from _read_slow(text, source, example_header, select, missing_ok,
-                                  missing_fix, delivered)
+            yield from _read_slow(bounded_lines(text, source), source, example_header, select,
+                                  missing_ok, missing_fix, delivered)
         finally:
             text.detach()
 
@@ -82,11 +85,14 @@ def _read_fast(
     value not allowed, or a file that is not one plain header line over rows with one line
     each: then the number of rows given so far, for the slow reader to take over; None once
     the whole table is given. A header that is wrong is an error here already."""
+    first_bytes = f.readline(MAX_LINE + 1)
+    if len(first_bytes) > MAX_LINE:
+        raise line_too_long(source, 1)
     try:
-        first = f.readline().decode("utf-8-sig")
-    except UnicodeDecodeError:
+        first = first_bytes.decode("utf-8-sig")
+        row = next(csv.reader([first]), [])
+    except (UnicodeDecodeError, csv.Error):
         return 0
-    row = next(csv.reader([first]), [])
     # A quoted header may span lines, and blank lines may come before it: lines would not
     # count rows.
     if '"' in first or len(row) < 2 or not all(cell.strip() for cell in row):
@@ -101,19 +107,24 @@ def _read_fast(
     # Counted first, for load_recording to fill an array of that size (limbtrack.formats.
     # table.whole) without ever holding the rows twice.
     header.rows = sum(chunk.count(b"\n") for chunk in iter(lambda: f.read(1 << 20), b"")) + 1
+    # pyarrow's reader reads blocks ahead on threads of its own, and may still be reading
+    # once the loop below is left and even at the interpreter's exit. Its own handle on the
+    # file, reading by offset (pread), leaves f where the slow reader puts it, and holds no
+    # Python object that a thread of pyarrow's would release without the interpreter (a
+    # Python file's buffers do: apache/arrow#34314, an abort at exit).
+    pool = pa.system_memory_pool()
+    stream = pa.OSFile(os.dup(f.fileno()), memory_pool=pool).get_stream(0, f.tell())
     rows = 0
-    f.seek(0)
-    gate = _Gate(f)
     try:
         for batch in pa_csv.open_csv(
-            gate,
+            stream,
             # Small blocks, one at a time, from the system's allocator, which hands freed
             # blocks back: pyarrow's own pool and read-ahead keep some 80 MB of a long
             # recording's batches alive.
             read_options=pa_csv.ReadOptions(
                 skip_rows=1, column_names=keys, use_threads=False, block_size=1 << 18
             ),
-            memory_pool=pa.system_memory_pool(),
+            memory_pool=pool,
             # A blank line is then a row of the wrong width, which sends the file to the slow
             # reader, so that the lines of the rows are 2, 3, ... when the fast path succeeds.
             parse_options=pa_csv.ParseOptions(ignore_empty_lines=False),
@@ -135,46 +146,11 @@ def _read_fast(
             rows += len(part)
     except pa.ArrowInvalid:
         return rows
-    finally:
-        gate.shut()
     return None if rows else 0
 
 
-class _Gate:
-    """The file as pyarrow's CSV reader reads it: on a thread of its own, blocks ahead of
-    the batches taken, even after the reader is left. Shut, it reads as at the file's end,
-    so that nothing pyarrow still reads moves the file under the slow reader."""
-
-    def __init__(self, f: IO[bytes]) -> None:
-        self._f = f
-        self._lock = threading.Lock()
-        self._open = True
-        self.closed = False
-
-    def read(self, size: int = -1) -> bytes:
-        with self._lock:
-            return self._f.read(size) if self._open else b""
-
-    def tell(self) -> int:
-        with self._lock:
-            return self._f.tell()
-
-    def readable(self) -> bool:
-        return True
-
-    def seekable(self) -> bool:
-        return False
-
-    def shut(self) -> None:
-        with self._lock:
-            self._open = False
-
-    def close(self) -> None:
-        self.closed = True
-
-
 def _read_slow(
-    f: io.TextIOBase,
+    lines: Iterator[str],
     source: str,
     example_header: str,
     select: Callable[[Header], list[int]],
@@ -185,7 +161,7 @@ def _read_slow(
     """:func:`read_blocks` with Python's csv module, row by row, converting a block of rows
     at a time, past the first ``skip`` rows (already read); where a row or a cell is wrong,
     says which and how to fix it."""
-    reader = csv.reader(f)
+    reader = csv.reader(lines)
     header: Header | None = None
     columns: list[int] = []
     width = 0
