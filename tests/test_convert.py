@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import limbtrack
+from limbtrack.checks import check_readings
 from limbtrack.convert import ConvertWarning, convert
 from limbtrack.formats.units import STANDARD_GRAVITY, channel_factor, field_scale, unwrap
 from limbtrack.io import RecordingError
@@ -224,6 +225,29 @@ def test_apdm_labels_are_named_in_the_error_when_the_model_sensors_are_not_found
     assert not (tmp_path / "rec.csv").exists()
 
 
+@pytest.mark.parametrize("datasets, problem", [
+    ({"Time": np.zeros(0, dtype=np.uint64), "Accelerometer": np.zeros((0, 3))},
+     "column '/Sensors/SI-1/Time': no samples"),
+    ({"Time": np.array([2**63, 2**63 + 10_000], dtype=np.uint64)},
+     "column '/Sensors/SI-1/Time': row 0 (9223372036854775808 µs) is past 2^63 µs, no time "
+     "since 1970"),
+    ({"Accelerometer": np.full((2, 3), b"n/a")},
+     "column '/Sensors/SI-1/Accelerometer': holds |S3 values, not numbers"),
+])
+def test_apdm_datasets_that_are_no_readings_are_named(tmp_path, datasets, problem):
+    h5py = pytest.importorskip("h5py", reason="APDM files are HDF5, read with h5py")
+    path = tmp_path / "opal.h5"
+    datasets = {"Time": np.array([1_714_640_100_000_000, 1_714_640_100_010_000],
+                                 dtype=np.uint64), "Accelerometer": np.zeros((2, 3)), **datasets}
+    with h5py.File(path, "w") as h5:
+        sensor = h5.create_group("Sensors").create_group("SI-1")
+        for name, values in datasets.items():
+            sensor.create_dataset(name, data=values)
+    with pytest.raises(RecordingError) as caught:
+        convert([str(path)], ARM5)
+    assert str(caught.value).startswith(f"{path}: {problem}; ")
+
+
 MAPPING = """\
 # A logger's CSV: time in ms, gyroscopes in deg/s, accelerometers in g, the field in Gauss.
 delimiter = ";"
@@ -315,6 +339,62 @@ def test_a_wrong_mapping_is_named_by_its_key(tmp_path, text, message):
     with pytest.raises(ValueError) as caught:
         convert([str(tmp_path / "any.csv")], ARM5, mapping=mapping)
     assert str(caught.value) == f"{mapping}: {message}"
+
+
+def test_a_mapping_that_is_no_text_is_named(tmp_path):
+    mapping = tmp_path / "map.toml"
+    mapping.write_bytes(b"delimiter = \"\xff\"\n")
+    with pytest.raises(ValueError) as caught:
+        convert([str(tmp_path / "any.csv")], ARM5, mapping=mapping)
+    assert str(caught.value) == (
+        f"{mapping}: not a UTF-8 text file (undecodable byte at offset 13); a mapping is a "
+        "TOML file")
+
+
+@pytest.mark.parametrize("content, problem", [
+    ((",".join(["t", *(f"c{i}" for i in range(100_000))]) + "\n0\n").encode(),
+     "line 1: no column 'gx', 'gy', 'gz' (mapping {mapping}); the header has 't', 'c0', 'c1', "
+     "'c2', 'c3', 'c4', ..., 'c99999'; correct the mapping"),
+    (b"t" * (3 << 20), "line 1: longer than 1,048,576 characters; a header or a row is far "
+     "shorter: a file without line ends (a binary or damaged file) is no text table"),
+])
+def test_a_mapped_table_is_named_in_a_short_line_however_wide(tmp_path, content, problem):
+    mapping = tmp_path / "map.toml"
+    mapping.write_text(TIMED + "[columns]\ngx = \"gyr_x\"\ngy = \"gyr_y\"\ngz = \"gyr_z\"\n")
+    path = tmp_path / "log.csv"
+    path.write_bytes(content)
+    with pytest.raises(RecordingError) as caught:
+        convert([f"forearm={path}"], ARM5, mapping=mapping)
+    assert str(caught.value) == f"{path}: " + problem.format(mapping=mapping)
+
+
+@pytest.mark.parametrize("cells, problem", [
+    ({(1, 0): "-1e308", (2, 0): "1e308"}, "line 4, column 1 't': 0.02 does not come after the "
+     "previous sample's 1e+308"),
+    ({(1, 4): "1e308"}, "column 'forearm_acc_x': value inf is beyond any physical reading"),
+    ({(1, 7): "1e308"}, "column 'forearm_mag_x': value 1.71499e+308 is beyond any physical "
+     "reading"),
+])
+def test_a_huge_value_is_an_error_without_numpys_warnings(tmp_path, cells, problem):
+    mapping = tmp_path / "map.toml"
+    mapping.write_text(TIMED + "[units]\nacc = \"g\"\n[columns]\n" + "".join(
+        f"{c}{a} = \"{channel}_{a}\"\n" for c, channel in (("g", "gyr"), ("a", "acc"),
+                                                          ("m", "mag")) for a in "xyz"))
+    rows = [[k / 100, 0.1, 0.1, 0.1, 0.0, 0.0, 1.0, 0.3, 0.0, 0.5] for k in range(50)]
+    lines = ["t,gx,gy,gz,ax,ay,az,mx,my,mz", *(",".join(map(cell, row)) for row in rows)]
+    paths = {s: tmp_path / f"{s}.csv" for s in SENSORS}
+    paths["upperarm"].write_text("\n".join(lines) + "\n")
+    for (row, column), text in cells.items():
+        fields = lines[row].split(",")
+        fields[column] = text
+        lines[row] = ",".join(fields)
+    paths["forearm"].write_text("\n".join(lines) + "\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(RecordingError) as caught:
+            recording = convert([f"{s}={p}" for s, p in paths.items()], ARM5, mapping=mapping)
+            check_readings(ARM5, recording)
+    assert problem in str(caught.value)
 
 
 def test_a_bad_cell_is_named_by_file_line_and_column(simulated, tmp_path):

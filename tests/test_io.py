@@ -1,7 +1,9 @@
 import io
 import os
 import stat
+import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -307,6 +309,16 @@ def test_repeated_time(tmp_path, arm5, columns):
     assert "t = 0.01 repeats the previous sample's t = 0.01 (line 3)" in message
 
 
+def test_times_far_apart_are_compared_without_numpys_warnings(tmp_path, arm5, columns):
+    rows = valid_rows(6, len(columns))
+    rows[0][0], rows[1][0] = "-1e308", "1e308"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        _, message = load_error(write(tmp_path, csv_text(["t", *columns], rows)), arm5)
+    assert "line 4, column 1 't': time t = 0.02 comes before the previous sample's t = 1e+308 " \
+        "(line 3)" in message
+
+
 @pytest.mark.parametrize("change", ["drop", "add"])
 def test_wrong_number_of_fields(tmp_path, arm5, columns, change):
     rows = valid_rows(4, len(columns))
@@ -324,6 +336,52 @@ def test_binary_file(tmp_path, arm5):
     path.write_bytes(b"t,\xff\xfe\x00\x81\n")
     _, message = load_error(path, arm5)
     assert "UTF-8" in message
+
+
+def test_a_file_without_line_ends_is_refused_at_its_first_megabyte(tmp_path):
+    path = tmp_path / "rec.csv"
+    with open(path, "wb") as f:
+        for _ in range(40):
+            f.write(b"0123456789abcdef" * (1 << 16))
+    # A process of its own, for its peak memory: the 40 MiB line read whole would add at
+    # least twice that (the bytes and the text).
+    code = (
+        "import resource, sys\n"
+        "import limbtrack\n"
+        "model = limbtrack.Model.builtin('arm5')\n"
+        "before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+        "try:\n"
+        "    limbtrack.load_recording(sys.argv[1], model)\n"
+        "except limbtrack.RecordingError as e:\n"
+        "    print(e)\n"
+        "print((resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) // 1024)\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True,
+                            text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    message, grown_mb = result.stdout.splitlines()
+    assert message == (
+        f"{path}: line 1: longer than 1,048,576 characters; a header or a row is far shorter: a "
+        "file without line ends (a binary or damaged file) is no text table")
+    assert int(grown_mb) < 16
+
+
+def test_a_row_without_its_line_end_is_refused_at_its_first_megabyte(tmp_path, arm5, columns):
+    path = write(tmp_path, csv_text(["t", *columns], valid_rows(3, len(columns))))
+    with open(path, "a") as f:
+        f.write("1" * (2 << 20))
+    _, message = load_error(path, arm5)
+    assert message.startswith(f"{path}: line 5: longer than 1,048,576 characters; ")
+
+
+def test_many_unknown_columns_are_named_in_a_short_line(tmp_path, arm5, columns):
+    names = ["t", *columns, *(f"x{i}" for i in range(100_000))]
+    path = write(tmp_path, ",".join(names) + "\n" + ",".join("0" * len(names)) + "\n")
+    _, message = load_error(path, arm5)
+    assert message == (
+        f"{path}: line 1, column {len(columns) + 2} 'x0': 'x0' is not a measurement column (nor "
+        "are 'x1', 'x2', 'x3', 'x4', 'x5', 'x6', ..., 'x99999'); columns are 't' and "
+        "'<sensor>_<gyr|acc|mag>_<x|y|z>'; remove or rename it")
 
 
 def test_estimate_without_std_columns(tmp_path, arm5):
@@ -381,6 +439,35 @@ def test_write_into_missing_directory_names_the_path(tmp_path, columns):
     with pytest.raises(FileNotFoundError) as info:
         save_recording(path, Recording([0.0], np.zeros((1, len(columns))), columns))
     assert info.value.filename == str(path)
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full, a device that "
+                    "is always full")
+def test_a_full_device_is_named():
+    result = subprocess.run([sys.executable, "-m", "limbtrack", "simulate", "--duration", "1",
+                             "-o", "/dev/full"], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 2
+    assert result.stderr == "limbtrack: error: /dev/full: No space left on device\n"
+
+
+@pytest.mark.parametrize("name", ["rec.csv", "rec.parquet"])
+def test_a_write_refused_by_the_system_names_the_output(tmp_path, name):
+    # Past the file size limit a write fails as on a full disk, with an error of the system
+    # that names no file.
+    code = (
+        "import resource, signal, sys\n"
+        "signal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n"
+        "resource.setrlimit(resource.RLIMIT_FSIZE, (20000, 20000))\n"
+        "from limbtrack.cli import main\n"
+        "sys.exit(main(['simulate', '--duration', '5', '-o', sys.argv[1]]))\n"
+    )
+    path = tmp_path / name
+    result = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True,
+                            text=True, timeout=300,
+                            env={**os.environ, "PYTHONDONTWRITEBYTECODE": "1"})
+    assert result.returncode == 2
+    assert result.stderr == f"limbtrack: error: {path}: File too large\n"
+    assert os.listdir(tmp_path) == []
 
 
 def test_recording_shape_is_checked(columns):

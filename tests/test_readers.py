@@ -120,3 +120,16 @@ def test_reference_csv_bad_cell_names_line_and_column(tmp_path: Path) -> None:
     path.write_text("t,qw,qx,qy\n0,1,0,0\n")
     with pytest.raises(RecordingError, match=r"no column 'qz'"):
         load_reference(path)
+
+
+def test_reference_csv_without_line_ends_or_with_a_huge_cell_is_named(tmp_path: Path) -> None:
+    path = tmp_path / "ref.csv"
+    path.write_bytes(b"t" * (3 << 20))
+    with pytest.raises(RecordingError) as caught:
+        load_reference(path)
+    assert str(caught.value).startswith(f"{path}: line 1: longer than 1,048,576 characters; ")
+    path.write_text("t,qw,qx,qy,qz\n0,1,0,0," + "0" * 200_000 + "\n")
+    with pytest.raises(RecordingError) as caught:
+        load_reference(path)
+    assert str(caught.value) == (
+        f"{path}: line 2: not a valid CSV file (field larger than field limit (131072))")

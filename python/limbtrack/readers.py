@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from limbtrack.formats.table import bounded_lines, first_out_of_order
 from limbtrack.io import AXES, PathOrFile, Recording, RecordingError, open_output
 from limbtrack.streams import open_input
 
@@ -137,10 +138,8 @@ def _check_finite(source: str, name: str, values: np.ndarray, fix: str) -> None:
 
 def _check_increasing(source: str, name: str, t: np.ndarray) -> None:
     _check_finite(source, name, t, "every sample needs a finite time stamp")
-    step = np.diff(t)
-    bad = np.flatnonzero(step <= 0)
-    if bad.size:
-        k = int(bad[0]) + 1
+    k = first_out_of_order(t)
+    if k is not None:
         raise RecordingError(
             source,
             f"time at row {k} ({t[k]!r}) does not come after row {k - 1} ({t[k - 1]!r})",
@@ -287,8 +286,13 @@ def load_reference(path: PathOrFile) -> Reference:
     import csv
 
     with open_input(path) as (f, source):
-        reader = csv.reader(f)
-        rows = [(reader.line_num, row) for row in reader if row and any(c.strip() for c in row)]
+        reader = csv.reader(bounded_lines(f, source))
+        try:
+            rows = [(reader.line_num, row) for row in reader
+                    if row and any(c.strip() for c in row)]
+        except csv.Error as e:
+            raise RecordingError(source, f"not a valid CSV file ({e})",
+                                 line=reader.line_num or None) from None
     if not rows:
         raise RecordingError(
             source,

@@ -227,7 +227,7 @@ def open_output(path_or_file: PathOrFile, binary: bool = False) -> Iterator[IO[A
     if not isinstance(path_or_file, (str, os.PathLike)):
         yield path_or_file
         return
-    with output_path(path_or_file) as path, _opened(path, binary) as f:
+    with output_path(path_or_file) as path, _opened(path, binary, os.fspath(path_or_file)) as f:
         yield f
 
 
@@ -307,9 +307,26 @@ def write_behind(
         pool.shutdown(wait=True)
 
 
-def _opened(file: str, binary: bool) -> IO[Any]:
-    """``file`` opened for writing."""
-    return open(file, "wb") if binary else open(file, "w", newline="", encoding="utf-8")
+def _opened(file: str, binary: bool, shown: str) -> IO[Any]:
+    """``file`` opened for writing, its write errors naming ``shown``."""
+    buffered = _io.BufferedWriter(_Written(file, shown))
+    return buffered if binary else _io.TextIOWrapper(buffered, encoding="utf-8", newline="")
+
+
+class _Written(_io.FileIO):
+    """A file opened for writing whose write errors name the output as it was given: the
+    system's name no file (a full disk's ENOSPC), and the file written may be a temporary
+    one beside it."""
+
+    def __init__(self, file: str, shown: str) -> None:
+        super().__init__(file, "w")
+        self.shown = shown
+
+    def write(self, data: Any) -> int | None:
+        try:
+            return super().write(data)
+        except OSError as e:
+            raise OSError(e.errno, e.strerror, self.shown) from None
 
 
 class Terminated(BaseException):

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from limbtrack.formats.sources import ReadOptions, SensorStream, in_si
-from limbtrack.formats.table import RecordingError
+from limbtrack.formats.table import RecordingError, first_out_of_order
 from limbtrack.formats.units import check_mag_unit
 
 __all__ = ["NAME", "detect", "read"]
@@ -61,10 +61,20 @@ def _sensor(path: str, group, sid: str, units: dict[str, str]) -> SensorStream: 
     if not np.issubdtype(time.dtype, np.integer):
         raise RecordingError(path, f"{where}/Time holds {time.dtype} values, not integer µs",
                              column=f"{where}/Time")
-    step = np.diff(time.astype(np.int64))
-    bad = np.flatnonzero(step <= 0)
-    if bad.size:
-        k = int(bad[0]) + 1
+    if not time.size:
+        raise RecordingError(path, "no samples", column=f"{where}/Time",
+                             fix="the sensor recorded nothing: leave it out of the export")
+    # µs since 1970 stay far below 2^63 (some 292,000 years); past it, a time would not fit
+    # the int64 in which the times are counted from the first.
+    beyond = np.flatnonzero(time > np.iinfo(np.int64).max)
+    if beyond.size:
+        k = int(beyond[0])
+        raise RecordingError(
+            path, f"row {k} ({int(time[k])} µs) is past 2^63 µs, no time since 1970",
+            column=f"{where}/Time", fix="the file is damaged or not APDM's",
+        )
+    k = first_out_of_order(time)
+    if k is not None:
         raise RecordingError(
             path, f"row {k} ({int(time[k])} µs) does not come after row {k - 1} "
             f"({int(time[k - 1])} µs)", column=f"{where}/Time",
@@ -74,7 +84,13 @@ def _sensor(path: str, group, sid: str, units: dict[str, str]) -> SensorStream: 
     for channel, name in DATASETS.items():
         if name not in group:
             continue
-        values = _dataset(path, group, where, name, len(time)).astype(np.float64)
+        values = _dataset(path, group, where, name, len(time))
+        if not (np.issubdtype(values.dtype, np.integer)
+                or np.issubdtype(values.dtype, np.floating)):
+            raise RecordingError(path, f"holds {values.dtype} values, not numbers",
+                                 column=f"{where}/{name}",
+                                 fix="the file is damaged or not APDM's")
+        values = values.astype(np.float64)
         if np.isinf(values).any():
             row = int(np.flatnonzero(np.isinf(values).any(axis=1))[0])
             raise RecordingError(path, f"row {row} is not finite", column=f"{where}/{name}",

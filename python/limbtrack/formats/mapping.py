@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from limbtrack.formats.sources import ReadOptions, SensorStream, in_si, unwrapped
-from limbtrack.formats.table import Header
+from limbtrack.formats.table import Header, abbreviated
 from limbtrack.formats.text import read_text_table
 from limbtrack.formats.units import (
     ACC_UNITS,
@@ -95,6 +95,9 @@ def load_mapping(path: str | os.PathLike[str]) -> ColumnMapping:
             data = tomllib.load(f)
         except tomllib.TOMLDecodeError as e:
             raise ValueError(f"{source}: not valid TOML ({e})") from None
+        except UnicodeDecodeError as e:
+            raise ValueError(f"{source}: not a UTF-8 text file (undecodable byte at offset "
+                             f"{e.start}); a mapping is a TOML file") from None
     return _parse(source, data)
 
 
@@ -224,7 +227,8 @@ def read(path: str, options: ReadOptions) -> list[SensorStream]:
         if lacking:
             raise header.error(
                 f"no column {', '.join(map(repr, lacking))} (mapping {mapping.source})",
-                fix=f"the header has {', '.join(map(repr, header.names))}; correct the mapping",
+                fix=f"the header has {abbreviated(header.names, quoted=True)}; correct the "
+                "mapping",
             )
         return [header.names.index(n) for n in wanted]
 

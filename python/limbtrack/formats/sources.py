@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from limbtrack._core import Model
-from limbtrack.formats.table import Header, RecordingError
+from limbtrack.formats.table import Header, RecordingError, first_out_of_order
 from limbtrack.formats.units import channel_factor, field_scale, unwrap
 
 __all__ = ["ConvertWarning", "Input", "ReadOptions", "SensorStream", "assemble", "in_si",
@@ -109,9 +109,12 @@ class ReadOptions:
 def in_si(readings: dict[str, np.ndarray], units: Mapping[str, str]) -> dict[str, np.ndarray]:
     """Gyroscope and accelerometer readings in ``units`` turned into rad/s and m/s^2; the
     magnetometer's stay in their unit, for :func:`assemble` to scale."""
-    return {channel: values if channel == "mag" else values * channel_factor(channel,
-                                                                             units[channel])
-            for channel, values in readings.items()}
+    # A broken reading too large for a double once converted (1e308 g) is an infinity, which
+    # the recording's checks name as no physical reading.
+    with np.errstate(over="ignore"):
+        return {channel: values if channel == "mag"
+                else values * channel_factor(channel, units[channel])
+                for channel, values in readings.items()}
 
 
 def triples(header: Header, names: Mapping[str, str]) -> dict[str, list[int]]:
@@ -155,8 +158,7 @@ def unwrapped(
         raise header.error("empty cell", line=_line(lines, missing[0]), col=col,
                            fix=f"every sample needs its {header.names[col]}")
     if modulus is None:
-        bad = np.flatnonzero(np.diff(values) <= 0)
-        out, first_bad = values, (int(bad[0]) + 1 if bad.size else None)
+        out, first_bad = values, first_out_of_order(values)
     else:
         out, first_bad = unwrap(values, modulus)
     if first_bad is not None:

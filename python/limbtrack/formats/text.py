@@ -18,7 +18,14 @@ from typing import Protocol
 
 import numpy as np
 
-from limbtrack.formats.table import BLOCK_ROWS, Header, RecordingError, check_names, is_number
+from limbtrack.formats.table import (
+    BLOCK_ROWS,
+    Header,
+    RecordingError,
+    bounded_lines,
+    check_names,
+    is_number,
+)
 
 __all__ = ["TextTable", "read_text_table"]
 
@@ -66,7 +73,7 @@ def read_text_table(
     # Exports carry a vendor's sign or a device name in a code page of its own; only numbers
     # are read from them, and a broken character in a number is reported as not a number.
     with open(source, newline="", encoding="utf-8-sig", errors="replace") as f:
-        reader = csv.reader(f, delimiter=delimiter)
+        reader = csv.reader(bounded_lines(f, source), delimiter=delimiter)
         preamble: list[list[str]] = []
         header: Header | None = None
         try:

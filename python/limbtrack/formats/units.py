@@ -100,7 +100,9 @@ def field_scale(unit: str, strength: tuple[float, str | None] | None, readings: 
         else:
             local = value * FIELD_UNITS[given] / FIELD_UNITS[unit]
     else:
-        norms = np.linalg.norm(readings, axis=1)
+        # A broken reading's norm (1e308) overflows to an infinity, left out here.
+        with np.errstate(over="ignore"):
+            norms = np.linalg.norm(readings, axis=1)
         norms = norms[np.isfinite(norms) & (norms > 0)]
         if not len(norms):
             raise ValueError("no finite, non-zero reading to measure the field strength by; give "
