@@ -51,6 +51,9 @@ def test_a_counter_unwraps_and_a_step_back_is_found():
     assert unwrap(raw, 65536)[1] is None
     assert unwrap(np.array([5, 6, 6, 7]), 65536)[1] == 2
     assert unwrap(np.array([5, 6, 4, 7]), 65536)[1] == 2
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert unwrap(np.array([-1e308, 1e308, 5.0]), 65536)[1] == 1
 
 
 def test_xsens_mt_exports_give_back_the_recording_they_were_made_from(simulated, tmp_path):

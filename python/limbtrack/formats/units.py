@@ -120,7 +120,10 @@ def unwrap(raw: np.ndarray, modulus: float) -> tuple[np.ndarray, int | None]:
     back rather than a wrap), or None.
     """
     raw = np.asarray(raw, dtype=np.float64)
-    step = np.mod(np.diff(raw), modulus)
-    bad = np.flatnonzero((step == 0) | (step > modulus / 2))
+    # A broken value (1e308 after -1e308) makes a step that overflows, then no number: a step
+    # that does not go forward, as one of 0 does not.
+    with np.errstate(over="ignore", invalid="ignore"):
+        step = np.mod(np.diff(raw), modulus)
+    bad = np.flatnonzero(~(step > 0) | (step > modulus / 2))
     unwrapped = raw[0] + np.concatenate([[0.0], np.cumsum(step)])
     return unwrapped, (int(bad[0]) + 1 if bad.size else None)
