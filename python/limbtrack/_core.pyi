@@ -130,6 +130,7 @@ class Tracker:
         covariance: bool = False,
         rejected: bool = False,
         bias: bool = False,
+        base: bool = False,
     ) -> tuple[_Array, ...]:
         """Process samples t (N,) with readings z (N, m), continuing from the current state.
 
@@ -142,7 +143,9 @@ class Tracker:
         full covariance after each sample, (N, 3n, 3n), rows and columns in the same order;
         with ``rejected=True`` the per-channel flags (N, m / 3), True where a channel's
         reading was left out (missing or gated); with ``bias=True`` the estimated gyroscope
-        biases (N, 3b) of the b sensors with a bias state (``gyr_bias_walk``). Running
+        biases (N, 3b) of the b sensors with a bias state (``gyr_bias_walk``); with
+        ``base=True`` the mean and the marginal standard deviation of a free base's state,
+        each (N, 9), columns :data:`BASE_COLUMNS` ((N, 0) on a fixed base). Running
         consecutive chunks gives the same result as one call on all. The GIL is released
         while it runs.
 
@@ -153,7 +156,8 @@ class Tracker:
         """
 
     def finish(
-        self, covariance: bool = False, rejected: bool = False, bias: bool = False
+        self, covariance: bool = False, rejected: bool = False, bias: bool = False,
+        base: bool = False,
     ) -> tuple[_Array, ...]:
         """The rows of a smoothing tracker not yet returned by :meth:`run`, as it returns
         them: with ``lag``, from the readings up to the last sample; with ``smooth``, every
@@ -180,6 +184,11 @@ class Tracker:
     @property
     def samples_seen(self) -> int:
         """Number of samples processed so far."""
+
+    @property
+    def free_base(self) -> bool:
+        """Whether the base's translation is estimated (the model's ``[base] free``, or the
+        parameter ``free_base``): then ``run(base=True)`` gives it."""
 
     def get_state(self) -> dict[str, Any]:
         """Everything the tracker carries from one sample to the next: ``samples_seen``,
@@ -216,8 +225,11 @@ def simulate(
     seed: int = 0,
     options: dict[str, Any] | None = None,
     time_jitter: float = 0.0,
-) -> tuple[_Array, _Array, _Array]:
-    """Simulate a session; returns times t (N,), readings z (N, m) and the true state (N, 3n).
+    base: bool = False,
+) -> tuple[_Array, ...]:
+    """Simulate a session; returns times t (N,), readings z (N, m) and the true state (N, 3n),
+    then with ``base=True`` the base's true state (N, 9), columns :data:`BASE_COLUMNS`, (N, 0)
+    without a ``base_motion``.
 
     ``scenario`` is ``"paper"``, ``"static"``, ``"functional"`` or ``"random"``. Options:
     ``gamma`` (paper motion speed, rad/s), ``bandwidth`` (random motion, Hz), ``pose``
@@ -234,6 +246,9 @@ def simulate(
 ALGORITHMS: list[str]
 #: Names accepted as ``simulate(model, scenario)``.
 SCENARIOS: list[str]
+#: The columns of a free base's state: its position ``base_x, base_y, base_z`` along the base
+#: axes, m, then ``dbase_x..`` (m/s) and ``ddbase_x..`` (m/s^2).
+BASE_COLUMNS: list[str]
 #: Length of the start whose readings ``init="samples"`` fits the initial posture to, s, when
 #: ``init_window`` is not given.
 DEFAULT_INIT_WINDOW: float

@@ -7,8 +7,9 @@ A recording has one header line and one row per sample::
     t,upperarm_gyr_x,upperarm_gyr_y,...,forearm_mag_z
 
 with measurement columns named ``<sensor>_<gyr|acc|mag>_<x|y|z>``. An estimate or a ground
-truth has ``t`` followed by the model's state columns (``q1..qn, dq1..dqn, ddq1..ddqn``); an
-estimate adds one ``<col>_std`` column per state column.
+truth has ``t`` followed by the model's state columns (``q1..qn, dq1..dqn, ddq1..ddqn``), then,
+for a free base, its state's columns :data:`BASE_COLUMNS`; an estimate adds one ``<col>_std``
+column per state column, the base's last.
 
 Every path argument also accepts ``"-"`` (standard input or output) or an open text file,
 read and written as CSV.
@@ -25,6 +26,7 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
+from limbtrack._core import BASE_COLUMNS as _BASE_COLUMNS
 from limbtrack.formats import format_of, write_table
 from limbtrack.formats.table import (
     Header,
@@ -54,6 +56,7 @@ __all__ = [
     "IgnoredColumnsWarning",
     "Recording",
     "Estimate",
+    "BASE_COLUMNS",
     "load_recording",
     "recording_blocks",
     "save_recording",
@@ -79,6 +82,11 @@ __all__ = [
 CHANNELS = ("gyr", "acc", "mag")
 AXES = ("x", "y", "z")
 STD_SUFFIX = "_std"
+#: The columns of a free base's state (:attr:`Estimate.base`), named as a joint's are: its
+#: position ``base_x, base_y, base_z`` along the base axes [m], then its velocity
+#: ``dbase_x..`` [m/s], then its acceleration ``ddbase_x..`` [m/s^2]. A model refuses a
+#: joint whose columns would be among them, so a file's base columns are never a joint's.
+BASE_COLUMNS: tuple[str, ...] = tuple(_BASE_COLUMNS)
 
 
 class IgnoredColumnsWarning(UserWarning):
@@ -172,6 +180,11 @@ class Estimate:
             ``mean``, or None for a ground truth.
         columns: state column names, in the order of ``mean``'s columns.
         source: where the trajectory came from.
+        base: a free base's state, shape (N, 9), columns :data:`BASE_COLUMNS`: its position
+            along the base axes about its mean [m], its velocity [m/s] and acceleration
+            [m/s^2]; None without one (a base that stays put).
+        base_std: their marginal standard deviations, same shape; None for a ground truth
+            and without ``base``.
     """
 
     t: np.ndarray
@@ -179,6 +192,8 @@ class Estimate:
     std: np.ndarray | None
     columns: list[str]
     source: str | None = None
+    base: np.ndarray | None = None
+    base_std: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.t = np.ascontiguousarray(self.t, dtype=np.float64)
@@ -196,6 +211,23 @@ class Estimate:
             raise ValueError(f"Estimate.mean must have shape {shape}, got {self.mean.shape}")
         if self.std is not None and self.std.shape != shape:
             raise ValueError(f"Estimate.std must have shape {shape}, got {self.std.shape}")
+        base_shape = (len(self.t), len(BASE_COLUMNS))
+        for name in ("base", "base_std"):
+            value = getattr(self, name)
+            if value is not None:
+                value = np.ascontiguousarray(value, dtype=np.float64)
+                setattr(self, name, value)
+                if value.shape != base_shape:
+                    raise ValueError(
+                        f"Estimate.{name} must have shape {base_shape}, got {value.shape}"
+                    )
+        if self.base is not None and (self.std is None) != (self.base_std is None):
+            raise ValueError(
+                "Estimate.base_std must be given with base exactly when std is (an estimate's "
+                "standard deviations cover the base too; a truth has none)"
+            )
+        if self.base is None and self.base_std is not None:
+            raise ValueError("Estimate.base_std is given without base")
 
     def __len__(self) -> int:
         return len(self.t)
@@ -224,21 +256,40 @@ class Estimate:
         """Joint accelerations [rad/s^2], shape (N, n); a view of ``mean``."""
         return self.mean[:, 2 * self.n_joints :]
 
+    @property
+    def base_position(self) -> np.ndarray | None:
+        """A free base's position [m], shape (N, 3), along the base axes; a view of ``base``,
+        None without one."""
+        return None if self.base is None else self.base[:, :3]
+
+    @property
+    def state_columns(self) -> list[str]:
+        """The names of every state column: ``columns``, then :data:`BASE_COLUMNS` with a
+        free base; what an estimate file holds after ``t``, each then with its ``_std``."""
+        return [*self.columns, *(BASE_COLUMNS if self.base is not None else ())]
+
+    def state_blocks(self) -> list[np.ndarray]:
+        """The arrays of the :attr:`state_columns`' values and, for an estimate, their
+        standard deviations, in the order of an estimate file's columns after ``t``."""
+        blocks = [self.mean, self.base, self.std, self.base_std]
+        return [block for block in blocks if block is not None]
+
     def column(self, name: str) -> np.ndarray:
-        """One state column by name, e.g. ``est.column("dq2")``."""
-        try:
+        """One state column by name, e.g. ``est.column("dq2")`` or ``est.column("base_x")``."""
+        if name in self.columns:
             return self.mean[:, self.columns.index(name)]
-        except ValueError:
-            raise KeyError(f"no column {name!r}; columns are {', '.join(self.columns)}") from None
+        if self.base is not None and name in BASE_COLUMNS:
+            return self.base[:, BASE_COLUMNS.index(name)]
+        raise KeyError(f"no column {name!r}; columns are {', '.join(self.state_columns)}")
 
     def to_pandas(self) -> pandas.DataFrame:
         """A DataFrame indexed by ``t``: the state columns, then ``<col>_std`` (needs pandas)."""
         pd = _import_pandas()
-        data, columns = self.mean, list(self.columns)
+        columns = self.state_columns
         if self.std is not None:
-            data = np.hstack([self.mean, self.std])
-            columns += [c + STD_SUFFIX for c in self.columns]
-        return pd.DataFrame(data, index=pd.Index(self.t, name="t"), columns=columns)
+            columns += [c + STD_SUFFIX for c in columns]
+        return pd.DataFrame(np.hstack(self.state_blocks()), index=pd.Index(self.t, name="t"),
+                            columns=columns)
 
 
 def _import_pandas():  # type: ignore[no-untyped-def]
@@ -464,7 +515,8 @@ def joints_of(columns: Sequence[str]) -> list[str]:
     return [
         c
         for c in columns
-        if c != "t" and not c.endswith(STD_SUFFIX) and "d" + c in present and "dd" + c in present
+        if c != "t" and c not in BASE_COLUMNS and not c.endswith(STD_SUFFIX)
+        and "d" + c in present and "dd" + c in present
     ]
 
 
@@ -556,12 +608,18 @@ def _load_states(
         with_std]
     state: list[str] = []
     has_std = [bool(with_std)]
+    has_base = [False]
 
     def select(header: Header) -> list[int]:
         _check_required(header, ["t"], what)
         state.extend(
             model.state_columns() if model is not None else _state_columns_from_header(header)
         )
+        # A free base's columns come all together or not at all (a fixed base, older files).
+        has_base[0] = any(c in header.names for c in BASE_COLUMNS)
+        if has_base[0]:
+            _check_required(header, BASE_COLUMNS, "a free base's state")
+            state.extend(BASE_COLUMNS)
         required = ["t", *state]
         fit = "" if set(state).issubset(header.names) else fit_note(header.names)
         if with_std is None:
@@ -587,16 +645,24 @@ def _load_states(
     t = values[:, 0]
     _check_time(header, t, lines, header.names.index("t"))
     n = len(state)
+    joints = n - len(BASE_COLUMNS) * has_base[0]
+    mean = values[:, 1 : 1 + n]
     std = values[:, 1 + n :] if has_std[0] else None
-    return Estimate(t, values[:, 1 : 1 + n], std, state, header.source)
+
+    def base(block: np.ndarray | None) -> np.ndarray | None:
+        return block[:, joints:] if has_base[0] and block is not None else None
+
+    return Estimate(t, mean[:, :joints], None if std is None else std[:, :joints],
+                    state[:joints], header.source, base(mean), base(std))
 
 
 def load_estimate(path_or_file: PathOrFile, model: Model | None = None) -> Estimate:
     """Read an estimate: ``t``, the state columns, then one ``<col>_std`` per state column.
 
     With a model, the state columns are ``model.state_columns()``; without one they are
-    taken from the header (``X``, ``dX``, ``ddX`` for each joint ``X``). Other columns are
-    ignored.
+    taken from the header (``X``, ``dX``, ``ddX`` for each joint ``X``). A free base's
+    columns (:data:`BASE_COLUMNS`), where the file has any, must all be there, each with its
+    ``_std``; they fill ``base`` and ``base_std``. Other columns are ignored.
     """
     return _load_states(path_or_file, model, with_std=True)
 
@@ -613,7 +679,8 @@ def load_truth(
     model: Model | None = None,
     missing: Literal["error", "skip"] = "error",
 ) -> Estimate:
-    """Read a ground truth: ``t`` and the state columns; the result's ``std`` is None.
+    """Read a ground truth: ``t`` and the state columns, and a free base's
+    (:data:`BASE_COLUMNS`) where the file has them; the result's ``std`` is None.
 
     Extra columns are ignored, so an estimate file can serve as the reference too. With
     ``missing="skip"`` an empty or NaN cell (a gap in an optical reference) is read as NaN,
@@ -630,8 +697,8 @@ def _write_states(
     path_or_file: PathOrFile, trajectory: Estimate, model: Model | None,
     header: Sequence[str], *blocks: np.ndarray,
 ) -> None:
-    """A joint-state trajectory as a table, or its joint angles in a format written from
-    them and the model (OpenSim's ``.mot`` and ``.sto``)."""
+    """A joint-state trajectory as a table, or its joint angles (and a free base's position)
+    in a format written from them and the model (OpenSim's ``.mot`` and ``.sto``)."""
     form = format_of(path_or_file)
     if not hasattr(form, "write_angles"):
         write_table(path_or_file, header, trajectory.t, *blocks)
@@ -642,7 +709,7 @@ def _write_states(
             "from the model's joints and sensors: pass the model (model=...)"
         )
     q = angles_of(trajectory, model.joint_names, "trajectory", f"model {model.name!r}")
-    form.write_angles(path_or_file, trajectory.t, q, model)
+    form.write_angles(path_or_file, trajectory.t, q, model, trajectory.base_position)
 
 
 def angles_of(trajectory: Estimate, joints: Sequence[str], what: str, whose: str) -> np.ndarray:
@@ -664,17 +731,18 @@ def save_recording(path_or_file: PathOrFile, recording: Recording) -> None:
 def save_estimate(
     path_or_file: PathOrFile, estimate: Estimate, model: Model | None = None
 ) -> None:
-    """Write an estimate: ``t``, the state columns, then one ``<col>_std`` each (CSV;
-    Parquet for a ``.parquet`` path).
+    """Write an estimate: ``t``, the state columns (a free base's last), then one
+    ``<col>_std`` each (CSV; Parquet for a ``.parquet`` path).
 
-    A ``.mot`` path gets the joint angles of ``model`` in degrees (OpenSim's motion file), a
-    ``.sto`` path the orientations of its sensors (OpenSense's quaternion table); both need
-    the model, and keep neither the rates nor the standard deviations.
+    A ``.mot`` path gets the joint angles of ``model`` in degrees (OpenSim's motion file) and
+    a free base's position as ``pelvis_tx``, ``pelvis_ty``, ``pelvis_tz`` in OpenSim's
+    ground, a ``.sto`` path the orientations of its sensors (OpenSense's quaternion table);
+    both need the model, and keep neither the rates nor the standard deviations.
     """
     if estimate.std is None:
         raise ValueError("this trajectory has no standard deviations; write it with save_truth")
-    _write_states(path_or_file, estimate, model, _estimate_header(estimate.columns),
-                  estimate.mean, estimate.std)
+    _write_states(path_or_file, estimate, model, _estimate_header(estimate.state_columns),
+                  *estimate.state_blocks())
 
 
 def _estimate_header(columns: Sequence[str]) -> list[str]:
@@ -693,8 +761,9 @@ def writes_rows(path_or_file: PathOrFile) -> bool:
 def estimate_writer(
     path_or_file: PathOrFile, columns: Sequence[str]
 ) -> Iterator[Callable[[np.ndarray, np.ndarray, np.ndarray], None]]:
-    """``write(t, mean, std)`` appending rows of an estimate of the state ``columns``, the
-    file what :func:`save_estimate` writes of the whole estimate, byte for byte in CSV; the
+    """``write(t, mean, std)`` appending rows of an estimate of the state ``columns`` (a free
+    base's last, :attr:`Estimate.state_columns`), the file what :func:`save_estimate` writes
+    of the whole estimate, byte for byte in CSV; the
     path is replaced only once the context ends without an error (see
     :func:`limbtrack.streams.output_path`), and on an error nothing is left there."""
     with format_of(path_or_file).table_writer(path_or_file, _estimate_header(columns)) as write:
@@ -702,6 +771,7 @@ def estimate_writer(
 
 
 def save_truth(path_or_file: PathOrFile, truth: Estimate, model: Model | None = None) -> None:
-    """Write a state trajectory: ``t`` and the state columns (any std is left out); to a
-    ``.mot`` or ``.sto`` path as :func:`save_estimate` does, with the model."""
-    _write_states(path_or_file, truth, model, ["t", *truth.columns], truth.mean)
+    """Write a state trajectory: ``t`` and the state columns, a free base's last (any std is
+    left out); to a ``.mot`` or ``.sto`` path as :func:`save_estimate` does, with the model."""
+    _write_states(path_or_file, truth, model, ["t", *truth.state_columns],
+                  *(b for b in (truth.mean, truth.base) if b is not None))

@@ -44,9 +44,11 @@ def simulate(
     ``(sensor, start_s, end_s, [x, y, z])``, a field added to that sensor's in the base frame
     over that time. ``base_motion`` ``[amplitude_m, bandwidth_hz]`` translates the base (a
     hand-held or walking root) smoothly along each axis, and every accelerometer reads its
-    acceleration. ``mount_wobble`` ``[amplitude_rad, bandwidth_hz]`` turns every sensor
-    against its segment by a small random angle (soft tissue under the mount): every channel
-    is read in the turned frame, and the gyroscope adds the turn's rate.
+    acceleration; the truth then holds the base's state too (``base``, its position about
+    its mean, velocity and acceleration along the base axes). ``mount_wobble``
+    ``[amplitude_rad, bandwidth_hz]`` turns every sensor against its segment by a small
+    random angle (soft tissue under the mount): every channel is read in the turned frame,
+    and the gyroscope adds the turn's rate.
 
     The same arguments and seed give the same recording.
     """
@@ -61,10 +63,11 @@ def simulate(
         for k, v in options.items()
         if v is not None
     }
-    t, z, truth = _core.simulate(
+    t, z, truth, base = _core.simulate(
         model, scenario, float(duration), float(rate_hz), int(seed), given or None,
-        time_jitter=float(time_jitter),
+        time_jitter=float(time_jitter), base=True,
     )
     source = f"simulate {scenario}"
     recording = Recording(t, z, list(model.measurement_columns()), source)
-    return recording, Estimate(t, truth, None, list(model.state_columns()), source)
+    return recording, Estimate(t, truth, None, list(model.state_columns()), source,
+                               base if base.shape[1] else None)

@@ -22,7 +22,7 @@ import numpy as np
 
 from limbtrack._core import MAX_START_SAMPLES, Model, Tracker, TrackingError
 from limbtrack.checks import Finding, InputWarning, ReadingChecks, check_readings, leave_out
-from limbtrack.io import Estimate, Recording, RecordingError
+from limbtrack.io import BASE_COLUMNS, Estimate, Recording, RecordingError
 from limbtrack.model import default_algorithm, warn_unobserved
 from limbtrack.params import TrackerParams
 from limbtrack.streams import write_behind
@@ -88,7 +88,7 @@ def track(
             notes("jerk densities estimated from the smoothed recording (rad^2/s^5): "
                   + ", ".join(f"{name} {psd:.3g}" for name, psd in zip(names, found, strict=True)))
     tracker = _tracker(model, algorithm, params)
-    columns = list(model.state_columns())
+    columns = _state_columns(model, tracker)
     n = len(recording)
     mean = np.empty((n, len(columns)))
     std = np.empty((n, len(columns)))
@@ -105,7 +105,10 @@ def track(
                 mean[done : done + len(m)] = m
                 std[done : done + len(m)] = s
             done += len(m)
-    return Estimate(recording.t.copy(), mean, std, columns, recording.source)
+    joints = len(model.state_columns())
+    base = (mean[:, joints:], std[:, joints:]) if tracker.free_base else (None, None)
+    return Estimate(recording.t.copy(), mean[:, :joints], std[:, :joints], columns[:joints],
+                    recording.source, *base)
 
 
 def estimate_process_noise(
@@ -257,7 +260,7 @@ def track_file(
     params = _settle(findings, name, params, strict)
     tracker = _tracker(model, algorithm, params)
     chunks = (leave_out(chunk, findings) for chunk in _first_chunks(again(), window, chunk_size))
-    with estimate_writer(output, model.state_columns()) as write, \
+    with estimate_writer(output, _state_columns(model, tracker)) as write, \
             _progress_bar(n, progress) as bar:
         for t, m, s in _estimates(model, tracker, chunks, params, bar, _warn_reacquired):
             write(t, m, s)
@@ -301,10 +304,11 @@ class _Ahead:
         # pass's thread imports nothing: a signal that cuts short an import on this thread can
         # leave that module's lock held, and the pass would wait on it for ever.
         model, output, progress = self._output
+        model, algorithm, params, *_ = self._args
         self._stack = contextlib.ExitStack()
         try:
             self._write_rows = self._stack.enter_context(
-                estimate_writer(output, model.state_columns())
+                estimate_writer(output, _state_columns(model, _tracker(model, algorithm, params)))
             )
             self._bar = self._stack.enter_context(_progress_bar(None, progress))
             self._done = self._pool.submit(self._track, *self._args)
@@ -408,6 +412,20 @@ def _tracker(model: Model, algorithm: str | None, params: TrackerParams | None) 
     return Tracker(model, algorithm or default_algorithm(model), params_dict)
 
 
+def _state_columns(model: Model, tracker: Tracker) -> list[str]:
+    """The state columns of ``tracker``'s estimates: the model's, then a free base's."""
+    return [*model.state_columns(), *(BASE_COLUMNS if tracker.free_base else ())]
+
+
+def _with_base(parts: tuple[np.ndarray, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """The means and standard deviations of ``run(..., base=True)`` or ``finish(base=True)``,
+    each row a free base's columns after the joints'; on a fixed base, the joints' alone."""
+    mean, std, base_mean, base_std = parts
+    if not base_mean.shape[1]:
+        return mean, std
+    return np.hstack([mean, base_mean]), np.hstack([std, base_std])
+
+
 def _estimates(
     model: Model, tracker: Tracker, chunks: Iterable[Recording], params: TrackerParams | None,
     bar: Any, notice: Callable[[str], None],
@@ -420,7 +438,7 @@ def _estimates(
     first = 0
     for chunk in chunks:
         try:
-            m, s = tracker.run(chunk.t, chunk.z)
+            m, s = _with_base(tracker.run(chunk.t, chunk.z, base=True))
         except TrackingError as e:
             raise _at_sample(model, chunk, first, e) from None
         waiting.append(chunk.t)
@@ -431,7 +449,7 @@ def _estimates(
         bar.update(len(chunk))
         first += len(chunk)
     if params is not None and params.smoothing:
-        m, s = tracker.finish()
+        m, s = _with_base(tracker.finish(base=True))
         if len(m):
             yield _take(waiting, len(m)), m, s
 
@@ -517,19 +535,19 @@ def track_arrays(
     column per name of ``columns`` (default: ``model.measurement_columns()``; NaN is a gap
     where ``params`` has ``missing="skip"``). Returns the estimate as an estimate file's
     columns, name -> array of shape (N,): ``t``, the state columns, then ``<column>_std``,
-    ready for ``pandas.DataFrame(...)``. Everything in and out pickles (a :class:`Model`
-    through its TOML text), so the call can run in any worker; the numbers are those
-    :func:`track` gives for the same recording.
+    ready for ``pandas.DataFrame(...)``; a free base's state columns come after the joints',
+    as in the file. Everything in and out pickles (a :class:`Model` through its TOML text),
+    so the call can run in any worker; the numbers are those :func:`track` gives for the same
+    recording.
     """
     names = list(model.measurement_columns()) if columns is None else list(columns)
     estimate = track(model, Recording(t, z, names, "<arrays>"), algorithm, params,
                      strict=strict)
-    out = {"t": estimate.t}
-    assert estimate.std is not None
-    for block, suffix in ((estimate.mean, ""), (estimate.std, "_std")):
-        for j, column in enumerate(estimate.columns):
-            out[column + suffix] = np.ascontiguousarray(block[:, j])
-    return out
+    state = estimate.state_columns
+    labels = [*state, *(c + "_std" for c in state)]
+    values = (block[:, j] for block in estimate.state_blocks() for j in range(block.shape[1]))
+    return {"t": estimate.t,
+            **{label: np.ascontiguousarray(v) for label, v in zip(labels, values, strict=True)}}
 
 
 def _check_types(model: object, recording: object, params: object) -> None:

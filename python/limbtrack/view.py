@@ -5,11 +5,13 @@ What is drawn, on rerun's timeline ``t`` (the recording's time, s):
 
 - ``world/base/<role>/chain``: one segment per joint, from its parent frame's origin to its
   own (the role is ``estimate`` or ``truth``); ``world/base/<role>/joints``: the origins.
+  A free base's position (:attr:`~limbtrack.io.Estimate.base`) carries all of it, and
+  ``world/base/<role>/base_path``, static, is the line of the base's positions.
 - ``world/base/<role>/<sensor>``: each IMU's frame (x red, y green, z blue).
 - ``world/base/estimate/uncertainty/<sensor>``: the ellipsoid of two standard deviations of
-  the IMU's position, the joint angles' standard deviations carried to it to first order.
-  An estimate file holds marginal standard deviations only, so the joints are taken as
-  independent there.
+  the IMU's position, the joint angles' standard deviations carried to it to first order,
+  and a free base's position's added. An estimate file holds marginal standard deviations
+  only, so the joints and the base axes are taken as independent there.
 - ``world/base/estimate/<sensor>/acc`` and ``.../mag``: with a recording, its accelerometer
   (specific force, 1 cm per m/s^2) and magnetometer (10 cm for the model's field strength)
   readings as arrows in the estimated sensor frame: at rest the accelerometer's points up,
@@ -19,8 +21,8 @@ What is drawn, on rerun's timeline ``t`` (the recording's time, s):
   ``std/<joint>``: the estimate's standard deviation, degrees.
 
 ``world`` is the ENU earth frame (z up); ``world/base`` holds the model's base frame turned
-into it (:func:`limbtrack.orientation.earth_from_base`), its origin at the world's. A free
-base's translation is not drawn.
+into it (:func:`limbtrack.orientation.earth_from_base`), its origin at the world's: where a
+free base is on average.
 """
 
 from __future__ import annotations
@@ -95,8 +97,8 @@ class ChainGeometry:
 
     Attributes:
         t: times, s, (N,).
-        points: origins of the base frame and of each joint's frame, in the base frame, m,
-            (N, 1 + n, 3).
+        points: origins of the base frame and of each joint's frame, along the base axes from
+            the base's mean position, m, (N, 1 + n, 3).
         segments: pairs of indices into ``points``: each joint's parent frame and its own.
         sensors: for each IMU, its origin (N, 3), m, and ``base_from_sensor`` quaternion
             (N, 4) [w, x, y, z].
@@ -108,8 +110,11 @@ class ChainGeometry:
     sensors: dict[str, tuple[np.ndarray, np.ndarray]]
 
 
-def chain_geometry(model: Model, t: np.ndarray, q: np.ndarray) -> ChainGeometry:
-    """The chain at joint angles ``q`` (N, n), rad, by forward kinematics."""
+def chain_geometry(
+    model: Model, t: np.ndarray, q: np.ndarray, base: np.ndarray | None = None
+) -> ChainGeometry:
+    """The chain at joint angles ``q`` (N, n), rad, by forward kinematics, carried by a free
+    base's position ``base`` (N, 3), m, when given."""
     q = np.atleast_2d(np.asarray(q, dtype=np.float64))
     frames = frame_poses(model, q)
     names = list(frames)
@@ -117,6 +122,10 @@ def chain_geometry(model: Model, t: np.ndarray, q: np.ndarray) -> ChainGeometry:
                 for joint, parent in frame_parents(model).items()]
     points = np.stack([origin for _, origin in frames.values()], axis=1)
     sensors = sensor_poses(model, q)
+    if base is not None:
+        shift = np.atleast_2d(np.asarray(base, dtype=np.float64))
+        points = points + shift[:, None, :]
+        sensors = {s: (position + shift, turn) for s, (position, turn) in sensors.items()}
     return ChainGeometry(np.asarray(t, dtype=np.float64), points, segments, sensors)
 
 
@@ -189,15 +198,18 @@ def _setup(rr: Any, rec: rerun.RecordingStream, model: Model, truth: bool) -> No
                 static=True)
 
 
-def _send_trajectory(rr: Any, rec: rerun.RecordingStream, model: Model, t: np.ndarray,
-                     mean: np.ndarray, std: np.ndarray | None, role: str) -> None:
-    """The chain, the IMUs and the angles of ``role`` at times ``t`` (N,), from the states
-    ``mean`` (N, 3n) and, for an estimate, their standard deviations ``std``."""
+def _send_trajectory(rr: Any, rec: rerun.RecordingStream, model: Model,
+                     trajectory: Estimate, role: str) -> None:
+    """The chain, the IMUs, the angles and a free base's path of ``role``, from a
+    trajectory and, for an estimate, its standard deviations."""
     n = model.n_joints
-    q = mean[:, :n]
-    geometry = chain_geometry(model, t, q)
+    t, q, std, base = trajectory.t, trajectory.q, trajectory.std, trajectory.base_position
+    geometry = chain_geometry(model, t, q, base)
     times = [rr.TimeColumn("t", duration=geometry.t)]
     count = len(t)
+    if base is not None:
+        rec.log(f"world/base/{role}/base_path",
+                rr.LineStrips3D([base], colors=[COLORS[role]]), static=True)
     strips = geometry.points[:, [list(pair) for pair in geometry.segments]]
     rec.send_columns(
         f"world/base/{role}/chain", indexes=times,
@@ -236,6 +248,8 @@ def _send_trajectory(rr: Any, rec: rerun.RecordingStream, model: Model, t: np.nd
         rec.send_columns(f"std/{j}", indexes=times,
                          columns=rr.Scalars.columns(scalars=std_degrees[:, k]))
     for s, covariance in position_covariance(model, q, q_std).items():
+        if trajectory.base_std is not None:
+            covariance[:, range(3), range(3)] += trajectory.base_std[:, :3] ** 2
         finite = np.isfinite(covariance).all(axis=(1, 2))
         half_sizes, rotations = _ellipsoids(np.where(finite[:, None, None], covariance, 0.0))
         rec.send_columns(
@@ -294,9 +308,9 @@ def write_view(
     rec = _recording_stream(rr, model)
     with _sink(rec, save):
         _setup(rr, rec, model, truth is not None)
-        _send_trajectory(rr, rec, model, estimate.t, estimate.mean, estimate.std, "estimate")
+        _send_trajectory(rr, rec, model, estimate, "estimate")
         if truth is not None:
-            _send_trajectory(rr, rec, model, truth.t, truth.mean, None, "truth")
+            _send_trajectory(rr, rec, model, truth, "truth")
         if recording is not None:
             _send_readings(rr, rec, model, recording)
 
@@ -358,23 +372,35 @@ def plot_chain(
 ) -> None:
     """A PNG of the chain at ``instants`` times spread over the estimate (matplotlib 3D, in
     the earth frame, z up): the same forward kinematics as the rerun view, the estimate in
-    colour with its IMU axes, the truth in grey. For documents, where no viewer runs."""
+    colour with its IMU axes, the truth in grey, each carried by a free base's position,
+    whose whole path is a thin line. For documents, where no viewer runs."""
     from limbtrack.plots import _figure
 
     index = np.linspace(0, len(estimate) - 1, instants).round().astype(int)
     t = estimate.t[index]
-    drawn = [("estimate", chain_geometry(model, t, estimate.q[index]))]
+    shown = [("estimate", estimate, index)]
     if truth is not None:
-        at = np.clip(np.searchsorted(truth.t, t), 0, len(truth) - 1)
-        drawn.append(("truth", chain_geometry(model, truth.t[at], truth.q[at])))
+        shown.append(("truth", truth, np.clip(np.searchsorted(truth.t, t), 0, len(truth) - 1)))
+    drawn = []
+    paths = {}
+    for role, trajectory, at in shown:
+        base = trajectory.base_position
+        drawn.append((role, chain_geometry(model, trajectory.t[at], trajectory.q[at],
+                                           None if base is None else base[at])))
+        if base is not None:
+            paths[role] = base
     turn = earth_from_base(model)
     columns = min(instants, 3)
     rows = -(-instants // columns)
     figure = _figure(3.2 * columns, 3.2 * rows)
-    # The chain's length, to a tenth of a metre: every instant on the same axes.
-    reach = np.ceil(10 * max(float(np.abs(g.points).max()) for _, g in drawn)) / 10
+    # The chain's length and the base's path, to a tenth of a metre: every instant on the
+    # same axes.
+    reach = np.ceil(10 * max(float(np.abs(p).max()) for p in
+                             [*(g.points for _, g in drawn), *paths.values()])) / 10
     for i in range(instants):
         ax = figure.add_subplot(rows, columns, i + 1, projection="3d")
+        for role, line in paths.items():
+            ax.plot(*rotate(turn, line).T, color=np.array(COLORS[role]) / 255, lw=0.6, ls=":")
         for role, geometry in drawn:
             points = rotate(turn, geometry.points[i])
             color = np.array(COLORS[role]) / 255
@@ -465,5 +491,6 @@ class LiveView:
             block.append(self._queue.get())
         if block:
             t, mean, std = zip(*block, strict=True)
-            _send_trajectory(self.rr, self.rec, self.model, np.array(t), np.stack(mean),
-                             np.stack(std), "estimate")
+            estimate = Estimate(np.array(t), np.stack(mean), np.stack(std),
+                                list(self.model.state_columns()))
+            _send_trajectory(self.rr, self.rec, self.model, estimate, "estimate")

@@ -260,6 +260,12 @@ impl Model {
             if spec.joints[..j].iter().any(|other| other.name == js.name) || js.name == "base" {
                 return Err(Error::Model(format!("{whose}: the name is used twice or reserved")));
             }
+            if let Some(column) = base_column_of(&js.name) {
+                return Err(Error::Model(format!(
+                    "{whose}: its column {column} is one of a free base's ({}, each with a _std); rename the joint",
+                    base_state_columns().join(", ")
+                )));
+            }
             finite(&[js.a, js.d, js.alpha_deg, js.offset_deg], &format!("{whose}: a, d, alpha_deg, offset_deg"))?;
             within_reach(&[js.a, js.d], &format!("{whose}: a, d"))?;
             let parent = match &js.parent {
@@ -448,8 +454,31 @@ impl Model {
     /// CSV column names of a state: all q, then all dq, then all ddq.
     pub fn state_columns(&self) -> Vec<String> {
         let names: Vec<&str> = self.chain.joints.iter().map(|j| j.name.as_str()).collect();
-        ["", "d", "dd"].iter().flat_map(|prefix| names.iter().map(move |n| format!("{prefix}{n}"))).collect()
+        prefixed(&names)
     }
+}
+
+/// Each name with the prefixes of a state's columns: all as they are, then all with "d"
+/// (the rates), then all with "dd" (the accelerations).
+fn prefixed(names: &[&str]) -> Vec<String> {
+    ["", "d", "dd"].iter().flat_map(|prefix| names.iter().map(move |n| format!("{prefix}{n}"))).collect()
+}
+
+/// CSV column names of a free base's state ([`crate::tracker::Outputs::base`]): its position
+/// `base_x`, `base_y`, `base_z` along the base axes, then `dbase_x`.. and `ddbase_x`.., named
+/// as a joint's columns are.
+pub fn base_state_columns() -> Vec<String> {
+    prefixed(&["base_x", "base_y", "base_z"])
+}
+
+/// The column of a joint named `name` (or of its standard deviation in an estimate) that a
+/// free base's columns would take, if any: such a name is refused, so that a file's columns
+/// say which are the base's whatever the model.
+fn base_column_of(name: &str) -> Option<String> {
+    let base = base_state_columns();
+    prefixed(&[name])
+        .into_iter()
+        .find(|column| base.iter().any(|b| column == b || column.strip_suffix("_std").is_some_and(|c| c == b)))
 }
 
 fn line_column(text: &str, offset: usize) -> (usize, usize) {

@@ -334,9 +334,10 @@ pub struct Simulation {
     pub truth: Vec<f64>,
     /// Gyroscope bias applied to each sensor (zeros for sensors without a gyroscope).
     pub gyr_bias: Vec<[f64; 3]>,
-    /// The base's linear acceleration at each sample [m/s^2, base frame] (N x 3, row-major),
-    /// with a base motion; empty without.
-    pub base_acceleration: Vec<f64>,
+    /// The base's translation at each sample, with a base motion (empty without): N x 9,
+    /// row-major, in the CSV layout of the joints' truth, its position x, y, z [m] about its
+    /// mean, then its velocity [m/s], then its acceleration [m/s^2], in the base frame.
+    pub base: Vec<f64>,
 }
 
 pub fn simulate(model: &Model, scenario: &Scenario, params: &SimulationParams) -> Result<Simulation> {
@@ -381,7 +382,7 @@ pub fn simulate(model: &Model, scenario: &Scenario, params: &SimulationParams) -
             .collect::<Result<Vec<_>>>()?,
         None => Vec::new(),
     };
-    let mut base_acceleration = Vec::new();
+    let mut base_truth = Vec::new();
     let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
     let gyr_bias: Vec<[f64; 3]> = chain
         .sensors
@@ -434,8 +435,12 @@ pub fn simulate(model: &Model, scenario: &Scenario, params: &SimulationParams) -
             row[n + j] = states[j].dq;
             row[2 * n + j] = states[j].ddq;
         }
+        if let Some(wave) = &base_wave {
+            for derivative in 0..3 {
+                base_truth.extend_from_slice(wave.at(tk, derivative).as_slice());
+            }
+        }
         let base = base_wave.as_ref().map(|wave| wave.at(tk, 2));
-        base_acceleration.extend(base.iter().flat_map(|a| a.iter().copied()));
         let row = &mut z[k * m..(k + 1) * m];
         for (s, sensor) in chain.sensors.iter().enumerate() {
             let offset = chain.measurement_offset(s);
@@ -490,5 +495,5 @@ pub fn simulate(model: &Model, scenario: &Scenario, params: &SimulationParams) -
             }
         }
     }
-    Ok(Simulation { t, z, truth, gyr_bias, base_acceleration })
+    Ok(Simulation { t, z, truth, gyr_bias, base: base_truth })
 }

@@ -10,7 +10,7 @@ use crate::estimators::process::Blocks;
 use crate::estimators::smoother::{BackStep, Backward, Interval, JerkEvidence, StepMoments};
 use crate::gaussian::Moment;
 use crate::kinematics::Chain;
-use crate::tracker::{wrap_angles, write_csv_covariance, write_csv_layout, Tracker, TrackerState};
+use crate::tracker::{wrap_angles, write_blocks_layout, write_csv_covariance, write_csv_layout, Tracker, TrackerState};
 use nalgebra::DVector;
 use std::collections::VecDeque;
 
@@ -72,14 +72,17 @@ pub struct Ready {
     pub cov: Option<Vec<f64>>,
     pub rejected: Option<Vec<bool>>,
     pub bias: Option<Vec<f64>>,
+    /// A free base's means and standard deviations.
+    pub base: Option<(Vec<f64>, Vec<f64>)>,
 }
 
 impl Ready {
-    pub fn wanting(cov: bool, rejected: bool, bias: bool) -> Self {
+    pub fn wanting(cov: bool, rejected: bool, bias: bool, base: bool) -> Self {
         Ready {
             cov: cov.then(Vec::new),
             rejected: rejected.then(Vec::new),
             bias: bias.then(Vec::new),
+            base: base.then(Default::default),
             ..Ready::default()
         }
     }
@@ -92,6 +95,8 @@ pub(crate) struct Context<'a> {
     /// How far ahead of its sample an estimate refers to [s] (latency compensation).
     pub latency: f64,
     pub biases: usize,
+    /// Values per sample of a free base's state ([`crate::tracker::Tracker::base_dim`]).
+    pub base_dim: usize,
     /// Channels of a sample's readings.
     pub channels: usize,
 }
@@ -403,6 +408,10 @@ impl<'a> Reporter<'a> {
         if let Some(bias) = &mut ready.bias {
             bias.resize(rows * b3, 0.0);
         }
+        if let Some((mean, std)) = &mut ready.base {
+            mean.resize(rows * context.base_dim, 0.0);
+            std.resize(rows * context.base_dim, 0.0);
+        }
         Reporter { context, lowest, pointer: until, first_row, times, rejected, ready }
     }
 
@@ -465,6 +474,11 @@ impl<'a> Reporter<'a> {
         }
         if let Some(bias) = &mut ready.bias {
             bias[row * b3..(row + 1) * b3].copy_from_slice(&estimate.mean.as_slice()[n3..n3 + b3]);
+        }
+        if let Some((mean, std)) = &mut ready.base {
+            let (dim, first) = (self.context.base_dim, n + self.context.biases);
+            let rows = row * dim..(row + 1) * dim;
+            write_blocks_layout(estimate, first..first + dim / 3, &mut mean[rows.clone()], &mut std[rows]);
         }
         if let Some(flags) = &mut ready.rejected {
             let (from, to) = (sample * channels, (sample + 1) * channels);

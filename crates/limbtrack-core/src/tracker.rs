@@ -118,7 +118,14 @@ pub struct Outputs<'a> {
     /// N x 3b estimated gyroscope biases [rad/s] of the b sensors with a bias state, in sensor
     /// order, when biases are estimated and wanted.
     pub bias: Option<&'a mut [f64]>,
+    /// N x 9 means and N x 9 marginal standard deviations of a free base's state, when it is
+    /// free and they are wanted: in the joints' CSV layout, the positions x, y, z [m], then the
+    /// velocities, then the accelerations, along the base axes ([`BASE_DIM`]).
+    pub base: Option<(&'a mut [f64], &'a mut [f64])>,
 }
+
+/// Values per sample of a free base's state in [`Outputs::base`]: [p, dp, ddp] per axis.
+pub const BASE_DIM: usize = 3 * process::BASE_BLOCKS;
 
 /// A re-acquisition: at sample `index` (time `t`), the prediction of `joints` knew less than
 /// a fresh fit of the posture to that sample, which replaced it.
@@ -287,6 +294,20 @@ impl Tracker {
     /// Number of gyroscope-bias states (0 when biases are not estimated).
     pub fn n_biases(&self) -> usize {
         self.graph.n_biases()
+    }
+
+    /// Whether the base's translation is part of the state.
+    pub fn free_base(&self) -> bool {
+        self.params.base.is_some()
+    }
+
+    /// Values per sample of [`Outputs::base`]: [`BASE_DIM`] on a free base, else none.
+    pub fn base_dim(&self) -> usize {
+        if self.free_base() {
+            BASE_DIM
+        } else {
+            0
+        }
     }
 
     pub fn samples_seen(&self) -> usize {
@@ -483,12 +504,24 @@ impl Tracker {
         let (m, n) = (chain.measurement_dim(), chain.n_joints());
         let n3 = 3 * n;
         let b3 = 3 * self.graph.n_biases();
+        let base_dim = self.base_dim();
+        let base_blocks = n + self.graph.n_biases()..n + self.graph.n_biases() + base_dim / 3;
         check_rows(t, z, m)?;
         if let Some(out) = &out {
             let cov_ok = out.cov.as_ref().is_none_or(|c| c.len() == t.len() * n3 * n3);
             let rejected_ok = out.rejected.as_ref().is_none_or(|r| r.len() == t.len() * m / CHANNEL_DIM);
             let bias_ok = out.bias.as_ref().is_none_or(|b| b.len() == t.len() * b3);
-            if out.mean.len() != t.len() * n3 || out.std.len() != t.len() * n3 || !cov_ok || !rejected_ok || !bias_ok {
+            let base_ok = out
+                .base
+                .as_ref()
+                .is_none_or(|(mean, std)| mean.len() == t.len() * base_dim && std.len() == t.len() * base_dim);
+            if out.mean.len() != t.len() * n3
+                || out.std.len() != t.len() * n3
+                || !cov_ok
+                || !rejected_ok
+                || !bias_ok
+                || !base_ok
+            {
                 return Err(Error::Input("output buffers do not match the number of samples".into()));
             }
         }
@@ -521,6 +554,10 @@ impl Tracker {
                 }
                 if let Some(bias) = out.bias.as_deref_mut() {
                     bias[k * b3..(k + 1) * b3].copy_from_slice(&state.mean.as_slice()[n3..n3 + b3]);
+                }
+                if let Some((mean, std)) = &mut out.base {
+                    let rows = k * base_dim..(k + 1) * base_dim;
+                    write_blocks_layout(state, base_blocks.clone(), &mut mean[rows.clone()], &mut std[rows]);
                 }
             }
         }
@@ -599,7 +636,8 @@ impl Tracker {
     pub fn step(&mut self, t: f64, z: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
         let n3 = 3 * self.graph.chain().n_joints();
         let (mut mean, mut std) = (vec![0.0; n3], vec![0.0; n3]);
-        self.run(&[t], z, Some(Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: None, bias: None }))?;
+        let out = Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: None, bias: None, base: None };
+        self.run(&[t], z, Some(out))?;
         Ok((mean, std))
     }
 }
@@ -682,6 +720,7 @@ impl Tracker {
             chain: self.graph.chain(),
             latency: self.latency,
             biases: self.graph.n_biases(),
+            base_dim: self.base_dim(),
             channels: self.graph.chain().measurement_dim() / CHANNEL_DIM,
         }
     }
@@ -703,9 +742,16 @@ pub fn csv_order(n_joints: usize) -> Vec<usize> {
 
 /// Mean and standard deviation of the `n` joints of `state` in CSV layout.
 pub fn write_csv_layout(state: &Moment, n: usize, mean: &mut [f64], std: &mut [f64]) {
+    write_blocks_layout(state, 0..n, mean, std);
+}
+
+/// Mean and standard deviation of the `blocks` of `state` in CSV layout: the value of each,
+/// then the rate of each, then the acceleration of each (the joints' blocks, a free base's).
+pub fn write_blocks_layout(state: &Moment, blocks: std::ops::Range<usize>, mean: &mut [f64], std: &mut [f64]) {
+    let n = blocks.len();
     for d in 0..3 {
-        for j in 0..n {
-            let i = 3 * j + d;
+        for (j, b) in blocks.clone().enumerate() {
+            let i = 3 * b + d;
             mean[d * n + j] = state.mean[i];
             std[d * n + j] = state.cov[(i, i)].max(0.0).sqrt();
         }

@@ -382,7 +382,7 @@ fn tracked(
     let mut tracker = Tracker::new(model.clone(), chosen, filter, Init::FromSamples { window: 0.1 }, None)?;
     let size = sim.t.len() * 3 * model.chain.n_joints();
     let (mut mean, mut std) = (vec![0.0; size], vec![0.0; size]);
-    let out = Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: None, bias: None };
+    let out = Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: None, bias: None, base: None };
     tracker.run(&sim.t, &sim.z, Some(out))?;
     Ok((mean, std))
 }

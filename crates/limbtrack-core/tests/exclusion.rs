@@ -90,7 +90,8 @@ fn track(
     let m = model.chain.measurement_dim();
     let n = t.len();
     let (mut mean, mut std, mut rejected) = (vec![0.0; n * 15], vec![0.0; n * 15], vec![false; n * m / 3]);
-    let out = Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: Some(&mut rejected), bias: None };
+    let out =
+        Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: Some(&mut rejected), bias: None, base: None };
     tracker.run(t, z, Some(out)).unwrap_or_else(|e| panic!("{name} {setting:?}: {e}"));
     Run { mean, std, rejected }
 }

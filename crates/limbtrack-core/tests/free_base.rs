@@ -1,6 +1,8 @@
 //! A free base: its translation's acceleration reaches every accelerometer and nothing else,
 //! and every estimator tracks a chain whose base is carried about as well as one whose base
-//! stays put, where a fixed-base model reads the carried base's acceleration as a tilt.
+//! stays put, where a fixed-base model reads the carried base's acceleration as a tilt; the
+//! base's estimated state is reported beside the joints', filtered, predicted ahead and
+//! smoothed.
 
 mod common;
 
@@ -8,6 +10,7 @@ use limbtrack_core::estimators::process::{BaseProcess, DEFAULT_BASE};
 use limbtrack_core::estimators::Algorithm;
 use limbtrack_core::imu::ImuGraph;
 use limbtrack_core::simulate::{simulate, BaseMotion, Scenario, Simulation, SimulationParams};
+use limbtrack_core::smoothing::{Ready, Smoothing};
 use limbtrack_core::tracker::{Init, Outputs, Tracker};
 use limbtrack_core::{FilterParams, MeasurementModel, Model};
 use nalgebra::Vector3;
@@ -63,7 +66,7 @@ fn q_rmse(model: &Arc<Model>, sim: &Simulation, name: &str, base: Option<BasePro
     let mut tracker = Tracker::new(model.clone(), algorithm, params, Init::FromSamples { window: 0.1 }, None).unwrap();
     let n = sim.t.len();
     let (mut mean, mut std) = (vec![0.0; n * 15], vec![0.0; n * 15]);
-    let out = Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: None, bias: None };
+    let out = Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: None, bias: None, base: None };
     tracker.run(&sim.t, &sim.z, Some(out)).unwrap_or_else(|e| panic!("{name}: {e}"));
     common::q_rmse_deg(sim, &mean, 5.0)
 }
@@ -87,4 +90,98 @@ fn every_estimator_tracks_a_carried_chain_on_a_free_base() {
         assert!(free < 1.0, "{name}: a free base should track the carried chain, {free:.2} deg");
         assert!(free_still < 0.6, "{name}: a free base should cost little when it is still, {free_still:.2} deg");
     }
+}
+
+/// The share of samples after the first second whose base position lies within 3 reported
+/// standard deviations of the truth, over the three axes.
+fn base_coverage(sim: &Simulation, mean: &[f64], std: &[f64]) -> f64 {
+    let (mut inside, mut count) = (0, 0);
+    for k in (0..sim.t.len()).filter(|&k| sim.t[k] >= 1.0) {
+        for axis in 0..3 {
+            let (i, truth) = (9 * k + axis, sim.base[9 * k + axis]);
+            inside += usize::from((mean[i] - truth).abs() <= 3.0 * std[i]);
+            count += 1;
+        }
+    }
+    inside as f64 / count as f64
+}
+
+#[test]
+fn the_base_state_is_reported_filtered_predicted_ahead_and_smoothed() {
+    let model = Arc::new(Model::builtin("arm5").unwrap());
+    let params = SimulationParams {
+        duration: 20.0,
+        seed: 3,
+        base_motion: Some(BaseMotion { amplitude: 0.3, bandwidth: 1.2 }),
+        ..Default::default()
+    };
+    let sim = simulate(&model, &Scenario::Paper { gamma: 0.5 }, &params).unwrap();
+    let n = sim.t.len();
+    let tracker = |latency: f64| {
+        let mut params = FilterParams::from_model(&model);
+        params.base = Some(DEFAULT_BASE);
+        let algorithm = Algorithm::named("s2s1", &model.chain, None, None).unwrap();
+        let mut tracker =
+            Tracker::new(model.clone(), algorithm, params, Init::FromSamples { window: 0.1 }, None).unwrap();
+        tracker.set_latency(latency).unwrap();
+        tracker
+    };
+    let run = |tracker: &mut Tracker| {
+        let (mut mean, mut std) = (vec![0.0; n * 15], vec![0.0; n * 15]);
+        let (mut base_mean, mut base_std) = (vec![0.0; n * 9], vec![0.0; n * 9]);
+        let base = Some((base_mean.as_mut_slice(), base_std.as_mut_slice()));
+        let out = Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: None, bias: None, base };
+        tracker.run(&sim.t, &sim.z, Some(out)).unwrap();
+        (base_mean, base_std)
+    };
+    let (mut filter, mut ahead) = (tracker(0.0), tracker(0.05));
+    let (filtered, filtered_std) = run(&mut filter);
+    let (predicted, _) = run(&mut ahead);
+    // The last row is the state's base blocks, [p, dp, ddp] per axis, as positions, then
+    // velocities, then accelerations; ahead, those blocks carried 0.05 s on by the process.
+    let first = 3 * (filter.state_dim() / 3 - 3);
+    for (tracker, reported, dt) in [(&filter, &filtered, 0.0), (&ahead, &predicted, 0.05)] {
+        let state = tracker.state().unwrap();
+        for axis in 0..3 {
+            let block = state.mean.fixed_rows::<3>(first + 3 * axis).into_owned();
+            let expected = DEFAULT_BASE.transition(dt) * block;
+            for d in 0..3 {
+                let got = reported[9 * (n - 1) + 3 * d + axis];
+                assert!((got - expected[d]).abs() < 1e-12, "latency {dt}, axis {axis}, derivative {d}: {got}");
+            }
+        }
+    }
+    let mut smoother = tracker(0.0);
+    smoother.set_smoothing(Smoothing::Whole { segment: 500 }).unwrap();
+    let mut ready = Ready::wanting(false, false, false, true);
+    smoother.run_smoothed(&sim.t, &sim.z, &mut ready).unwrap();
+    smoother.finish(&mut ready).unwrap();
+    let (smoothed, smoothed_std) = ready.base.unwrap();
+    assert_eq!((ready.rows, smoothed.len()), (n, 9 * n));
+    let covered = [base_coverage(&sim, &filtered, &filtered_std), base_coverage(&sim, &smoothed, &smoothed_std)];
+    let spread = |std: &[f64]| std.chunks(9).map(|row| row[0]).sum::<f64>() / n as f64;
+    let spreads = [spread(&filtered_std), spread(&smoothed_std)];
+    // Measured: every sample within 3 std, filtered and smoothed; a mean position std of
+    // 0.23 m filtered, 0.14 m smoothed.
+    assert!(covered.iter().all(|&c| c >= 0.9), "within 3 std: filtered, smoothed {covered:?}");
+    assert!(spreads[1] < spreads[0], "the smoothed base should be surer than the filtered: {spreads:?}");
+    let mut fixed = Tracker::new(
+        model.clone(),
+        Algorithm::named("s2s1", &model.chain, None, None).unwrap(),
+        FilterParams::from_model(&model),
+        Init::FromSamples { window: 0.1 },
+        None,
+    )
+    .unwrap();
+    assert!(!fixed.free_base() && fixed.base_dim() == 0);
+    let (mut mean, mut std) = (vec![0.0; n * 15], vec![0.0; n * 15]);
+    let out = Outputs {
+        mean: &mut mean,
+        std: &mut std,
+        cov: None,
+        rejected: None,
+        bias: None,
+        base: Some((&mut [], &mut [])),
+    };
+    fixed.run(&sim.t, &sim.z, Some(out)).unwrap();
 }

@@ -134,7 +134,7 @@ fn tracked(model: &Arc<Model>, t: &[f64], z: &[f64], algorithm: &str, skip_missi
     tracker.set_skip_missing(skip_missing);
     let width = 3 * model.chain.n_joints();
     let (mut mean, mut std) = (vec![0.0; t.len() * width], vec![0.0; t.len() * width]);
-    let outputs = Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: None, bias: None };
+    let outputs = Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: None, bias: None, base: None };
     if tracker.run(t, z, Some(outputs)).is_err() {
         return Ok(());
     }

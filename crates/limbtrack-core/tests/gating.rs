@@ -33,7 +33,8 @@ fn run(
     tracker.set_skip_missing(skip_missing);
     let n = sim.t.len();
     let (mut mean, mut std, mut rejected) = (vec![0.0; n * 15], vec![0.0; n * 15], vec![false; n * CHANNELS]);
-    let out = Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: Some(&mut rejected), bias: None };
+    let out =
+        Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: Some(&mut rejected), bias: None, base: None };
     tracker.run(&sim.t, &sim.z, Some(out)).unwrap();
     (mean, rejected)
 }

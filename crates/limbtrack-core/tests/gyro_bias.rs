@@ -27,7 +27,14 @@ fn track(model: &Arc<Model>, sim: &Simulation, name: &str, estimate_bias: bool) 
         .run(
             &sim.t,
             &sim.z,
-            Some(Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: None, bias: Some(&mut bias) }),
+            Some(Outputs {
+                mean: &mut mean,
+                std: &mut std,
+                cov: None,
+                rejected: None,
+                bias: Some(&mut bias),
+                base: None,
+            }),
         )
         .unwrap();
     (mean, bias)

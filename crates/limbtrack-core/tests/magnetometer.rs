@@ -28,7 +28,8 @@ fn track(model: &Arc<Model>, sim: &Simulation, name: &str, mode: Magnetometer, b
     tracker.set_magnetometer(mode).unwrap();
     let n = sim.t.len();
     let (mut mean, mut std, mut rejected) = (vec![0.0; n * 15], vec![0.0; n * 15], vec![false; n * 6]);
-    let out = Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: Some(&mut rejected), bias: None };
+    let out =
+        Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: Some(&mut rejected), bias: None, base: None };
     tracker.run(&sim.t, &sim.z, Some(out)).unwrap();
     (mean, rejected)
 }

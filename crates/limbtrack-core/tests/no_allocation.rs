@@ -61,6 +61,7 @@ fn tracking_steps_do_not_allocate() {
             cov: Some(&mut cov[20 * width * width..]),
             rejected: Some(&mut rejected[20 * 6..]),
             bias: None,
+            base: None,
         };
         tracker.run(&sim.t[20..], &sim.z[20 * m..], Some(out)).unwrap();
         let allocations = ALLOCATIONS.load(Ordering::SeqCst) - before;

@@ -25,7 +25,7 @@ fn track(model: &Arc<Model>, t: &[f64], z: &[f64], name: &str) -> Run {
     tracker.set_skip_missing(true);
     let n = t.len();
     let (mut mean, mut std) = (vec![0.0; n * 15], vec![0.0; n * 15]);
-    let out = Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: None, bias: None };
+    let out = Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: None, bias: None, base: None };
     tracker.run(t, z, Some(out)).unwrap();
     Run { mean, std, reacquisitions: tracker.take_reacquisitions() }
 }

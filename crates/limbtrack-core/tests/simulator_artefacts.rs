@@ -16,12 +16,12 @@ fn a_moving_base_adds_its_acceleration_to_every_accelerometer_only() {
         simulate(&model, &Scenario::Paper { gamma: 0.5 }, &still).unwrap(),
         simulate(&model, &Scenario::Paper { gamma: 0.5 }, &moving).unwrap(),
     );
-    assert!(a.base_acceleration.is_empty() && b.base_acceleration.len() == 3 * b.t.len());
+    assert!(a.base.is_empty() && b.base.len() == 9 * b.t.len());
     let m = 18;
     let mut largest: f64 = 0.0;
     for k in 0..b.t.len() {
         let q: Vec<f64> = b.truth[k * 15..k * 15 + 5].to_vec();
-        let base = Vector3::from_column_slice(&b.base_acceleration[3 * k..3 * k + 3]);
+        let base = Vector3::from_column_slice(&b.base[9 * k + 6..9 * k + 9]);
         largest = largest.max(base.amax());
         for s in 0..2 {
             let expected = model.chain.sensor_pose(s, &q).rotation.inverse() * base;

@@ -30,7 +30,11 @@ fn track(model: &Arc<Model>, sim: &Simulation, name: &str, init: Init) -> Vec<f6
     let width = 3 * model.chain.n_joints();
     let (mut mean, mut std) = (vec![0.0; sim.t.len() * width], vec![0.0; sim.t.len() * width]);
     tracker
-        .run(&sim.t, &sim.z, Some(Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: None, bias: None }))
+        .run(
+            &sim.t,
+            &sim.z,
+            Some(Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: None, bias: None, base: None }),
+        )
         .unwrap();
     assert!(mean.iter().chain(&std).all(|v| v.is_finite()));
     mean

@@ -6,14 +6,14 @@ use limbtrack_core::estimators::process::DEFAULT_BASE;
 use limbtrack_core::estimators::{Algorithm, Reapply};
 use limbtrack_core::kinematics::{Channel, JointState};
 use limbtrack_core::measurement::MeasurementModel;
-use limbtrack_core::model::BUILTIN_MODELS;
+use limbtrack_core::model::{base_state_columns, BUILTIN_MODELS};
 use limbtrack_core::simulate::{
     simulate as simulate_core, BaseMotion, GyroBias, MagDistortion, MagDisturbance, MountWobble, Scenario,
     SimulationParams,
 };
 use limbtrack_core::smoothing::{segment_within, Ready, Smoothing, DEFAULT_SMOOTH_MEMORY};
 use limbtrack_core::tracker::{
-    csv_order, FilterState, Init, InitStd, Magnetometer, Outputs, Tracker, TrackerState, DEFAULT_BIAS_STD,
+    csv_order, FilterState, Init, InitStd, Magnetometer, Outputs, Tracker, TrackerState, BASE_DIM, DEFAULT_BIAS_STD,
     DEFAULT_GYR_BIAS_WALK, DEFAULT_INIT_WINDOW, MAX_START_SAMPLES,
 };
 use limbtrack_core::{imu, Error, FilterParams, Model};
@@ -26,7 +26,6 @@ use std::cell::RefCell;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::Arc;
 
-type Rows<'py> = Bound<'py, PyArray2<f64>>;
 type Row<'py> = Bound<'py, PyArray1<f64>>;
 
 /// Default time before the gate closes [s]: enough for an initial posture error to settle.
@@ -487,16 +486,17 @@ impl PyTracker {
         covariance: bool,
         rejected: bool,
         bias: bool,
+        base: bool,
     ) -> PyResult<Bound<'py, PyTuple>> {
-        let wanted = Ready::wanting(covariance, rejected, bias);
+        let wanted = Ready::wanting(covariance, rejected, bias, base);
         let mut ready = match self.held.take() {
             Some(held)
-                if (held.cov.is_some(), held.rejected.is_some(), held.bias.is_some())
-                    != (covariance, rejected, bias) =>
+                if (held.cov.is_some(), held.rejected.is_some(), held.bias.is_some(), held.base.is_some())
+                    != (covariance, rejected, bias, base) =>
             {
                 self.held = Some(held);
                 return Err(input_error(
-                    "estimates held since a refused sample were made with other outputs (covariance, rejected, bias); ask for those again".into(),
+                    "estimates held since a refused sample were made with other outputs (covariance, rejected, bias, base); ask for those again".into(),
                 ));
             }
             Some(held) => held,
@@ -530,6 +530,11 @@ impl PyTracker {
         }
         if let Some(biases) = out.bias {
             items.push(biases.into_pyarray(py).reshape([count, b3])?.into_any());
+        }
+        if let Some((mean, std)) = out.base {
+            let width = self.inner.base_dim();
+            items.push(mean.into_pyarray(py).reshape([count, width])?.into_any());
+            items.push(std.into_pyarray(py).reshape([count, width])?.into_any());
         }
         PyTuple::new(py, items)
     }
@@ -640,9 +645,11 @@ impl PyTracker {
     /// Processes t (N,) and z (N, m); returns mean and std, each (N, 3 n_joints), CSV layout,
     /// then with `covariance=True` the full covariances (N, 3 n_joints, 3 n_joints), then with
     /// `rejected=True` the per-channel rejection flags (N, m / 3) as booleans, then with
-    /// `bias=True` the estimated gyroscope biases (N, 3 b) of the sensors with a bias state.
+    /// `bias=True` the estimated gyroscope biases (N, 3 b) of the sensors with a bias state,
+    /// then with `base=True` the mean and std of a free base's state, each (N, 9) in the
+    /// order of BASE_COLUMNS ((N, 0) on a fixed base).
     /// A smoothing tracker returns the rows of the samples whose estimates are final instead.
-    #[pyo3(signature = (t, z, covariance = false, rejected = false, bias = false))]
+    #[pyo3(signature = (t, z, covariance = false, rejected = false, bias = false, base = false))]
     #[allow(clippy::too_many_arguments)]
     fn run<'py>(
         &mut self,
@@ -652,6 +659,7 @@ impl PyTracker {
         covariance: bool,
         rejected: bool,
         bias: bool,
+        base: bool,
     ) -> PyResult<Bound<'py, PyTuple>> {
         self.usable()?;
         let t: PyReadonlyArray1<f64> = float_array(t, "t", "a 1-D array (N,) of times")?.extract()?;
@@ -670,9 +678,9 @@ impl PyTracker {
         }
         let z: Vec<f64> = z_view.iter().copied().collect();
         if self.inner.smoothing() != Smoothing::Off {
-            return self.smoothed(py, Some((&t, &z)), covariance, rejected, bias);
+            return self.smoothed(py, Some((&t, &z)), covariance, rejected, bias, base);
         }
-        let b3 = 3 * self.inner.n_biases();
+        let (b3, base_dim) = (3 * self.inner.n_biases(), self.inner.base_dim());
         let count = t.len();
         let mut out = Ready {
             rows: count,
@@ -681,17 +689,19 @@ impl PyTracker {
             cov: covariance.then(|| vec![0.0; count * n3 * n3]),
             rejected: rejected.then(|| vec![false; count * m / 3]),
             bias: bias.then(|| vec![0.0; count * b3]),
+            base: base.then(|| (vec![0.0; count * base_dim], vec![0.0; count * base_dim])),
         };
         let inner = &mut self.inner;
         let outcome = py.detach(|| {
             catch_unwind(AssertUnwindSafe(|| {
-                let Ready { mean, std, cov, rejected, bias, .. } = &mut out;
+                let Ready { mean, std, cov, rejected, bias, base, .. } = &mut out;
                 let outputs = Outputs {
                     mean,
                     std,
                     cov: cov.as_deref_mut(),
                     rejected: rejected.as_deref_mut(),
                     bias: bias.as_deref_mut(),
+                    base: base.as_mut().map(|(mean, std)| (mean.as_mut_slice(), std.as_mut_slice())),
                 };
                 inner.run(&t, &z, Some(outputs))
             }))
@@ -703,13 +713,14 @@ impl PyTracker {
     /// The estimates of a smoothing tracker not yet returned by `run`, as `run` returns them:
     /// with a lag, from the readings up to the last sample; with `smooth`, every sample's,
     /// from the whole recording. The next `run` starts a new smoothing from the filter's state.
-    #[pyo3(signature = (covariance = false, rejected = false, bias = false))]
+    #[pyo3(signature = (covariance = false, rejected = false, bias = false, base = false))]
     fn finish<'py>(
         &mut self,
         py: Python<'py>,
         covariance: bool,
         rejected: bool,
         bias: bool,
+        base: bool,
     ) -> PyResult<Bound<'py, PyTuple>> {
         self.usable()?;
         if self.inner.smoothing() == Smoothing::Off {
@@ -717,7 +728,7 @@ impl PyTracker {
                 "finish ends a smoothing; this tracker does not smooth (params 'smooth' or 'lag')".into(),
             ));
         }
-        self.smoothed(py, None, covariance, rejected, bias)
+        self.smoothed(py, None, covariance, rejected, bias, base)
     }
 
     /// Processes one sample; returns mean and std, each (3 n_joints,), CSV layout.
@@ -838,6 +849,13 @@ impl PyTracker {
         self.inner.samples_seen()
     }
 
+    /// Whether the base's translation is estimated (the model's `[base] free`, or the
+    /// parameter `free_base`): then `run(base=True)` gives it.
+    #[getter]
+    fn free_base(&self) -> bool {
+        self.inner.free_base()
+    }
+
     /// Per joint, the white-jerk density (rad^2/s^5) the tracker drives it with.
     #[getter]
     fn jerk_density(&self) -> Vec<f64> {
@@ -914,9 +932,11 @@ fn csv_rows<'py>(
     Ok(PyBytes::new(py, &text))
 }
 
-/// Simulates a recording; returns t (N,), z (N, m) and truth (N, 3 n_joints).
+/// Simulates a recording; returns t (N,), z (N, m) and truth (N, 3 n_joints), then with
+/// `base=True` the base's true state (N, 9) in the order of BASE_COLUMNS, (N, 0) without a
+/// base motion.
 #[pyfunction]
-#[pyo3(signature = (model, scenario = "paper", duration = 60.0, rate_hz = 100.0, seed = 0, options = None, time_jitter = 0.0))]
+#[pyo3(signature = (model, scenario = "paper", duration = 60.0, rate_hz = 100.0, seed = 0, options = None, time_jitter = 0.0, base = false))]
 #[allow(clippy::too_many_arguments)]
 fn simulate<'py>(
     py: Python<'py>,
@@ -927,7 +947,8 @@ fn simulate<'py>(
     seed: u64,
     options: Option<&Bound<'py, PyDict>>,
     time_jitter: f64,
-) -> PyResult<(Row<'py>, Rows<'py>, Rows<'py>)> {
+    base: bool,
+) -> PyResult<Bound<'py, PyTuple>> {
     reject_unknown(options, &SIMULATION_OPTIONS, "simulation option")?;
     let scenario = match scenario {
         "paper" => Scenario::Paper { gamma: get(options, "gamma")?.unwrap_or(0.5) },
@@ -986,7 +1007,14 @@ fn simulate<'py>(
     let sim = py.detach(|| guarded(|| simulate_core(&inner, &scenario, &params)))?;
     let m = inner.chain.measurement_dim();
     let n3 = 3 * inner.chain.n_joints();
-    Ok((sim.t.into_pyarray(py), rows(py, sim.z, m)?, rows(py, sim.truth, n3)?))
+    let count = sim.t.len();
+    let mut items =
+        vec![sim.t.into_pyarray(py).into_any(), rows(py, sim.z, m)?.into_any(), rows(py, sim.truth, n3)?.into_any()];
+    if base {
+        let width = if sim.base.is_empty() { 0 } else { BASE_DIM };
+        items.push(sim.base.into_pyarray(py).reshape([count, width])?.into_any());
+    }
+    PyTuple::new(py, items)
 }
 
 #[pymodule]
@@ -1001,5 +1029,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("SCENARIOS", limbtrack_core::simulate::SCENARIOS.to_vec())?;
     m.add("DEFAULT_INIT_WINDOW", DEFAULT_INIT_WINDOW)?;
     m.add("MAX_START_SAMPLES", MAX_START_SAMPLES)?;
+    m.add("BASE_COLUMNS", base_state_columns())?;
     Ok(())
 }

@@ -4,7 +4,9 @@ by forward kinematics of the joint angles and the sensor's mounting rotation, on
 ``w,x,y,z`` column per sensor named ``<sensor>_imu``. ``opensim.TimeSeriesTableQuaternion``
 reads them, and OpenSense's IMU inverse kinematics tracks a model's ``<sensor>_imu`` frames
 with them, its ``sensor_to_opensim_rotations`` turning the base frame into OpenSim's ground;
-limbtrack does not read them (:mod:`limbtrack.formats.opensim`).
+limbtrack does not read them (:mod:`limbtrack.formats.opensim`). Every column of such a
+table is a quaternion, and OpenSense fits orientations alone: a free base's translation has
+no place in it, and goes to the ``.mot`` file (:mod:`limbtrack.formats.mot`).
 """
 
 from __future__ import annotations
@@ -26,9 +28,12 @@ __all__ = ["read_blocks", "table_writer", "write_angles"]
 IMU_SUFFIX = "_imu"
 
 
-def write_angles(path_or_file: PathOrFile, t: np.ndarray, q: np.ndarray, model: Model) -> None:
+def write_angles(
+    path_or_file: PathOrFile, t: np.ndarray, q: np.ndarray, model: Model,
+    base: np.ndarray | None = None,
+) -> None:
     """Write the sensors' orientations at the joint angles ``q`` [rad], (N, n) in the model's
-    joint order, at times ``t``."""
+    joint order, at times ``t``; a free base's position ``base`` is left out (see above)."""
     import pyarrow as pa
     import pyarrow.compute as pc
 
