@@ -12,7 +12,7 @@ from limbtrack.cli import main
 from limbtrack.spec import without_channels
 
 ARM5 = load_model("arm5")
-FREE = Model.from_toml(ARM5.to_toml() + "\n[base]\nfree = true\nexcursion = 0.4\n")
+FREE = Model.from_toml(ARM5.to_toml().replace("free = false", "free = true\nexcursion = 0.4"))
 DOCS = Path(__file__).parent.parent / "docs" / "conventions.md"
 
 
@@ -70,9 +70,9 @@ def test_sizing_a_fixed_base_is_a_clear_error(carried, capsys):
 
 def test_base_keys_without_a_free_base_are_refused():
     with pytest.raises(ValueError, match=r"\[base\]: excursion and acceleration describe a free"):
-        Model.from_toml(ARM5.to_toml() + "\n[base]\nexcursion = 0.4\n")
+        Model.from_toml(ARM5.to_toml().replace("free = false", "excursion = 0.4"))
     with pytest.raises(ValueError, match="base.excursion must be a positive number"):
-        Model.from_toml(ARM5.to_toml() + "\n[base]\nfree = true\nexcursion = 0\n")
+        Model.from_toml(ARM5.to_toml().replace("free = false", "free = true\nexcursion = 0"))
 
 
 def test_the_base_survives_the_models_edits():
