@@ -325,3 +325,60 @@ def test_replay_describes_its_channels(session):
     assert consumer.full.channel_format() == pylsl.cf_double64
     np.testing.assert_array_equal(rows, np.column_stack([recording.t, recording.z]))
 
+
+
+@pytest.mark.parametrize("stop, name", [("the input ends", "est.csv"),
+                                        ("--timeout", "est.parquet"),
+                                        ("SIGINT", "est.csv")])
+def test_live_writes_what_it_publishes_to_a_file_complete_however_it_stops(
+    session, tmp_path, stop, name
+):
+    _, recording = session
+    rows = np.column_stack([recording.t, recording.z])
+    lsl_in, lsl_out = unique("imu"), unique("arm")
+    outlet = imu_outlet(lsl_in, list(MODEL.measurement_columns()))
+    out = tmp_path / name
+    live = start("live", "--lsl-in", lsl_in, "--lsl-out", lsl_out, "-o", out,
+                 "--timeout", 2 if stop == "--timeout" else 30)
+    try:
+        consumer = Consumer(lsl_out)
+        wait_for_consumer(outlet)
+        sender = threading.Thread(target=_push, args=(outlet, rows), daemon=True)
+        sender.start()
+        # SIGINT while the samples come; the other ways once every estimate has come.
+        wanted = len(rows) // 2 if stop == "SIGINT" else len(rows)
+        deadline = time.monotonic() + RESOLVE
+        while len(consumer.rows) < wanted:
+            assert time.monotonic() < deadline, "the estimates never came"
+            time.sleep(0.05)
+        # Until live stops, the estimates are in a temporary file beside it.
+        assert not out.exists()
+        if stop == "SIGINT":
+            live.send_signal(signal.SIGINT)
+        else:
+            sender.join()
+        if stop == "the input ends":
+            del outlet
+        code, err = finish(live)
+    finally:
+        live.kill()
+    assert code == 0, err
+    assert {"the input ends": "the input stream has left", "--timeout": "no sample for 2 s",
+            "SIGINT": "stopped: SIGINT"}[stop] in err
+    published = consumer.stop()
+    if stop == "SIGINT":
+        assert len(published) < len(rows)
+    written = load_estimate(out, MODEL)
+    np.testing.assert_array_equal(np.column_stack([written.t, written.mean, written.std]),
+                                  published)
+    assert [p.name for p in tmp_path.iterdir()] == [name]
+
+
+def test_live_refuses_to_write_what_cannot_be_written_as_it_comes(tmp_path):
+    result = subprocess.run([*LIMBTRACK, "live", "--lsl-in", unique("imu"), "--lsl-out",
+                             unique("arm"), "-o", tmp_path / "est.mot"],
+                            capture_output=True, text=True, timeout=EXIT)
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr
+    assert "est.mot: live writes its estimates as they come, to CSV or Parquet" in result.stderr
+    assert list(tmp_path.iterdir()) == []

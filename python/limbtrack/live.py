@@ -18,6 +18,8 @@ tracker predicts across it.
 
 from __future__ import annotations
 
+import collections
+import contextlib
 import math
 import os
 import threading
@@ -31,8 +33,16 @@ import numpy as np
 
 from limbtrack._core import DEFAULT_INIT_WINDOW, Model, Tracker, TrackingError
 from limbtrack.formats.table import Header
-from limbtrack.io import IgnoredColumnsWarning, Recording, Terminated, measurement_indices
+from limbtrack.io import (
+    IgnoredColumnsWarning,
+    Recording,
+    Terminated,
+    estimate_writer,
+    measurement_indices,
+    writes_rows,
+)
 from limbtrack.params import TrackerParams
+from limbtrack.repeats import Repeats
 from limbtrack.tracking import _CORE_SAMPLE
 
 if TYPE_CHECKING:
@@ -63,10 +73,12 @@ GONE_CHECK = 1.0
 GAP_FACTOR = 1.5
 #: Steps in t whose median is taken for the sampling step.
 STEPS_SEEN = 10
-#: Notes of one kind printed at most this often, s; the ones in between are counted.
+#: Notes of one kind, after the first few, counted for this long before their count is said, s.
 NOTE_INTERVAL = 1.0
 #: Default of ``--timeout``: how long live waits for its input to appear, and for a sample.
 DEFAULT_TIMEOUT = 10.0
+#: How often the estimates that live writes to a file are written, in one block, s.
+WRITE_INTERVAL = 0.5
 
 #: Units of the channels by their quantity.
 _UNITS = {"t": "s", "gyr": "rad/s", "acc": "m/s^2", "mag": "a.u.", "q": "rad", "dq": "rad/s",
@@ -265,32 +277,79 @@ class LiveReport:
         return "; ".join(parts) + f"; stopped: {self.stopped}"
 
 
-class _Notes:
-    """Notes on standard error, at most one per kind every NOTE_INTERVAL s: a stream that
-    goes bad would otherwise write a line per sample."""
-
-    def __init__(self, say: Callable[[str], None]) -> None:
-        self.say = say
-        self.last: dict[str, float] = {}
-        self.held: dict[str, int] = {}
-
-    def __call__(self, kind: str, message: str) -> None:
-        now = time.monotonic()
-        if now - self.last.get(kind, -math.inf) < NOTE_INTERVAL:
-            self.held[kind] = self.held.get(kind, 0) + 1
-            return
-        held = self.held.pop(kind, 0)
-        self.last[kind] = now
-        self.say(message + (f" (and {held} more like it since the last such note)"
-                            if held else ""))
-
-
 def _warn(message: str) -> None:
     warnings.warn(LiveWarning(message), stacklevel=3)
 
 
 class _Stop(Exception):
     """Live ends: the input is gone or silent."""
+
+
+class _EstimateFile:
+    """The estimates of a live session written to a file (:func:`limbtrack.io.estimate_writer`:
+    CSV or Parquet, in place only once complete), a context manager: a thread of its own
+    writes the rows :meth:`add` hands it, a block every WRITE_INTERVAL s, so that a slow disk
+    does not hold up the tracking, and a signal, which Python raises on the main thread only,
+    cannot stop a write halfway. The main thread only appends to a deque, one call that a
+    signal cannot split; flags, not events, because a signal that interrupts a wait on a
+    lock can leave the lock held."""
+
+    def __init__(self, path: str | os.PathLike[str], columns: Sequence[str]) -> None:
+        if not writes_rows(path) and path != "-":
+            raise ValueError(
+                f"{path}: live writes its estimates as they come, to CSV or Parquet (-o "
+                "EST.csv, EST.parquet); an OpenSim file's header counts its rows, which are "
+                "known only at the end: write CSV and then limbtrack.save_estimate(path, "
+                "limbtrack.load_estimate(csv), model=model)"
+            )
+        self._path, self._columns = path, list(columns)
+        self._rows: collections.deque[tuple[float, np.ndarray, np.ndarray]] = collections.deque()
+        self._closing = self._finished = False
+        self._error: BaseException | None = None
+
+    def __enter__(self) -> _EstimateFile:
+        self._stack = contextlib.ExitStack()
+        self._write = self._stack.enter_context(estimate_writer(self._path, self._columns))
+        threading.Thread(target=self._run, name="limbtrack-live-write", daemon=True).start()
+        return self
+
+    def add(self, t: float, mean: np.ndarray, std: np.ndarray) -> None:
+        if self._error is not None:
+            raise self._error
+        self._rows.append((t, mean, std))
+
+    def _run(self) -> None:
+        try:
+            while True:
+                closing = self._closing
+                rows = [self._rows.popleft() for _ in range(len(self._rows))]
+                if rows:
+                    self._write(np.array([r[0] for r in rows]), np.stack([r[1] for r in rows]),
+                                np.stack([r[2] for r in rows]))
+                if closing:
+                    return
+                due = time.monotonic() + WRITE_INTERVAL
+                while not self._closing and time.monotonic() < due:
+                    time.sleep(0.01)
+        except BaseException as e:
+            self._error = e
+        finally:
+            self._finished = True
+
+    def __exit__(self, kind: Any, value: Any, traceback: Any) -> bool | None:
+        self._closing = True
+        again: BaseException | None = None
+        while not self._finished:
+            try:
+                time.sleep(0.005)
+            except BaseException as e:
+                again = again or e
+        failure = self._error or again
+        if value is None and failure is not None:
+            # Through the writer's exit, which removes the unfinished file.
+            with self._stack:
+                raise failure
+        return self._stack.__exit__(kind, value, traceback)
 
 
 @dataclass
@@ -306,13 +365,14 @@ class _Live:
     window is complete, and what it reports."""
 
     def __init__(self, model: Model, algorithm: str, params: TrackerParams | None,
-                 outlet: Any, clock: Callable[[], float], notes: _Notes, source: str,
-                 max_delay: float | None, view: LiveView | None, report: LiveReport) -> None:
+                 outlet: Any, clock: Callable[[], float], notes: Repeats, source: str,
+                 max_delay: float | None, sinks: Sequence[LiveView | _EstimateFile],
+                 report: LiveReport) -> None:
         self.model, self.algorithm = model, algorithm
         self.params_dict = params.to_dict() if params is not None else None
         self.window = _start_window(params)
         self.outlet, self.clock, self.note = outlet, clock, notes
-        self.source, self.max_delay, self.view = source, max_delay, view
+        self.source, self.max_delay, self.sinks = source, max_delay, sinks
         self.report = report
         #: The first steps in t, until there are enough to tell the sampling step by.
         self.steps: list[float] = []
@@ -326,20 +386,22 @@ class _Live:
         self.start: list[_Sample] = []
         self.last_t: float | None = None
 
-    def _skip(self, reason: str, message: str) -> None:
+    def _skip(self, reason: str, message: str, t: float) -> None:
         self.report.skipped[reason] = self.report.skipped.get(reason, 0) + 1
-        self.note(reason, f"{self.source}: {message}; skipped")
+        where = f"t = {t!r} s" if math.isfinite(t) else f"input sample {self.report.received}"
+        self.note(f"{self.source}: sample skipped ({reason})",
+                  f"{self.source}: {message}; skipped", where)
 
     def take(self, sample: _Sample) -> None:
         """Track one input sample, or skip it and say why."""
         t = sample.t
         if not math.isfinite(t):
-            self._skip("no time", f"sample with t = {t!r}")
+            self._skip("no time", f"sample with t = {t!r}", t)
             return
         if self.last_t is not None and t <= self.last_t:
             how = "repeats" if t == self.last_t else "comes before"
             self._skip("out of order", f"sample at t = {t!r} s {how} the last tracked "
-                       f"one's t = {self.last_t!r} s (late or out of order)")
+                       f"one's t = {self.last_t!r} s (late or out of order)", t)
             return
         if self.seen_t is not None:
             self._gap(t - self.seen_t, t)
@@ -347,7 +409,7 @@ class _Live:
         delay = sample.pulled - sample.stamp
         if self.max_delay is not None and delay > self.max_delay:
             self._skip("late", f"sample at t = {t!r} s reached the tracker {delay:.3f} s "
-                       f"after its time stamp (more than --max-delay {self.max_delay:g} s)")
+                       f"after its time stamp (more than --max-delay {self.max_delay:g} s)", t)
             return
         if self.tracker.samples_seen == 0 and self.window is not None:
             self._hold(sample, self.window)
@@ -366,8 +428,9 @@ class _Live:
             missing = round(step / self.step) - 1
             self.report.lost += missing
             samples = "sample" if missing == 1 else "samples"
-            self.note("gap", f"{self.source}: about {missing} {samples} missing between t = "
-                      f"{t - step!r} s and t = {t!r} s; the tracker predicts across the gap")
+            self.note(f"{self.source}: samples lost", f"{self.source}: about {missing} {samples} "
+                      f"missing between t = {t - step!r} s and t = {t!r} s; the tracker predicts "
+                      "across the gap", f"t = {t!r} s")
 
     def _hold(self, sample: _Sample, window: float) -> None:
         """The start's samples wait until its ``window`` is complete: the initial posture is
@@ -387,7 +450,8 @@ class _Live:
         except TrackingError as e:
             refused = self.tracker.samples_seen - before
             problem = _CORE_SAMPLE.sub("", str(e))
-            self._skip("refused", f"sample at t = {samples[refused].t!r} s: {problem}")
+            self._skip("refused", f"sample at t = {samples[refused].t!r} s: {problem}",
+                       samples[refused].t)
             if before == 0:
                 # The start's samples before it went into a posture whose estimates were not
                 # returned: fit the start again, without it.
@@ -396,20 +460,20 @@ class _Live:
         except ValueError as e:
             # A tracker stopped at an internal error has no state to go on from: start anew.
             self._skip("refused", f"sample at t = {samples[-1].t!r} s: {e}; tracking starts "
-                       "anew from the next samples")
+                       "anew from the next samples", samples[-1].t)
             self._again([])
             return
         for _, t_at, gap, joints in self.tracker.take_reacquisitions():
-            self.note("reacquisition", f"{self.source}: at t = {t_at!r} s, {gap:.3f} s after "
-                      f"the previous sample: {', '.join(joints)} less certain than a fresh "
-                      "start; posture re-fitted there")
+            self.note(f"{self.source}: posture re-fitted", f"{self.source}: at t = {t_at!r} s, "
+                      f"{gap:.3f} s after the previous sample: {', '.join(joints)} less certain "
+                      "than a fresh start; posture re-fitted there", f"t = {t_at!r} s")
         for k, s in enumerate(samples):
             self.outlet.push_sample([s.t, *mean[k], *std[k]], s.stamp)
             now = self.clock()
             self.report.latency.append(now - s.stamp)
             self.report.processing.append(now - s.pulled)
-            if self.view is not None:
-                self.view.add(s.t, mean[k], std[k])
+            for sink in self.sinks:
+                sink.add(s.t, mean[k], std[k])
         self.report.tracked += len(samples)
         self.last_t = float(t[-1])
 
@@ -484,6 +548,7 @@ def track_live(
     view: LiveView | None = None,
     say: Callable[[str], None] | None = None,
     ready: threading.Event | None = None,
+    output: str | os.PathLike[str] | None = None,
 ) -> LiveReport:
     """Track the LSL stream ``lsl_in`` of IMU samples and publish the estimates as the
     stream ``lsl_out`` (created at once, so that consumers can connect before the input
@@ -494,8 +559,11 @@ def track_live(
     after a second of silence), and on SIGINT (``KeyboardInterrupt``) or SIGTERM
     (:class:`~limbtrack.io.Terminated`, under :func:`~limbtrack.io.signals_raise`): either
     way it returns its report. Skipped samples and gaps are said through ``say`` (default: a
-    :class:`LiveWarning`). ``view`` draws each estimate. ``ready`` is set once the output
-    stream exists.
+    :class:`LiveWarning`), the first few of a kind in full, then counted
+    (:class:`~limbtrack.repeats.Repeats`). ``view`` draws each estimate. ``output`` is a
+    file (CSV, or Parquet for a ``.parquet`` name) that gets each estimate published, its
+    rows as an estimate file's, in place and complete once live stops, whichever way
+    (nothing is written when live fails). ``ready`` is set once the output stream exists.
     """
     if params is not None and params.smoothing:
         raise ValueError(
@@ -507,13 +575,24 @@ def track_live(
         params.check_model(model)
     if not timeout > 0:
         raise ValueError(f"timeout must be positive, not {timeout!r}")
-    notes = _Notes(say or _warn)
+    file = None if output is None else _EstimateFile(output, model.state_columns())
+    notes = Repeats(say or _warn, interval=NOTE_INTERVAL)
     report = LiveReport()
     outlet = pylsl.StreamOutlet(_stream_info(
         pylsl, lsl_out, OUTPUT_TYPE, estimate_channels(model), pylsl.IRREGULAR_RATE,
         f"limbtrack live {lsl_out}"))
     if ready is not None:
         ready.set()
+    with file if file is not None else contextlib.nullcontext():
+        _session(pylsl, model, algorithm, params, lsl_in, timeout, max_delay, outlet, notes,
+                 [s for s in (view, file) if s is not None], report)
+    return report
+
+
+def _session(pylsl: Any, model: Model, algorithm: str, params: TrackerParams | None,
+             lsl_in: str, timeout: float, max_delay: float | None, outlet: Any, notes: Repeats,
+             sinks: list[LiveView | _EstimateFile], report: LiveReport) -> None:
+    """:func:`track_live` once its output stream exists, until the input stops."""
     live: _Live | None = None
     try:
         info = _resolve(pylsl, lsl_in, timeout)
@@ -528,7 +607,7 @@ def track_live(
         inlet.time_correction(timeout)
         inlet.open_stream(timeout)
         live = _Live(model, algorithm, params, outlet, pylsl.local_clock, notes, source,
-                     max_delay, view, report)
+                     max_delay, sinks, report)
         report.stopped = _pull(pylsl, inlet, info.uid(), live, columns, timeout)
     except KeyboardInterrupt:
         report.stopped = "SIGINT"
@@ -537,8 +616,8 @@ def track_live(
     finally:
         if live is not None:
             live.finish()
+        notes.close()
         _linger(outlet)
-    return report
 
 
 def _pull(pylsl: Any, inlet: Any, uid: str, live: _Live, columns: list[int],

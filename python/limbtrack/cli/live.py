@@ -16,8 +16,9 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "live",
         help="track an LSL stream of IMU samples into an LSL stream of estimates",
         description=("Track a Lab Streaming Layer (LSL) stream of IMU samples as it comes and "
-        "publish the estimates as another LSL stream. The input's channels are named in its "
-        "description (desc/channels/channel/label) like a recording's columns: t (s), then "
+        "publish the estimates as another LSL stream (and, with -o, to a file). The input's "
+        "channels are named in its description (desc/channels/channel/label) like a "
+        "recording's columns: t (s), then "
         "<sensor>_<gyr|acc|mag>_<x|y|z>. The output has an estimate file's columns (t, the "
         "joint states, their _std), one sample per tracked input sample, time-stamped with "
         "the input sample's LSL time stamp. A sample that comes late or out of order (its t "
@@ -51,6 +52,10 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
                       "'limbtrack[view]')")
     live.add_argument("--view-save", metavar="FILE.rrd",
                       help="write the 3D view to a rerun file instead, complete when live stops")
+    live.add_argument("-o", "--output", metavar="EST.csv",
+                      help="also write the estimates published to this file, as track's -o "
+                      "(CSV, or Parquet for a name ending in .parquet), complete when live "
+                      "stops")
     live.set_defaults(run=_live)
 
 
@@ -59,7 +64,8 @@ def _live(args: argparse.Namespace) -> int:
 
     from limbtrack.live import track_live
 
-    check_writes([("the view", args.view_save)], [model_input(args.model)])
+    check_writes([("the view", args.view_save), ("the estimate", args.output)],
+                 [model_input(args.model)])
     model, algorithm, params = tracker_settings(args)
     with contextlib.ExitStack() as stack:
         view = None
@@ -71,6 +77,7 @@ def _live(args: argparse.Namespace) -> int:
               f"{model.name!r} ({algorithm}) into LSL stream {args.lsl_out!r}", file=sys.stderr)
         report = track_live(model, args.lsl_in, args.lsl_out, algorithm, params,
                             timeout=args.timeout, max_delay=args.max_delay, view=view,
-                            say=lambda message: print(f"limbtrack: {message}", file=sys.stderr))
+                            say=lambda message: print(f"limbtrack: {message}", file=sys.stderr),
+                            output=args.output)
     print(f"limbtrack: live: {report.summary()}", file=sys.stderr)
     return 0
