@@ -59,6 +59,25 @@ def test_an_implausible_channel_is_named_and_left_out(model, simulated, case):
         limbtrack.track(model, bad, strict=True)
 
 
+@pytest.mark.parametrize("factor, said", [
+    (1 / 9.80665, "(readings in g? gravity reads 1 in it)"),
+    (100.0, "(readings in cm/s^2? gravity reads 981 in it)"),
+    (1000.0, "(readings in mm/s^2? gravity reads 9.81e+03 in it)"),
+    (9.80665, "(readings in m/s^2 read as g? gravity reads 96.2 in it)"),
+    (38.8, "has a norm of 382 (median), not near the model's gravity 9.81, on 100% of the "
+     "samples (no unit explains the norm: gravity reads 1 in g, 981 in cm/s^2, 9.81e+03 in "
+     "mm/s^2, 96.2 in m/s^2 read as g; a miscalibrated or broken sensor?)"),
+    (0.05, "(no unit explains the norm: "),
+])
+def test_an_accelerometer_s_unit_is_named_only_where_gravity_reads_its_norm_in_it(
+    model, simulated, factor, said
+):
+    recording, _ = simulated
+    findings = check_readings(model, broken(recording, "upperarm_acc", lambda b: factor * b))
+    assert [f.channel for f in findings] == ["upperarm_acc"]
+    assert said in findings[0].problem, findings[0].problem
+
+
 def test_a_clipped_gyroscope_is_found_and_its_clipped_samples_left_out(model):
     recording, truth = limbtrack.simulate(model, "paper", duration=20.0, seed=1, gamma=3.0)
     limit = 0.8 * np.abs(recording.column("forearm_gyr_z")).max()

@@ -451,3 +451,19 @@ def test_accelerometers_in_g_are_said_before_tracking(simulated, tmp_path):
     assert "limbtrack: warning: " in result.stderr
     assert "when tracked, upperarm_acc has a norm of 96.3 (median), not near the model's " \
         "gravity 9.81" in result.stderr
+
+
+def test_one_file_for_two_sensors_is_refused_naming_both(simulated, tmp_path):
+    paths = mt_files(tmp_path, simulated)
+    one = paths["upperarm"]
+    copy = tmp_path / "copy.txt"
+    copy.write_bytes(one.read_bytes())
+    same = "sensors 'upperarm' and 'forearm' have the same readings"
+    for other, where in [(one, f"both from {one}"), (copy, f"from {one} and {copy} (a copy?)")]:
+        with pytest.raises(ValueError) as refused:
+            convert([f"upperarm={one}", f"forearm={other}"], ARM5)
+        assert str(refused.value).startswith(f"{same}, {where}: "), refused.value
+    result = run("convert", f"upperarm={one}", f"forearm={one}", "-o", tmp_path / "rec.csv")
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.startswith(f"limbtrack: error: {same}, both from {one}")
+    assert not (tmp_path / "rec.csv").exists()

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from limbtrack._core import Model
+from limbtrack.formats.units import STANDARD_GRAVITY
 from limbtrack.io import AXES, Recording, RecordingError
 from limbtrack.spec import model_spec
 
@@ -85,6 +86,19 @@ _MIN_SAMPLES = 20
 #: accelerometer 10,000 g. A magnetometer's bound is wider: a field in nT on a unit-free
 #: model reads 50,000 times the field, which is wrong units, for the norm check to name.
 _BROKEN = {"gyr": 1e3, "acc": 1e4, "mag": 1e6}
+#: What an accelerometer found far off may read in instead of m/s^2, by the size of one unit
+#: in m/s^2: gravity reads the model's gravity over it (1 in g, 981 in cm/s^2). The last is
+#: m/s^2 multiplied by g once too often (convert --unit acc=g). Not ft/s^2: gravity reads
+#: 32.2 in it, 3.3 times its m/s^2, which the norm check's factor lets pass.
+_ACC_UNITS = {
+    "g": STANDARD_GRAVITY,
+    "cm/s^2": 0.01,
+    "mm/s^2": 0.001,
+    "m/s^2 read as g": 1 / STANDARD_GRAVITY,
+}
+#: How near gravity in a unit a median norm must be for the unit to be named: a moving arm's
+#: median norm stays within a few percent of gravity.
+_UNIT_FIT = 0.1
 
 
 def check_readings(model: Model, recording: Recording) -> list[Finding]:
@@ -313,7 +327,7 @@ class _ChannelStats:
     def norm_problem(self, median: float) -> str:
         what = "gravity" if self.channel == "acc" else "field"
         hint = (
-            "readings in g rather than m/s^2?" if self.channel == "acc"
+            _acc_unit(median, self.scale) if self.channel == "acc"
             else "an uncalibrated magnetometer, or another unit: limbtrack calibrate mag "
             "--normalize scales it"
         )
@@ -347,3 +361,14 @@ class _ChannelStats:
             f"sits at exactly its largest |value| for runs of samples ({'; '.join(described)}): "
             "clipped at the sensor's range?"
         )
+
+
+def _acc_unit(median: float, gravity: float) -> str:
+    """What an accelerometer's median norm says of its readings' unit: the unit in which
+    ``gravity`` reads that norm, where one does; else that none does, with the numbers."""
+    at_rest = {unit: gravity / size for unit, size in _ACC_UNITS.items()}
+    for unit, norm in at_rest.items():
+        if abs(median / norm - 1) <= _UNIT_FIT:
+            return f"readings in {unit}? gravity reads {norm:.3g} in it"
+    listed = ", ".join(f"{norm:.3g} in {unit}" for unit, norm in at_rest.items())
+    return f"no unit explains the norm: gravity reads {listed}; a miscalibrated or broken sensor?"

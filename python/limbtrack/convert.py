@@ -11,8 +11,11 @@ APDM Opal files, and any delimited table through a column mapping (:mod:`limbtra
 
 from __future__ import annotations
 
+import itertools
 import os
 from collections.abc import Mapping, Sequence
+
+import numpy as np
 
 from limbtrack._core import Model
 from limbtrack.formats import SOURCES, source_format_of
@@ -20,6 +23,7 @@ from limbtrack.formats import mapping as mapping_format
 from limbtrack.formats.sources import ConvertWarning, Input, ReadOptions, SensorStream, assemble
 from limbtrack.formats.units import MAG_UNITS, channel_factor, check_mag_unit, parse_field_strength
 from limbtrack.io import Recording
+from limbtrack.streams import same_file
 
 __all__ = ["ConvertWarning", "Input", "convert", "read_sensors"]
 
@@ -87,11 +91,13 @@ def convert(
     matched between sensors as :mod:`limbtrack.formats.sources` describes; what is left out
     is said in a :class:`ConvertWarning`. Errors are ``ValueError`` (a
     :class:`~limbtrack.io.RecordingError` naming the file, line and column where a file is
-    at fault) and ``OSError``.
+    at fault; two sensors with the same readings, one file named for both or a copy, which
+    would move as one) and ``OSError``.
     """
     if isinstance(mapping, (str, os.PathLike)):
         mapping = mapping_format.load_mapping(mapping)
     streams = read_sensors(inputs, format, mapping, units, rate)
+    _refuse_twins(streams)
     strength: tuple[float, str | None] | None
     if field_strength is not None:
         strength = parse_field_strength(field_strength)
@@ -102,6 +108,27 @@ def convert(
     t, z, columns = assemble(streams, model, names, strength)
     sources = list(dict.fromkeys(s.source for s in streams))
     return Recording(t, z, columns, ", ".join(sources))
+
+
+def _refuse_twins(streams: Sequence[SensorStream]) -> None:
+    """A ``ValueError`` naming two sensors whose readings are the same, sample for sample:
+    no two sensors on a moving body read alike, so one file was given for both, or a copy."""
+    for a, b in itertools.combinations(streams, 2):
+        # Two of one name are the naming's error (assemble's).
+        if a.name == b.name or a.readings.keys() != b.readings.keys() or not all(
+            np.array_equal(a.readings[c], b.readings[c], equal_nan=True) for c in a.readings
+        ):
+            continue
+        if a.source == b.source:
+            where = f"both from {a.source}"
+        elif same_file(a.source, b.source):
+            where = f"from {a.source} and {b.source}, which are the same file"
+        else:
+            where = f"from {a.source} and {b.source} (a copy?)"
+        raise ValueError(
+            f"sensors {a.name!r} and {b.name!r} have the same readings, {where}: the recording "
+            "would have them move as one; give each sensor its own file"
+        )
 
 
 def _checked_units(units: Mapping[str, str]) -> dict[str, str]:
