@@ -55,6 +55,7 @@ from limbtrack.streams import open_output, output_path
 
 if TYPE_CHECKING:
     import rerun
+    from matplotlib.figure import Figure
 
 __all__ = [
     "ChainGeometry",
@@ -369,11 +370,11 @@ def plot_chain(
     path: str | os.PathLike[str],
     truth: Estimate | None = None,
     instants: int = 6,
-) -> None:
+) -> Figure:
     """A PNG of the chain at ``instants`` times spread over the estimate (matplotlib 3D, in
     the earth frame, z up): the same forward kinematics as the rerun view, the estimate in
-    colour with its IMU axes, the truth in grey, each carried by a free base's position,
-    whose whole path is a thin line. For documents, where no viewer runs."""
+    colour with its IMU axes and a square at its base, the truth in grey, each carried by a
+    free base's position, whose whole path is a thin line. For documents, where no viewer runs."""
     from limbtrack.plots import _figure
 
     index = np.linspace(0, len(estimate) - 1, instants).round().astype(int)
@@ -409,12 +410,17 @@ def plot_chain(
                         ls="-" if role == "estimate" else "--", marker="o", ms=3)
             if role != "estimate":
                 continue
+            # Open and larger than the joints' dots, which the depth sorting may draw over it.
+            ax.plot(*points[:1].T, color="black", marker="s", ms=9, mfc="none", mew=1.5,
+                    ls="none", label="base")
             for position, quaternion in geometry.sensors.values():
                 origin = rotate(turn, position[i])
                 axes = rotate(turn, quat_to_matrix(quaternion[i]).T) * AXIS_LENGTH
                 for axis, c in zip(axes, ("tab:red", "tab:green", "tab:blue"), strict=True):
                     ax.plot(*np.stack([origin, origin + axis]).T, color=c, lw=1.5)
-        ticks = [-reach, 0.0, reach]
+        # Inside the limits: the labels of +reach on one axis and -reach on the next would
+        # meet at the box's corner.
+        ticks = [-reach / 2, 0.0, reach / 2]
         ax.set(xlim=(-reach, reach), ylim=(-reach, reach), zlim=(-reach, reach),
                xticks=ticks, yticks=ticks, zticks=ticks)
         ax.set_xlabel("east, m", fontsize="x-small", labelpad=-8)
@@ -423,12 +429,13 @@ def plot_chain(
         ax.set_box_aspect((1, 1, 1))
         ax.set_title(f"t = {t[i]:.2f} s", fontsize="small")
         ax.tick_params(labelsize="xx-small", pad=-2)
-    legend = "estimate (blue, IMU axes x/y/z red/green/blue)"
+    legend = "estimate (blue, IMU axes x/y/z red/green/blue, its base a black square)"
     if truth is not None:
         legend += ", truth (grey, dashed)"
     figure.suptitle(f"{estimate.source or 'estimate'}: {legend}", fontsize="small")
     with open_output(path, binary=True) as f:
         figure.savefig(f, format="png")
+    return figure
 
 
 class LiveView:
