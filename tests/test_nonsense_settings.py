@@ -90,3 +90,34 @@ def test_the_start_is_fitted_to_a_bounded_number_of_samples():
                       recording.z[: MAX_START_SAMPLES + 1], recording.columns, "")
     head = track(ARM5, first, "ukf", params)
     assert np.array_equal(head.mean[0], whole.mean[0])
+
+
+def test_a_tracker_shared_between_threads_says_so():
+    """A Tracker takes one call at a time: a second thread's call while a run goes on (the
+    GIL released) is refused in a sentence, and the first run is unharmed."""
+    import threading
+
+    from limbtrack import Tracker
+
+    recording, _ = simulate(ARM5, "paper", duration=60.0, seed=2)
+    tracker = Tracker(ARM5, "ukf")
+    alone = Tracker(ARM5, "ukf").run(recording.t, recording.z)[0]
+    started, results = threading.Event(), {}
+
+    def first() -> None:
+        started.set()
+        results["first"] = tracker.run(recording.t, recording.z)[0]
+
+    thread = threading.Thread(target=first)
+    thread.start()
+    started.wait()
+    refused = None
+    while thread.is_alive() and refused is None:
+        try:
+            tracker.samples_seen  # noqa: B018
+        except RuntimeError as e:
+            refused = str(e)
+    thread.join()
+    assert refused is not None, "the run ended before a second call came"
+    assert "in use by another thread" in refused and "a Tracker of its own" in refused, refused
+    np.testing.assert_array_equal(results["first"], alone)

@@ -290,3 +290,21 @@ def test_a_pause_is_re_acquired_and_said_with_its_line(tmp_path, capsys):
     after = estimate.t >= t[300] + 2.0
     error = np.degrees(np.abs(estimate.q[after] - truth.q[after]))
     assert np.sqrt(np.mean(error**2)) < 0.2
+
+
+def test_the_readings_left_out_are_counted_per_channel_and_cause(tmp_path, capsys):
+    """Standard error says, per channel, how many readings the update left out: missing
+    ones (test_missing_skip_tracks_through_gaps), a magnetometer's disturbance, the gate."""
+    recording, _ = simulate(ARM5, "paper", duration=12.0, seed=4,
+                            mag_disturbances=[("forearm", 6.0, 9.0, [0.5, -0.3, 0.4])])
+    save_recording(tmp_path / "rec.csv", recording)
+    status, err = tracked(capsys, tmp_path / "rec.csv", "--magnetometer", "heading",
+                          "-o", tmp_path / "est.csv")
+    assert status == 0, err
+    line = next(x for x in err.splitlines() if "refused by the update" in x)
+    disturbed = int(line.split("forearm_mag ")[1].split(" ")[0])
+    # The 3 s of the magnet at 100 Hz, give or take the edges where it is still weak.
+    assert 250 <= disturbed <= 301 and "disturbed" in line and "upperarm" not in line, line
+    status, err = tracked(capsys, tmp_path / "rec.csv", "--gate", "0.9", "-o", tmp_path / "g.csv")
+    assert status == 0, err
+    assert "gated" in next(x for x in err.splitlines() if "refused by the update" in x), err

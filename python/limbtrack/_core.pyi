@@ -217,6 +217,11 @@ class Tracker:
         sample, joints re-fitted), where a pause or a dropout had left joints less certain
         than a fresh fit of the posture, which replaced them."""
 
+    def left_out(self) -> list[tuple[str, int, int, int]]:
+        """Readings left out of the updates since the tracker was made, per channel that
+        lost any: (channel, missing, disturbed, gated); disturbed: a magnetometer read as
+        a heading whose strength or dip its reference does not explain."""
+
 def simulate(
     model: Model,
     scenario: str = "paper",

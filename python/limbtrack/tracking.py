@@ -436,18 +436,23 @@ def _estimates(
     finish."""
     waiting: list[np.ndarray] = []
     first = 0
+    source: str | None = None
     for chunk in chunks:
         try:
             m, s = _with_base(tracker.run(chunk.t, chunk.z, base=True))
         except TrackingError as e:
             raise _at_sample(model, chunk, first, e) from None
         waiting.append(chunk.t)
+        source = chunk.source
         if len(m):
             yield _take(waiting, len(m)), m, s
         for note in reacquisition_notes(tracker, chunk.source):
             notice(note)
         bar.update(len(chunk))
         first += len(chunk)
+    refused = left_out_note(tracker, source, first)
+    if refused is not None:
+        notice(refused)
     if params is not None and params.smoothing:
         m, s = _with_base(tracker.finish(base=True))
         if len(m):
@@ -650,6 +655,23 @@ def missing_note(recording: Recording) -> str | None:
     """One line on the readings that tracking with ``missing="skip"`` leaves out of
     ``recording``, per channel; None when nothing is missing."""
     return _missing_line(recording.source, recording.missing_counts(), len(recording))
+
+
+def left_out_note(tracker: Tracker, source: str | None, samples: int) -> str | None:
+    """One line counting, per channel, the readings ``tracker`` refused: a magnetometer's
+    disturbance, or the gate; None if it refused none. Missing readings have a line of their
+    own, from the reading of the recording (:func:`missing_note`)."""
+    refused = [(channel, disturbed, gated) for channel, _, disturbed, gated in tracker.left_out()
+               if disturbed or gated]
+    if not refused:
+        return None
+    per_channel = ", ".join(
+        f"{channel} {disturbed + gated} ("
+        + ", ".join(f"{cause} {k}" for cause, k in (("disturbed", disturbed), ("gated", gated))
+                    if k) + ")"
+        for channel, disturbed, gated in refused
+    )
+    return f"{source or '<recording>'}: readings refused by the update: {per_channel} (of {samples})"
 
 
 def _missing_line(source: str | None, counts: dict[str, int], samples: int) -> str | None:

@@ -165,6 +165,21 @@ pub struct Tracker {
     reading: Vec<f64>,
     /// Smoothed estimates, when so set: the backward pass and what it keeps of the forward.
     smoother: Option<Smoother>,
+    /// Per channel (model order), the readings left out of the updates since the tracker was
+    /// made, by cause: what a user needs to trust an estimate, not a state to resume.
+    left_out: Vec<LeftOut>,
+}
+
+/// How many readings of one channel were left out of the updates, by cause.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LeftOut {
+    /// Missing: NaN or empty in the recording (with `skip_missing`).
+    pub missing: u64,
+    /// Magnetometers read as headings: a strength or dip their reference field does not
+    /// explain (a disturbance), or a field without a heading.
+    pub disturbed: u64,
+    /// Refused by the innovation gate.
+    pub gated: u64,
 }
 
 /// How magnetometer readings enter the update.
@@ -190,6 +205,7 @@ impl Tracker {
         let graph = Arc::new(ImuGraph::new(model.chain.clone(), !params.walk_psd.is_empty(), params.base.is_some()));
         params.validate(graph.as_ref())?;
         let chain = graph.chain();
+        let channels = chain.measurement_dim() / CHANNEL_DIM;
         let init_std = init_std.unwrap_or_else(|| init.default_std());
         if ![init_std.q, init_std.dq, init_std.ddq, init_std.bias].iter().all(|v| v.is_finite() && *v > 0.0) {
             return Err(Error::Input(format!("initial standard deviations must be positive, got {init_std:?}")));
@@ -227,6 +243,7 @@ impl Tracker {
             heading: None,
             reading: Vec::new(),
             smoother: None,
+            left_out: vec![LeftOut::default(); channels],
         })
     }
 
@@ -312,6 +329,12 @@ impl Tracker {
 
     pub fn samples_seen(&self) -> usize {
         self.samples_seen
+    }
+
+    /// Per channel (sensors in model order, then gyr, acc, mag), the readings left out of the
+    /// updates since the tracker was made.
+    pub fn left_out(&self) -> &[LeftOut] {
+        &self.left_out
     }
 
     /// Re-acquisitions since the last call: the samples where a gap in the time stamps or
@@ -618,6 +641,19 @@ impl Tracker {
             None => z,
         };
         filter.correct(z)?;
+        let used = if self.heading.is_some() { &self.reading[..] } else { z_raw };
+        for (c, _) in filter.rejected().iter().enumerate().filter(|(_, &out)| out) {
+            let rows = CHANNEL_DIM * c..CHANNEL_DIM * (c + 1);
+            let finite = |z: &[f64]| z[rows.clone()].iter().all(|v| v.is_finite());
+            let count = &mut self.left_out[c];
+            if !finite(z_raw) {
+                count.missing += 1;
+            } else if !finite(used) {
+                count.disturbed += 1;
+            } else {
+                count.gated += 1;
+            }
+        }
         if let Some(record) = record {
             record.t = t;
             record.filtered.clone_from(filter.state());

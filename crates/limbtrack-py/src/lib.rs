@@ -19,12 +19,12 @@ use limbtrack_core::tracker::{
 use limbtrack_core::{imu, Error, FilterParams, Model};
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
-use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyTuple};
 use std::cell::RefCell;
 use std::panic::{catch_unwind, AssertUnwindSafe};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, MutexGuard, TryLockError};
 
 type Row<'py> = Bound<'py, PyArray1<f64>>;
 
@@ -454,13 +454,20 @@ fn smoothing(params: Option<&Bound<'_, PyDict>>, dim: usize) -> PyResult<Smoothi
 }
 
 /// A streaming estimator over a model; `run` processes a batch and continues the state.
-#[pyclass(name = "Tracker", module = "limbtrack._core")]
+#[pyclass(name = "Tracker", module = "limbtrack._core", frozen)]
 struct PyTracker {
-    inner: Tracker,
+    /// What changes call by call, one call at a time: a call from a second thread while one
+    /// runs (with the GIL released) is told so in a sentence, where a plain pyclass's borrow
+    /// would say only "Already borrowed".
+    cell: Mutex<TrackerCell>,
     /// What the tracker was made from, for pickling.
     model: Py<PyModel>,
     algorithm: String,
     params: Option<Py<PyDict>>,
+}
+
+struct TrackerCell {
+    inner: Tracker,
     /// A panic left the core's state undefined; the tracker refuses further work.
     broken: bool,
     /// Smoothed estimates made final before a refused sample, returned by the next call.
@@ -468,6 +475,24 @@ struct PyTracker {
 }
 
 impl PyTracker {
+    fn cell(&self) -> PyResult<MutexGuard<'_, TrackerCell>> {
+        match self.cell.try_lock() {
+            Ok(cell) => Ok(cell),
+            Err(TryLockError::WouldBlock) => Err(PyRuntimeError::new_err(
+                "this Tracker is in use by another thread: it carries one stream's state and takes one call at a \
+                 time; give each thread a Tracker of its own (copy.deepcopy(tracker), or a new one), or wait for \
+                 the other call to return",
+            )),
+            Err(TryLockError::Poisoned(poisoned)) => {
+                let mut cell = poisoned.into_inner();
+                cell.broken = true;
+                Ok(cell)
+            }
+        }
+    }
+}
+
+impl TrackerCell {
     fn usable(&self) -> PyResult<()> {
         if self.broken {
             return Err(PyValueError::new_err(
@@ -633,12 +658,10 @@ impl PyTracker {
         }
         inner.set_smoothing(smoothing(params, inner.state_dim())?).map_err(value_error)?;
         Ok(PyTracker {
-            inner,
+            cell: Mutex::new(TrackerCell { inner, broken: false, held: None }),
             model: model.clone().unbind(),
             algorithm: algorithm_name,
             params: params.map(|p| p.copy()).transpose()?.map(Bound::unbind),
-            broken: false,
-            held: None,
         })
     }
 
@@ -652,7 +675,7 @@ impl PyTracker {
     #[pyo3(signature = (t, z, covariance = false, rejected = false, bias = false, base = false))]
     #[allow(clippy::too_many_arguments)]
     fn run<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         t: &Bound<'py, PyAny>,
         z: &Bound<'py, PyAny>,
@@ -661,11 +684,12 @@ impl PyTracker {
         bias: bool,
         base: bool,
     ) -> PyResult<Bound<'py, PyTuple>> {
-        self.usable()?;
+        let mut cell = self.cell()?;
+        cell.usable()?;
         let t: PyReadonlyArray1<f64> = float_array(t, "t", "a 1-D array (N,) of times")?.extract()?;
         let z: PyReadonlyArray2<f64> = float_array(z, "z", "a 2-D array (N, m) of readings")?.extract()?;
-        let m = self.inner.model().chain.measurement_dim();
-        let n3 = 3 * self.inner.model().chain.n_joints();
+        let m = cell.inner.model().chain.measurement_dim();
+        let n3 = 3 * cell.inner.model().chain.n_joints();
         let t = t.as_slice().map_err(|_| input_error("t must be a contiguous array".into()))?.to_vec();
         let z_view = z.as_array();
         if z_view.ncols() != m || z_view.nrows() != t.len() {
@@ -677,10 +701,10 @@ impl PyTracker {
             )));
         }
         let z: Vec<f64> = z_view.iter().copied().collect();
-        if self.inner.smoothing() != Smoothing::Off {
-            return self.smoothed(py, Some((&t, &z)), covariance, rejected, bias, base);
+        if cell.inner.smoothing() != Smoothing::Off {
+            return cell.smoothed(py, Some((&t, &z)), covariance, rejected, bias, base);
         }
-        let (b3, base_dim) = (3 * self.inner.n_biases(), self.inner.base_dim());
+        let (b3, base_dim) = (3 * cell.inner.n_biases(), cell.inner.base_dim());
         let count = t.len();
         let mut out = Ready {
             rows: count,
@@ -691,7 +715,7 @@ impl PyTracker {
             bias: bias.then(|| vec![0.0; count * b3]),
             base: base.then(|| (vec![0.0; count * base_dim], vec![0.0; count * base_dim])),
         };
-        let inner = &mut self.inner;
+        let inner = &mut cell.inner;
         let outcome = py.detach(|| {
             catch_unwind(AssertUnwindSafe(|| {
                 let Ready { mean, std, cov, rejected, bias, base, .. } = &mut out;
@@ -706,8 +730,8 @@ impl PyTracker {
                 inner.run(&t, &z, Some(outputs))
             }))
         });
-        self.settle(py, outcome)?;
-        self.estimates(py, out)
+        cell.settle(py, outcome)?;
+        cell.estimates(py, out)
     }
 
     /// The estimates of a smoothing tracker not yet returned by `run`, as `run` returns them:
@@ -715,26 +739,28 @@ impl PyTracker {
     /// from the whole recording. The next `run` starts a new smoothing from the filter's state.
     #[pyo3(signature = (covariance = false, rejected = false, bias = false, base = false))]
     fn finish<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         covariance: bool,
         rejected: bool,
         bias: bool,
         base: bool,
     ) -> PyResult<Bound<'py, PyTuple>> {
-        self.usable()?;
-        if self.inner.smoothing() == Smoothing::Off {
+        let mut cell = self.cell()?;
+        cell.usable()?;
+        if cell.inner.smoothing() == Smoothing::Off {
             return Err(input_error(
                 "finish ends a smoothing; this tracker does not smooth (params 'smooth' or 'lag')".into(),
             ));
         }
-        self.smoothed(py, None, covariance, rejected, bias, base)
+        cell.smoothed(py, None, covariance, rejected, bias, base)
     }
 
     /// Processes one sample; returns mean and std, each (3 n_joints,), CSV layout.
-    fn step<'py>(&mut self, py: Python<'py>, t: f64, z: &Bound<'py, PyAny>) -> PyResult<(Row<'py>, Row<'py>)> {
-        self.usable()?;
-        if self.inner.smoothing() != Smoothing::Off {
+    fn step<'py>(&self, py: Python<'py>, t: f64, z: &Bound<'py, PyAny>) -> PyResult<(Row<'py>, Row<'py>)> {
+        let mut cell = self.cell()?;
+        cell.usable()?;
+        if cell.inner.smoothing() != Smoothing::Off {
             return Err(input_error(
                 "step returns each sample's filtered estimate; a smoothing tracker (params 'smooth' or 'lag') reports through run and finish".into(),
             ));
@@ -742,39 +768,43 @@ impl PyTracker {
         let z: PyReadonlyArray1<f64> = float_array(z, "z", "a 1-D array (m,) of readings")?.extract()?;
         let z = z.as_slice()?;
         let mut result = (Vec::new(), Vec::new());
-        let outcome = catch_unwind(AssertUnwindSafe(|| self.inner.step(t, z).map(|r| result = r)));
-        self.settle(py, outcome)?;
+        let outcome = catch_unwind(AssertUnwindSafe(|| cell.inner.step(t, z).map(|r| result = r)));
+        cell.settle(py, outcome)?;
         Ok((result.0.into_pyarray(py), result.1.into_pyarray(py)))
     }
 
     /// Current mean (3 n_joints,), CSV layout; None before the first sample.
     #[getter]
-    fn mean<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray1<f64>>> {
-        let state = self.inner.state()?;
-        let order = csv_order(self.inner.model().chain.n_joints());
-        Some(order.iter().map(|&i| state.mean[i]).collect::<Vec<_>>().into_pyarray(py))
+    fn mean<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray1<f64>>>> {
+        let cell = self.cell()?;
+        let Some(state) = cell.inner.state() else { return Ok(None) };
+        let order = csv_order(cell.inner.model().chain.n_joints());
+        Ok(Some(order.iter().map(|&i| state.mean[i]).collect::<Vec<_>>().into_pyarray(py)))
     }
 
     /// Current covariance (3n, 3n), CSV layout; None before the first sample.
     #[getter]
     fn covariance<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray2<f64>>>> {
-        let Some(state) = self.inner.state() else { return Ok(None) };
-        let order = csv_order(self.inner.model().chain.n_joints());
+        let cell = self.cell()?;
+        let Some(state) = cell.inner.state() else { return Ok(None) };
+        let order = csv_order(cell.inner.model().chain.n_joints());
         let data = order.iter().flat_map(|&i| order.iter().map(move |&j| state.cov[(i, j)])).collect();
         rows(py, data, order.len()).map(Some)
     }
 
     #[getter]
-    fn time(&self) -> Option<f64> {
-        self.inner.time()
+    fn time(&self) -> PyResult<Option<f64>> {
+        let cell = self.cell()?;
+        Ok(cell.inner.time())
     }
 
     /// Everything the tracker carries from sample to sample, as a dict of plain values and
     /// arrays (it pickles): a tracker made alike that is given it by `set_state` continues
     /// bit for bit as this one would.
     fn get_state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        self.usable()?;
-        let state = guarded(|| self.inner.export_state())?;
+        let cell = self.cell()?;
+        cell.usable()?;
+        let state = guarded(|| cell.inner.export_state())?;
         let out = PyDict::new(py);
         out.set_item("samples_seen", state.samples_seen)?;
         match &state.filter {
@@ -798,8 +828,9 @@ impl PyTracker {
 
     /// Continues from a state of `get_state`, taken from a tracker made with the same model,
     /// algorithm and parameters.
-    fn set_state(&mut self, state: &Bound<'_, PyDict>) -> PyResult<()> {
-        self.usable()?;
+    fn set_state(&self, state: &Bound<'_, PyDict>) -> PyResult<()> {
+        let mut cell = self.cell()?;
+        cell.usable()?;
         fn item<'py>(d: &Bound<'py, PyDict>, key: &str) -> PyResult<Bound<'py, PyAny>> {
             d.get_item(key)?
                 .ok_or_else(|| input_error(format!("tracker state: no '{key}'; give a dict from get_state")))
@@ -830,7 +861,7 @@ impl PyTracker {
             None => None,
         };
         let state = TrackerState { samples_seen, filter, fruitless, field_references };
-        guarded(|| self.inner.import_state(&state))
+        guarded(|| cell.inner.import_state(&state))
     }
 
     /// Pickles as what it was made from, and its state.
@@ -840,47 +871,65 @@ impl PyTracker {
         PyTuple::new(py, [py.get_type::<PyTracker>().into_any(), args.into_any(), self.get_state(py)?.into_any()])
     }
 
-    fn __setstate__(&mut self, state: &Bound<'_, PyDict>) -> PyResult<()> {
+    fn __setstate__(&self, state: &Bound<'_, PyDict>) -> PyResult<()> {
         self.set_state(state)
     }
 
     #[getter]
-    fn samples_seen(&self) -> usize {
-        self.inner.samples_seen()
+    fn samples_seen(&self) -> PyResult<usize> {
+        let cell = self.cell()?;
+        Ok(cell.inner.samples_seen())
     }
 
     /// Whether the base's translation is estimated (the model's `[base] free`, or the
     /// parameter `free_base`): then `run(base=True)` gives it.
     #[getter]
-    fn free_base(&self) -> bool {
-        self.inner.free_base()
+    fn free_base(&self) -> PyResult<bool> {
+        let cell = self.cell()?;
+        Ok(cell.inner.free_base())
     }
 
     /// Per joint, the white-jerk density (rad^2/s^5) the tracker drives it with.
     #[getter]
-    fn jerk_density(&self) -> Vec<f64> {
-        self.inner.jerk_density().to_vec()
+    fn jerk_density(&self) -> PyResult<Vec<f64>> {
+        let cell = self.cell()?;
+        Ok(cell.inner.jerk_density().to_vec())
     }
 
     /// Per joint, the white-jerk density (rad^2/s^5) that the last whole recording's smoothed
     /// trajectory makes most likely, given the densities it was tracked with (one M-step of
     /// expectation maximization); None before a whole recording is smoothed, and for a
     /// joint no step carried.
-    fn jerk_density_estimate(&self) -> Option<Vec<Option<f64>>> {
-        self.inner.jerk_density_estimate()
+    fn jerk_density_estimate(&self) -> PyResult<Option<Vec<Option<f64>>>> {
+        let cell = self.cell()?;
+        Ok(cell.inner.jerk_density_estimate())
     }
 
     /// Re-acquisitions since the last call, as (sample index, t, gap since the previous
     /// sample, names of the joints re-fitted): where a pause in the time stamps or a dropout
     /// had left joints less certain than a fresh fit of the posture, which replaced them.
-    fn take_reacquisitions(&mut self) -> Vec<(usize, f64, f64, Vec<String>)> {
-        let chain = &self.inner.model().chain;
-        let names: Vec<String> = chain.joints.iter().map(|j| j.name.clone()).collect();
-        self.inner
+    fn take_reacquisitions(&self) -> PyResult<Vec<(usize, f64, f64, Vec<String>)>> {
+        let mut cell = self.cell()?;
+        let names: Vec<String> = cell.inner.model().chain.joints.iter().map(|j| j.name.clone()).collect();
+        Ok(cell
+            .inner
             .take_reacquisitions()
             .into_iter()
             .map(|r| (r.index, r.t, r.gap, r.joints.iter().map(|&j| names[j].clone()).collect()))
-            .collect()
+            .collect())
+    }
+
+    /// Readings left out of the updates since the tracker was made, per channel that lost
+    /// any: (channel, e.g. "forearm_mag", missing, disturbed, gated).
+    fn left_out(&self) -> PyResult<Vec<(String, u64, u64, u64)>> {
+        let cell = self.cell()?;
+        let chain = &cell.inner.model().chain;
+        let channels = chain.sensors.iter().flat_map(|s| s.channels.iter().map(move |c| format!("{}_{}", s.name, c.name())));
+        Ok(channels
+            .zip(cell.inner.left_out())
+            .filter(|(_, n)| n.missing + n.disturbed + n.gated > 0)
+            .map(|(name, n)| (name, n.missing, n.disturbed, n.gated))
+            .collect())
     }
 }
 
