@@ -640,7 +640,7 @@ impl Tracker {
             }
             None => z,
         };
-        filter.correct(z)?;
+        filter.correct_with_headings(z, self.heading.as_ref().map_or(&[], |h| h.axes()))?;
         let used = if self.heading.is_some() { &self.reading[..] } else { z_raw };
         for (c, _) in filter.rejected().iter().enumerate().filter(|(_, &out)| out) {
             let rows = CHANNEL_DIM * c..CHANNEL_DIM * (c + 1);

@@ -1,16 +1,18 @@
 //! Magnetometers read as headings ([`limbtrack_core::estimators::heading`]): a burst of
 //! magnetic disturbance, which read as a field vector tilts and turns the arm by degrees, is
 //! detected by its strength and dip and left out, for every estimator; on an undisturbed
-//! recording the heading reading costs little.
+//! recording the heading reading costs little; a heading is one measurement.
 
 mod common;
 use common::q_rmse_deg;
-use limbtrack_core::estimators::heading::DEFAULT_FIELD_TIME_CONSTANT;
-use limbtrack_core::estimators::Algorithm;
+use limbtrack_core::estimators::heading::{MagnetometerHeading, DEFAULT_FIELD_TIME_CONSTANT};
+use limbtrack_core::estimators::{Algorithm, Filter};
+use limbtrack_core::gaussian::Moment;
+use limbtrack_core::imu::ImuGraph;
 use limbtrack_core::simulate::{simulate, MagDisturbance, Scenario, Simulation, SimulationParams};
 use limbtrack_core::tracker::{Init, Magnetometer, Outputs, Tracker};
-use limbtrack_core::{FilterParams, Model};
-use nalgebra::Vector3;
+use limbtrack_core::{FilterParams, MeasurementModel, Model};
+use nalgebra::{DMatrix, DVector, Vector3};
 use std::sync::Arc;
 
 const ESTIMATORS: [&str; 4] = ["ukf", "s2s1", "s2s1s2", "s2s1s2-replace"];
@@ -72,5 +74,50 @@ fn undisturbed_headings_cost_little() {
         assert!(e_heading < 2.0 * e_vector + 0.1, "{name}: {e_heading:.3} deg against {e_vector:.3} as vectors");
         let flagged = rejected.iter().filter(|&&r| r).count();
         assert!(flagged < sim.t.len() / 100, "{name}: {flagged} undisturbed readings taken for disturbances");
+    }
+}
+
+/// A magnetometer read as a heading is one measurement: alone in an update, it shrinks the
+/// covariance in one direction only, in the UKF and in message passing that counts each
+/// reading once. Rebuilt as a 3-axis reading at the predicted inclination, with the 3-axis
+/// noise, it shrank it in two, the second nearly as much as the first, though no reading
+/// told of it.
+#[test]
+fn a_heading_is_one_measurement() {
+    let (model, sim) = paper(Vec::new());
+    let chain = &model.chain;
+    let (n, m) = (chain.n_joints(), chain.measurement_dim());
+    let params = FilterParams::from_model(&model);
+    let graph = Arc::new(ImuGraph::new(chain.clone(), false, false));
+    let z = &sim.z[..m];
+    // Off the truth by 2 degrees in every joint, in per-joint blocks [q, dq, ddq].
+    let truth = |i: usize| sim.truth[n * (i % 3) + i / 3];
+    let mean = DVector::from_fn(3 * n, |i, _| truth(i) + if i % 3 == 0 { 2f64.to_radians() } else { 0.0 });
+    let prior = Moment::new(mean, DMatrix::from_diagonal(&DVector::from_fn(3 * n, |i, _| [0.1, 1.0, 5.0][i % 3])));
+    let mut heading = MagnetometerHeading::new(chain, &params.measurement_std, DEFAULT_FIELD_TIME_CONSTANT);
+    let q: Vec<f64> = (0..n).map(|j| truth(3 * j)).collect();
+    heading.set_references(chain, &q, z, 1);
+    let mut read = vec![0.0; m];
+    heading.readings(chain, &prior.mean, z, &mut read, true);
+    for (c, rows) in read.chunks_exact_mut(3).enumerate() {
+        if c != FOREARM_MAG {
+            rows.fill(f64::NAN);
+        }
+    }
+    // Sent twice and added, the forearm's reading is counted twice, linearized at two points.
+    let forms = [("ukf", true), ("s2s1", true), ("s2s1", false), ("s2s1s2-replace", true)];
+    for (name, linearization_error) in forms {
+        let algorithm = Algorithm::named(name, chain, None, None).unwrap();
+        let params = FilterParams { linearization_error, ..params.clone() };
+        let mut filter = Filter::new(graph.clone(), algorithm, params, prior.clone()).unwrap();
+        filter.advance(0.0).unwrap();
+        filter.correct_with_headings(&read, heading.axes()).unwrap();
+        let shrunk = (&prior.cov - &filter.state().cov).symmetric_eigenvalues();
+        let mut shrunk: Vec<f64> = shrunk.iter().map(|v| v.abs()).collect();
+        shrunk.sort_by(|a, b| b.total_cmp(a));
+        let name = format!("{name}, linearization error {linearization_error}");
+        assert!(shrunk[0] > 1e-6, "{name}: the heading told nothing ({:.3e})", shrunk[0]);
+        let (first, second) = (shrunk[0], shrunk[1]);
+        assert!(second < 1e-9 * first, "{name}: shrunk in two directions, {first:.3e} and {second:.3e}");
     }
 }

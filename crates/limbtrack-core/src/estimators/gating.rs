@@ -1,9 +1,11 @@
 //! Channel gating: a channel (the 3 axes of one modality of one sensor) whose reading is
 //! missing, or whose innovation is implausible under the predicted innovation covariance
-//! (a chi-square test with 3 degrees of freedom), sends no evidence in that update. Real
-//! magnetometers near iron and accelerometers on a segment that is being shaken produce such
-//! readings; letting them in drags the joints away from the truth.
+//! (a chi-square test with 3 degrees of freedom, or 1 for a magnetometer read as a heading,
+//! [`super::heading`]), sends no evidence in that update. Real magnetometers near iron and
+//! accelerometers on a segment that is being shaken produce such readings; letting them in
+//! drags the joints away from the truth.
 
+use super::heading::{self, HeadingAxes};
 use crate::error::{Error, Result};
 use crate::kinematics::Channel;
 use crate::measurement::CHANNEL_DIM;
@@ -15,6 +17,9 @@ use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 pub struct Gating {
     /// Chi-square threshold of the squared Mahalanobis distance of a channel's innovation.
     pub threshold: f64,
+    /// The same for a heading, one angle: the quantile of 1 degree of freedom at the
+    /// probability of `threshold`'s 3.
+    pub heading_threshold: f64,
     /// Time from the first sample before the gate closes [s]: while the state is still far off
     /// (a wrong initial posture) every innovation is large and nothing must be rejected.
     pub warmup: f64,
@@ -33,7 +38,12 @@ impl Gating {
         if !(warmup.is_finite() && warmup >= 0.0) {
             return Err(Error::Input(format!("gate warm-up must be >= 0 s, got {warmup}")));
         }
-        Ok(Gating { threshold: chi_square_3_quantile(probability), warmup, modalities: [false, true, true] })
+        Ok(Gating {
+            threshold: chi_square_3_quantile(probability),
+            heading_threshold: quantile(chi_square_1_cdf, probability),
+            warmup,
+            modalities: [false, true, true],
+        })
     }
 
     fn tests(&self, kind: Option<Channel>) -> bool {
@@ -50,6 +60,14 @@ fn chi_square_3_cdf(x: f64) -> f64 {
         return 0.0;
     }
     erf((x / 2.0).sqrt()) - (2.0 * x / std::f64::consts::PI).sqrt() * (-x / 2.0).exp()
+}
+
+/// CDF of the chi-square distribution with 1 degree of freedom.
+fn chi_square_1_cdf(x: f64) -> f64 {
+    if x <= 0.0 {
+        return 0.0;
+    }
+    erf((x / 2.0).sqrt())
 }
 
 /// Error function (Abramowitz-Stegun 7.1.26 is too coarse for far tails; this series and
@@ -109,11 +127,13 @@ pub fn chi_square_even_quantile(dof: usize, p: f64) -> f64 {
 
 /// Whether the channel at rows `row..row + 3`, of modality `kind`, is missing or fails the
 /// gate. `innovation` is z - z^- and `innovation_cov` the innovation covariance including
-/// measurement noise.
+/// measurement noise. A heading's rows after the first are zero and uncorrelated, so the
+/// distance is that of its angle alone, tested with 1 degree of freedom.
 fn reject(
     gating: Option<&Gating>,
     warming_up: bool,
     kind: Option<Channel>,
+    heading: bool,
     innovation: &DVector<f64>,
     innovation_cov: &DMatrix<f64>,
     row: usize,
@@ -128,7 +148,7 @@ fn reject(
     }
     let s = Matrix3::from_fn(|r, c| innovation_cov[(row + r, row + c)]);
     match s.cholesky() {
-        Some(chol) => nu.dot(&chol.solve(&nu)) > gating.threshold,
+        Some(chol) => nu.dot(&chol.solve(&nu)) > if heading { gating.heading_threshold } else { gating.threshold },
         None => true,
     }
 }
@@ -171,29 +191,33 @@ pub fn decouple_rejected(coupling: &mut DMatrix<f64>, rejected: &[bool]) {
 }
 
 /// The innovation `nu` = z - z^- of a transform's prediction and its covariance `s` =
-/// P_zz + R (R diagonal, standard deviations `stds`), with every channel that is missing or
-/// fails the gate left out: flagged in `rejected`, and its rows of nu and S and its columns of
-/// the prediction's P_xz decoupled. `kinds` gives each channel's modality, in row order.
+/// P_zz + R (R diagonal, standard deviations `stds`, a heading's angle its own), with every
+/// channel that is missing or fails the gate left out: flagged in `rejected`, and its rows of
+/// nu and S and its columns of the prediction's P_xz decoupled. `kinds` gives each channel's
+/// modality, in row order, and `headings` the channels read as headings (none, or one entry
+/// per channel).
 #[allow(clippy::too_many_arguments)]
 pub fn innovation<'a>(
     gating: Option<&Gating>,
     warming_up: bool,
     predicted: &mut Transformed,
-    stds: impl Iterator<Item = &'a f64>,
+    stds: impl Iterator<Item = &'a f64> + 'a,
     kinds: impl Iterator<Item = Option<Channel>>,
+    headings: &'a [Option<HeadingAxes>],
     z: &[f64],
     nu: &mut DVector<f64>,
     s: &mut DMatrix<f64>,
     rejected: &mut [bool],
 ) {
     s.copy_from(&predicted.cov);
-    for (k, v) in stds.enumerate() {
+    for (k, v) in heading::noise_stds(stds, headings).enumerate() {
         s[(k, k)] += v * v;
         nu[k] = z[k] - predicted.mean[k];
     }
     for ((channel, flag), kind) in rejected.iter_mut().enumerate().zip(kinds) {
         let row = CHANNEL_DIM * channel;
-        *flag = reject(gating, warming_up, kind, nu, s, row);
+        let heading = matches!(headings.get(channel), Some(Some(_)));
+        *flag = reject(gating, warming_up, kind, heading, nu, s, row);
         if *flag {
             exclude(nu, s, &mut predicted.cross, false, row);
         }
@@ -209,6 +233,10 @@ mod tests {
         // Standard table values for 3 degrees of freedom.
         for (p, x) in [(0.95, 7.814727903251178), (0.99, 11.344866730144373), (0.9999, 21.107513157605)] {
             assert!((chi_square_3_quantile(p) - x).abs() < 1e-6, "p = {p}: {}", chi_square_3_quantile(p));
+        }
+        for (p, x) in [(0.95, 3.841458820694124), (0.9999, 15.136705226623606)] {
+            let got = quantile(chi_square_1_cdf, p);
+            assert!((got - x).abs() < 1e-6, "p = {p}, 1 degree of freedom: {got}");
         }
         for (dof, x) in [(2, 18.420680743952367), (4, 23.51274244), (6, 27.85634124)] {
             let got = chi_square_even_quantile(dof, 0.9999);

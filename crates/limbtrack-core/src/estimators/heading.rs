@@ -1,12 +1,21 @@
 //! Magnetometers read as headings. Near a body the local field is seldom the earth's: iron in
 //! the room and on the body turns it by tens of degrees from sensor to sensor and changes its
 //! dip and strength. Read as a vector, every such error tilts the chain as well as turning it.
-//! Read as a heading, as VQF and qmt do, it can only turn it: each magnetometer reading is
-//! replaced by what the sensor would read at the predicted inclination in the model's field
-//! turned about the vertical by the heading the reading has from the sensor's own reference.
-//! Its innovation is then a turn about the vertical; the measured dip and strength never enter
+//! Read as a heading, as VQF and qmt do, a magnetometer tells one angle: the heading of its
+//! reading, seen through the predicted posture, from the heading of the sensor's own
+//! reference. The estimators compare it with the same angle of the predicted reading, from the
+//! heading of the model's field ([`HeadingAxes`]), with the noise of an angle, the channel's
+//! noise over the reference's horizontal strength. The measured dip and strength never enter
 //! the update, and a reading whose dip or strength is implausible for its reference is taken
 //! for a disturbance and left out.
+//!
+//! The angle is one measurement, not three: a 3-axis noise on a reading rebuilt at the
+//! predicted inclination would observe the two directions no heading measures as equal to the
+//! prediction, at the magnetometer's precision, and the covariance would shrink by what was
+//! never measured. The channel keeps its three rows, as every channel does, with the angle in
+//! the first and a constant zero, read and predicted, in the other two: they carry nothing,
+//! their innovation and their covariance with the state being exactly zero, so the update is
+//! exactly the scalar one without a measurement model of another shape.
 //!
 //! Each sensor's reference is the field its magnetometer read in the start window, turned into
 //! the base frame by the starting posture: sensors in different local fields each keep their
@@ -15,7 +24,50 @@
 use crate::estimators::gating::chi_square_even_quantile;
 use crate::kinematics::{Chain, Channel};
 use crate::measurement::{MeasurementModel, CHANNEL_DIM};
-use nalgebra::{DVector, Matrix3, Rotation3, Unit, Vector3};
+use nalgebra::{DVector, Matrix3, Vector3};
+
+/// A channel read as a heading, for the estimators: the heading of a predicted reading `h`
+/// (sensor frame) is atan2(sine . h, cosine . h), and the reading's has the standard deviation
+/// `std` [rad]. `sine` and `cosine` are the model field's horizontal part turned a quarter
+/// about the vertical and as it is, taken into the sensor frame at the predicted posture: the
+/// angle is that of the predicted reading seen through the predicted posture, from the
+/// model field's heading, as the one read is the reading's from the sensor's reference.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HeadingAxes {
+    pub sine: Vector3<f64>,
+    pub cosine: Vector3<f64>,
+    pub std: f64,
+}
+
+impl HeadingAxes {
+    fn angle(&self, h: &Vector3<f64>) -> f64 {
+        self.sine.dot(h).atan2(self.cosine.dot(h))
+    }
+}
+
+/// Writes into the predicted readings `out` of the channels `headings` holds (one per
+/// channel, in order, or none), in place of each heading's reading, its angle and two zeros.
+pub fn predict(headings: &[Option<HeadingAxes>], out: &mut [f64]) {
+    for (rows, axes) in out.chunks_exact_mut(CHANNEL_DIM).zip(headings) {
+        if let Some(axes) = axes {
+            let angle = axes.angle(&Vector3::from_column_slice(rows));
+            rows.copy_from_slice(&[angle, 0.0, 0.0]);
+        }
+    }
+}
+
+/// The noise standard deviations `stds` of the rows of the channels `headings` holds, with a
+/// heading's angle taking its own. The zero rows keep the channel's: with no innovation and
+/// no covariance with the state, any positive noise leaves the update as it is.
+pub fn noise_stds<'a>(
+    stds: impl Iterator<Item = &'a f64> + 'a,
+    headings: &'a [Option<HeadingAxes>],
+) -> impl Iterator<Item = f64> + 'a {
+    stds.enumerate().map(|(k, v)| match headings.get(k / CHANNEL_DIM) {
+        Some(Some(axes)) if k % CHANNEL_DIM == 0 => axes.std,
+        _ => *v,
+    })
+}
 
 /// A sensor's magnetometer: its first row in the stacked reading, its noise standard
 /// deviation, and its reference field in the base frame, once known.
@@ -39,6 +91,8 @@ pub struct MagnetometerHeading {
     time_constant: f64,
     angles: Vec<f64>,
     frames: Vec<Matrix3<f64>>,
+    /// Per channel of the chain, how the last sample's reading is read as a heading.
+    axes: Vec<Option<HeadingAxes>>,
 }
 
 /// Default time constant with which a reference field follows its magnetometer [s]: long
@@ -80,6 +134,7 @@ impl MagnetometerHeading {
             time_constant,
             angles: Vec::with_capacity(chain.n_joints()),
             frames: Vec::with_capacity(chain.n_joints() + 1),
+            axes: vec![None; chain.measurement_dim() / CHANNEL_DIM],
         }
     }
 
@@ -138,24 +193,36 @@ impl MagnetometerHeading {
     }
 
     /// Writes into `out` the readings `z` with every magnetometer's replaced by its heading
-    /// reading at the posture of `mean` (per-joint blocks), or by NaN where the reading is
-    /// missing, its heading undefined (a field along the vertical), or, unless `warming_up`,
-    /// its strength or dip implausible for its reference.
+    /// at the posture of `mean` (per-joint blocks) and two zeros, or by NaN where the reading
+    /// is missing, its heading undefined (a field along the vertical), or, unless
+    /// `warming_up`, its strength or dip implausible for its reference; [`Self::axes`] then
+    /// tells the estimators how to predict them.
     pub fn readings(&mut self, chain: &Chain, mean: &DVector<f64>, z: &[f64], out: &mut [f64], warming_up: bool) {
         out.copy_from_slice(z);
         self.turn_frames(chain, mean);
         for mag in &self.magnetometers {
             let rows = mag.row..mag.row + CHANNEL_DIM;
+            self.axes[mag.row / CHANNEL_DIM] = None;
             let Some(reference) = mag.reference else { continue };
             let reading = Vector3::from_column_slice(&z[rows.clone()]);
             let base_from_sensor = base_from_sensor(&self.frames, chain, mag.sensor);
-            let pseudo = heading_reading(&base_from_sensor, &reading, &reference, &chain.field_base, &self.up)
-                .filter(|_| warming_up || !self.disturbed(&base_from_sensor, &reading, &reference, mag.std));
-            match pseudo {
-                Some(v) => out[rows].copy_from_slice(v.as_slice()),
+            let heading =
+                heading_reading(&base_from_sensor, &reading, &reference, &chain.field_base, &self.up, mag.std)
+                    .filter(|_| warming_up || !self.disturbed(&base_from_sensor, &reading, &reference, mag.std));
+            match heading {
+                Some((angle, axes)) => {
+                    out[rows].copy_from_slice(&[angle, 0.0, 0.0]);
+                    self.axes[mag.row / CHANNEL_DIM] = Some(axes);
+                }
                 None => out[rows].fill(f64::NAN),
             }
         }
+    }
+
+    /// Per channel of the chain, how the estimators predict the last readings of
+    /// [`Self::readings`]: a heading's axes, or none for a channel read as it is.
+    pub fn axes(&self) -> &[Option<HeadingAxes>] {
+        &self.axes
     }
 
     /// Moves each reference field towards the field its magnetometer's reading `z` shows at
@@ -202,21 +269,29 @@ fn base_from_sensor(frames: &[Matrix3<f64>], chain: &Chain, s: usize) -> Matrix3
     frames[sensor.frame] * sensor.frame_from_sensor
 }
 
-/// What a magnetometer turned by `base_from_sensor` reads in the `model` field (base frame,
-/// the one the measurement model predicts) turned about `up` by the heading of the measured
-/// `reading` from that of the sensor's own `reference`; None if a NaN is read or a field is
-/// too close to the vertical to have a heading.
+/// The heading of the measured `reading` of a magnetometer turned by `base_from_sensor` from
+/// that of the sensor's own `reference` (base frame), and the axes that give the same angle
+/// of a predicted reading from the `model` field's heading (the field the measurement model
+/// predicts), with the noise of the angle, `std` (the channel's) over the reference's
+/// horizontal strength; None if a NaN is read or a field is too close to the vertical to have
+/// a heading.
 fn heading_reading(
     base_from_sensor: &Matrix3<f64>,
     reading: &Vector3<f64>,
     reference: &Vector3<f64>,
     model: &Vector3<f64>,
     up: &Vector3<f64>,
-) -> Option<Vector3<f64>> {
-    let turn = heading_turn(&(base_from_sensor * reading), reference, up)?;
+    std: f64,
+) -> Option<(f64, HeadingAxes)> {
+    let angle = heading_turn(&(base_from_sensor * reading), reference, up)?;
     heading_turn(model, model, up)?;
-    let turned = Rotation3::from_axis_angle(&Unit::new_unchecked(*up), turn) * model;
-    Some(base_from_sensor.tr_mul(&turned))
+    let horizontal = model - up * model.dot(up);
+    let axes = HeadingAxes {
+        sine: base_from_sensor.tr_mul(&up.cross(&horizontal)),
+        cosine: base_from_sensor.tr_mul(&horizontal),
+        std: std / (reference - up * reference.dot(up)).norm(),
+    };
+    Some((angle, axes))
 }
 
 /// The angle about `up` from the heading of `reference` to that of `field` (both in the base
@@ -234,10 +309,11 @@ fn heading_turn(field: &Vector3<f64>, reference: &Vector3<f64>, up: &Vector3<f64
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::{Rotation3, Unit};
 
-    /// The heading reading is the model's field at the sensor's inclination, turned by the
-    /// heading the reading has from the sensor's own reference: whatever the reading's dip
-    /// and strength, only that turn reaches it.
+    /// The angle read is the heading of the reading from the sensor's own reference, whatever
+    /// the reading's dip and strength, and the axes give a predicted reading that heading from
+    /// the model's field, in a field of another heading and dip, the same angle.
     #[test]
     fn a_heading_reading_takes_only_the_heading_of_the_measurement() {
         let up = Vector3::new(-1.0, 0.0, 0.0);
@@ -247,13 +323,17 @@ mod tests {
         // The sensor's own field, 40 degrees from the model's in heading and of another dip.
         let model = about(up, -0.7) * about(up.cross(&reference), 0.2) * reference;
         let turned = about(up, 0.3) * reference;
-        let expected = sensor.tr_mul(&(about(up, 0.3) * model));
-        let got = heading_reading(&sensor, &sensor.tr_mul(&turned), &reference, &model, &up).unwrap();
-        assert!((got - expected).amax() < 1e-12, "{got} against {expected}");
+        let predicted = sensor.tr_mul(&(about(up, 0.3) * model));
         // Tilted about the horizontal axis that does not change its heading, and stronger.
         let tilted = about(up.cross(&turned), 0.4) * turned * 1.5;
-        let got = heading_reading(&sensor, &sensor.tr_mul(&tilted), &reference, &model, &up).unwrap();
-        assert!((got - expected).amax() < 1e-12, "{got} against {expected}");
-        assert!(heading_reading(&sensor, &sensor.tr_mul(&up), &reference, &model, &up).is_none());
+        for reading in [turned, tilted] {
+            let (angle, axes) =
+                heading_reading(&sensor, &sensor.tr_mul(&reading), &reference, &model, &up, 0.01).unwrap();
+            assert!((angle - 0.3).abs() < 1e-12, "{angle}");
+            assert!((axes.angle(&predicted) - 0.3).abs() < 1e-12, "{}", axes.angle(&predicted));
+            // The reference's horizontal part is (0, 0.6, 0).
+            assert!((axes.std - 0.01 / 0.6).abs() < 1e-15);
+        }
+        assert!(heading_reading(&sensor, &sensor.tr_mul(&up), &reference, &model, &up, 0.01).is_none());
     }
 }

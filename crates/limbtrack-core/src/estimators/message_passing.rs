@@ -10,6 +10,7 @@
 //! dimension, where adding canonical forms would need two conversions of the whole state per
 //! step. Both give the same belief (tested).
 
+use super::heading::{self, HeadingAxes};
 use super::{gating, FilterParams, Reapply, Schedule};
 use crate::error::Result;
 use crate::gaussian::{symmetrize, Canonical, Conditioner, Moment};
@@ -258,7 +259,8 @@ impl<S: Default> MessageWorkspace<S> {
 /// into `ws.message` if `keep` (it is needed again when a message is replaced), and
 /// multiplies it into `belief` if `multiply`, reusing the transform's moments (S = P_zz + R,
 /// C from P_xz) rather than those of the stored form. Channels that are missing or fail the
-/// gate are left out and flagged in `rejected`.
+/// gate are left out and flagged in `rejected`; `headings` holds the sensor's channels read as
+/// headings (none, or one entry per channel).
 #[allow(clippy::too_many_arguments)]
 fn send<M: MeasurementModel>(
     model: &M,
@@ -270,16 +272,21 @@ fn send<M: MeasurementModel>(
     z: &[f64],
     warming_up: bool,
     rejected: &mut [bool],
+    headings: &[Option<HeadingAxes>],
     keep: bool,
     multiply: bool,
 ) -> Result<()> {
-    ws.ut.transform_marginal(&belief.mean, &belief.cov, &ws.at, |x, out| model.predict(s, x, out, scratch))?;
+    ws.ut.transform_marginal(&belief.mean, &belief.cov, &ws.at, |x, out| {
+        model.predict(s, x, out, scratch);
+        heading::predict(headings, out);
+    })?;
     gating::innovation(
         params.gating.as_ref(),
         warming_up,
         &mut ws.ut.out,
         params.measurement_std[s].iter(),
         (0..rejected.len()).map(|c| model.channel_kind(s, c)),
+        headings,
         z,
         &mut ws.innovation,
         &mut ws.innovation_cov,
@@ -312,7 +319,7 @@ fn send<M: MeasurementModel>(
             // of S stays decoupled from the others and its innovation zero.
             ws.innovation_cov.copy_from(&message.noise);
             message.noise.fill(0.0);
-            for (k, v) in params.measurement_std[s].iter().enumerate() {
+            for (k, v) in heading::noise_stds(params.measurement_std[s].iter(), headings).enumerate() {
                 message.noise[(k, k)] = v * v;
                 ws.innovation_cov[(k, k)] += v * v;
             }
@@ -381,6 +388,9 @@ fn send<M: MeasurementModel>(
 /// (docs/results.md, "full-body"). So is each message of a schedule that sends a sensor again
 /// (`s2s1s2`), which is there to linearize at the refined belief. For a linear model the point does
 /// not matter: the belief is the Kalman filter's either way.
+///
+/// `headings` holds the channels read as headings (none, or one entry per channel).
+#[allow(clippy::too_many_arguments)]
 pub fn update<M: MeasurementModel>(
     model: &M,
     params: &FilterParams,
@@ -389,6 +399,7 @@ pub fn update<M: MeasurementModel>(
     z: &[f64],
     warming_up: bool,
     rejected: &mut [bool],
+    headings: &[Option<HeadingAxes>],
 ) -> Result<()> {
     rejected.fill(false);
     ws.sent.clear();
@@ -400,7 +411,9 @@ pub fn update<M: MeasurementModel>(
     for &s in &ws.schedule.sensors {
         let offset = model.measurement_offset(s);
         let dim = model.sensor_dim(s);
-        let channels = &mut rejected[offset / CHANNEL_DIM..(offset + dim) / CHANNEL_DIM];
+        let own = offset / CHANNEL_DIM..(offset + dim) / CHANNEL_DIM;
+        let headed = headings.get(own.clone()).unwrap_or(&[]);
+        let channels = &mut rejected[own];
         let resent = ws.sent.contains(&s);
         let replace = replacing && resent;
         let sw = &mut ws.sensors[s];
@@ -408,9 +421,11 @@ pub fn update<M: MeasurementModel>(
         if ws.as_it_stands || ws.sent.is_empty() {
             // Linearized at the belief as it stands (the prior, for the first message): the
             // transform's own moments update it.
-            send(model, params, s, sw, &mut ws.scratch, state, reading, warming_up, channels, replacing, !replace)?;
+            let (keep, multiply) = (replacing, !replace);
+            send(model, params, s, sw, &mut ws.scratch, state, reading, warming_up, channels, headed, keep, multiply)?;
         } else {
-            send(model, params, s, sw, &mut ws.scratch, &mut ws.prior, reading, warming_up, channels, true, false)?;
+            let prior = &mut ws.prior;
+            send(model, params, s, sw, &mut ws.scratch, prior, reading, warming_up, channels, headed, true, false)?;
             sw.multiply_message_into(state)?;
         }
         if !resent {

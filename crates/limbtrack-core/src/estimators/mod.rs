@@ -375,6 +375,13 @@ impl<M: MeasurementModel> Filter<M> {
     /// The second half of [`Filter::step`]: the evidence update with the sample's readings.
     /// On error the state is as before [`Filter::advance`].
     pub fn correct(&mut self, z: &[f64]) -> Result<()> {
+        self.correct_with_headings(z, &[])
+    }
+
+    /// [`Filter::correct`] with the channels `headings` holds (none, or one entry per channel,
+    /// model order) read as headings ([`heading`]): their readings are the angles of
+    /// [`heading::MagnetometerHeading::readings`].
+    pub fn correct_with_headings(&mut self, z: &[f64], headings: &[Option<heading::HeadingAxes>]) -> Result<()> {
         let Some(t) = self.pending.take() else {
             return Err(Error::Input("a filter's correction needs its advance to the sample first".into()));
         };
@@ -386,12 +393,22 @@ impl<M: MeasurementModel> Filter<M> {
                 z.len()
             )));
         }
+        if !(headings.is_empty() || headings.len() == self.rejected.len()) {
+            self.restore();
+            return Err(Error::Input(format!(
+                "headings: expected none or {} (one per channel), got {}",
+                self.rejected.len(),
+                headings.len()
+            )));
+        }
         let start = *self.start_time.get_or_insert(t);
         let warming_up = self.params.gating.is_some_and(|g| t - start < g.warmup);
         let (model, params, state, rejected) = (self.model.as_ref(), &self.params, &mut self.state, &mut self.rejected);
         let outcome = match &mut self.workspace {
-            Workspace::Ukf(ws) => ukf::update(model, params, ws, state, z, warming_up, rejected),
-            Workspace::MessagePassing(ws) => message_passing::update(model, params, ws, state, z, warming_up, rejected),
+            Workspace::Ukf(ws) => ukf::update(model, params, ws, state, z, warming_up, rejected, headings),
+            Workspace::MessagePassing(ws) => {
+                message_passing::update(model, params, ws, state, z, warming_up, rejected, headings)
+            }
         };
         // Readings near the largest floats overflow the update into infinities and NaN, which
         // must not leave as an estimate.

@@ -1,5 +1,6 @@
 //! The baseline: a standard full-state UKF, all sensors' readings stacked into one update.
 
+use super::heading::{self, HeadingAxes};
 use super::{gating, FilterParams};
 use crate::error::Result;
 use crate::gaussian::{Conditioner, Moment};
@@ -33,6 +34,8 @@ impl<S: Default> UkfWorkspace<S> {
 
 /// Updates `state` in place with the stacked reading `z`; channels that are missing or fail
 /// the gate are left out and flagged in `rejected` (one flag per channel, model order).
+/// `headings` holds the channels read as headings (none, or one entry per channel).
+#[allow(clippy::too_many_arguments)]
 pub fn update<M: MeasurementModel>(
     model: &M,
     params: &FilterParams,
@@ -41,9 +44,13 @@ pub fn update<M: MeasurementModel>(
     z: &[f64],
     warming_up: bool,
     rejected: &mut [bool],
+    headings: &[Option<HeadingAxes>],
 ) -> Result<()> {
     let scratch = &mut ws.scratch;
-    ws.ut.transform(&state.mean, &state.cov, |x, out| model.predict_all(x, out, scratch))?;
+    ws.ut.transform(&state.mean, &state.cov, |x, out| {
+        model.predict_all(x, out, scratch);
+        heading::predict(headings, out);
+    })?;
     let predicted = &mut ws.ut.out;
     let kinds = (0..model.n_sensors()).flat_map(|s| (0..model.sensor_dim(s) / CHANNEL_DIM).map(move |c| (s, c)));
     gating::innovation(
@@ -52,6 +59,7 @@ pub fn update<M: MeasurementModel>(
         predicted,
         params.measurement_std.iter().flat_map(|std| std.iter()),
         kinds.map(|(s, c)| model.channel_kind(s, c)),
+        headings,
         z,
         &mut ws.innovation,
         &mut ws.innovation_cov,
