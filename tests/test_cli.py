@@ -1,5 +1,7 @@
+import argparse
 import csv
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -176,6 +178,23 @@ def test_progress_bar_on_a_terminal(simulated, tmp_path):
     assert (tmp_path / "est.csv").exists()
 
 
+def test_progress_bar_of_a_file_gives_the_time_left_and_stays(tmp_path):
+    # Five blocks of the reader: the checks' pass, at most four blocks ahead of the tracking,
+    # learns the length only well after the tracking has begun.
+    recording = tmp_path / "long.csv"
+    assert run("simulate", "--duration", 400, "-o", recording).returncode == 0
+    result, output = run_on_a_terminal("track", recording, "-o", tmp_path / "est.csv")
+    assert result.returncode == 0
+    shown = output.decode()
+    # From the first sample on, a percentage and the time left; never a bare count.
+    assert "ksample [" not in shown, shown
+    assert re.search(r"tracking: +\d+%\|.*\| [0-9.]+k/40\.0k \[00:\d\d<00:\d\d", shown), shown
+    # The last state stays, a line of its own (the terminal shows a new line as \r\n).
+    last = shown.rsplit("\r", 2)[-2]
+    assert last.startswith("tracking: 100%|") and "| 40.0k/40.0k [" in last, shown[-300:]
+    assert shown.endswith("\r\n")
+
+
 def test_progress_bar_over_files_on_a_terminal(simulated, tmp_path):
     result, output = run_on_a_terminal("track", simulated / "rec.csv", simulated / "truth.csv",
                                        "-o", tmp_path)
@@ -245,10 +264,89 @@ def test_usage_errors_exit_2():
     assert_clean_error(result, "'-3' is not positive")
 
 
-def test_models_list_and_show(tmp_path):
+def test_usage_errors_show_the_usage_of_their_command(capsys):
+    for argv, usage, error in [
+        (["track", "rec.csv", "--bogus"], "limbtrack track [-h]",
+         "limbtrack track: error: unrecognized arguments: --bogus"),
+        (["calibrate", "gyro-bias", "rec.csv", "--bogus"], "limbtrack calibrate gyro-bias [-h]",
+         "unrecognized arguments: --bogus"),
+        (["calibrate", "gyro-bias"], "limbtrack calibrate gyro-bias [-h]",
+         "the following arguments are required: REC"),
+        (["calibrate"], "limbtrack calibrate [-h] STEP", "calibrate: choose one: gyro-bias"),
+        (["track", "rec.csv", "--algorithm", "ukf", "--schedule", "forearm"],
+         "limbtrack track [-h]", "--schedule needs --algorithm schedule"),
+    ]:
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.startswith(f"usage: {usage}"), err
+        assert error in err, err
+
+
+def _parsers(parser, path=("limbtrack",)):
+    """Every parser of the command line with its command's words, and the help line its
+    parent lists it with (None for the top level)."""
+    yield path, parser, None
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            lines = {a.dest: a.help for a in action._choices_actions}
+            for name, sub in action.choices.items():
+                yield from ((p, s, lines[name] if s is sub else h)
+                            for p, s, h in _parsers(sub, (*path, name)))
+
+
+#: Options whose absence leaves something out (a file not written or read, a selection not
+#: made), where there is no default to show.
+_NOTHING_BY_DEFAULT = {
+    "--truth", "--recording", "--reference", "--save", "--figure", "--write-model", "--out",
+    "--plots", "--output-dir", "--figures", "--view-save", "--output", "--schedule",
+    "--init-state", "--ignore", "--npose", "--tpose", "--rest", "--move", "--joint",
+    "--mapping", "--scheduler", "--sensor", "--exclude", "--noise", "--unit", "--em-iterations",
+    "--rate",
+}
+
+
+def test_every_command_s_help_is_consistent():
+    from limbtrack.cli import build_parser
+
+    for path, parser, line in _parsers(build_parser()):
+        command = " ".join(path)
+        description = parser.description or ""
+        assert description[:1].isupper(), (command, description)
+        if line is not None:
+            # The line in the parent's list and the description begin with the same verb.
+            first = description.split()[0]
+            assert line.split()[0] == first.lower(), (command, line, first)
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                # A metavar that is a command's name lists that command twice.
+                assert action.metavar not in action.choices, (command, action.metavar)
+                continue
+            if action.choices is not None:
+                assert len(set(action.choices)) == len(action.choices), (command, action.dest)
+            if not action.option_strings or action.nargs == 0 or action.required:
+                continue
+            name = action.option_strings[-1]
+            if action.default in (None, []) and name in _NOTHING_BY_DEFAULT:
+                continue
+            assert "default" in (action.help or ""), (command, name, action.help)
+
+
+def test_values_that_begin_with_a_minus_sign():
+    from limbtrack.cli import build_parser
+
+    parser = build_parser()
+    args = parser.parse_args(["convert", "mt.txt", "--field-strength", "-48uT"])
+    assert args.field_strength == "-48uT"
+    args = parser.parse_args(["track", "rec.csv", "--init-state", "-0.3,0.2,0,1,0"])
+    assert args.init_state == [-0.3, 0.2, 0.0, 1.0, 0.0]
+
+
+def test_models_list_and_show(tmp_path, capsys):
     listed = run("models")
     assert listed.returncode == 0, listed.stderr
     assert listed.stdout.startswith("arm5\t5 joints")
+    assert main(["models", "list"]) == 0
+    assert capsys.readouterr().out == listed.stdout
     shown = run("models", "show", "arm5")
     assert shown.returncode == 0, shown.stderr
     model = Model.from_toml(shown.stdout)

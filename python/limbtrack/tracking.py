@@ -238,7 +238,7 @@ def track_file(
         )
         start = stop = 0.0
         name = os.fspath(source)
-        for block in recording_blocks(source, model, missing):
+        for block in recording_blocks(source, model, missing, length=ahead.expect):
             ahead.feed(block)
             if not checks.samples:
                 start = float(block.t[0])
@@ -322,6 +322,9 @@ class _Ahead:
         # removes its file before the caller goes on.
         if error is not None:
             self._kept = False
+        if not self._kept and self._bar is not None:
+            # The pass is done again without what the checks found, under a bar of its own.
+            self._bar.leave = False
         self._decided.set()
         # A second signal (a batch's pool ends its other workers so once one has stopped)
         # must not cut this wait short: the pass would leave its temporary file behind. So
@@ -361,13 +364,18 @@ class _Ahead:
                 return
             yield block
 
+    def expect(self, n: int) -> None:
+        """Gives the bar the number of samples, before the pass has any: a percentage and the
+        time left from the start."""
+        if self._bar is not None:
+            self._bar.total = n
+            self._bar.refresh()
+
     def keep(self, n: int) -> None:
         """Lets the pass's output replace the target once complete; waits for it."""
         self._kept = True
         self._decided.set()
-        if self._bar is not None:
-            self._bar.total = n
-            self._bar.refresh()
+        self.expect(n)
         while True:
             try:
                 _warn_reacquired(self._notes.get(timeout=0.05))
@@ -734,6 +742,7 @@ def _progress_bar(  # type: ignore[no-untyped-def]
         file=sys.stderr,
         unit=unit,
         unit_scale=unit_scale,
-        leave=False,
+        # Left on screen at the end, as a line of how many, how long and how fast.
+        leave=True,
         desc=desc,
     )
