@@ -3,11 +3,22 @@ estimate) and `lag` (the readings up to a fixed time after each sample), with th
 as the filter, more accurate, and bad settings refused with an error naming them; the jerk
 densities estimated from the smoothed recording (`em_iterations`) with every estimator."""
 
+import io
+import sys
+
 import numpy as np
 import pytest
 
 import limbtrack.tracking
-from limbtrack import TrackerParams, load_estimate, load_model, save_recording, simulate, track
+from limbtrack import (
+    Recording,
+    TrackerParams,
+    load_estimate,
+    load_model,
+    save_recording,
+    simulate,
+    track,
+)
 from limbtrack._core import Tracker
 from limbtrack.cli import main
 
@@ -195,6 +206,36 @@ def test_command_line_estimates_the_jerk(tmp_path, random_motion, capsys):
                            (["--smooth", "--em-iterations", "0"], "not at least 1")]:
         assert main(["track", str(tmp_path / "rec.csv"), *flags]) == 2
         assert message in capsys.readouterr().err
+
+
+def test_an_empty_recording_is_estimated_empty_with_the_jerk_rounds_as_without(paper):
+    recording, _ = paper
+    empty = Recording(recording.t[:0], recording.z[:0], recording.columns, "empty")
+    without = track(ARM5, empty, params={"smooth": True})
+    notes = []
+    rounds = track(ARM5, empty, params={"smooth": True, "em_iterations": 2}, notes=notes.append)
+    assert len(rounds) == len(without) == 0 and rounds.columns == without.columns
+    assert notes == []
+    given = TrackerParams(smooth=True, em_iterations=2, process_noise=7.0)
+    assert limbtrack.tracking.estimate_process_noise(ARM5, empty, None, given) == [7.0] * 5
+
+
+def test_the_jerk_rounds_are_counted_on_a_terminal_and_too_many_warned_of(paper, monkeypatch):
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    recording, _ = paper
+    short = Recording(recording.t[:30], recording.z[:30], recording.columns, "short")
+    monkeypatch.setattr(sys, "stderr", Terminal())
+    limbtrack.tracking.estimate_process_noise(
+        ARM5, short, None, TrackerParams(smooth=True, em_iterations=2), progress=True)
+    assert "estimating the jerk, round 2 of 2: " in sys.stderr.getvalue()
+    many = limbtrack.tracking.MANY_ROUNDS + 1
+    with pytest.warns(UserWarning, match=rf"^em_iterations={many} \(--em-iterations\): each "
+                      rf"round smooths the whole recording once, {many + 1} smoothings in all"):
+        limbtrack.tracking.estimate_process_noise(
+            ARM5, short, None, TrackerParams(smooth=True, em_iterations=many))
 
 
 def test_live_tracking_refuses_smoothing():

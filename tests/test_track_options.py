@@ -25,6 +25,7 @@ from limbtrack._core import Tracker
 from limbtrack.cli import main
 from limbtrack.evaluation import evaluate_orientation
 from limbtrack.spec import without_channels
+from limbtrack.tracking import ReacquisitionWarning
 
 ARM5 = load_model("arm5")
 
@@ -290,6 +291,38 @@ def test_a_pause_is_re_acquired_and_said_with_its_line(tmp_path, capsys):
     after = estimate.t >= t[300] + 2.0
     error = np.degrees(np.abs(estimate.q[after] - truth.q[after]))
     assert np.sqrt(np.mean(error**2)) < 0.2
+
+
+@pytest.mark.parametrize("rate, option, cause", [
+    (100.0, ["--process-noise", "1e12"], "likely because of the process noise: a jerk density "
+     "of 1e+12 rad^2/s^5 (default 50) spreads an angle by 2.24 rad over a step of 0.01 s"),
+    (0.1, [], "likely because the samples are too far apart: a jerk density of 50 rad^2/s^5 "
+     "spreads an angle by 500 rad over a step of 10 s"),
+])
+def test_a_re_fit_at_every_step_is_said_a_few_times_then_counted_with_its_cause(
+    tmp_path, capsys, rate, option, cause
+):
+    recording, _ = simulate(ARM5, "paper", duration=300.0 if rate < 1 else 1.0, rate_hz=rate,
+                            seed=2)
+    n = len(recording)
+    save_recording(tmp_path / "rec.csv", recording)
+    status, err = tracked(capsys, tmp_path / "rec.csv", *option, "-o", tmp_path / "est.csv")
+    assert status == 0, err
+    lines = err.splitlines()
+    assert len(lines) == 5, err
+    for line, number in zip(lines[:3], (3, 4, 5), strict=True):
+        assert f"rec.csv: line {number} (t = " in line and "posture re-fitted there" in line
+    last = recording.t[-1]
+    assert lines[3].endswith(f"rec.csv: posture re-fitted {n - 4} more times, from line 6 "
+                             f"(t = {recording.t[4]:.3f} s) to line {n + 1} (t = {last:.3f} s)")
+    assert (f"rec.csv: posture re-fitted at {n - 1} of the {n - 1} steps, {cause}, more than "
+            "a fresh start's 0.1 rad; ") in lines[4], lines[4]
+    # The same lines as the Python API's warnings.
+    with pytest.warns(ReacquisitionWarning) as caught:
+        track(ARM5, recording, params={"process_noise": 1e12} if option else None)
+    name = recording.source or "<recording>"
+    assert [f"limbtrack: warning: {w.message}".replace(name, str(tmp_path / "rec.csv"))
+            for w in caught] == lines
 
 
 def test_the_readings_left_out_are_counted_per_channel_and_cause(tmp_path, capsys):

@@ -25,6 +25,7 @@ from limbtrack.checks import Finding, InputWarning, ReadingChecks, check_reading
 from limbtrack.io import BASE_COLUMNS, Estimate, Recording, RecordingError
 from limbtrack.model import default_algorithm, warn_unobserved
 from limbtrack.params import TrackerParams
+from limbtrack.repeats import Repeats
 from limbtrack.streams import write_behind
 
 __all__ = ["Estimate", "ReacquisitionWarning", "Tracker", "track", "track_arrays", "track_file"]
@@ -79,7 +80,8 @@ def track(
         recording = recording.select(wanted)
     if check:
         recording, params = _checked(model, recording, params, strict)
-    if params is not None and params.em_iterations:
+    # An empty recording's estimate is empty with the rounds as without them.
+    if params is not None and params.em_iterations and len(recording):
         found = estimate_process_noise(model, recording, algorithm, params, chunk_size,
                                        progress)
         params = dataclasses.replace(params, process_noise=found, em_iterations=None)
@@ -127,13 +129,20 @@ def estimate_process_noise(
     M-step). The plain M-step converges slowly where the readings say little of a joint's
     jerk, so the densities move by secant steps on the M-step's change in log density, a
     tenfold change at most per round; a joint whose change did not shrink takes the M-step's
-    change instead. A recording whose smoothing fails raises as :func:`track` would."""
+    change instead. A recording whose smoothing fails raises as :func:`track` would; an
+    empty one leaves the densities as given. More than :data:`MANY_ROUNDS` rounds are
+    warned of: each costs a smoothing."""
     rounds = params.em_iterations or 0
+    if rounds > MANY_ROUNDS:
+        warnings.warn(f"em_iterations={rounds} (--em-iterations): each round smooths the whole "
+                      f"recording once, {rounds + 1} smoothings in all; docs/results.md measured "
+                      "5 rounds", stacklevel=3)
     params = dataclasses.replace(params, smooth=True, em_iterations=None)
     log_psd: np.ndarray | None = None
     before: tuple[np.ndarray, np.ndarray] | None = None
     bar = _progress_bar(rounds * len(recording), progress, desc="estimating the jerk")
-    for _ in range(rounds):
+    for done in range(rounds):
+        bar.set_description(f"estimating the jerk, round {done + 1} of {rounds}")
         if log_psd is not None:
             params = dataclasses.replace(params, process_noise=np.exp(log_psd).tolist())
         tracker = _tracker(model, algorithm, params)
@@ -142,7 +151,9 @@ def estimate_process_noise(
             pass
         now = np.log(np.asarray(tracker.jerk_density, dtype=np.float64))
         found = tracker.jerk_density_estimate()
-        assert found is not None, "a whole recording was smoothed"
+        if found is None:
+            # No sample, so no step to estimate from.
+            break
         # A joint no step carried, or whose evidence round-off left at zero, stays.
         change = np.array([
             math.log(f) - u if f is not None and 0 < f < math.inf else 0.0
@@ -168,6 +179,8 @@ def estimate_process_noise(
 #: The largest change of a joint's log jerk density in one round of
 #: :func:`estimate_process_noise`: tenfold.
 _MOST_LOG_STEP = math.log(10.0)
+#: Rounds of :func:`estimate_process_noise` beyond which it warns of their cost.
+MANY_ROUNDS = 100
 
 
 def track_file(
@@ -439,25 +452,39 @@ def _estimates(
     bar: Any, notice: Callable[[str], None],
 ) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """The estimate's rows as ``tracker`` gives them over the ``chunks`` of a recording, in
-    order: their times, means and standard deviations; ``notice`` is given each
-    re-acquisition's line. A smoothing tracker gives the rows that are final, the rest at its
-    finish."""
+    order: their times, means and standard deviations; ``notice`` is given the
+    re-acquisitions' lines (:class:`~limbtrack.repeats.Repeats`: the first few, then their
+    count) and, where nearly every step re-fits, their likely cause. A smoothing tracker
+    gives the rows that are final, the rest at its finish."""
     waiting: list[np.ndarray] = []
     first = 0
+    notes = Repeats(notice)
+    kind = ""
     source: str | None = None
+    start = stop = 0.0
     for chunk in chunks:
         try:
             m, s = _with_base(tracker.run(chunk.t, chunk.z, base=True))
         except TrackingError as e:
+            notes.close()
             raise _at_sample(model, chunk, first, e) from None
         waiting.append(chunk.t)
         source = chunk.source
         if len(m):
             yield _take(waiting, len(m)), m, s
-        for note in reacquisition_notes(tracker, chunk.source):
-            notice(note)
+        kind = f"{chunk.source or '<recording>'}: posture re-fitted"
+        for where, note in reacquisition_notes(tracker, chunk.source):
+            notes(kind, note, where)
         bar.update(len(chunk))
+        if len(chunk):
+            if not first:
+                start = float(chunk.t[0])
+            stop = float(chunk.t[-1])
         first += len(chunk)
+    notes.close()
+    cause = _refit_cause(model, tracker, params, kind, notes.count(kind), first, stop - start)
+    if cause is not None:
+        notice(cause)
     refused = left_out_note(tracker, source, first)
     if refused is not None:
         notice(refused)
@@ -648,15 +675,55 @@ class ReacquisitionWarning(UserWarning):
     fresh start: the estimate before and after are not joined by the motion model."""
 
 
-def reacquisition_notes(tracker: Tracker, source: str | None) -> list[str]:
-    """One line per re-acquisition since the last call, naming the recording's line (the
-    header is line 1)."""
+def reacquisition_notes(tracker: Tracker, source: str | None) -> list[tuple[str, str]]:
+    """Each re-acquisition since the last call: where it is, the recording's line (the header
+    is line 1) and time, and its line."""
     source = source or "<recording>"
     return [
-        f"{source}: line {index + 2} (t = {t:.3f} s, {gap:.3f} s after the previous sample): "
-        f"{', '.join(joints)} less certain than a fresh start; posture re-fitted there"
+        (f"line {index + 2} (t = {t:.3f} s)",
+         f"{source}: line {index + 2} (t = {t:.3f} s, {gap:.3f} s after the previous sample): "
+         f"{', '.join(joints)} less certain than a fresh start; posture re-fitted there")
         for index, t, gap, joints in tracker.take_reacquisitions()
     ]
+
+
+#: Share of a recording's steps whose re-fits say the motion model carries no joint over any
+#: step, rather than that something happened at some of them.
+_EVERY_STEP = 0.9
+#: A fresh start's spread of a joint angle, rad: ``init_std`` q by default
+#: (docs/estimators.md).
+_START_STD = 0.1
+
+
+def _refit_cause(
+    model: Model, tracker: Tracker, params: TrackerParams | None, kind: str, refits: int,
+    samples: int, duration: float,
+) -> str | None:
+    """Where nearly every step of a recording re-fitted the posture, the line that says why
+    it likely did: the jerk alone spreading an angle more over one step than a fresh start's
+    spread, by a raised process noise or by samples far apart; else readings that leave a
+    joint unseen."""
+    steps = samples - 1
+    if steps < 1 or refits < _EVERY_STEP * steps:
+        return None
+    step = duration / steps
+    density = max(tracker.jerk_density)
+    usual = max(_tracker(model, None, None).jerk_density)
+    start = params.init_std[0] if params is not None and params.init_std else _START_STD
+    # A white jerk of density psd spreads an angle it leaves known by psd dt^5 / 20 over dt.
+    spread = math.sqrt(density * step**5 / 20)
+    head = f"{kind} at {refits} of the {steps} steps"
+    if spread <= start:
+        return (f"{head}, likely because the readings leave a joint unseen at every sample (a "
+                "channel left out, or a schedule without its sensor?)")
+    over = (f"spreads an angle by {spread:.3g} rad over a step of {step:.3g} s, more than a "
+            f"fresh start's {start:g} rad")
+    if density > usual:
+        return (f"{head}, likely because of the process noise: a jerk density of "
+                f"{density:.3g} rad^2/s^5 (default {usual:.3g}) {over}; lower it "
+                "(--process-noise, process_noise)")
+    return (f"{head}, likely because the samples are too far apart: a jerk density of "
+            f"{density:.3g} rad^2/s^5 {over}; record at a higher rate")
 
 
 def missing_note(recording: Recording) -> str | None:
