@@ -20,6 +20,7 @@ pub mod simulate;
 pub mod smoothing;
 pub mod text;
 pub mod tracker;
+pub mod turns;
 pub mod unscented;
 
 pub use error::{Error, Result};

@@ -11,6 +11,7 @@ use crate::estimators::smoother::{BackStep, Backward, Interval, JerkEvidence, St
 use crate::gaussian::Moment;
 use crate::kinematics::Chain;
 use crate::tracker::{wrap_angles, write_blocks_layout, write_csv_covariance, write_csv_layout, Tracker, TrackerState};
+use crate::turns::UnknownHeading;
 use nalgebra::DVector;
 use std::collections::VecDeque;
 
@@ -99,6 +100,8 @@ pub(crate) struct Context<'a> {
     pub base_dim: usize,
     /// Channels of a sample's readings.
     pub channels: usize,
+    /// What the reported spread adds of a heading no magnetometer sees.
+    pub unknown_heading: Option<&'a UnknownHeading>,
 }
 
 /// Where a checkpointed segment starts: the tracker's state after its first sample, and what
@@ -463,6 +466,9 @@ impl<'a> Reporter<'a> {
         let (n, b3) = (chain.n_joints(), 3 * self.context.biases);
         let n3 = 3 * n;
         wrap_angles(chain, &mut estimate.mean);
+        if let Some(unknown) = self.context.unknown_heading {
+            unknown.widen(chain, estimate);
+        }
         write_csv_layout(
             estimate,
             n,

@@ -4,7 +4,7 @@
 
 use crate::error::{Error, Result};
 use crate::estimators::heading::{MagnetometerHeading, DISTURBANCE_PROBABILITY, HEADING_WARMUP};
-use crate::estimators::init::{fields_agree, rest_directions, static_posture, Posture};
+use crate::estimators::init::{fields_agree, rest_directions, static_posture, Posture, UNKNOWN_ANGLE_STD};
 use crate::estimators::smoother::{JerkEvidence, StepMoments};
 use crate::estimators::{process, Algorithm, Filter, FilterParams};
 use crate::gaussian::Moment;
@@ -13,6 +13,7 @@ use crate::kinematics::{Chain, Channel};
 use crate::measurement::{MeasurementModel, CHANNEL_DIM};
 use crate::model::Model;
 use crate::smoothing::{Context, Ready, Smoother, Smoothing};
+use crate::turns::UnknownHeading;
 use crate::unscented::UtParams;
 use nalgebra::{DMatrix, DVector};
 use std::sync::Arc;
@@ -155,6 +156,10 @@ pub struct Tracker {
     latency: f64,
     /// The state predicted `latency` ahead, when reported.
     ahead: Moment,
+    /// The heading of the branches no magnetometer sees, which the reported spread adds, and
+    /// the state so reported.
+    unknown_heading: Option<UnknownHeading>,
+    reported: Moment,
     /// Re-acquisitions since the last [`Tracker::take_reacquisitions`].
     reacquisitions: Vec<Reacquisition>,
     /// The joints found lost and the channels present when a fit last could not help them
@@ -225,6 +230,12 @@ impl Tracker {
         }
         let columns = model.measurement_columns();
         let ahead = Moment::zeros(3 * graph.n_blocks());
+        // A fitted start cannot know a heading no magnetometer sees; a given one is as sure of
+        // it as of any angle. A free base has no such heading: its acceleration, seen through
+        // a branch turned alone, tells.
+        let start_heading_std = if matches!(init, Init::State(_)) { init_std.q } else { UNKNOWN_ANGLE_STD };
+        let unknown_heading = if params.base.is_some() { None } else { UnknownHeading::of(chain, start_heading_std) };
+        let reported = Moment::zeros(if unknown_heading.is_some() { 3 * graph.n_blocks() } else { 0 });
         Ok(Tracker {
             model,
             graph,
@@ -238,6 +249,8 @@ impl Tracker {
             skip_missing: false,
             latency: 0.0,
             ahead,
+            unknown_heading,
+            reported,
             reacquisitions: Vec::new(),
             fruitless: None,
             heading: None,
@@ -567,6 +580,12 @@ impl Tracker {
                     wrap_angles(self.graph.chain(), &mut ahead.mean);
                     state = &self.ahead;
                 }
+                if let Some(unknown) = &self.unknown_heading {
+                    self.reported.mean.copy_from(&state.mean);
+                    self.reported.cov.copy_from(&state.cov);
+                    unknown.widen(self.graph.chain(), &mut self.reported);
+                    state = &self.reported;
+                }
                 if let Some(rejected) = out.rejected.as_deref_mut() {
                     let c = m / CHANNEL_DIM;
                     rejected[k * c..(k + 1) * c].copy_from_slice(filter.rejected());
@@ -758,6 +777,7 @@ impl Tracker {
             biases: self.graph.n_biases(),
             base_dim: self.base_dim(),
             channels: self.graph.chain().measurement_dim() / CHANNEL_DIM,
+            unknown_heading: self.unknown_heading.as_ref(),
         }
     }
 }

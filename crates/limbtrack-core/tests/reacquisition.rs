@@ -97,19 +97,74 @@ fn during_a_dropout_the_spread_covers_the_error_and_after_it_the_joints_are_re_a
     }
 }
 
-#[test]
-fn a_joint_no_reading_determines_is_not_re_fitted() {
-    // Without magnetometers the arm's heading is never observed: its spread grows past the
-    // start's, but no fit knows it better, so nothing is replaced.
+/// arm5 read by its gyroscopes and accelerometers alone.
+fn without_magnetometers() -> Arc<Model> {
     let mut spec = Model::builtin("arm5").unwrap().spec;
     for sensor in &mut spec.sensors {
         sensor.channels = Some(vec!["gyr".into(), "acc".into()]);
     }
-    let model = Arc::new(Model::from_spec(spec).unwrap());
+    Arc::new(Model::from_spec(spec).unwrap())
+}
+
+/// Share of the samples `rows` whose error in each of the `joints` lies within 3 reported std.
+fn covered(run: &Run, sim: &Simulation, rows: std::ops::Range<usize>, joints: std::ops::Range<usize>) -> f64 {
+    let total = rows.len() * joints.len();
+    let inside = rows
+        .flat_map(|k| joints.clone().map(move |j| (k, j)))
+        .filter(|&(k, j)| angle_error(run, sim, k, j).abs() <= 3.0 * run.std[k * 15 + j])
+        .count();
+    inside as f64 / total as f64
+}
+
+#[test]
+fn a_joint_no_reading_determines_is_not_re_fitted() {
+    // Without magnetometers the arm's heading is never observed: the reported spread of the
+    // shoulder's angles says so, while no fit knows the heading better than the start did,
+    // so nothing is replaced.
+    let model = without_magnetometers();
     let sim = paper(&model, 3);
     for name in ESTIMATORS {
         let run = track(&model, &sim.t, &sim.z, name);
         assert!(run.reacquisitions.is_empty(), "{name}: {:?}", run.reacquisitions);
         assert!(run.mean.iter().all(|v| v.is_finite()), "{name}");
+        let unknown = (0..sim.t.len()).filter(|&k| (0..3).any(|j| run.std[k * 15 + j] > 0.5)).count();
+        assert!(unknown as f64 >= 0.95 * sim.t.len() as f64, "{name}: the heading is reported as known");
     }
+}
+
+/// Without magnetometers the estimate's heading is the start's: the shoulder's angles are off
+/// by tens of degrees, and their reported spread covers it, from a fitted start (which cannot
+/// know the heading) and from a given one (as sure of it as of any angle); the elbow and the
+/// forearm, which the heading does not move, keep their own.
+#[test]
+fn without_magnetometers_the_reported_spread_covers_the_heading() {
+    let model = without_magnetometers();
+    for seed in [3, 4] {
+        let params = SimulationParams { duration: 60.0, seed, ..Default::default() };
+        let sim = simulate(&model, &Scenario::Paper { gamma: 0.5 }, &params).unwrap();
+        let n = sim.t.len();
+        for name in ESTIMATORS {
+            let fitted = track(&model, &sim.t, &sim.z, name);
+            let share = covered(&fitted, &sim, 0..n, 0..3);
+            let elbow = covered(&fitted, &sim, 100..n, 3..5);
+            println!("seed {seed} {name}: fitted start covered {share:.3}, elbow {elbow:.3}");
+            assert!(share >= 0.9, "seed {seed}, {name}: 3 std cover the shoulder on {:.1} %", 100.0 * share);
+            let given = track_from(&model, &sim, name);
+            let share = covered(&given, &sim, 0..n, 0..3);
+            println!("seed {seed} {name}: given start covered {share:.3}");
+            assert!(share >= 0.9, "seed {seed}, {name}: from the true start, {:.1} %", 100.0 * share);
+        }
+    }
+}
+
+fn track_from(model: &Arc<Model>, sim: &Simulation, name: &str) -> Run {
+    let params = FilterParams::from_model(model);
+    let algorithm = Algorithm::named(name, &model.chain, None, None).unwrap();
+    let start = Init::State(nalgebra::DVector::from_fn(15, |i, _| sim.truth[(i % 3) * 5 + i / 3]));
+    let mut tracker = Tracker::new(model.clone(), algorithm, params, start, None).unwrap();
+    let n = sim.t.len();
+    let (mut mean, mut std) = (vec![0.0; n * 15], vec![0.0; n * 15]);
+    let out = Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: None, bias: None, base: None };
+    tracker.run(&sim.t, &sim.z, Some(out)).unwrap();
+    Run { mean, std, reacquisitions: tracker.take_reacquisitions() }
 }
