@@ -75,10 +75,10 @@ def test_a_state_before_the_first_sample_starts_afresh(model, recording):
     fresh = Tracker(model)
     state = fresh.get_state()
     assert state == {"samples_seen": 0, "filter": None, "fruitless": None,
-                     "field_references": None}
+                     "field_references": None, "field_reference_variances": None}
     resumed = Tracker(model)
-    # A state saved before field references were carried has no such key.
-    resumed.set_state({k: v for k, v in state.items() if k != "field_references"})
+    # A state saved before field references were carried has no such keys.
+    resumed.set_state({k: v for k, v in state.items() if not k.startswith("field_")})
     expected = Tracker(model).run(recording.t, recording.z)
     for a, b in zip(expected, resumed.run(recording.t, recording.z), strict=True):
         assert np.array_equal(a, b)
@@ -107,3 +107,24 @@ def test_a_state_with_headings_needs_a_tracker_with_headings(model, recording):
     with pytest.raises(ValueError, match="no field references"):
         Tracker(model, "ukf", {"magnetometer": "heading"}).set_state(
             {**state, "field_references": None})
+
+
+def test_a_heading_state_resumes_with_the_references_spread(model, recording):
+    """Split and resumed, a heading tracker reports what one run does, its spread with the
+    references' own; a state saved before their variances were kept counts each reference as
+    measured by one reading, a wider spread of the same estimate."""
+    settings = {"magnetometer": "heading"}
+    whole = Tracker(model, "ukf", settings).run(recording.t, recording.z)
+    first = Tracker(model, "ukf", settings)
+    first.run(recording.t[:50], recording.z[:50])
+    state = first.get_state()
+    assert len(state["field_reference_variances"]) == 2
+    assert all(v > 0 for v in state["field_reference_variances"])
+    resumed, older = Tracker(model, "ukf", settings), Tracker(model, "ukf", settings)
+    resumed.set_state(state)
+    older.set_state({k: v for k, v in state.items() if k != "field_reference_variances"})
+    mean, std = resumed.run(recording.t[50:], recording.z[50:])[:2]
+    assert np.array_equal(mean, whole[0][50:]) and np.array_equal(std, whole[1][50:])
+    old_mean, old_std = older.run(recording.t[50:], recording.z[50:])[:2]
+    assert np.array_equal(old_mean, mean)
+    assert (old_std[:, :3] >= std[:, :3]).all() and (old_std[:, :3] > std[:, :3]).any()

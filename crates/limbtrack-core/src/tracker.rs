@@ -156,9 +156,11 @@ pub struct Tracker {
     latency: f64,
     /// The state predicted `latency` ahead, when reported.
     ahead: Moment,
-    /// The heading of the branches no magnetometer sees, which the reported spread adds, and
-    /// the state so reported.
+    /// The heading no reading tells, which the reported spread adds ([`UnknownHeading`]), and
+    /// the state so reported; the start heading's standard deviation [rad] where no
+    /// magnetometer sees a branch.
     unknown_heading: Option<UnknownHeading>,
+    start_heading_std: f64,
     reported: Moment,
     /// Re-acquisitions since the last [`Tracker::take_reacquisitions`].
     reacquisitions: Vec<Reacquisition>,
@@ -234,8 +236,9 @@ impl Tracker {
         // it as of any angle. A free base has no such heading: its acceleration, seen through
         // a branch turned alone, tells.
         let start_heading_std = if matches!(init, Init::State(_)) { init_std.q } else { UNKNOWN_ANGLE_STD };
-        let unknown_heading = if params.base.is_some() { None } else { UnknownHeading::of(chain, start_heading_std) };
-        let reported = Moment::zeros(if unknown_heading.is_some() { 3 * graph.n_blocks() } else { 0 });
+        let unknown_heading =
+            if params.base.is_some() { None } else { UnknownHeading::of(chain, start_heading_std, &[]) };
+        let reported = Moment::zeros(3 * graph.n_blocks());
         Ok(Tracker {
             model,
             graph,
@@ -250,6 +253,7 @@ impl Tracker {
             latency: 0.0,
             ahead,
             unknown_heading,
+            start_heading_std,
             reported,
             reacquisitions: Vec::new(),
             fruitless: None,
@@ -391,6 +395,7 @@ impl Tracker {
             let q: Vec<f64> = (0..n).map(|j| mean[3 * j]).collect();
             heading.set_references(chain, &q, z, rows);
         }
+        self.know_references();
         let var = [self.init_std.q.powi(2), self.init_std.dq.powi(2), self.init_std.ddq.powi(2)];
         let bias_var = self.init_std.bias.powi(2);
         let mut cov =
@@ -404,6 +409,14 @@ impl Tracker {
             }
         }
         Ok(Moment::new(mean, cov))
+    }
+
+    /// Takes the magnetometers' references, once measured, into what the reported spread adds.
+    fn know_references(&mut self) {
+        if self.params.base.is_none() {
+            let references = self.heading.as_ref().map(MagnetometerHeading::sensor_variances).unwrap_or_default();
+            self.unknown_heading = UnknownHeading::of(self.graph.chain(), self.start_heading_std, &references);
+        }
     }
 
     /// Rows at the start of `t`, `z` that the start is fitted to: those of the init window,
@@ -839,6 +852,9 @@ pub struct TrackerState {
     /// With magnetometers read as headings, each magnetometer's reference field (base frame);
     /// None otherwise.
     pub field_references: Option<Vec<Option<[f64; 3]>>>,
+    /// The variance of each reference's heading [rad^2]; None in a state saved before they
+    /// were kept, which then counts each reference as measured by one reading.
+    pub field_reference_variances: Option<Vec<Option<f64>>>,
 }
 
 /// The filter's part of a [`TrackerState`].
@@ -871,6 +887,7 @@ impl Tracker {
             filter,
             fruitless: self.fruitless.clone(),
             field_references: self.heading.as_ref().map(|h| h.references()),
+            field_reference_variances: self.heading.as_ref().map(|h| h.reference_variances()),
         })
     }
 
@@ -879,7 +896,11 @@ impl Tracker {
     pub fn import_state(&mut self, state: &TrackerState) -> Result<()> {
         match (&mut self.heading, &state.field_references) {
             (Some(heading), Some(references)) => {
-                heading.restore_references(references).map_err(|e| Error::Input(format!("tracker state: {e}")))?
+                let variances = state.field_reference_variances.as_deref();
+                heading
+                    .restore_references(references, variances)
+                    .map_err(|e| Error::Input(format!("tracker state: {e}")))?;
+                self.know_references();
             }
             (None, None) => {}
             (Some(_), None) => {

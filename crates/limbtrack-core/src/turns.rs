@@ -71,25 +71,10 @@ impl Turns {
         Turns { branches, up }
     }
 
-    /// The turns of the branches no magnetometer on them sees.
-    pub fn unseen_by_magnetometers(chain: &Chain) -> Self {
-        let mut turns = Turns::of(chain);
-        let seen = |branch: &Branch| {
-            chain.sensors.iter().any(|s| {
-                s.channels.contains(&Channel::Mag) && chain.frame_ancestors(s.frame).contains(&branch.joints[0])
-            })
-        };
-        turns.branches.retain(|b| !seen(b));
-        turns
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.branches.is_empty()
-    }
-
-    /// Adds `variance` [rad^2] of each turn at the state's mean to its covariance.
-    fn widen(&self, chain: &Chain, state: &mut Moment, variance: f64) {
-        for branch in &self.branches {
+    /// Adds the `variances` [rad^2] of the branches' turns (one each) at the state's mean to
+    /// its covariance.
+    fn widen(&self, chain: &Chain, state: &mut Moment, variances: &[f64]) {
+        for (branch, &variance) in self.branches.iter().zip(variances) {
             let Some((turn, _)) = self.turn(chain, branch, state.mean.as_slice()) else { continue };
             let entries = || {
                 branch
@@ -144,28 +129,49 @@ impl Turns {
     }
 }
 
-/// The heading no reading tells: where no magnetometer sees a branch, its gyroscopes and
+/// The heading no reading tells. Where no magnetometer sees a branch, its gyroscopes and
 /// accelerometers cannot check the start's heading, and the estimate keeps whatever heading it
-/// started from. What it reports adds that heading's spread along each turn, so that the
-/// joints it moves are reported as unknown as the start left them.
+/// started from. Where magnetometers read as headings see it, each in a reference field of its
+/// own measured at the start, the branch's heading is the references': their error turns it,
+/// and no later reading tells. What the tracker reports adds that heading's spread along each
+/// turn. A magnetometer read as a vector of the model's field tells the heading itself.
 #[derive(Debug, Clone, PartialEq)]
 pub struct UnknownHeading {
     turns: Turns,
-    /// Of the start's heading [rad^2].
-    variance: f64,
+    /// Of each branch's heading [rad^2].
+    variances: Vec<f64>,
 }
 
 impl UnknownHeading {
-    /// For the branches of `chain` no magnetometer sees, none if there are none; `std` is the
-    /// start heading's standard deviation [rad].
-    pub fn of(chain: &Chain, std: f64) -> Option<Self> {
-        let turns = Turns::unseen_by_magnetometers(chain);
-        (!turns.is_empty()).then_some(UnknownHeading { turns, variance: std * std })
+    /// For the branches of `chain` whose heading no magnetometer of the model's field tells,
+    /// none if there are none: `start_std` is the start heading's standard deviation [rad],
+    /// for a branch no magnetometer sees; `references` holds the sensors whose magnetometer is
+    /// read as a heading from a reference of its own, each with that reference heading's
+    /// variance [rad^2]: a branch they see is as sure of its heading as they are together.
+    pub fn of(chain: &Chain, start_std: f64, references: &[(usize, f64)]) -> Option<Self> {
+        let all = Turns::of(chain);
+        let (mut branches, mut variances) = (Vec::new(), Vec::new());
+        for branch in all.branches {
+            let on_branch = |s: usize| chain.frame_ancestors(chain.sensors[s].frame).contains(&branch.joints[0]);
+            let reads_field = |s: usize| chain.sensors[s].channels.contains(&Channel::Mag);
+            let magnetometers: Vec<usize> =
+                (0..chain.sensors.len()).filter(|&s| on_branch(s) && reads_field(s)).collect();
+            let information: Option<f64> =
+                magnetometers.iter().map(|s| references.iter().find(|(r, _)| r == s).map(|(_, v)| 1.0 / v)).sum();
+            let variance = match (magnetometers.is_empty(), information) {
+                (true, _) => start_std * start_std,
+                (false, Some(information)) => 1.0 / information,
+                (false, None) => continue,
+            };
+            branches.push(branch);
+            variances.push(variance);
+        }
+        (!branches.is_empty()).then_some(UnknownHeading { turns: Turns { branches, up: all.up }, variances })
     }
 
-    /// Adds the start heading's spread along each turn at `state`'s mean to its covariance.
+    /// Adds each branch's heading spread along its turn at `state`'s mean to its covariance.
     pub fn widen(&self, chain: &Chain, state: &mut Moment) {
-        self.turns.widen(chain, state, self.variance);
+        self.turns.widen(chain, state, &self.variances);
     }
 }
 
@@ -254,7 +260,7 @@ mod tests {
             let graph = ImuGraph::new(model.chain.clone(), false, false);
             let turns = Turns::of(graph.chain());
             assert_eq!(turns.branches.len(), 1, "{name}");
-            assert!(Turns::unseen_by_magnetometers(graph.chain()).is_empty(), "{name}: its magnetometers see it");
+            assert!(UnknownHeading::of(graph.chain(), 1.0, &[]).is_none(), "{name}: its magnetometers see it");
             let n = 3 * graph.n_blocks();
             let m = graph.measurement_dim();
             let (mut plus, mut minus) = (vec![0.0; m], vec![0.0; m]);
@@ -307,7 +313,7 @@ mod tests {
             sensor.channels = Some(vec!["gyr".into(), "acc".into()]);
         }
         let chain = Model::from_spec(spec).unwrap().chain;
-        let unknown = UnknownHeading::of(&chain, 0.5).expect("no magnetometer sees the shoulder");
+        let unknown = UnknownHeading::of(&chain, 0.5, &[]).expect("no magnetometer sees the shoulder");
         let n = 15;
         let mean = nalgebra::DVector::from_fn(n, |i, _| (0.7 * i as f64).sin());
         let mut state = Moment::new(mean.clone(), DMatrix::identity(n, n) * 1e-4);

@@ -121,3 +121,53 @@ fn a_heading_is_one_measurement() {
         assert!(second < 1e-9 * first, "{name}: shrunk in two directions, {first:.3e} and {second:.3e}");
     }
 }
+
+/// Time-averaged q NEES per degree of freedom of one heading-mode run of arm5 (paper motion,
+/// `seconds` long), from a fitted start or from the true one, after the first 2 s.
+fn heading_nees(name: &str, seed: u64, given: bool, seconds: f64) -> f64 {
+    let model = Arc::new(Model::builtin("arm5").unwrap());
+    let params = SimulationParams { duration: seconds, seed, ..Default::default() };
+    let sim = simulate(&model, &Scenario::Paper { gamma: 0.5 }, &params).unwrap();
+    let algorithm = Algorithm::named(name, &model.chain, None, None).unwrap();
+    let init = if given {
+        Init::State(DVector::from_fn(15, |i, _| sim.truth[(i % 3) * 5 + i / 3]))
+    } else {
+        Init::FromSamples { window: 0.1 }
+    };
+    let mut tracker = Tracker::new(model.clone(), algorithm, FilterParams::from_model(&model), init, None).unwrap();
+    tracker.set_magnetometer(HEADING).unwrap();
+    let n = sim.t.len();
+    let (mut mean, mut std, mut cov) = (vec![0.0; n * 15], vec![0.0; n * 15], vec![0.0; n * 225]);
+    let out = Outputs { mean: &mut mean, std: &mut std, cov: Some(&mut cov), rejected: None, bias: None, base: None };
+    tracker.run(&sim.t, &sim.z, Some(out)).unwrap();
+    let rows: Vec<usize> = (0..n).filter(|&k| sim.t[k] >= 2.0).collect();
+    let total: f64 = rows
+        .iter()
+        .map(|&k| {
+            let p = DMatrix::from_fn(5, 5, |r, c| cov[k * 225 + r * 15 + c]);
+            let e = DVector::from_fn(5, |j, _| mean[k * 15 + j] - sim.truth[k * 15 + j]);
+            (e.transpose() * p.try_inverse().unwrap() * e)[(0, 0)]
+        })
+        .sum();
+    total / (5 * rows.len()) as f64
+}
+
+/// Read as headings, the magnetometers' reported q covariance follows the real error, from a
+/// fitted start and from the true one: each sensor's reference is measured at the start, and
+/// its error, which no later reading tells, turns the whole arm (arm5, paper motion, seeds 3
+/// to 9, 30 s, the estimators that count each reading once). The band is that of one
+/// sample's average over the 7 runs, chi2.ppf([0.025, 0.975], 35) / 35 per degree of freedom;
+/// a time average is narrower still. From the true start it was 42 before the references'
+/// spread was reported.
+#[test]
+fn heading_mode_nees_is_in_its_band() {
+    for name in ["ukf", "s2s1", "s2s1s2-replace"] {
+        for given in [false, true] {
+            let nees: Vec<f64> = (3..10).map(|seed| heading_nees(name, seed, given, 30.0)).collect();
+            let average = nees.iter().sum::<f64>() / nees.len() as f64;
+            println!("{name}, given start {given}: q NEES per dof {average:.2} ({nees:.2?})");
+            let band = 0.588..1.520;
+            assert!(band.contains(&average), "{name}, given start {given}: {average:.2} ({nees:.2?})");
+        }
+    }
+}

@@ -823,6 +823,7 @@ impl PyTracker {
         }
         out.set_item("fruitless", state.fruitless.clone())?;
         out.set_item("field_references", state.field_references.clone())?;
+        out.set_item("field_reference_variances", state.field_reference_variances.clone())?;
         Ok(out)
     }
 
@@ -860,7 +861,12 @@ impl PyTracker {
             Some(v) => v.extract()?,
             None => None,
         };
-        let state = TrackerState { samples_seen, filter, fruitless, field_references };
+        // Absent from states saved before the references' variances were kept.
+        let field_reference_variances: Option<Vec<Option<f64>>> = match state.get_item("field_reference_variances")? {
+            Some(v) => v.extract()?,
+            None => None,
+        };
+        let state = TrackerState { samples_seen, filter, fruitless, field_references, field_reference_variances };
         guarded(|| cell.inner.import_state(&state))
     }
 
@@ -924,7 +930,8 @@ impl PyTracker {
     fn left_out(&self) -> PyResult<Vec<(String, u64, u64, u64)>> {
         let cell = self.cell()?;
         let chain = &cell.inner.model().chain;
-        let channels = chain.sensors.iter().flat_map(|s| s.channels.iter().map(move |c| format!("{}_{}", s.name, c.name())));
+        let channels =
+            chain.sensors.iter().flat_map(|s| s.channels.iter().map(move |c| format!("{}_{}", s.name, c.name())));
         Ok(channels
             .zip(cell.inner.left_out())
             .filter(|(_, n)| n.missing + n.disturbed + n.gated > 0)

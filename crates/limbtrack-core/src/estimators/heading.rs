@@ -70,13 +70,15 @@ pub fn noise_stds<'a>(
 }
 
 /// A sensor's magnetometer: its first row in the stacked reading, its noise standard
-/// deviation, and its reference field in the base frame, once known.
+/// deviation, and its reference field in the base frame, once known, with the variance of
+/// that reference's heading [rad^2].
 #[derive(Debug, Clone)]
 struct Magnetometer {
     sensor: usize,
     row: usize,
     std: f64,
     reference: Option<Vector3<f64>>,
+    reference_variance: Option<f64>,
 }
 
 #[derive(Debug, Clone)]
@@ -124,6 +126,7 @@ impl MagnetometerHeading {
                     row: chain.measurement_offset(s) + CHANNEL_DIM * c,
                     std: noise[s][CHANNEL_DIM * c],
                     reference: None,
+                    reference_variance: None,
                 })
             })
             .collect();
@@ -140,7 +143,10 @@ impl MagnetometerHeading {
 
     /// The reference of every magnetometer: its mean reading over the `count` rows of `z`
     /// (row-major, model order) turned into the base frame at the posture `q` (angles only).
-    /// A magnetometer without a finite reading there takes the model's field.
+    /// A magnetometer without a finite reading there takes the model's field. The reference's
+    /// heading is as uncertain as the mean of the readings' headings: the channel's noise over
+    /// the reference's horizontal strength, squared, over the readings averaged (one for the
+    /// model's field, which the site's need not be).
     pub fn set_references(&mut self, chain: &Chain, q: &[f64], z: &[f64], count: usize) {
         let m = chain.measurement_dim();
         chain.frame_orientations(q, &mut self.frames);
@@ -155,8 +161,22 @@ impl MagnetometerHeading {
                 }
             }
             let base_from_sensor = base_from_sensor(&self.frames, chain, mag.sensor);
-            mag.reference = Some(if seen > 0 { base_from_sensor * (sum / seen as f64) } else { chain.field_base });
+            let reference = if seen > 0 { base_from_sensor * (sum / seen as f64) } else { chain.field_base };
+            mag.reference = Some(reference);
+            mag.reference_variance = Some(reading_variance(mag.std, &reference, &self.up) / seen.max(1) as f64);
         }
+    }
+
+    /// Each magnetometer's reference heading variance [rad^2] ([`Self::set_references`]), once
+    /// measured: with [`Self::references`], what a run carries besides the filter's state.
+    pub fn reference_variances(&self) -> Vec<Option<f64>> {
+        self.magnetometers.iter().map(|m| m.reference_variance).collect()
+    }
+
+    /// The sensors whose magnetometer has a reference, each with its reference heading's
+    /// variance [rad^2].
+    pub fn sensor_variances(&self) -> Vec<(usize, f64)> {
+        self.magnetometers.iter().filter_map(|m| Some((m.sensor, m.reference_variance?))).collect()
     }
 
     /// Every magnetometer's reference field (base frame, in sensor order), once measured:
@@ -165,17 +185,31 @@ impl MagnetometerHeading {
         self.magnetometers.iter().map(|m| m.reference.map(|v| [v.x, v.y, v.z])).collect()
     }
 
-    /// Takes the references of [`MagnetometerHeading::references`] from a run made alike.
-    pub fn restore_references(&mut self, references: &[Option<[f64; 3]>]) -> crate::error::Result<()> {
-        if references.len() != self.magnetometers.len() {
+    /// Takes the references of [`MagnetometerHeading::references`] from a run made alike, and
+    /// their variances of [`MagnetometerHeading::reference_variances`]; without them (a state
+    /// saved before they were kept) each is taken as measured by one reading.
+    pub fn restore_references(
+        &mut self,
+        references: &[Option<[f64; 3]>],
+        variances: Option<&[Option<f64>]>,
+    ) -> crate::error::Result<()> {
+        let count = self.magnetometers.len();
+        if references.len() != count || variances.is_some_and(|v| v.len() != count) {
             return Err(crate::error::Error::Input(format!(
-                "field references: {} given for {} magnetometers",
+                "field references: {} given, with {} variances, for {count} magnetometers",
                 references.len(),
-                self.magnetometers.len()
+                variances.map_or(0, |v| v.len()),
             )));
         }
-        for (mag, reference) in self.magnetometers.iter_mut().zip(references) {
-            mag.reference = reference.map(Vector3::from);
+        for (k, reference) in references.iter().enumerate() {
+            let reference = reference.map(Vector3::from);
+            let variance = match (variances, &reference) {
+                (Some(v), _) => v[k],
+                (None, Some(r)) => Some(reading_variance(self.magnetometers[k].std, r, &self.up)),
+                (None, None) => None,
+            };
+            let mag = &mut self.magnetometers[k];
+            (mag.reference, mag.reference_variance) = (reference, variance);
         }
         Ok(())
     }
@@ -261,6 +295,12 @@ impl MagnetometerHeading {
         let dip = (dip(&field) - dip(reference)) * reference.norm() / std;
         strength * strength + dip * dip > self.threshold
     }
+}
+
+/// The variance [rad^2] of the heading of one reading of a magnetometer of noise `std` in the
+/// field `reference` (base frame): the noise over the field's horizontal strength, squared.
+fn reading_variance(std: f64, reference: &Vector3<f64>, up: &Vector3<f64>) -> f64 {
+    (std / (reference - up * reference.dot(up)).norm()).powi(2)
 }
 
 /// Orientation of sensor `s` with its chain's frames turned to `frames`.
