@@ -11,14 +11,18 @@ Euler-type DH joints on a free base, a spherical joint, then three hinges h1 (fl
   gyroscope disagreement between neighbouring segments);
 - the base translating by some 0.3 m (2-9 m/s^2).
 
+With `--iron`, every sensor is in the model's field but one, chosen per seed, near local iron:
+its field's heading 30-60 degrees off the model's either way, dip 50-60 degrees, strength
+1.2-1.5.
+
 Each estimator runs with its defaults (the model's free base), with the magnetometers read as
-headings, with the gate at 0.9999, and with the base held fixed (`free_base=False`, what a
-static-base model does); the table
+headings, with the gate at 0.9999, with the base held fixed (`free_base=False`, what a
+static-base model does), and without magnetometers (`--no-mag`); the table
 gives the hinges' q RMSE after 5 s [deg], mean over seeds, and the runs that failed. The target
 of the real-recordings work is every hinge within 3 degrees and the twist within 5, with all
 channels on.
 
-    python benchmarks/robustness.py [--seeds 1,2,3] [--duration 60] [--save DIR]
+    python benchmarks/robustness.py [--seeds 1,2,3] [--duration 60] [--iron] [--save DIR]
 
 `--save DIR` also writes each seed's recording and truth as CSV (`seedN.csv`,
 `seedN.truth.csv`), so that another build can track the same recordings.
@@ -34,11 +38,13 @@ from pathlib import Path
 import numpy as np
 
 import limbtrack
+from limbtrack.spec import model_spec, without_channel
 
 MODEL = Path(__file__).parent / "models" / "chain9.toml"
 ESTIMATORS = ("ukf", "s2s1", "s2s1s2")
 SETTINGS = {"defaults": {}, "headings": {"magnetometer": "heading"},
-            "gate 0.9999": {"gate": 0.9999}, "fixed base": {"free_base": False}}
+            "gate 0.9999": {"gate": 0.9999}, "fixed base": {"free_base": False},
+            "no magnetometers": {}}
 HINGES = ("h1", "h2", "h3")
 RATE_HZ = 40.0
 ARTEFACTS = ("sensor_fields", "mag_disturbances", "mount_wobble", "base_motion")
@@ -51,11 +57,16 @@ def field(heading_deg: float, dip_deg: float, strength: float) -> list[float]:
             strength * math.cos(d) * math.sin(h)]
 
 
-def artefacts(model, seed: int, duration: float) -> dict:
+def artefacts(model, seed: int, duration: float, iron: bool) -> dict:
     rng = np.random.default_rng(seed)
     sensors = list(model.sensor_names)
     fields = [field(rng.uniform(-20, 20), rng.uniform(65, 75), rng.uniform(0.9, 1.1))
               for _ in sensors]
+    if iron:
+        fields = [list(model_spec(model)["field"]) for _ in sensors]
+        near = int(rng.integers(len(sensors)))
+        fields[near] = field(rng.choice([-1, 1]) * rng.uniform(30, 60), rng.uniform(50, 60),
+                             rng.uniform(1.2, 1.5))
     bursts = []
     for _ in range(2):
         start = float(rng.uniform(8.0, duration - 4.0))
@@ -70,16 +81,19 @@ def main() -> None:
     parser.add_argument("--seeds", default="1,2,3")
     parser.add_argument("--duration", type=float, default=60.0)
     parser.add_argument("--save", type=Path, metavar="DIR")
+    parser.add_argument("--iron", action="store_true",
+                        help="the model's field at every sensor but one near local iron")
     parser.add_argument("--without", action="append", default=[], choices=ARTEFACTS,
                         help="leave this artefact out (repeatable), to see what each costs")
     args = parser.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
     model = limbtrack.load_model(MODEL)
+    without_mag = without_channel(model, "mag")
     hinges = [list(model.joint_names).index(h) for h in HINGES]
     errors: dict[tuple[str, str], list[np.ndarray]] = {}
     failed: dict[tuple[str, str], int] = {}
     for seed in seeds:
-        options = {k: v for k, v in artefacts(model, seed, args.duration).items()
+        options = {k: v for k, v in artefacts(model, seed, args.duration, args.iron).items()
                    if k not in args.without}
         rec, truth = limbtrack.simulate(model, "random", duration=args.duration,
                                         rate_hz=RATE_HZ, seed=seed, **options)
@@ -93,7 +107,8 @@ def main() -> None:
                 try:
                     with warnings.catch_warnings():
                         warnings.simplefilter("ignore")
-                        est = limbtrack.track(model, rec, name, params)
+                        tracked = without_mag if setting == "no magnetometers" else model
+                        est = limbtrack.track(tracked, rec, name, params)
                 except ValueError as e:
                     failed[key] = failed.get(key, 0) + 1
                     print(f"seed {seed}, {name} {setting}: {e}")
@@ -101,6 +116,7 @@ def main() -> None:
                 rmse = limbtrack.evaluate(est, truth, skip=5.0).rmse_deg
                 errors.setdefault(key, []).append(rmse[hinges])
     left_out = f", without {', '.join(args.without)}" if args.without else ""
+    left_out += ", local iron at one sensor" if args.iron else ""
     print(f"\nchain9, random motion, {RATE_HZ:g} Hz, {args.duration:g} s, seeds {args.seeds}"
           f"{left_out}; hinge q RMSE after 5 s [deg]\n")
     print("| estimator | setting | " + " | ".join(HINGES) + " | failed runs |")
