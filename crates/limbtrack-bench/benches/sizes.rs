@@ -3,7 +3,7 @@
 //! kernels, and the same arithmetic on nalgebra's fixed-size matrices, whose loops the compiler
 //! unrolls for the one size. The model is a cheap stand-in (z = x, padded), so both time the
 //! transform's moments and the conditioning, not the chain.
-//! `cargo bench -p limbtrack-core --bench sizes`
+//! `cargo bench -p limbtrack-bench --bench sizes`
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use limbtrack_core::gaussian::{Conditioner, Moment};

@@ -1,5 +1,5 @@
 //! One step of each estimator on arm5, and the measurement model and UT alone.
-//! `cargo bench -p limbtrack-core`
+//! `cargo bench -p limbtrack-bench --bench step`
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use limbtrack_core::estimators::Algorithm;
