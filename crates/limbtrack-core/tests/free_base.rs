@@ -4,8 +4,6 @@
 //! base's estimated state is reported beside the joints', filtered, predicted ahead and
 //! smoothed.
 
-mod common;
-
 use limbtrack_core::estimators::process::{BaseProcess, DEFAULT_BASE};
 use limbtrack_core::estimators::Algorithm;
 use limbtrack_core::imu::ImuGraph;
@@ -68,7 +66,7 @@ fn q_rmse(model: &Arc<Model>, sim: &Simulation, name: &str, base: Option<BasePro
     let (mut mean, mut std) = (vec![0.0; n * 15], vec![0.0; n * 15]);
     let out = Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: None, bias: None, base: None };
     tracker.run(&sim.t, &sim.z, Some(out)).unwrap_or_else(|e| panic!("{name}: {e}"));
-    common::q_rmse_deg(sim, &mean, 5.0)
+    crate::common::q_rmse_deg(sim, &mean, 5.0)
 }
 
 #[test]

@@ -1,7 +1,6 @@
 //! Gating and missing readings: a disturbed or missing channel is left out and reported.
 
-mod common;
-use common::q_rmse_deg;
+use crate::common::q_rmse_deg;
 use limbtrack_core::estimators::gating::Gating;
 use limbtrack_core::estimators::Algorithm;
 use limbtrack_core::simulate::{simulate, Scenario, Simulation, SimulationParams};

@@ -2,8 +2,7 @@
 //! MEMS), every estimator with bias states tracks within 0.3 degrees after 20 s, and the
 //! estimated biases converge to the simulated ones.
 
-mod common;
-use common::q_rmse_deg;
+use crate::common::q_rmse_deg;
 use limbtrack_core::estimators::Algorithm;
 use limbtrack_core::simulate::{simulate, GyroBias, Scenario, Simulation, SimulationParams};
 use limbtrack_core::tracker::{Init, Outputs, Tracker};

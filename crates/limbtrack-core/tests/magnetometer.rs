@@ -3,8 +3,7 @@
 //! detected by its strength and dip and left out, for every estimator; on an undisturbed
 //! recording the heading reading costs little; a heading is one measurement.
 
-mod common;
-use common::q_rmse_deg;
+use crate::common::q_rmse_deg;
 use limbtrack_core::estimators::heading::{MagnetometerHeading, DEFAULT_FIELD_TIME_CONSTANT};
 use limbtrack_core::estimators::{Algorithm, Filter};
 use limbtrack_core::gaussian::Moment;

@@ -5,9 +5,7 @@
 //! estimate is more accurate than the filtered one. The jerk evidence of the smoothed
 //! trajectory is the same bit for bit whether its moments were kept or recomputed.
 
-mod common;
-
-use common::q_rmse_deg;
+use crate::common::q_rmse_deg;
 use limbtrack_core::estimators::Algorithm;
 use limbtrack_core::simulate::{simulate, GyroBias, Scenario, Simulation, SimulationParams};
 use limbtrack_core::smoothing::{Ready, Smoothing};
