@@ -256,6 +256,9 @@ def _pool_round(
     return lost, [i for i in indices if i in unfinished and i not in taken]
 
 
+#: The signals that end a worker as Ctrl-C does (SIGHUP is not on every platform).
+_STOPS = tuple(getattr(signal, n) for n in ("SIGTERM", "SIGHUP") if hasattr(signal, n))
+
 #: In a worker, where it says which task it has started.
 _started: multiprocessing.queues.SimpleQueue | None = None  # type: ignore[type-arg]
 
@@ -264,7 +267,7 @@ def _start_worker(started: multiprocessing.queues.SimpleQueue) -> None:  # type:
     global _started
     _started = started
     # SIGTERM and SIGHUP end a worker as Ctrl-C does: its unfinished output removed.
-    for signum in (getattr(signal, n) for n in ("SIGTERM", "SIGHUP") if hasattr(signal, n)):
+    for signum in _STOPS:
         signal.signal(signum, _raise_terminated)
 
 
@@ -278,6 +281,10 @@ def _raise_terminated(signum: int, frame: object) -> None:
         # result queue's feeder thread, which blocks for ever on the queue's lock where a
         # killed sibling held it (the pool's SIGTERM after that kill would never end it).
         os._exit(128 + signum)
+    # Once one worker has exited, the pool sends SIGTERM again to those left; a second
+    # Terminated raised while this one unwinds would skip the removal of the unfinished output.
+    for again in _STOPS:
+        signal.signal(again, signal.SIG_IGN)
     raise Terminated(signum)
 
 
