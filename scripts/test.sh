@@ -11,4 +11,6 @@ python -m pip install --quiet --upgrade pip maturin
 # wheel of `pip install .` would build them all once more.
 maturin develop --quiet --profile ci --extras test > /dev/null
 cargo test --profile ci -p limbtrack-core
-python -m pytest -q tests
+# Many tests wait on child processes and streams rather than compute; a worker a core (-n
+# auto) computes while another waits.
+python -m pytest -q -n auto tests
