@@ -75,7 +75,8 @@ def test_a_state_before_the_first_sample_starts_afresh(model, recording):
     fresh = Tracker(model)
     state = fresh.get_state()
     assert state == {"samples_seen": 0, "filter": None, "fruitless": None,
-                     "field_references": None, "field_reference_variances": None}
+                     "field_references": None, "field_reference_variances": None,
+                     "field_candidates": None}
     resumed = Tracker(model)
     # A state saved before field references were carried has no such keys.
     resumed.set_state({k: v for k, v in state.items() if not k.startswith("field_")})
@@ -120,11 +121,33 @@ def test_a_heading_state_resumes_with_the_references_spread(model, recording):
     state = first.get_state()
     assert len(state["field_reference_variances"]) == 2
     assert all(v > 0 for v in state["field_reference_variances"])
+    assert len(state["field_candidates"]) == 2
     resumed, older = Tracker(model, "ukf", settings), Tracker(model, "ukf", settings)
     resumed.set_state(state)
-    older.set_state({k: v for k, v in state.items() if k != "field_reference_variances"})
+    older.set_state({k: v for k, v in state.items()
+                     if k not in ("field_reference_variances", "field_candidates")})
     mean, std = resumed.run(recording.t[50:], recording.z[50:])[:2]
     assert np.array_equal(mean, whole[0][50:]) and np.array_equal(std, whole[1][50:])
     old_mean, old_std = older.run(recording.t[50:], recording.z[50:])[:2]
     assert np.array_equal(old_mean, mean)
     assert (old_std[:, :3] >= std[:, :3]).all() and (old_std[:, :3] > std[:, :3]).any()
+
+
+def test_a_field_candidate_carries_over(model):
+    """A field the forearm's refused readings gather on, 13 s of the 20 it takes to become the
+    reference, is part of the state: split there, two runs equal one, the new field taken at
+    the same sample."""
+    rec, _ = limbtrack.simulate(model, "paper", duration=26.0, seed=5,
+                                mag_disturbances=[("forearm", 2.0, 1e9, [0.5, -0.3, 0.4])])
+    settings = {"magnetometer": "heading"}
+    outputs = dict(rejected=True)
+    whole = Tracker(model, "ukf", settings).run(rec.t, rec.z, **outputs)
+    first = Tracker(model, "ukf", settings)
+    head = first.run(rec.t[:1500], rec.z[:1500], **outputs)
+    candidates = first.get_state()["field_candidates"]
+    assert candidates[0] is None and candidates[1][2] > 10.0
+    tail = by_state(first).run(rec.t[1500:], rec.z[1500:], **outputs)
+    for one, part, rest in zip(whole, head, tail, strict=True):
+        assert np.array_equal(one, np.concatenate([part, rest]))
+    refused = whole[-1][:, 5]
+    assert refused[300:2150].mean() > 0.95 and refused[2300:].mean() < 0.05

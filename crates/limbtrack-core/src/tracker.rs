@@ -3,7 +3,7 @@
 //! project (all q, then all dq, then all ddq) rather than the filters' per-joint blocks.
 
 use crate::error::{Error, Result};
-use crate::estimators::heading::{MagnetometerHeading, DISTURBANCE_PROBABILITY, HEADING_WARMUP};
+use crate::estimators::heading::{FieldCandidate, MagnetometerHeading, DISTURBANCE_PROBABILITY, HEADING_WARMUP};
 use crate::estimators::init::{fields_agree, rest_directions, static_posture, Posture, UNKNOWN_ANGLE_STD};
 use crate::estimators::smoother::{JerkEvidence, StepMoments};
 use crate::estimators::{process, Algorithm, Filter, FilterParams};
@@ -691,7 +691,9 @@ impl Tracker {
             record.filtered.clone_from(filter.state());
         }
         if let (Some(heading), Some(previous)) = (&mut self.heading, previous) {
-            heading.follow(self.graph.chain(), &filter.state().mean, z_raw, &self.reading, t - previous);
+            if heading.follow(self.graph.chain(), &filter.state().mean, z_raw, &self.reading, t - previous) {
+                self.know_references();
+            }
         }
         if let Some(joints) = replaced {
             let gap = previous.map_or(0.0, |p| t - p);
@@ -855,6 +857,9 @@ pub struct TrackerState {
     /// The variance of each reference's heading [rad^2]; None in a state saved before they
     /// were kept, which then counts each reference as measured by one reading.
     pub field_reference_variances: Option<Vec<Option<f64>>>,
+    /// The field each magnetometer's refused readings agree on; None in a state saved before
+    /// they were kept, which then starts them afresh.
+    pub field_candidates: Option<Vec<Option<FieldCandidate>>>,
 }
 
 /// The filter's part of a [`TrackerState`].
@@ -888,6 +893,7 @@ impl Tracker {
             fruitless: self.fruitless.clone(),
             field_references: self.heading.as_ref().map(|h| h.references()),
             field_reference_variances: self.heading.as_ref().map(|h| h.reference_variances()),
+            field_candidates: self.heading.as_ref().map(|h| h.candidates()),
         })
     }
 
@@ -899,6 +905,10 @@ impl Tracker {
                 let variances = state.field_reference_variances.as_deref();
                 heading
                     .restore_references(references, variances)
+                    .map_err(|e| Error::Input(format!("tracker state: {e}")))?;
+                let none = vec![None; references.len()];
+                heading
+                    .restore_candidates(state.field_candidates.as_deref().unwrap_or(&none))
                     .map_err(|e| Error::Input(format!("tracker state: {e}")))?;
                 self.know_references();
             }

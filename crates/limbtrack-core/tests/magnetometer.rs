@@ -4,7 +4,7 @@
 //! recording the heading reading costs little; a heading is one measurement.
 
 use crate::common::q_rmse_deg;
-use limbtrack_core::estimators::heading::{MagnetometerHeading, DEFAULT_FIELD_TIME_CONSTANT};
+use limbtrack_core::estimators::heading::{MagnetometerHeading, DEFAULT_FIELD_TIME_CONSTANT, NEW_FIELD_TIME};
 use limbtrack_core::estimators::{Algorithm, Filter};
 use limbtrack_core::gaussian::Moment;
 use limbtrack_core::imu::ImuGraph;
@@ -168,5 +168,30 @@ fn heading_mode_nees_is_in_its_band() {
             let band = 0.588..1.520;
             assert!(band.contains(&average), "{name}, given start {given}: {average:.2} ({nees:.2?})");
         }
+    }
+}
+
+/// A field that stays other than the reference (the forearm's, from 10 s to the end: a new
+/// room, or iron put down beside it) is refused while it could still be a passing magnet, then,
+/// its readings having agreed on it for `NEW_FIELD_TIME`, becomes the forearm's reference and
+/// is read again; the arm does not move with it, for every estimator.
+#[test]
+fn a_field_that_stays_becomes_the_reference() {
+    let change = MagDisturbance { sensor: 1, start: 10.0, end: 1e9, field: Vector3::new(0.5, -0.3, 0.4) };
+    let model = Arc::new(Model::builtin("arm5").unwrap());
+    let params = SimulationParams { duration: 45.0, seed: 3, mag_disturbances: vec![change], ..Default::default() };
+    let sim = simulate(&model, &Scenario::Paper { gamma: 0.5 }, &params).unwrap();
+    let flagged = |rejected: &[bool], from: f64, to: f64| {
+        let rows: Vec<usize> = (0..sim.t.len()).filter(|&k| (from..to).contains(&sim.t[k])).collect();
+        rows.iter().filter(|&&k| rejected[k * 6 + FOREARM_MAG]).count() as f64 / rows.len() as f64
+    };
+    let new_field = 10.0 + NEW_FIELD_TIME;
+    for name in ESTIMATORS {
+        let (mean, rejected) = track(&model, &sim, name, HEADING, false);
+        let (waiting, after) = (flagged(&rejected, 10.5, new_field - 0.5), flagged(&rejected, new_field + 1.0, 45.0));
+        assert!(waiting > 0.95, "{name}: {:.1} % refused before the new field is taken", 100.0 * waiting);
+        assert!(after < 0.05, "{name}: {:.1} % still refused after", 100.0 * after);
+        let error = q_rmse_deg(&sim, &mean, 5.0);
+        assert!(error < 0.5, "{name}: {error:.3} deg");
     }
 }

@@ -19,7 +19,11 @@
 //!
 //! Each sensor's reference is the field its magnetometer read in the start window, turned into
 //! the base frame by the starting posture: sensors in different local fields each keep their
-//! own, and a field of unknown dip needs no model value.
+//! own, and a field of unknown dip needs no model value. A field that stays other than the
+//! reference (a new room, or a reference measured at a start whose tilt was wrong) becomes the
+//! reference once the refused readings have agreed on it for [`NEW_FIELD_TIME`], as VQF's
+//! new-field candidate does; a magnet passed by, or one that the segment carries past, shows
+//! no field that stays.
 
 use crate::estimators::gating::chi_square_even_quantile;
 use crate::kinematics::{Chain, Channel};
@@ -70,8 +74,8 @@ pub fn noise_stds<'a>(
 }
 
 /// A sensor's magnetometer: its first row in the stacked reading, its noise standard
-/// deviation, and its reference field in the base frame, once known, with the variance of
-/// that reference's heading [rad^2].
+/// deviation, its reference field in the base frame, once known, with the variance of that
+/// reference's heading [rad^2], and the field its refused readings agree on.
 #[derive(Debug, Clone)]
 struct Magnetometer {
     sensor: usize,
@@ -79,7 +83,22 @@ struct Magnetometer {
     std: f64,
     reference: Option<Vector3<f64>>,
     reference_variance: Option<f64>,
+    candidate: Option<FieldCandidate>,
 }
+
+/// The field a magnetometer's refused readings agree on, seen through the tracked posture
+/// (base frame): their mean, how many, and for how long they have agreed [s].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FieldCandidate {
+    pub field: [f64; 3],
+    pub count: u64,
+    pub duration: f64,
+}
+
+/// How long the refused readings of a magnetometer must agree on one field, in strength and
+/// dip, before it becomes the reference [s]: VQF's `magNewTime`. Long against a magnet or a
+/// tool passing by, short against a session in another room.
+pub const NEW_FIELD_TIME: f64 = 20.0;
 
 #[derive(Debug, Clone)]
 pub struct MagnetometerHeading {
@@ -127,6 +146,7 @@ impl MagnetometerHeading {
                     std: noise[s][CHANNEL_DIM * c],
                     reference: None,
                     reference_variance: None,
+                    candidate: None,
                 })
             })
             .collect();
@@ -164,6 +184,7 @@ impl MagnetometerHeading {
             let reference = if seen > 0 { base_from_sensor * (sum / seen as f64) } else { chain.field_base };
             mag.reference = Some(reference);
             mag.reference_variance = Some(reading_variance(mag.std, &reference, &self.up) / seen.max(1) as f64);
+            mag.candidate = None;
         }
     }
 
@@ -265,19 +286,67 @@ impl MagnetometerHeading {
     /// heading split between segments was wrong (an outstretched arm, where the field alone
     /// decides it), or whose inclination was a little off, comes right once the motion shows
     /// the geometry. Readings left out of the update (NaN in `used`, the readings used) leave
-    /// their reference alone.
-    pub fn follow(&mut self, chain: &Chain, mean: &DVector<f64>, z: &[f64], used: &[f64], dt: f64) {
+    /// their reference alone; those refused as disturbed (finite in `z`) gather into the
+    /// magnetometer's [`FieldCandidate`], which replaces the reference once they have agreed
+    /// on it for [`NEW_FIELD_TIME`]. Returns whether a reference was so replaced.
+    pub fn follow(&mut self, chain: &Chain, mean: &DVector<f64>, z: &[f64], used: &[f64], dt: f64) -> bool {
         let rate = (dt / self.time_constant).min(1.0);
         self.turn_frames(chain, mean);
-        for mag in &mut self.magnetometers {
+        let mut replaced = false;
+        for k in 0..self.magnetometers.len() {
+            let mag = &self.magnetometers[k];
             let rows = mag.row..mag.row + CHANNEL_DIM;
-            let Some(reference) = &mut mag.reference else { continue };
-            if !used[rows.clone()].iter().all(|v| v.is_finite()) {
+            let Some(reference) = mag.reference else { continue };
+            let finite = |v: &[f64]| v[rows.clone()].iter().all(|x| x.is_finite());
+            if !finite(z) {
                 continue;
             }
-            let field = base_from_sensor(&self.frames, chain, mag.sensor) * Vector3::from_column_slice(&z[rows]);
-            *reference += rate * (field - *reference);
+            let field =
+                base_from_sensor(&self.frames, chain, mag.sensor) * Vector3::from_column_slice(&z[rows.clone()]);
+            if finite(used) {
+                let mag = &mut self.magnetometers[k];
+                mag.reference = Some(reference + rate * (field - reference));
+                mag.candidate = None;
+                continue;
+            }
+            let candidate = match mag.candidate {
+                Some(c) if !self.differs(&field, &Vector3::from(c.field), mag.std) => {
+                    let count = c.count + 1;
+                    let mean = Vector3::from(c.field) + (field - Vector3::from(c.field)) / count as f64;
+                    FieldCandidate { field: mean.into(), count, duration: c.duration + dt }
+                }
+                _ => FieldCandidate { field: field.into(), count: 1, duration: 0.0 },
+            };
+            let variance = reading_variance(mag.std, &field, &self.up) / candidate.count as f64;
+            let mag = &mut self.magnetometers[k];
+            if candidate.duration >= NEW_FIELD_TIME {
+                (mag.reference, mag.reference_variance, mag.candidate) =
+                    (Some(Vector3::from(candidate.field)), Some(variance), None);
+                replaced = true;
+            } else {
+                mag.candidate = Some(candidate);
+            }
         }
+        replaced
+    }
+
+    /// Each magnetometer's [`FieldCandidate`], if its refused readings gather one: with the
+    /// references, what a run carries besides the filter's state.
+    pub fn candidates(&self) -> Vec<Option<FieldCandidate>> {
+        self.magnetometers.iter().map(|m| m.candidate).collect()
+    }
+
+    /// Takes the candidates of [`MagnetometerHeading::candidates`] from a run made alike.
+    pub fn restore_candidates(&mut self, candidates: &[Option<FieldCandidate>]) -> crate::error::Result<()> {
+        if candidates.len() != self.magnetometers.len() {
+            return Err(crate::error::Error::Input(format!(
+                "field candidates: {} given for {} magnetometers",
+                candidates.len(),
+                self.magnetometers.len()
+            )));
+        }
+        self.magnetometers.iter_mut().zip(candidates).for_each(|(m, c)| m.candidate = *c);
+        Ok(())
     }
 
     /// Whether the reading's strength or dip differs from the reference's by more than its
@@ -289,10 +358,15 @@ impl MagnetometerHeading {
         reference: &Vector3<f64>,
         std: f64,
     ) -> bool {
-        let field = base_from_sensor * reading;
+        self.differs(&(base_from_sensor * reading), reference, std)
+    }
+
+    /// Whether `field`'s strength or dip (base frame) differs from `reference`'s by more than
+    /// a reading's noise `std` explains.
+    fn differs(&self, field: &Vector3<f64>, reference: &Vector3<f64>, std: f64) -> bool {
         let strength = (field.norm() - reference.norm()) / std;
         let dip = |v: &Vector3<f64>| (v.dot(&self.up) / v.norm()).clamp(-1.0, 1.0).asin();
-        let dip = (dip(&field) - dip(reference)) * reference.norm() / std;
+        let dip = (dip(field) - dip(reference)) * reference.norm() / std;
         strength * strength + dip * dip > self.threshold
     }
 }
