@@ -110,6 +110,19 @@ def test_a_semicolon_separated_file_says_the_separator_looks_wrong(model, record
         limbtrack.load_recording(path, model)
 
 
+def test_an_interrupt_while_the_arrays_are_read_stays_an_interrupt(model):
+    """Ctrl-C during the conversion of a tracker's input is the user's, not a bad argument
+    (it once came out as a TypeError naming the parameter, and a live session exited 1)."""
+    class Interrupting:
+        def __array__(self, dtype=None, copy=None):
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        Tracker(model).run(Interrupting(), np.zeros((3, 18)))
+    with pytest.raises(KeyboardInterrupt):
+        Tracker(model).run(np.arange(3.0), Interrupting())
+
+
 def test_type_errors_name_the_parameter(model, recording):
     with pytest.raises(TypeError, match=r"parameter 'model' must be a Model \(limbtrack.load_"):
         limbtrack.track("arm5", recording)

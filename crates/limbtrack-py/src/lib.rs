@@ -1,7 +1,7 @@
 //! Thin Python bindings of limbtrack-core: convert arrays, map errors, nothing else.
 
 use limbtrack_core::estimators::gating::Gating;
-use limbtrack_core::estimators::heading::DEFAULT_FIELD_TIME_CONSTANT;
+use limbtrack_core::estimators::heading::{FieldCandidate, DEFAULT_FIELD_TIME_CONSTANT};
 use limbtrack_core::estimators::process::DEFAULT_BASE;
 use limbtrack_core::estimators::{Algorithm, Reapply};
 use limbtrack_core::kinematics::{Channel, JointState};
@@ -27,6 +27,9 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::{Arc, Mutex, MutexGuard, TryLockError};
 
 type Row<'py> = Bound<'py, PyArray1<f64>>;
+
+/// A magnetometer's field candidate in a state dict: the field, the readings, the seconds.
+type CandidateItem = ([f64; 3], u64, f64);
 
 /// Default time before the gate closes [s]: enough for an initial posture error to settle.
 const DEFAULT_GATE_WARMUP: f64 = 1.0;
@@ -94,10 +97,14 @@ fn float_array<'py>(value: &Bound<'py, PyAny>, name: &str, shape: &str) -> PyRes
     };
     // Contiguous and aligned: arrays that arrive in a message (a Dask worker's arguments)
     // can start at any byte, and a slice of them could not be read in place.
-    let array = py
-        .import("numpy")?
-        .call_method1("require", (value, "float64", ("C", "A")))
-        .map_err(|e| PyTypeError::new_err(format!("parameter '{name}': expected {shape}, got {}: {e}", described())))?;
+    let array = py.import("numpy")?.call_method1("require", (value, "float64", ("C", "A"))).map_err(|e| {
+        // A signal that arrives during the conversion (Ctrl-C) is the user's, not a bad
+        // argument: it goes on as it came.
+        if !e.is_instance_of::<pyo3::exceptions::PyException>(py) {
+            return e;
+        }
+        PyTypeError::new_err(format!("parameter '{name}': expected {shape}, got {}: {e}", described()))
+    })?;
     let ndim: usize = array.getattr("ndim")?.extract()?;
     let want = if shape.starts_with("a 1-D") { 1 } else { 2 };
     if ndim != want {
@@ -824,6 +831,11 @@ impl PyTracker {
         out.set_item("fruitless", state.fruitless.clone())?;
         out.set_item("field_references", state.field_references.clone())?;
         out.set_item("field_reference_variances", state.field_reference_variances.clone())?;
+        let candidates = state
+            .field_candidates
+            .as_ref()
+            .map(|all| all.iter().map(|c| c.map(|c| (c.field, c.count, c.duration))).collect::<Vec<_>>());
+        out.set_item("field_candidates", candidates)?;
         Ok(out)
     }
 
@@ -866,7 +878,24 @@ impl PyTracker {
             Some(v) => v.extract()?,
             None => None,
         };
-        let state = TrackerState { samples_seen, filter, fruitless, field_references, field_reference_variances };
+        // Absent from states saved before the field candidates were kept.
+        let field_candidates: Option<Vec<Option<CandidateItem>>> = match state.get_item("field_candidates")? {
+            Some(v) => v.extract()?,
+            None => None,
+        };
+        let field_candidates = field_candidates.map(|all| {
+            all.into_iter()
+                .map(|c| c.map(|(field, count, duration)| FieldCandidate { field, count, duration }))
+                .collect()
+        });
+        let state = TrackerState {
+            samples_seen,
+            filter,
+            fruitless,
+            field_references,
+            field_reference_variances,
+            field_candidates,
+        };
         guarded(|| cell.inner.import_state(&state))
     }
 
