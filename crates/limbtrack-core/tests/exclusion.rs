@@ -9,6 +9,7 @@
 //! Every estimator, with and without bias states, in both linearization forms, on a fixed
 //! and on a free base.
 
+use crate::common::ESTIMATORS;
 use limbtrack_core::estimators::gating::Gating;
 use limbtrack_core::estimators::process::DEFAULT_BASE;
 use limbtrack_core::estimators::Algorithm;
@@ -18,7 +19,6 @@ use limbtrack_core::{FilterParams, MeasurementModel, Model};
 use nalgebra::DVector;
 use std::sync::Arc;
 
-const ESTIMATORS: [&str; 4] = ["ukf", "s2s1", "s2s1s2", "s2s1s2-replace"];
 const WALK_PSD: f64 = 1e-6;
 /// Standard deviation that makes a channel's evidence negligible at the test's tolerance.
 const IGNORED: f64 = 1e6;

@@ -3,7 +3,7 @@
 //! detected by its strength and dip and left out, for every estimator; on an undisturbed
 //! recording the heading reading costs little; a heading is one measurement.
 
-use crate::common::q_rmse_deg;
+use crate::common::{q_rmse_deg, ESTIMATORS};
 use limbtrack_core::estimators::heading::{MagnetometerHeading, DEFAULT_FIELD_TIME_CONSTANT, NEW_FIELD_TIME};
 use limbtrack_core::estimators::{Algorithm, Filter};
 use limbtrack_core::gaussian::Moment;
@@ -14,7 +14,6 @@ use limbtrack_core::{FilterParams, MeasurementModel, Model};
 use nalgebra::{DMatrix, DVector, Vector3};
 use std::sync::Arc;
 
-const ESTIMATORS: [&str; 4] = ["ukf", "s2s1", "s2s1s2", "s2s1s2-replace"];
 const HEADING: Magnetometer = Magnetometer::Heading { field_time_constant: DEFAULT_FIELD_TIME_CONSTANT };
 /// The forearm magnetometer's channel.
 const FOREARM_MAG: usize = 5;

@@ -4,13 +4,12 @@
 //! reports it, and is back to its normal accuracy soon after. While a dropout lasts the
 //! reported spread grows with the real error.
 
+use crate::common::ESTIMATORS;
 use limbtrack_core::estimators::Algorithm;
 use limbtrack_core::simulate::{simulate, Scenario, Simulation, SimulationParams};
 use limbtrack_core::tracker::{Init, Outputs, Reacquisition, Tracker};
 use limbtrack_core::{FilterParams, MeasurementModel, Model};
 use std::sync::Arc;
-
-const ESTIMATORS: [&str; 4] = ["ukf", "s2s1", "s2s1s2", "s2s1s2-replace"];
 
 struct Run {
     mean: Vec<f64>,
@@ -19,9 +18,13 @@ struct Run {
 }
 
 fn track(model: &Arc<Model>, t: &[f64], z: &[f64], name: &str) -> Run {
+    track_from(model, t, z, name, Init::FromSamples { window: 0.1 })
+}
+
+fn track_from(model: &Arc<Model>, t: &[f64], z: &[f64], name: &str, init: Init) -> Run {
     let params = FilterParams::from_model(model);
     let algorithm = Algorithm::named(name, &model.chain, None, None).unwrap();
-    let mut tracker = Tracker::new(model.clone(), algorithm, params, Init::FromSamples { window: 0.1 }, None).unwrap();
+    let mut tracker = Tracker::new(model.clone(), algorithm, params, init, None).unwrap();
     tracker.set_skip_missing(true);
     let n = t.len();
     let (mut mean, mut std) = (vec![0.0; n * 15], vec![0.0; n * 15]);
@@ -149,22 +152,11 @@ fn without_magnetometers_the_reported_spread_covers_the_heading() {
             let elbow = covered(&fitted, &sim, 100..n, 3..5);
             println!("seed {seed} {name}: fitted start covered {share:.3}, elbow {elbow:.3}");
             assert!(share >= 0.9, "seed {seed}, {name}: 3 std cover the shoulder on {:.1} %", 100.0 * share);
-            let given = track_from(&model, &sim, name);
+            let truth = nalgebra::DVector::from_fn(15, |i, _| sim.truth[(i % 3) * 5 + i / 3]);
+            let given = track_from(&model, &sim.t, &sim.z, name, Init::State(truth));
             let share = covered(&given, &sim, 0..n, 0..3);
             println!("seed {seed} {name}: given start covered {share:.3}");
             assert!(share >= 0.9, "seed {seed}, {name}: from the true start, {:.1} %", 100.0 * share);
         }
     }
-}
-
-fn track_from(model: &Arc<Model>, sim: &Simulation, name: &str) -> Run {
-    let params = FilterParams::from_model(model);
-    let algorithm = Algorithm::named(name, &model.chain, None, None).unwrap();
-    let start = Init::State(nalgebra::DVector::from_fn(15, |i, _| sim.truth[(i % 3) * 5 + i / 3]));
-    let mut tracker = Tracker::new(model.clone(), algorithm, params, start, None).unwrap();
-    let n = sim.t.len();
-    let (mut mean, mut std) = (vec![0.0; n * 15], vec![0.0; n * 15]);
-    let out = Outputs { mean: &mut mean, std: &mut std, cov: None, rejected: None, bias: None, base: None };
-    tracker.run(&sim.t, &sim.z, Some(out)).unwrap();
-    Run { mean, std, reacquisitions: tracker.take_reacquisitions() }
 }

@@ -5,15 +5,13 @@
 //! estimate is more accurate than the filtered one. The jerk evidence of the smoothed
 //! trajectory is the same bit for bit whether its moments were kept or recomputed.
 
-use crate::common::q_rmse_deg;
+use crate::common::{q_rmse_deg, ESTIMATORS};
 use limbtrack_core::estimators::Algorithm;
 use limbtrack_core::simulate::{simulate, GyroBias, Scenario, Simulation, SimulationParams};
 use limbtrack_core::smoothing::{Ready, Smoothing};
 use limbtrack_core::tracker::{Init, Magnetometer, Outputs, Tracker};
 use limbtrack_core::{FilterParams, Model};
 use std::sync::Arc;
-
-const ESTIMATORS: [&str; 4] = ["ukf", "s2s1", "s2s1s2", "s2s1s2-replace"];
 
 /// What a tracker is made with in these tests, beyond the estimator.
 #[derive(Clone, Copy, Default)]

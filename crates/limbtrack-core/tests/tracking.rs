@@ -1,12 +1,11 @@
 //! End-to-end accuracy on simulated arm5 recordings, for every estimator.
 
+use crate::common::ESTIMATORS;
 use limbtrack_core::estimators::{Algorithm, ALGORITHMS};
 use limbtrack_core::simulate::{simulate, Scenario, Simulation, SimulationParams};
 use limbtrack_core::tracker::{Init, Outputs, Tracker};
 use limbtrack_core::{FilterParams, Model};
 use std::sync::Arc;
-
-const ESTIMATORS: [&str; 4] = ["ukf", "s2s1", "s2s1s2", "s2s1s2-replace"];
 
 fn arm5() -> Arc<Model> {
     Arc::new(Model::builtin("arm5").unwrap())

@@ -2,6 +2,9 @@
 
 use limbtrack_core::simulate::Simulation;
 
+/// Every estimator, each counting a reading once but `s2s1s2`, which adds its second message.
+pub const ESTIMATORS: [&str; 4] = ["ukf", "s2s1", "s2s1s2", "s2s1s2-replace"];
+
 /// RMSE [deg] of arm5's five joint angles (`mean` in CSV layout, 15 columns) against the
 /// simulation's truth, over the samples from `from` seconds on, averaged over the joints.
 pub fn q_rmse_deg(sim: &Simulation, mean: &[f64], from: f64) -> f64 {
