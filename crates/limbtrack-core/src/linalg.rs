@@ -185,46 +185,11 @@ fn forward(l: &DMatrix<f64>, x: &mut [f64]) {
     }
 }
 
-/// x <- L^-T x: back substitution with the columns of L below the diagonal.
-#[inline(always)]
-fn backward(l: &DMatrix<f64>, x: &mut [f64]) {
-    let n = l.nrows();
-    for k in (0..n).rev() {
-        let column = &l.as_slice()[k * n..k * n + n];
-        x[k] = (x[k] - dot(&column[k + 1..], &x[k + 1..])) / column[k];
-    }
-}
-
 wide_for_large! {
     /// b <- L^-1 b.
     pub fn forward_solve_vector / forward_solve_vector_portable(l: &DMatrix<f64>, b: &mut DVector<f64>), when = l.nrows() >= WIDE, {
         forward(l, b.as_mut_slice());
     }
-}
-
-wide_for_large! {
-    /// b <- (L L^T)^-1 b for every column of `b`.
-    pub fn solve / solve_portable(l: &DMatrix<f64>, b: &mut DMatrix<f64>), when = l.nrows() >= WIDE, {
-        b.as_mut_slice().chunks_exact_mut(l.nrows()).for_each(|x| {
-            forward(l, x);
-            backward(l, x);
-        });
-    }
-}
-
-wide_for_large! {
-    /// b <- (L L^T)^-1 b.
-    pub fn solve_vector / solve_vector_portable(l: &DMatrix<f64>, b: &mut DVector<f64>), when = l.nrows() >= WIDE, {
-        forward(l, b.as_mut_slice());
-        backward(l, b.as_mut_slice());
-    }
-}
-
-/// out <- (L L^T)^-1, exactly symmetric.
-pub fn inverse(l: &DMatrix<f64>, out: &mut DMatrix<f64>) {
-    out.fill_with_identity();
-    solve(l, out);
-    symmetrize(out);
 }
 
 wide_for_large! {
@@ -435,25 +400,6 @@ pub fn mirror_lower(m: &mut DMatrix<f64>) {
 }
 
 wide_for_large! {
-    /// c <- beta c + alpha a b, by column updates. nalgebra's `gemm` hands larger products to a
-    /// packing kernel that allocates; the matrices here are small enough that plain loops win.
-    pub fn mul_add / mul_add_portable(c: &mut DMatrix<f64>, alpha: f64, a: &DMatrix<f64>, b: &DMatrix<f64>, beta: f64), when = a.nrows() >= WIDE, {
-        let rows = a.nrows();
-        for j in 0..b.ncols() {
-            let column = &mut c.as_mut_slice()[j * rows..(j + 1) * rows];
-            if beta != 1.0 {
-                column.iter_mut().for_each(|v| *v *= beta);
-            }
-            for k in 0..a.ncols() {
-                let scale = alpha * b[(k, j)];
-                let a_k = &a.as_slice()[k * rows..(k + 1) * rows];
-                column.iter_mut().zip(a_k).for_each(|(v, x)| *v += scale * x);
-            }
-        }
-    }
-}
-
-wide_for_large! {
     /// c <- a^T b, as dot products of contiguous columns.
     pub fn tr_mul / tr_mul_portable(c: &mut DMatrix<f64>, a: &DMatrix<f64>, b: &DMatrix<f64>), when = a.nrows() >= WIDE, {
         let k = a.nrows();
@@ -549,10 +495,6 @@ mod tests {
             let (mut x, mut y) = (l.clone(), l.clone());
             assert_eq!(cholesky_in_place(&mut x), cholesky_in_place_portable(&mut y));
             assert_eq!(x, y, "cholesky, n = {n}");
-            let (mut x, mut y) = (b.clone(), b.clone());
-            solve(&l, &mut x);
-            solve_portable(&l, &mut y);
-            assert_eq!(x, y, "solve, n = {n}");
             let small = l.view((0, 0), (m, m)).into_owned();
             let (mut x, mut y) = (w.clone(), w.clone());
             whiten_columns(&small, &mut x);
@@ -562,10 +504,6 @@ mod tests {
             unwhiten_columns_portable(&small, &mut y);
             assert_eq!(x, y, "unwhiten_columns, n = {n}");
             let v = b.column(0).into_owned();
-            let (mut x, mut y) = (v.clone(), v.clone());
-            solve_vector(&l, &mut x);
-            solve_vector_portable(&l, &mut y);
-            assert_eq!(x, y, "solve_vector, n = {n}");
             let (mut x, mut y) = (v.clone(), v);
             forward_solve_vector(&l, &mut x);
             forward_solve_vector_portable(&l, &mut y);
@@ -574,10 +512,6 @@ mod tests {
             add_outer(&mut x, &w, &w, -0.5);
             add_outer_portable(&mut y, &w, &w, -0.5);
             assert_eq!(x, y, "add_outer, n = {n}");
-            let (mut x, mut y) = (b.clone(), b.clone());
-            mul_add(&mut x, 0.3, &l, &b, 0.9);
-            mul_add_portable(&mut y, 0.3, &l, &b, 0.9);
-            assert_eq!(x, y, "mul_add, n = {n}");
             let (mut x, mut y) = (DMatrix::zeros(3, m), DMatrix::zeros(3, m));
             tr_mul(&mut x, &b, &w);
             tr_mul_portable(&mut y, &b, &w);

@@ -3,7 +3,6 @@
 //! state-measurement cross-covariance P_xz (the `Y_xz` of seed eq. 14-23).
 
 use crate::error::{Error, Result};
-use crate::gaussian::Moment;
 use crate::linalg::{factor, gemv, mirror_lower, unwhiten_columns, whiten_columns};
 use nalgebra::{DMatrix, DVector};
 
@@ -279,12 +278,4 @@ impl Unscented {
     fn cross_scale(&self) -> f64 {
         self.spread * self.cov_weights[1]
     }
-}
-
-/// One-off unscented transform of `x` through `f` with `m` outputs.
-pub fn transform(x: &Moment, params: &UtParams, m: usize, f: impl FnMut(&[f64], &mut [f64])) -> Result<Transformed> {
-    let order: Vec<usize> = (0..x.dim()).collect();
-    let mut ut = Unscented::new(x.dim(), m, params, &order)?;
-    ut.transform(&x.mean, &x.cov, f)?;
-    Ok(ut.out)
 }

@@ -1,10 +1,12 @@
-//! Gaussian machinery against independent facts: the UT is exact on linear maps, canonical and
-//! moment forms round-trip, any sigma-point factorization order is exact on a linear map, and the
-//! white-jerk covariance equals a numerical integral of the continuous model.
+//! Gaussian machinery against independent facts: the UT is exact on linear maps, a message
+//! multiplied into a moment-form belief gives the sum of the two canonical forms (seed eq. 11-12,
+//! 16), any sigma-point factorization order is exact on a linear map, and the white-jerk
+//! covariance equals a numerical integral of the continuous model.
 
+use limbtrack_core::estimators::message_passing::{runs, Message};
 use limbtrack_core::estimators::process::{transition, white_jerk_covariance};
-use limbtrack_core::gaussian::Moment;
-use limbtrack_core::unscented::{transform, Unscented, UtParams};
+use limbtrack_core::gaussian::{cholesky_factor, Conditioner, Moment};
+use limbtrack_core::unscented::{Transformed, Unscented, UtParams};
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -17,6 +19,14 @@ fn random_gaussian(rng: &mut ChaCha8Rng, n: usize) -> Moment {
 
 fn max_abs(m: &DMatrix<f64>) -> f64 {
     m.iter().fold(0.0, |acc, v| acc.max(v.abs()))
+}
+
+/// The unscented transform of `x` through `f`, factored in the natural order.
+fn transform(x: &Moment, params: &UtParams, m: usize, f: impl FnMut(&[f64], &mut [f64])) -> Transformed {
+    let order: Vec<usize> = (0..x.dim()).collect();
+    let mut ut = Unscented::new(x.dim(), m, params, &order).unwrap();
+    ut.transform(&x.mean, &x.cov, f).unwrap();
+    ut.out
 }
 
 #[test]
@@ -33,8 +43,7 @@ fn unscented_transform_is_exact_on_linear_maps() {
         let out = transform(&x, &params, 4, |xs, z| {
             let zv = &h * DVector::from_column_slice(xs) + &b;
             z.copy_from_slice(zv.as_slice());
-        })
-        .unwrap();
+        });
         let mean_error = (&out.mean - (&h * &x.mean + &b)).amax();
         let cov_error = max_abs(&(&out.cov - &h * &x.cov * h.transpose()));
         let cross_error = max_abs(&(&out.cross - &x.cov * h.transpose()));
@@ -45,17 +54,38 @@ fn unscented_transform_is_exact_on_linear_maps() {
     }
 }
 
+/// The moment-form product of a belief with a message (the matrix inversion lemma, what the
+/// estimators do) equals the product of their canonical forms, Y = P^-1 + H^T R^-1 H over the
+/// message's states and y = P^-1 mu + H^T R^-1 y_m, converted back by plain inversion: the
+/// identity message passing rests on.
 #[test]
-fn canonical_and_moment_forms_round_trip() {
-    let mut rng = ChaCha8Rng::seed_from_u64(2);
-    let x = random_gaussian(&mut rng, 9);
-    let canonical = x.to_canonical().unwrap();
-    assert!(max_abs(&(&canonical.info_matrix * &x.cov - DMatrix::identity(9, 9))) < 1e-10);
-    assert!((&canonical.info_vector - &canonical.info_matrix * &x.mean).amax() < 1e-10);
-    let back = canonical.to_moment().unwrap();
-    assert!((&back.mean - &x.mean).amax() < 1e-10);
-    assert!(max_abs(&(&back.cov - &x.cov)) < 1e-10);
-    assert_eq!(back.cov, back.cov.transpose(), "conversion must give a symmetric covariance");
+fn moment_form_product_equals_canonical_product() {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let (n, m) = (7, 4);
+    let at = [1, 2, 4, 6];
+    let mut belief = random_gaussian(&mut rng, n);
+    let r = DMatrix::from_fn(m, m, |_, _| rng.random_range(-1.0..1.0));
+    let message = Message {
+        h_t: DMatrix::from_fn(at.len(), m, |_, _| rng.random_range(-1.0..1.0)),
+        noise: &r * r.transpose() + DMatrix::identity(m, m) * 0.2,
+        y: DVector::from_fn(m, |_, _| rng.random_range(-1.0..1.0)),
+    };
+    let mut h = DMatrix::zeros(m, n);
+    for (a, &i) in at.iter().enumerate() {
+        h.set_column(i, &message.h_t.row(a).transpose());
+    }
+    let r_inv = message.noise.clone().try_inverse().unwrap();
+    let p_inv = belief.cov.clone().try_inverse().unwrap();
+    let info_matrix = &p_inv + h.transpose() * &r_inv * &h;
+    let info_vector = &p_inv * &belief.mean + h.transpose() * &r_inv * &message.y;
+    let cov = info_matrix.try_inverse().unwrap();
+    let mean = &cov * info_vector;
+    let mut conditioner = Conditioner::new(n, m);
+    let (mut cross, mut s, mut nu) = (DMatrix::zeros(n, m), DMatrix::zeros(m, m), DVector::zeros(m));
+    message.multiply_into(&mut belief, &runs(&at), &mut conditioner, &mut cross, &mut s, &mut nu).unwrap();
+    assert!((&belief.mean - &mean).amax() < 1e-10);
+    assert!(max_abs(&(&belief.cov - &cov)) < 1e-10);
+    assert_eq!(belief.cov, belief.cov.transpose(), "the product's covariance is exactly symmetric");
 }
 
 /// Any factorization order gives the same exact moments on a linear map, and the statistical
@@ -82,7 +112,7 @@ fn unscented_transform_in_any_order_is_exact_and_recovers_a_linear_map() {
 #[test]
 fn a_covariance_that_is_not_positive_definite_is_a_clear_error() {
     let bad = Moment::new(DVector::zeros(3), DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, -1.0, 1.0])));
-    let message = bad.to_canonical().unwrap_err().to_string();
+    let message = cholesky_factor(&bad.cov, "covariance").unwrap_err().to_string();
     assert!(message.contains("covariance is not positive definite"), "{message}");
 }
 

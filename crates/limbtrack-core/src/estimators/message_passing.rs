@@ -13,8 +13,8 @@
 use super::heading::{self, HeadingAxes};
 use super::{gating, FilterParams, Reapply, Schedule};
 use crate::error::Result;
-use crate::gaussian::{symmetrize, Canonical, Conditioner, Moment};
-use crate::linalg::{factor, gemv, mul_add, mul_add_rows, solve, tr_mul, Factors};
+use crate::gaussian::{symmetrize, Conditioner, Moment};
+use crate::linalg::{gemv, mul_add_rows, tr_mul, Factors};
 use crate::measurement::{angles_first, block_indices, MeasurementModel, CHANNEL_DIM};
 use crate::unscented::Unscented;
 use nalgebra::{DMatrix, DVector};
@@ -34,18 +34,6 @@ pub struct Message {
 impl Message {
     fn zeros(a: usize, m: usize) -> Self {
         Message { h_t: DMatrix::zeros(a, m), noise: DMatrix::zeros(m, m), y: DVector::zeros(m) }
-    }
-
-    /// The message in canonical form: I = H^T R^-1 H, i = H^T R^-1 y (allocating).
-    pub fn canonical(&self) -> Result<Canonical> {
-        let mut l = DMatrix::zeros(self.noise.nrows(), self.noise.ncols());
-        factor(&self.noise, &mut l, "message noise")?;
-        let mut weighted = self.h_t.transpose();
-        solve(&l, &mut weighted);
-        let mut info_matrix = DMatrix::zeros(self.h_t.nrows(), self.h_t.nrows());
-        mul_add(&mut info_matrix, 1.0, &self.h_t, &weighted, 0.0);
-        symmetrize(&mut info_matrix);
-        Ok(Canonical { info_vector: weighted.tr_mul(&self.y), info_matrix })
     }
 
     /// Multiplies the message into `belief` (moment form) over the state indices `at`, given
@@ -442,39 +430,4 @@ pub fn update<M: MeasurementModel>(
         }
     }
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use rand::{RngExt, SeedableRng};
-    use rand_chacha::ChaCha8Rng;
-
-    /// The moment-form product of a belief with a message equals the product of their
-    /// canonical forms (seed eq. 11-12, 16): the identity the estimator rests on.
-    #[test]
-    fn moment_form_product_equals_canonical_product() {
-        let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let (n, m) = (7, 4);
-        let at = [1, 2, 4, 6];
-        let a = DMatrix::from_fn(n, n, |_, _| rng.random_range(-1.0..1.0));
-        let mut belief = Moment::new(
-            DVector::from_fn(n, |_, _| rng.random_range(-1.0..1.0)),
-            &a * a.transpose() + DMatrix::identity(n, n) * 0.1,
-        );
-        let r = DMatrix::from_fn(m, m, |_, _| rng.random_range(-1.0..1.0));
-        let message = Message {
-            h_t: DMatrix::from_fn(at.len(), m, |_, _| rng.random_range(-1.0..1.0)),
-            noise: &r * r.transpose() + DMatrix::identity(m, m) * 0.2,
-            y: DVector::from_fn(m, |_, _| rng.random_range(-1.0..1.0)),
-        };
-        let mut expected = belief.to_canonical().unwrap();
-        expected.absorb(&at, &message.canonical().unwrap());
-        let expected = expected.to_moment().unwrap();
-        let mut conditioner = Conditioner::new(n, m);
-        let (mut cross, mut s, mut nu) = (DMatrix::zeros(n, m), DMatrix::zeros(m, m), DVector::zeros(m));
-        message.multiply_into(&mut belief, &runs(&at), &mut conditioner, &mut cross, &mut s, &mut nu).unwrap();
-        assert!((&belief.mean - &expected.mean).amax() < 1e-10);
-        assert!((&belief.cov - &expected.cov).amax() < 1e-10);
-    }
 }
