@@ -2,6 +2,10 @@
 
     python benchmarks/broad.py ../shared/data/broad/data_hdf5 --out broad.csv --plots plots/
     python benchmarks/broad.py ../shared/data/broad/data_hdf5 --smooth
+    python benchmarks/broad.py ../shared/data/broad/data_hdf5 --half tuning
+
+`--half tuning` runs the 8 trials that mechanisms and constants are chosen on, `--half report`
+the other 8, which they are reported on (`HALVES`, docs/results.md); the default runs all 16.
 
 With --smooth, limbtrack smooths each trial (the whole recording for every sample) and is
 compared with offline VQF (`vqf.offlineVQF`), which does the same, in the same run.
@@ -13,10 +17,20 @@ table that docs/results.md records; the same run is `limbtrack benchmark broad P
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from dataclasses import replace
 
 from limbtrack.broad import BroadSettings, benchmark_and_report, trial_files
+
+# The split of the 16 trials, by their numbers: every kind of disturbance has a trial to choose
+# on (tapping, vibration, the stationary magnet, the attached magnet near and far), and so do
+# slow and fast rotation and translation; the rest, the same kinds as far as there are two,
+# is what a choice is reported on.
+HALVES = {
+    "tuning": ("02", "07", "15", "24", "27", "30", "32", "35"),
+    "report": ("05", "10", "11", "14", "18", "25", "33", "36"),
+}
 
 
 def main() -> int:
@@ -50,7 +64,12 @@ def main() -> int:
         help="with --smooth: each trial's jerk density first estimated from it by N rounds of "
         "expectation maximization (default: the settings' fixed density)"
     )
+    parser.add_argument("--half", choices=sorted(HALVES),
+                        help="only the trials of this half of the split (default: all 16)")
     args = parser.parse_args()
+    files = trial_files(args.path)
+    if args.half is not None:
+        files = [f for f in files if os.path.basename(f)[:2] in HALVES[args.half]]
     settings = BroadSettings(model=args.model)
     settings = replace(
         settings,
@@ -64,7 +83,7 @@ def main() -> int:
             em_iterations=args.em_iterations,
         ),
     )
-    benchmark_and_report(trial_files(args.path), settings, args.plots, args.out)
+    benchmark_and_report(files, settings, args.plots, args.out)
     return 0
 
 
