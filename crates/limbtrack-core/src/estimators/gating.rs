@@ -5,6 +5,7 @@
 //! accelerometers on a segment that is being shaken produce such readings; letting them in
 //! drags the joints away from the truth.
 
+use super::chi_square;
 use super::heading::{self, HeadingAxes};
 use crate::error::{Error, Result};
 use crate::kinematics::Channel;
@@ -39,8 +40,8 @@ impl Gating {
             return Err(Error::Input(format!("gate warm-up must be >= 0 s, got {warmup}")));
         }
         Ok(Gating {
-            threshold: chi_square_3_quantile(probability),
-            heading_threshold: quantile(chi_square_1_cdf, probability),
+            threshold: chi_square::quantile_3(probability),
+            heading_threshold: chi_square::quantile_1(probability),
             warmup,
             modalities: [false, true, true],
         })
@@ -52,77 +53,6 @@ impl Gating {
             None => true,
         }
     }
-}
-
-/// CDF of the chi-square distribution with 3 degrees of freedom (closed form).
-fn chi_square_3_cdf(x: f64) -> f64 {
-    if x <= 0.0 {
-        return 0.0;
-    }
-    erf((x / 2.0).sqrt()) - (2.0 * x / std::f64::consts::PI).sqrt() * (-x / 2.0).exp()
-}
-
-/// CDF of the chi-square distribution with 1 degree of freedom.
-fn chi_square_1_cdf(x: f64) -> f64 {
-    if x <= 0.0 {
-        return 0.0;
-    }
-    erf((x / 2.0).sqrt())
-}
-
-/// Error function (Abramowitz-Stegun 7.1.26 is too coarse for far tails; this series and
-/// continued fraction pair is accurate to ~1e-15 on the range a gate uses).
-fn erf(x: f64) -> f64 {
-    if x < 2.5 {
-        // Maclaurin series.
-        let (mut term, mut sum, x2) = (x, x, x * x);
-        for k in 1..60 {
-            term *= -x2 / k as f64;
-            sum += term / (2 * k + 1) as f64;
-        }
-        sum * 2.0 / std::f64::consts::PI.sqrt()
-    } else {
-        // Continued fraction of erfc, evaluated from the tail (Lentz is unnecessary here).
-        let mut f = 0.0;
-        for k in (1..60).rev() {
-            f = (k as f64 / 2.0) / (x + f);
-        }
-        1.0 - (-x * x).exp() / (std::f64::consts::PI.sqrt() * (x + f))
-    }
-}
-
-/// CDF of the chi-square distribution with an even number `dof` of degrees of freedom:
-/// 1 - exp(-x/2) sum_{i < dof/2} (x/2)^i / i!.
-fn chi_square_even_cdf(dof: usize, x: f64) -> f64 {
-    let (mut term, mut sum) = (1.0, 1.0);
-    for i in 1..dof / 2 {
-        term *= x / 2.0 / i as f64;
-        sum += term;
-    }
-    1.0 - (-x / 2.0).exp() * sum
-}
-
-/// The quantile of probability `p` of a CDF increasing on [0, 1e4], by bisection.
-fn quantile(cdf: impl Fn(f64) -> f64, p: f64) -> f64 {
-    let (mut lo, mut hi) = (0.0, 1e4);
-    for _ in 0..200 {
-        let mid = 0.5 * (lo + hi);
-        if cdf(mid) < p {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    0.5 * (lo + hi)
-}
-
-fn chi_square_3_quantile(p: f64) -> f64 {
-    quantile(chi_square_3_cdf, p)
-}
-
-/// Quantile of the chi-square distribution with an even number `dof` of degrees of freedom.
-pub fn chi_square_even_quantile(dof: usize, p: f64) -> f64 {
-    quantile(|x| chi_square_even_cdf(dof, x), p)
 }
 
 /// Whether the channel at rows `row..row + 3`, of modality `kind`, is missing or fails the
@@ -220,27 +150,6 @@ pub fn innovation<'a>(
         *flag = reject(gating, warming_up, kind, heading, nu, s, row);
         if *flag {
             exclude(nu, s, &mut predicted.cross, false, row);
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn chi_square_quantiles_match_tables() {
-        // Standard table values for 3 degrees of freedom.
-        for (p, x) in [(0.95, 7.814727903251178), (0.99, 11.344866730144373), (0.9999, 21.107513157605)] {
-            assert!((chi_square_3_quantile(p) - x).abs() < 1e-6, "p = {p}: {}", chi_square_3_quantile(p));
-        }
-        for (p, x) in [(0.95, 3.841458820694124), (0.9999, 15.136705226623606)] {
-            let got = quantile(chi_square_1_cdf, p);
-            assert!((got - x).abs() < 1e-6, "p = {p}, 1 degree of freedom: {got}");
-        }
-        for (dof, x) in [(2, 18.420680743952367), (4, 23.51274244), (6, 27.85634124)] {
-            let got = chi_square_even_quantile(dof, 0.9999);
-            assert!((got - x).abs() < 1e-6, "{dof} degrees of freedom: {got}");
         }
     }
 }

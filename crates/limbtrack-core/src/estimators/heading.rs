@@ -25,7 +25,7 @@
 //! new-field candidate does; a magnet passed by, or one that the segment carries past, shows
 //! no field that stays.
 
-use crate::estimators::gating::chi_square_even_quantile;
+use crate::estimators::chi_square;
 use crate::kinematics::{Chain, Channel};
 use crate::measurement::{MeasurementModel, CHANNEL_DIM};
 use nalgebra::{DVector, Matrix3, Vector3};
@@ -153,7 +153,7 @@ impl MagnetometerHeading {
         MagnetometerHeading {
             magnetometers,
             up: -chain.gravity_base.normalize(),
-            threshold: chi_square_even_quantile(2, DISTURBANCE_PROBABILITY),
+            threshold: chi_square::even_quantile(2, DISTURBANCE_PROBABILITY),
             time_constant,
             angles: Vec::with_capacity(chain.n_joints()),
             frames: Vec::with_capacity(chain.n_joints() + 1),

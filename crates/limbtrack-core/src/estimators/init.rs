@@ -46,7 +46,7 @@ pub struct Posture {
 /// chi-square test at `probability`, 2 degrees of freedom per magnetometer.
 pub fn fields_agree(rest: &[RestDirections], misfit: f64, probability: f64) -> bool {
     let seen = rest.iter().filter(|r| r.field.is_some()).count();
-    seen == 0 || misfit <= crate::estimators::gating::chi_square_even_quantile(2 * seen, probability)
+    seen == 0 || misfit <= crate::estimators::chi_square::even_quantile(2 * seen, probability)
 }
 
 /// Standard deviation of an angle uniform on the circle, pi / sqrt(3): a fit cannot know a

@@ -2,6 +2,7 @@
 //! a temporal update (seed eq. 13, 24-25) followed by an evidence update that is either the
 //! full-state UKF or Gaussian message passing along a schedule of sensors (seed eq. 14-23).
 
+pub mod chi_square;
 pub mod gating;
 pub mod heading;
 pub mod init;
