@@ -42,7 +42,6 @@ from __future__ import annotations
 import functools
 import math
 import sys
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,6 +50,7 @@ from limbtrack._core import Model
 from limbtrack.formats import write_table
 from limbtrack.formats.table import BLOCK_ROWS
 from limbtrack.io import STD_SUFFIX, Estimate, PathOrFile, angles_of
+from limbtrack.lab import lab_axes
 from limbtrack.orientation import frame_rotations
 
 if sys.version_info >= (3, 11):
@@ -271,20 +271,9 @@ def isb_angle_names(model: Model) -> list[str]:
     return isb_chain(model).names
 
 
-def _lab_axes(words: Sequence[str]) -> np.ndarray:
-    """ISB's X forward, Y up and Z right as columns, in the coordinates of a base whose axes
-    point as ``words`` (``[base] axes``) say."""
-    opposite = {"forward": "backward", "up": "down", "right": "left"}
-    return np.array(
-        [[(word == direction) - (word == opposite[direction]) for direction in opposite]
-         for word in words],
-        dtype=np.float64,
-    )
-
-
 def _segment_axes(model: Model, frames: set[str]) -> dict[str, np.ndarray]:
     """ISB's axes as columns in the coordinates of each of ``frames``: the lab's at q = 0."""
-    lab = _lab_axes(_joints(model.to_toml()).axes)
+    lab = lab_axes(_joints(model.to_toml()).axes)
     neutral = frame_rotations(model, np.zeros((1, model.n_joints)))
     # The built-in bodies' frames at q = 0 are the base's axes permuted and signed (their
     # alpha_deg and offset_deg are multiples of 90); rounding drops cos(pi / 2)'s 6e-17,

@@ -58,7 +58,7 @@ def write_angles(
 def ground_position(model: Model, base: np.ndarray) -> np.ndarray:
     """Positions ``base`` [m], (N, 3) along the model's base axes, in OpenSim's ground: x
     forward, y up, z right, the directions the model's ``[base] axes`` name."""
-    from limbtrack.clinical import _lab_axes
+    from limbtrack.lab import lab_axes
     from limbtrack.spec import model_spec
 
     words = model_spec(model).get("base", {}).get("axes")
@@ -71,4 +71,4 @@ def ground_position(model: Model, base: np.ndarray) -> np.ndarray:
         )
     # The lab's axes (ISB's and OpenSim's: x forward, y up, z right) as columns in base
     # coordinates, so a row of base coordinates times them is the row in ground.
-    return np.asarray(base, dtype=np.float64) @ _lab_axes(words)
+    return np.asarray(base, dtype=np.float64) @ lab_axes(words)
