@@ -13,6 +13,7 @@ pub mod estimators;
 pub mod gaussian;
 pub mod imu;
 pub mod kinematics;
+pub mod layout;
 pub mod linalg;
 pub mod measurement;
 pub mod model;

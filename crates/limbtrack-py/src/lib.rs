@@ -5,6 +5,7 @@ use limbtrack_core::estimators::heading::{FieldCandidate, DEFAULT_FIELD_TIME_CON
 use limbtrack_core::estimators::process::DEFAULT_BASE;
 use limbtrack_core::estimators::{Algorithm, Reapply};
 use limbtrack_core::kinematics::{Channel, JointState};
+use limbtrack_core::layout::csv_order;
 use limbtrack_core::measurement::MeasurementModel;
 use limbtrack_core::model::{base_state_columns, BUILTIN_MODELS};
 use limbtrack_core::simulate::{
@@ -13,7 +14,7 @@ use limbtrack_core::simulate::{
 };
 use limbtrack_core::smoothing::{segment_within, Ready, Smoothing, DEFAULT_SMOOTH_MEMORY};
 use limbtrack_core::tracker::{
-    csv_order, FilterState, Init, InitStd, Magnetometer, Outputs, Tracker, TrackerState, BASE_DIM, DEFAULT_BIAS_STD,
+    FilterState, Init, InitStd, Magnetometer, Outputs, Tracker, TrackerState, BASE_DIM, DEFAULT_BIAS_STD,
     DEFAULT_GYR_BIAS_WALK, DEFAULT_INIT_WINDOW, MAX_START_SAMPLES,
 };
 use limbtrack_core::{imu, Error, FilterParams, Model};
