@@ -205,7 +205,7 @@ def _joints(toml: str) -> _Joints:
     return _Joints(names, tuple(rotations), tuple(spec.get("base", {}).get("axes", ())))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _builtin(name: str) -> _Joints:
     return _joints(Model.builtin(name).to_toml())
 

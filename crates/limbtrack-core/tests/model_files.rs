@@ -61,7 +61,8 @@ fn opensim_coordinates_default_to_joint_names_and_must_be_distinct() {
 #[test]
 fn a_field_along_gravity_is_refused_where_a_magnetometer_reads_it() {
     let base = Model::builtin("arm5").unwrap().to_toml();
-    let vertical = base.replacen("field = [0.848048096156426, 0.529919264233205, 0.0]", "field = [1.0, 0.0, 0.0001]", 1);
+    let vertical =
+        base.replacen("field = [0.848048096156426, 0.529919264233205, 0.0]", "field = [1.0, 0.0, 0.0001]", 1);
     assert_ne!(vertical, base);
     let message = error_of(&vertical);
     assert!(message.contains("off the line of gravity") && message.contains("--no-mag"), "{message}");
