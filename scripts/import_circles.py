@@ -37,12 +37,15 @@ def rust_edges(core: Path = CORE) -> dict[Path, dict[Path, set[str]]]:
         text = text.split("#[cfg(test)]")[0]
         parent = module if path.name == "mod.rs" else module[:-1]
         for match in re.finditer(r"\b(crate|super)((?:::\w+)+)(?:::\{([^}]*)\})?", text):
-            base = () if match.group(1) == "crate" else parent[:-1] if path.name == "mod.rs" else parent
+            within = parent[:-1] if path.name == "mod.rs" else parent
+            base = () if match.group(1) == "crate" else within
             segments = base + tuple(s for s in match.group(2).split("::") if s)
-            items = [i.strip().split("::")[0] for i in (match.group(3) or "").split(",") if i.strip()]
+            group = (match.group(3) or "").split(",")
+            items = [i.strip().split("::")[0] for i in group if i.strip()]
             for item in items or [None]:
                 full = segments + ((item,) if item else ())
-                target = next((full[:k] for k in range(len(full), 0, -1) if full[:k] in files), None)
+                target = next((full[:k] for k in range(len(full), 0, -1) if full[:k] in files),
+                              None)
                 if target is None or target == module:
                     continue
                 if target == module[:-1] or module == target[:-1]:
@@ -74,7 +77,8 @@ def python_edges(root: Path = PACKAGE) -> dict[Path, dict[Path, set[str]]]:
                     base = up + base
                 for alias in node.names:
                     submodule = base + (alias.name,)
-                    chosen = submodule if submodule in files or submodule == ("limbtrack", "_core") else base
+                    known = submodule in files or submodule == ("limbtrack", "_core")
+                    chosen = submodule if known else base
                     targets.append((chosen, alias.name))
             for name_path, name in targets:
                 # The compiled core is no file of the package.

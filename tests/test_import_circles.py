@@ -6,7 +6,8 @@ import importlib.util
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-spec = importlib.util.spec_from_file_location("import_circles", ROOT / "scripts" / "import_circles.py")
+SCRIPT = ROOT / "scripts" / "import_circles.py"
+spec = importlib.util.spec_from_file_location("import_circles", SCRIPT)
 import_circles = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(import_circles)
 
