@@ -1,6 +1,5 @@
 """The import-circle check (scripts/import_circles.py) finds a circle it is shown, in Rust and in
-Python, leaves a Rust module and its children alone, and on this tree finds only the one
-between the tracker and the smoothing orchestration, which the tracker's redesign is to remove."""
+Python, leaves a Rust module and its children alone, and finds none in this tree."""
 
 import importlib.util
 from pathlib import Path
@@ -38,8 +37,8 @@ def test_a_python_circle_is_found_at_any_depth(tmp_path):
     assert found == [["one.py", "two.py"]]
 
 
-def test_this_tree_has_only_the_tracker_and_smoothing_circle():
+def test_this_tree_has_no_import_circle():
     rust = names(import_circles.circles(import_circles.rust_edges()))
     python = names(import_circles.circles(import_circles.python_edges()))
-    assert rust == [["smoothing.rs", "tracker.rs"]], rust
+    assert rust == [], rust
     assert python == [], python

@@ -11,9 +11,8 @@ use crate::estimators::smoother::{BackStep, Backward, Interval, JerkEvidence, St
 use crate::gaussian::Moment;
 use crate::kinematics::Chain;
 use crate::layout::{wrap_angles, write_blocks_layout, write_csv_covariance, write_csv_layout};
-use crate::tracker::{Tracker, TrackerState};
 use crate::turns::UnknownHeading;
-use nalgebra::DVector;
+use nalgebra::{DMatrix, DVector};
 use std::collections::VecDeque;
 
 /// How a tracker's estimates use the readings after their sample.
@@ -105,21 +104,33 @@ pub(crate) struct Context<'a> {
     pub unknown_heading: Option<&'a UnknownHeading>,
 }
 
+/// What the backward pass over a whole recording needs of the forward pass (the tracker): its
+/// state after a sample, to start a segment from, and a replay of the samples after it.
+pub trait Replay: Clone {
+    type State: Clone + std::fmt::Debug;
+    fn export_state(&self) -> Result<Self::State>;
+    fn import_state(&mut self, state: &Self::State) -> Result<()>;
+    /// The filtered covariance a state holds, once a sample has been processed.
+    fn covariance(state: Self::State) -> DMatrix<f64>;
+    /// Processes sample `k` of `t`, `z`, keeping in `record` what the backward pass needs.
+    fn process(&mut self, t: &[f64], z: &[f64], k: usize, record: Option<&mut StepMoments>) -> Result<()>;
+}
+
 /// Where a checkpointed segment starts: the tracker's state after its first sample, and what
 /// else the backward pass needs of that sample. Its filtered covariance is the state's (the
 /// wrap after the correction changes the mean only), so it is not kept twice.
 #[derive(Debug, Clone)]
-struct Checkpoint {
+struct Checkpoint<S> {
     index: usize,
-    state: TrackerState,
+    state: S,
     t: f64,
     predicted_mean: DVector<f64>,
     filtered_mean: DVector<f64>,
     fresh: Vec<(usize, f64)>,
 }
 
-impl Checkpoint {
-    fn new(index: usize, record: &StepMoments, state: TrackerState) -> Self {
+impl<S> Checkpoint<S> {
+    fn new(index: usize, record: &StepMoments, state: S) -> Self {
         Checkpoint {
             index,
             state,
@@ -130,8 +141,8 @@ impl Checkpoint {
         }
     }
 
-    fn record(self) -> StepMoments {
-        let cov = self.state.filter.expect("a checkpoint is taken after a sample").cov;
+    fn record<R: Replay<State = S>>(self) -> StepMoments {
+        let cov = R::covariance(self.state);
         StepMoments {
             t: self.t,
             predicted_mean: self.predicted_mean,
@@ -142,7 +153,7 @@ impl Checkpoint {
 }
 
 #[derive(Debug, Clone)]
-pub(crate) struct Smoother {
+pub(crate) struct Smoother<S> {
     mode: Smoothing,
     backward: Backward,
     /// The forward pass's moments from sample `first` on: a lag's window, a whole recording's
@@ -160,7 +171,7 @@ pub(crate) struct Smoother {
     channels: usize,
     /// For a whole recording: every sample's readings, and each segment's checkpoint.
     readings: Vec<f64>,
-    checkpoints: Vec<Checkpoint>,
+    checkpoints: Vec<Checkpoint<S>>,
     /// The moments being reported: the smoothed one at a sample, and the one written.
     smoothed: Moment,
     written: Moment,
@@ -168,7 +179,7 @@ pub(crate) struct Smoother {
     evidence: Option<JerkEvidence>,
 }
 
-impl Smoother {
+impl<S> Smoother<S> {
     pub fn new(mode: Smoothing, dim: usize, channels: usize) -> Result<Self> {
         match mode {
             Smoothing::Lag { lag, .. } if !(lag.is_finite() && lag > 0.0) => {
@@ -219,7 +230,7 @@ impl Smoother {
     /// channels' rejection flags), and reports what has become ready into `ready`.
     pub fn push(
         &mut self,
-        tracker: &Tracker,
+        tracker: &impl Replay<State = S>,
         context: &Context<'_>,
         record: StepMoments,
         z: &[f64],
@@ -282,7 +293,12 @@ impl Smoother {
     /// Reports every sample not yet reported, and starts afresh. A whole recording's backward
     /// pass recomputes each earlier segment's moments with a copy of `tracker` resumed from
     /// the segment's checkpoint.
-    pub fn finish(&mut self, tracker: &Tracker, context: &Context<'_>, ready: &mut Ready) -> Result<()> {
+    pub fn finish<R: Replay<State = S>>(
+        &mut self,
+        tracker: &R,
+        context: &Context<'_>,
+        ready: &mut Ready,
+    ) -> Result<()> {
         let outcome = match self.mode {
             Smoothing::Whole { .. } if self.pending() => self.report_whole(tracker, context, ready),
             _ => self.report_window(context, self.count, ready),
@@ -334,7 +350,12 @@ impl Smoother {
     }
 
     /// A whole recording's backward pass, segment by segment from the newest.
-    fn report_whole(&mut self, tracker: &Tracker, context: &Context<'_>, ready: &mut Ready) -> Result<()> {
+    fn report_whole<R: Replay<State = S>>(
+        &mut self,
+        tracker: &R,
+        context: &Context<'_>,
+        ready: &mut Ready,
+    ) -> Result<()> {
         let dim = self.smoothed.dim();
         self.times.make_contiguous();
         let Smoother { backward, records, times, rejected, readings, checkpoints, smoothed, written, count, .. } = self;
@@ -347,7 +368,7 @@ impl Smoother {
         let mut evidence = JerkEvidence::new(context.chain.n_joints());
         // The newest segment's checkpoint is where its records, all here, start.
         checkpoints.pop();
-        let mut replay: Option<Tracker> = None;
+        let mut replay: Option<R> = None;
         loop {
             while let Some(from) = records.pop_back() {
                 backward.interval(&context.blocks, &from, &next, &mut interval)?;
@@ -362,7 +383,7 @@ impl Smoother {
             let replay = replay.get_or_insert_with(|| tracker.clone());
             replay.import_state(&checkpoint.state)?;
             let first = checkpoint.index;
-            records.push_back(checkpoint.record());
+            records.push_back(checkpoint.record::<R>());
             for k in first + 1..next_index {
                 let mut record = StepMoments::zeros(dim);
                 replay.process(times.as_slices().0, readings, k, Some(&mut record))?;

@@ -13,7 +13,7 @@ use crate::kinematics::Channel;
 use crate::layout::{wrap_angles, write_blocks_layout, write_csv_covariance, write_csv_layout};
 use crate::measurement::{MeasurementModel, CHANNEL_DIM};
 use crate::model::Model;
-use crate::smoothing::{Context, Ready, Smoother, Smoothing};
+use crate::smoothing::{Context, Ready, Replay, Smoother, Smoothing};
 use crate::turns::UnknownHeading;
 use crate::unscented::UtParams;
 use nalgebra::{DMatrix, DVector};
@@ -172,7 +172,7 @@ pub struct Tracker {
     heading: Option<MagnetometerHeading>,
     reading: Vec<f64>,
     /// Smoothed estimates, when so set: the backward pass and what it keeps of the forward.
-    smoother: Option<Smoother>,
+    smoother: Option<Smoother<TrackerState>>,
     /// Per channel (model order), the readings left out of the updates since the tracker was
     /// made, by cause: what a user needs to trust an estimate, not a state to resume.
     left_out: Vec<LeftOut>,
@@ -718,7 +718,7 @@ impl Tracker {
     /// unless set. A change waits for what the current smoothing holds: call
     /// [`Tracker::finish`] first.
     pub fn set_smoothing(&mut self, smoothing: Smoothing) -> Result<()> {
-        if self.smoother.as_ref().is_some_and(Smoother::pending) {
+        if self.smoother.as_ref().is_some_and(Smoother::<TrackerState>::pending) {
             return Err(Error::Input(
                 "the smoothing holds estimates not yet reported; finish it before changing it".into(),
             ));
@@ -732,7 +732,7 @@ impl Tracker {
     }
 
     pub fn smoothing(&self) -> Smoothing {
-        self.smoother.as_ref().map_or(Smoothing::Off, Smoother::mode)
+        self.smoother.as_ref().map_or(Smoothing::Off, Smoother::<TrackerState>::mode)
     }
 
     /// As [`Tracker::run`] for a smoothing tracker: processes samples `t` with readings `z`
@@ -821,6 +821,26 @@ pub struct TrackerState {
     pub field_candidates: Option<Vec<Option<FieldCandidate>>>,
 }
 
+impl Replay for Tracker {
+    type State = TrackerState;
+
+    fn export_state(&self) -> Result<TrackerState> {
+        Tracker::export_state(self)
+    }
+
+    fn import_state(&mut self, state: &TrackerState) -> Result<()> {
+        Tracker::import_state(self, state)
+    }
+
+    fn covariance(state: TrackerState) -> DMatrix<f64> {
+        state.filter.expect("a checkpoint is taken after a sample").cov
+    }
+
+    fn process(&mut self, t: &[f64], z: &[f64], k: usize, record: Option<&mut StepMoments>) -> Result<()> {
+        Tracker::process(self, t, z, k, record)
+    }
+}
+
 /// The filter's part of a [`TrackerState`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct FilterState {
@@ -836,7 +856,7 @@ pub struct FilterState {
 impl Tracker {
     /// The state to carry over to [`Tracker::import_state`].
     pub fn export_state(&self) -> Result<TrackerState> {
-        if self.smoother.as_ref().is_some_and(Smoother::pending) {
+        if self.smoother.as_ref().is_some_and(Smoother::<TrackerState>::pending) {
             return Err(Error::Input(
                 "a smoothing tracker holds estimates not yet reported; finish it before exporting its state".into(),
             ));
