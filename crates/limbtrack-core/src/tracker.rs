@@ -158,10 +158,8 @@ pub struct Tracker {
     /// The state predicted `latency` ahead, when reported.
     ahead: Moment,
     /// The heading no reading tells, which the reported spread adds ([`UnknownHeading`]), and
-    /// the state so reported; the start heading's standard deviation [rad] where no
-    /// magnetometer sees a branch.
+    /// the state so reported.
     unknown_heading: Option<UnknownHeading>,
-    start_heading_std: f64,
     reported: Moment,
     /// Re-acquisitions since the last [`Tracker::take_reacquisitions`].
     reacquisitions: Vec<Reacquisition>,
@@ -233,14 +231,8 @@ impl Tracker {
         }
         let columns = model.measurement_columns();
         let ahead = Moment::zeros(3 * graph.n_blocks());
-        // A fitted start cannot know a heading no magnetometer sees; a given one is as sure of
-        // it as of any angle. A free base has no such heading: its acceleration, seen through
-        // a branch turned alone, tells.
-        let start_heading_std = if matches!(init, Init::State(_)) { init_std.q } else { UNKNOWN_ANGLE_STD };
-        let unknown_heading =
-            if params.base.is_some() { None } else { UnknownHeading::of(chain, start_heading_std, &[]) };
         let reported = Moment::zeros(3 * graph.n_blocks());
-        Ok(Tracker {
+        let mut tracker = Tracker {
             model,
             graph,
             algorithm,
@@ -253,8 +245,7 @@ impl Tracker {
             skip_missing: false,
             latency: 0.0,
             ahead,
-            unknown_heading,
-            start_heading_std,
+            unknown_heading: None,
             reported,
             reacquisitions: Vec::new(),
             fruitless: None,
@@ -262,7 +253,9 @@ impl Tracker {
             reading: Vec::new(),
             smoother: None,
             left_out: vec![LeftOut::default(); channels],
-        })
+        };
+        tracker.know_references();
+        Ok(tracker)
     }
 
     /// With `true`, a NaN or infinite reading leaves its channel out of that sample's update
@@ -412,12 +405,17 @@ impl Tracker {
         Ok(Moment::new(mean, cov))
     }
 
-    /// Takes the magnetometers' references, once measured, into what the reported spread adds.
+    /// The heading the reported spread adds, from the start and from the magnetometers'
+    /// references as far as they are measured. A fitted start cannot know a heading no
+    /// magnetometer sees; a given one is as sure of it as of any angle. A free base has no such
+    /// heading: its acceleration, seen through a branch turned alone, tells.
     fn know_references(&mut self) {
-        if self.params.base.is_none() {
-            let references = self.heading.as_ref().map(MagnetometerHeading::sensor_variances).unwrap_or_default();
-            self.unknown_heading = UnknownHeading::of(self.graph.chain(), self.start_heading_std, &references);
+        if self.params.base.is_some() {
+            return;
         }
+        let start_std = if matches!(self.init, Init::State(_)) { self.init_std.q } else { UNKNOWN_ANGLE_STD };
+        let references = self.heading.as_ref().map(MagnetometerHeading::sensor_variances).unwrap_or_default();
+        self.unknown_heading = UnknownHeading::of(self.graph.chain(), start_std, &references);
     }
 
     /// Rows at the start of `t`, `z` that the start is fitted to: those of the init window,

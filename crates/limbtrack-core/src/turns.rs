@@ -49,7 +49,7 @@ struct Branch {
 }
 
 /// The unseen turns of a chain: one per branch from the base that has one.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Turns {
     branches: Vec<Branch>,
     up: Vector3<f64>,

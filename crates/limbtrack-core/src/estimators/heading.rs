@@ -317,7 +317,8 @@ impl MagnetometerHeading {
                 }
                 _ => FieldCandidate { field: field.into(), count: 1, duration: 0.0 },
             };
-            let variance = reading_variance(mag.std, &field, &self.up) / candidate.count as f64;
+            let variance =
+                reading_variance(mag.std, &Vector3::from(candidate.field), &self.up) / candidate.count as f64;
             let mag = &mut self.magnetometers[k];
             if candidate.duration >= NEW_FIELD_TIME {
                 (mag.reference, mag.reference_variance, mag.candidate) =
