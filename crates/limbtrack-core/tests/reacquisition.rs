@@ -137,26 +137,32 @@ fn a_joint_no_reading_determines_is_not_re_fitted() {
 
 /// Without magnetometers the estimate's heading is the start's: the shoulder's angles are off
 /// by tens of degrees, and their reported spread covers it, from a fitted start (which cannot
-/// know the heading) and from a given one (as sure of it as of any angle); the elbow and the
-/// forearm, which the heading does not move, keep their own.
+/// know the heading) and from a given one (as sure of it as of any angle), on the paper's
+/// motion and on random motion; the elbow and the forearm, which the heading does not move,
+/// keep their own.
 #[test]
 fn without_magnetometers_the_reported_spread_covers_the_heading() {
     let model = without_magnetometers();
-    for seed in [3, 4] {
+    let motions = [Scenario::Paper { gamma: 0.5 }, Scenario::Random { bandwidth: 0.5 }];
+    for (seed, motion) in [3, 4].into_iter().flat_map(|seed| motions.iter().map(move |m| (seed, m))) {
         let params = SimulationParams { duration: 60.0, seed, ..Default::default() };
-        let sim = simulate(&model, &Scenario::Paper { gamma: 0.5 }, &params).unwrap();
+        let sim = simulate(&model, motion, &params).unwrap();
         let n = sim.t.len();
         for name in ESTIMATORS {
             let fitted = track(&model, &sim.t, &sim.z, name);
             let share = covered(&fitted, &sim, 0..n, 0..3);
             let elbow = covered(&fitted, &sim, 100..n, 3..5);
-            println!("seed {seed} {name}: fitted start covered {share:.3}, elbow {elbow:.3}");
-            assert!(share >= 0.9, "seed {seed}, {name}: 3 std cover the shoulder on {:.1} %", 100.0 * share);
+            println!("{motion:?}, seed {seed}, {name}: fitted start covered {share:.3}, elbow {elbow:.3}");
+            assert!(
+                share >= 0.9,
+                "{motion:?}, seed {seed}, {name}: 3 std cover the shoulder on {:.1} %",
+                100.0 * share
+            );
             let truth = nalgebra::DVector::from_fn(15, |i, _| sim.truth[(i % 3) * 5 + i / 3]);
             let given = track_from(&model, &sim.t, &sim.z, name, Init::State(truth));
             let share = covered(&given, &sim, 0..n, 0..3);
-            println!("seed {seed} {name}: given start covered {share:.3}");
-            assert!(share >= 0.9, "seed {seed}, {name}: from the true start, {:.1} %", 100.0 * share);
+            println!("{motion:?}, seed {seed}, {name}: given start covered {share:.3}");
+            assert!(share >= 0.9, "{motion:?}, seed {seed}, {name}: from the true start, {:.1} %", 100.0 * share);
         }
     }
 }
