@@ -13,9 +13,10 @@
 //!     cargo run --release --example profile_step -- ukf 20 lag:0.1
 
 use limbtrack_core::estimators::Algorithm;
+use limbtrack_core::estimators::DEFAULT_GYR_BIAS_WALK;
 use limbtrack_core::simulate::{simulate, BaseMotion, Scenario, SimulationParams};
-use limbtrack_core::smoothing::{Ready, Smoothing};
-use limbtrack_core::tracker::{Init, Tracker, DEFAULT_GYR_BIAS_WALK};
+use limbtrack_core::tracker::replay::{Ready, Smoothing};
+use limbtrack_core::tracker::{Init, Tracker};
 use limbtrack_core::{FilterParams, Model};
 use std::sync::Arc;
 

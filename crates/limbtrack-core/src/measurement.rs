@@ -6,6 +6,13 @@
 /// gating keeps or leaves out.
 pub const CHANNEL_DIM: usize = 3;
 
+/// Range of a measurement noise standard deviation, in a model file or in the settings. A
+/// reading's residual is weighted by 1 / std, squared and differentiated in the posture fit: a
+/// std of 1e-300, or of 1e308, turns the fit's costs into infinities or zeros. No sensor is
+/// that exact, and a channel that noisy tells nothing.
+pub const MIN_NOISE_STD: f64 = 1e-9;
+pub const MAX_NOISE_STD: f64 = 1e6;
+
 pub trait MeasurementModel {
     /// Reusable storage for [`MeasurementModel::predict`] and [`MeasurementModel::predict_all`],
     /// so they need not allocate and may keep work from one call to reuse in the next.

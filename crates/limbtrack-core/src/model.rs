@@ -214,7 +214,7 @@ impl Model {
         ] {
             positive(v, what)?;
         }
-        const NOISE_STD: (f64, f64) = (crate::estimators::MIN_NOISE_STD, crate::estimators::MAX_NOISE_STD);
+        const NOISE_STD: (f64, f64) = (crate::measurement::MIN_NOISE_STD, crate::measurement::MAX_NOISE_STD);
         let resolvable = |v: f64, what: &str| -> Result<f64> {
             if v >= NOISE_STD.0 && v <= NOISE_STD.1 {
                 return Ok(v);

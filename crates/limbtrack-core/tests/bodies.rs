@@ -423,7 +423,7 @@ fn the_sweep_is_no_surer_of_a_carried_pelvis_than_the_ukf() {
     let last = (0..rows).filter(|&k| sim.t[k] > sim.t[rows - 1] - 1.0).collect::<Vec<_>>();
     let run = |algorithm: &str| {
         let mut filter = FilterParams::from_model(&model);
-        filter.set_gyr_bias_walk(&model, limbtrack_core::tracker::DEFAULT_GYR_BIAS_WALK);
+        filter.set_gyr_bias_walk(&model, limbtrack_core::estimators::DEFAULT_GYR_BIAS_WALK);
         let (mean, std) = tracked(&model, &sim, algorithm, filter).unwrap();
         // The pelvis's three angles, in standard deviations of their error.
         let pelvis: f64 = last

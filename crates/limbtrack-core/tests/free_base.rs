@@ -8,7 +8,7 @@ use limbtrack_core::estimators::process::{BaseProcess, DEFAULT_BASE};
 use limbtrack_core::estimators::Algorithm;
 use limbtrack_core::imu::ImuGraph;
 use limbtrack_core::simulate::{simulate, BaseMotion, Scenario, Simulation, SimulationParams};
-use limbtrack_core::smoothing::{Ready, Smoothing};
+use limbtrack_core::tracker::replay::{Ready, Smoothing};
 use limbtrack_core::tracker::{Init, Outputs, Tracker};
 use limbtrack_core::{FilterParams, MeasurementModel, Model};
 use nalgebra::Vector3;

@@ -8,7 +8,7 @@
 use crate::common::{q_rmse_deg, ESTIMATORS};
 use limbtrack_core::estimators::Algorithm;
 use limbtrack_core::simulate::{simulate, GyroBias, Scenario, Simulation, SimulationParams};
-use limbtrack_core::smoothing::{Ready, Smoothing};
+use limbtrack_core::tracker::replay::{Ready, Smoothing};
 use limbtrack_core::tracker::{Init, Magnetometer, Outputs, Tracker};
 use limbtrack_core::{FilterParams, Model};
 use std::sync::Arc;

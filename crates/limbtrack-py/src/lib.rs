@@ -3,7 +3,7 @@
 use limbtrack_core::estimators::gating::Gating;
 use limbtrack_core::estimators::heading::{FieldCandidate, DEFAULT_FIELD_TIME_CONSTANT};
 use limbtrack_core::estimators::process::DEFAULT_BASE;
-use limbtrack_core::estimators::{Algorithm, Reapply};
+use limbtrack_core::estimators::{Algorithm, Reapply, DEFAULT_GATE_WARMUP, DEFAULT_GYR_BIAS_WALK};
 use limbtrack_core::kinematics::{Channel, JointState};
 use limbtrack_core::layout::csv_order;
 use limbtrack_core::measurement::MeasurementModel;
@@ -12,10 +12,10 @@ use limbtrack_core::simulate::{
     simulate as simulate_core, BaseMotion, GyroBias, MagDistortion, MagDisturbance, MountWobble, Scenario,
     SimulationParams,
 };
-use limbtrack_core::smoothing::{segment_within, Ready, Smoothing, DEFAULT_SMOOTH_MEMORY};
+use limbtrack_core::tracker::replay::{segment_within, Ready, Smoothing, DEFAULT_SMOOTH_MEMORY};
 use limbtrack_core::tracker::{
     FilterState, Init, InitStd, Magnetometer, Outputs, Tracker, TrackerState, BASE_DIM, DEFAULT_BIAS_STD,
-    DEFAULT_GYR_BIAS_WALK, DEFAULT_INIT_WINDOW, MAX_START_SAMPLES,
+    DEFAULT_INIT_WINDOW, MAX_START_SAMPLES,
 };
 use limbtrack_core::{imu, Error, FilterParams, Model};
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
@@ -31,9 +31,6 @@ type Row<'py> = Bound<'py, PyArray1<f64>>;
 
 /// A magnetometer's field candidate in a state dict: the field, the readings, the seconds.
 type CandidateItem = ([f64; 3], u64, f64);
-
-/// Default time before the gate closes [s]: enough for an initial posture error to settle.
-const DEFAULT_GATE_WARMUP: f64 = 1.0;
 
 pyo3::create_exception!(
     _core,

@@ -7,15 +7,16 @@ pub mod gating;
 pub mod heading;
 pub mod init;
 pub mod message_passing;
+pub mod params;
 pub mod process;
 pub mod smoother;
 pub mod ukf;
 
+pub use params::{FilterParams, DEFAULT_GATE_WARMUP, DEFAULT_GYR_BIAS_WALK};
+
 use crate::error::{Error, Result};
 use crate::gaussian::Moment;
 use crate::measurement::MeasurementModel;
-use crate::unscented::UtParams;
-use nalgebra::DVector;
 use std::sync::Arc;
 
 /// How a sensor that appears again in a schedule contributes its evidence.
@@ -116,102 +117,6 @@ impl Algorithm {
             }
         };
         Ok(algorithm)
-    }
-}
-
-/// Range of a measurement noise standard deviation, in a model file or in the settings. A
-/// reading's residual is weighted by 1 / std, squared and differentiated in the posture fit: a
-/// std of 1e-300, or of 1e308, turns the fit's costs into infinities or zeros. No sensor is
-/// that exact, and a channel that noisy tells nothing.
-pub const MIN_NOISE_STD: f64 = 1e-9;
-pub const MAX_NOISE_STD: f64 = 1e6;
-
-/// Tunable settings of a filter, SI units, validated once by [`FilterParams::validate`].
-#[derive(Debug, Clone, PartialEq)]
-pub struct FilterParams {
-    /// White-jerk spectral density per joint [rad^2/s^5].
-    pub jerk_psd: Vec<f64>,
-    /// Measurement noise standard deviation per sensor, one per measurement element.
-    pub measurement_std: Vec<DVector<f64>>,
-    pub ut: UtParams,
-    /// Add the unscented transform's linearization error (P_zz - H P H^T) to the measurement
-    /// noise of a message. With it, one message equals the UKF update for that sensor; without
-    /// it, the update is the unscented information filter of seed eq. 26-27 (Lee 2008).
-    pub linearization_error: bool,
-    /// Innovation gate per channel; `None` lets every reading in.
-    pub gating: Option<gating::Gating>,
-    /// Random-walk spectral density of each block after the joints (gyroscope biases),
-    /// [(rad/s)^2/s]; empty when the model has no such blocks.
-    pub walk_psd: Vec<f64>,
-    /// The translation of a free base, whose blocks follow the random-walk blocks; `None`
-    /// for a base that stays put.
-    pub base: Option<process::BaseProcess>,
-}
-
-impl FilterParams {
-    /// What the temporal update knows of the state's blocks.
-    pub fn blocks(&self) -> process::Blocks<'_> {
-        process::Blocks { jerk_psd: &self.jerk_psd, walk_psd: &self.walk_psd, base: self.base.as_ref() }
-    }
-
-    pub fn validate(&self, model: &impl MeasurementModel) -> Result<()> {
-        if self.jerk_psd.len() != model.n_joints() {
-            return Err(Error::Input(format!(
-                "process noise: expected {} values (one per joint), got {}",
-                model.n_joints(),
-                self.jerk_psd.len()
-            )));
-        }
-        if let Some(v) = self.jerk_psd.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
-            return Err(Error::Input(format!("process noise must be positive, got {v}")));
-        }
-        let base_blocks = if self.base.is_some() { process::BASE_BLOCKS } else { 0 };
-        if model.base_blocks() != base_blocks {
-            return Err(Error::Input(format!(
-                "base translation: the model has {} state blocks for it, the settings {base_blocks} (a free base in one, a fixed in the other)",
-                model.base_blocks()
-            )));
-        }
-        if let Some(base) = &self.base {
-            base.validate()?;
-        }
-        if self.walk_psd.len() != model.n_blocks() - model.n_joints() - base_blocks {
-            return Err(Error::Input(format!(
-                "random-walk noise: expected {} values (one per bias state), got {}",
-                model.n_blocks() - model.n_joints() - base_blocks,
-                self.walk_psd.len()
-            )));
-        }
-        if let Some(v) = self.walk_psd.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
-            return Err(Error::Input(format!("bias random-walk noise must be positive, got {v}")));
-        }
-        if self.measurement_std.len() != model.n_sensors() {
-            return Err(Error::Input("measurement noise: one vector per sensor is needed".into()));
-        }
-        for (s, std) in self.measurement_std.iter().enumerate() {
-            if model.sensor_dim(s) % crate::measurement::CHANNEL_DIM != 0 {
-                return Err(Error::Input(format!(
-                    "sensor '{}' gives {} values, not a whole number of 3-axis channels",
-                    model.sensor_name(s),
-                    model.sensor_dim(s)
-                )));
-            }
-            if std.len() != model.sensor_dim(s) {
-                return Err(Error::Input(format!(
-                    "measurement noise of sensor '{}': expected {} values, got {}",
-                    model.sensor_name(s),
-                    model.sensor_dim(s),
-                    std.len()
-                )));
-            }
-            if let Some(v) = std.iter().find(|v| !(v.is_finite() && (MIN_NOISE_STD..=MAX_NOISE_STD).contains(*v))) {
-                return Err(Error::Input(format!(
-                    "measurement noise of sensor '{}' must be within [{MIN_NOISE_STD:e}, {MAX_NOISE_STD:e}], got {v:e}",
-                    model.sensor_name(s)
-                )));
-            }
-        }
-        self.ut.validate()
     }
 }
 
