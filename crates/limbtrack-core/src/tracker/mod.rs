@@ -64,8 +64,8 @@ pub struct Tracker {
     params: FilterParams,
     init: Init,
     init_std: InitStd,
-    filter: Option<Filter<ImuGraph>>,
-    samples_seen: usize,
+    /// What changes from one sample to the next.
+    stream: Stream,
     columns: Vec<String>,
     /// Treat non-finite readings as missing (left out of the update) instead of an error.
     skip_missing: bool,
@@ -73,23 +73,39 @@ pub struct Tracker {
     latency: f64,
     /// The state predicted `latency` ahead, when reported.
     ahead: Moment,
-    /// The heading no reading tells, which the reported spread adds ([`UnknownHeading`]), and
-    /// the state so reported.
-    unknown_heading: Option<UnknownHeading>,
+    /// The state reported with the spread of the heading no reading tells.
     reported: Moment,
     /// Re-acquisitions since the last [`Tracker::take_reacquisitions`].
     reacquisitions: Vec<Reacquisition>,
-    /// The joints found lost and the channels present when a fit last could not help them
-    /// (a joint no present channel determines); the fit is not repeated until either changes.
-    fruitless: Option<(Vec<usize>, Vec<bool>)>,
-    /// Magnetometers read as headings, when so set; `reading` holds a sample's readings so read.
-    heading: Option<MagnetometerHeading>,
+    /// A sample's readings with the magnetometers read as headings, when so set.
     reading: Vec<f64>,
     /// Smoothed estimates, when so set: the backward pass and what it keeps of the forward.
     smoother: Option<Smoother<TrackerState>>,
     /// Per channel (model order), the readings left out of the updates since the tracker was
     /// made, by cause: what a user needs to trust an estimate, not a state to resume.
     left_out: Vec<LeftOut>,
+}
+
+/// Everything of a [`Tracker`] that changes from one sample to the next and carries over to
+/// the next run, in one value: what [`Tracker::export_state`] exports and
+/// [`Tracker::import_state`] replaces whole. Not in it, being no state to resume: the
+/// re-acquisitions and left-out readings reported since the tracker was made (counts for the
+/// user), the smoothing's moments (a tracker holding some refuses to export), and the
+/// storage a sample's work reuses. The filter's moments and clock live in its [`Filter`],
+/// the magnetometers' references in their [`MagnetometerHeading`].
+#[derive(Debug, Clone, Default)]
+struct Stream {
+    /// From the first sample on.
+    filter: Option<Filter<ImuGraph>>,
+    samples_seen: usize,
+    /// The joints found lost and the channels present when a fit last could not help them
+    /// (a joint no present channel determines); the fit is not repeated until either changes.
+    fruitless: Option<(Vec<usize>, Vec<bool>)>,
+    /// Magnetometers read as headings, when so set.
+    heading: Option<MagnetometerHeading>,
+    /// The heading no reading tells, which the reported spread adds ([`UnknownHeading`]):
+    /// it follows from the start and the magnetometers' references.
+    unknown_heading: Option<UnknownHeading>,
 }
 
 /// How many readings of one channel were left out of the updates, by cause.
@@ -155,17 +171,13 @@ impl Tracker {
             params,
             init,
             init_std,
-            filter: None,
-            samples_seen: 0,
+            stream: Stream::default(),
             columns,
             skip_missing: false,
             latency: 0.0,
             ahead,
-            unknown_heading: None,
             reported,
             reacquisitions: Vec::new(),
-            fruitless: None,
-            heading: None,
             reading: Vec::new(),
             smoother: None,
             left_out: vec![LeftOut::default(); channels],
@@ -199,10 +211,10 @@ impl Tracker {
     /// How magnetometer readings enter the update; [`Magnetometer::Vector`] unless set. Set it
     /// before the first sample: a heading needs the references measured at the start.
     pub fn set_magnetometer(&mut self, mode: Magnetometer) -> Result<()> {
-        if self.filter.is_some() {
+        if self.stream.filter.is_some() {
             return Err(Error::Input("the magnetometer mode is set before the first sample".into()));
         }
-        self.heading = match mode {
+        self.stream.heading = match mode {
             Magnetometer::Vector => None,
             Magnetometer::Heading { field_time_constant } => {
                 if !(field_time_constant > 0.0) {
@@ -223,11 +235,11 @@ impl Tracker {
 
     /// Current estimate (per-joint blocks), once the first sample has been processed.
     pub fn state(&self) -> Option<&Moment> {
-        self.filter.as_ref().map(|f| f.state())
+        self.stream.filter.as_ref().map(|f| f.state())
     }
 
     pub fn time(&self) -> Option<f64> {
-        self.filter.as_ref().and_then(|f| f.time())
+        self.stream.filter.as_ref().and_then(|f| f.time())
     }
 
     /// Dimension of the filters' state: the joints' blocks, then the biases' and the base's.
@@ -255,7 +267,7 @@ impl Tracker {
     }
 
     pub fn samples_seen(&self) -> usize {
-        self.samples_seen
+        self.stream.samples_seen
     }
 
     /// Per channel (sensors in model order, then gyr, acc, mag), the readings left out of the
@@ -309,7 +321,7 @@ impl Tracker {
             biases: self.graph.n_biases(),
             base_dim: self.base_dim(),
             channels: self.graph.chain().measurement_dim() / CHANNEL_DIM,
-            unknown_heading: self.unknown_heading.as_ref(),
+            unknown_heading: self.stream.unknown_heading.as_ref(),
         }
     }
 }

@@ -85,7 +85,8 @@ impl Tracker {
                 // as vectors they are not spared: the start would then disagree with the
                 // update that follows, which pulls towards the model's field (measured worse
                 // in benchmarks/robustness.py).
-                if self.heading.is_some() && !fields_agree(&rest, posture.field_misfit, DISTURBANCE_PROBABILITY) {
+                if self.stream.heading.is_some() && !fields_agree(&rest, posture.field_misfit, DISTURBANCE_PROBABILITY)
+                {
                     rest.iter_mut().for_each(|r| r.field_std *= UNKNOWN_FIELD_WEIGHT);
                     posture = static_posture(chain, &rest)?;
                 }
@@ -94,7 +95,7 @@ impl Tracker {
                 }
             }
         }
-        if let Some(heading) = &mut self.heading {
+        if let Some(heading) = &mut self.stream.heading {
             let q: Vec<f64> = (0..n).map(|j| mean[3 * j]).collect();
             heading.set_references(chain, &q, z, rows);
         }
@@ -123,8 +124,8 @@ impl Tracker {
             return;
         }
         let start_std = if matches!(self.init, Init::State(_)) { self.init_std.q } else { UNKNOWN_ANGLE_STD };
-        let references = self.heading.as_ref().map(MagnetometerHeading::sensor_variances).unwrap_or_default();
-        self.unknown_heading = UnknownHeading::of(self.graph.chain(), start_std, &references);
+        let references = self.stream.heading.as_ref().map(MagnetometerHeading::sensor_variances).unwrap_or_default();
+        self.stream.unknown_heading = UnknownHeading::of(self.graph.chain(), start_std, &references);
     }
 
     /// Rows at the start of `t`, `z` that the start is fitted to: those of the init window,

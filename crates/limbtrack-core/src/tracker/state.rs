@@ -2,7 +2,7 @@
 //! and resumed from the exported state equals one run bit for bit.
 
 use super::replay::{Replay, Smoother};
-use super::Tracker;
+use super::{Stream, Tracker};
 use crate::error::{Error, Result};
 use crate::estimators::heading::FieldCandidate;
 use crate::estimators::smoother::StepMoments;
@@ -75,25 +75,27 @@ impl Tracker {
                 "a smoothing tracker holds estimates not yet reported; finish it before exporting its state".into(),
             ));
         }
-        let filter = self.filter.as_ref().and_then(|f| {
+        let filter = self.stream.filter.as_ref().and_then(|f| {
             // A filter whose first sample failed has no clock yet and is started afresh.
             let (time, start_time) = (f.time()?, f.start_time()?);
             Some(FilterState { mean: f.state().mean.clone(), cov: f.state().cov.clone(), time, start_time })
         });
         Ok(TrackerState {
-            samples_seen: self.samples_seen,
+            samples_seen: self.stream.samples_seen,
             filter,
-            fruitless: self.fruitless.clone(),
-            field_references: self.heading.as_ref().map(|h| h.references()),
-            field_reference_variances: self.heading.as_ref().map(|h| h.reference_variances()),
-            field_candidates: self.heading.as_ref().map(|h| h.candidates()),
+            fruitless: self.stream.fruitless.clone(),
+            field_references: self.stream.heading.as_ref().map(|h| h.references()),
+            field_reference_variances: self.stream.heading.as_ref().map(|h| h.reference_variances()),
+            field_candidates: self.stream.heading.as_ref().map(|h| h.candidates()),
         })
     }
 
     /// Continues from `state`, exported by a tracker made with the same model, algorithm
-    /// and settings. Re-acquisitions not yet taken are dropped.
+    /// and settings. Re-acquisitions not yet taken are dropped. A state refused leaves the
+    /// tracker as it was.
     pub fn import_state(&mut self, state: &TrackerState) -> Result<()> {
-        match (&mut self.heading, &state.field_references) {
+        let mut heading = self.stream.heading.clone();
+        match (&mut heading, &state.field_references) {
             (Some(heading), Some(references)) => {
                 let variances = state.field_reference_variances.as_deref();
                 heading
@@ -103,7 +105,6 @@ impl Tracker {
                 heading
                     .restore_candidates(state.field_candidates.as_deref().unwrap_or(&none))
                     .map_err(|e| Error::Input(format!("tracker state: {e}")))?;
-                self.know_references();
             }
             (None, None) => {}
             (Some(_), None) => {
@@ -128,9 +129,14 @@ impl Tracker {
                 )));
             }
         }
-        self.filter = filter;
-        self.samples_seen = state.samples_seen;
-        self.fruitless = state.fruitless.clone();
+        self.stream = Stream {
+            filter,
+            samples_seen: state.samples_seen,
+            fruitless: state.fruitless.clone(),
+            heading,
+            unknown_heading: None,
+        };
+        self.know_references();
         self.reacquisitions.clear();
         Ok(())
     }

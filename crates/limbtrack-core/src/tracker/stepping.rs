@@ -76,7 +76,7 @@ impl Tracker {
         for k in 0..t.len() {
             self.process(t, z, k, None)?;
             if let Some(out) = &mut out {
-                let filter = self.filter.as_ref().expect("initialized");
+                let filter = self.stream.filter.as_ref().expect("initialized");
                 let mut state = filter.state();
                 if self.latency > 0.0 {
                     let (ahead, blocks) = (&mut self.ahead, filter.params().blocks());
@@ -87,7 +87,7 @@ impl Tracker {
                     wrap_angles(self.graph.chain(), &mut ahead.mean);
                     state = &self.ahead;
                 }
-                if let Some(unknown) = &self.unknown_heading {
+                if let Some(unknown) = &self.stream.unknown_heading {
                     self.reported.mean.copy_from(&state.mean);
                     self.reported.cov.copy_from(&state.cov);
                     unknown.widen(self.graph.chain(), &mut self.reported);
@@ -117,20 +117,21 @@ impl Tracker {
     /// keeping in `record`, when given, what a backward pass needs of it.
     pub(crate) fn process(&mut self, t: &[f64], z: &[f64], k: usize, record: Option<&mut StepMoments>) -> Result<()> {
         let m = self.graph.chain().measurement_dim();
-        let index = self.samples_seen;
+        let index = self.stream.samples_seen;
         let zk = &z[k * m..(k + 1) * m];
         self.check_finite(index, t[k], zk)?;
-        if self.filter.is_none() {
+        if self.stream.filter.is_none() {
             let initial = self.initial_state(&t[k..], &z[k * m..])?;
-            self.filter = Some(Filter::new(self.graph.clone(), self.algorithm.clone(), self.params.clone(), initial)?);
+            self.stream.filter =
+                Some(Filter::new(self.graph.clone(), self.algorithm.clone(), self.params.clone(), initial)?);
         }
-        let mut filter = self.filter.take().expect("initialized above");
+        let mut filter = self.stream.filter.take().expect("initialized above");
         let outcome = self.step_filter(&mut filter, index, t[k], zk, record);
-        self.filter = Some(filter);
+        self.stream.filter = Some(filter);
         outcome.map_err(|e| with_index(e, index))?;
-        let filter = self.filter.as_mut().expect("put back above");
+        let filter = self.stream.filter.as_mut().expect("put back above");
         wrap_angles(self.graph.chain(), &mut filter.state_mut().mean);
-        self.samples_seen += 1;
+        self.stream.samples_seen += 1;
         Ok(())
     }
 
@@ -157,7 +158,7 @@ impl Tracker {
                 record.fresh.push((i, state.cov[(i, i)]));
             }
         }
-        let z = match &mut self.heading {
+        let z = match &mut self.stream.heading {
             Some(heading) => {
                 let warmup = self.params.gating.map_or(HEADING_WARMUP, |g| g.warmup);
                 let warming_up = filter.start_time().is_none_or(|start| t - start < warmup);
@@ -166,8 +167,8 @@ impl Tracker {
             }
             None => z,
         };
-        filter.correct_with_headings(z, self.heading.as_ref().map_or(&[], |h| h.axes()))?;
-        let used = if self.heading.is_some() { &self.reading[..] } else { z_raw };
+        filter.correct_with_headings(z, self.stream.heading.as_ref().map_or(&[], |h| h.axes()))?;
+        let used = if self.stream.heading.is_some() { &self.reading[..] } else { z_raw };
         for (c, _) in filter.rejected().iter().enumerate().filter(|(_, &out)| out) {
             let rows = CHANNEL_DIM * c..CHANNEL_DIM * (c + 1);
             let finite = |z: &[f64]| z[rows.clone()].iter().all(|v| v.is_finite());
@@ -184,7 +185,7 @@ impl Tracker {
             record.t = t;
             record.filtered.clone_from(filter.state());
         }
-        if let (Some(heading), Some(previous)) = (&mut self.heading, previous) {
+        if let (Some(heading), Some(previous)) = (&mut self.stream.heading, previous) {
             if heading.follow(self.graph.chain(), &filter.state().mean, z_raw, &self.reading, t - previous) {
                 self.know_references();
             }
@@ -221,7 +222,7 @@ impl Tracker {
         let outcome = (0..t.len()).try_for_each(|k| {
             let mut record = StepMoments::zeros(dim);
             self.process(t, z, k, Some(&mut record))?;
-            let rejected = self.filter.as_ref().expect("processed").rejected();
+            let rejected = self.stream.filter.as_ref().expect("processed").rejected();
             smoother.push(self, &self.smoothing_context(), record, &z[k * m..(k + 1) * m], rejected, ready)
         });
         self.smoother = Some(smoother);
