@@ -64,6 +64,32 @@ pub enum Scenario {
 
 pub const SCENARIOS: [&str; 4] = ["paper", "static", "functional", "random"];
 
+/// Default gamma of the paper's motion [rad/s] and bandwidth of the random one [Hz].
+pub const DEFAULT_GAMMA: f64 = 0.5;
+pub const DEFAULT_BANDWIDTH: f64 = 0.5;
+
+impl Scenario {
+    /// The scenario of [`SCENARIOS`] named `name` for a chain of `n_joints` joints, with those
+    /// of `gamma`, `pose` (all zero unless given) and `bandwidth` it takes.
+    pub fn named(
+        name: &str,
+        gamma: Option<f64>,
+        pose: Option<Vec<f64>>,
+        bandwidth: Option<f64>,
+        n_joints: usize,
+    ) -> Result<Scenario> {
+        Ok(match name {
+            "paper" => Scenario::Paper { gamma: gamma.unwrap_or(DEFAULT_GAMMA) },
+            "static" => Scenario::Static { pose: pose.unwrap_or_else(|| vec![0.0; n_joints]) },
+            "functional" => Scenario::Functional,
+            "random" => Scenario::Random { bandwidth: bandwidth.unwrap_or(DEFAULT_BANDWIDTH) },
+            other => {
+                return Err(Error::Input(format!("unknown scenario '{other}'; choose one of {}", SCENARIOS.join(", "))))
+            }
+        })
+    }
+}
+
 /// Largest excursion of a joint in the random scenario [rad], about its centre.
 const RANDOM_EXCURSION: f64 = 0.5;
 

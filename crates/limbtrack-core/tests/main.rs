@@ -18,6 +18,7 @@ mod messages;
 mod model_files;
 mod process_model;
 mod reacquisition;
+mod settings;
 mod simulator_artefacts;
 mod smoothing;
 mod tracking;

@@ -8,12 +8,14 @@
 
 mod reacquisition;
 pub mod replay;
+mod settings;
 mod start;
 mod state;
 mod stepping;
 
 pub use reacquisition::Reacquisition;
 pub use replay::Smoothing;
+pub use settings::{MagnetometerMode, Missing, PerJoint, Settings, Start};
 pub use start::{Init, InitStd, DEFAULT_BIAS_STD, DEFAULT_INIT_WINDOW, MAX_START_SAMPLES};
 pub use state::{FilterState, TrackerState};
 

@@ -1,0 +1,90 @@
+//! A tracker's state as the dict `get_state` gives and `set_state` takes: plain values and
+//! arrays that pickle. Its keys are a saved file's format: states saved by older versions,
+//! without the keys added since, still load.
+
+use crate::convert::{float_array, rows};
+use crate::errors::input_error;
+use limbtrack_core::estimators::heading::FieldCandidate;
+use limbtrack_core::tracker::{FilterState, TrackerState};
+use nalgebra::{DMatrix, DVector};
+use numpy::{IntoPyArray, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+/// A magnetometer's field candidate in a state dict: the field, the readings, the seconds.
+type CandidateItem = ([f64; 3], u64, f64);
+
+pub(crate) fn to_dict<'py>(py: Python<'py>, state: &TrackerState) -> PyResult<Bound<'py, PyDict>> {
+    let out = PyDict::new(py);
+    out.set_item("samples_seen", state.samples_seen)?;
+    match &state.filter {
+        None => out.set_item("filter", py.None())?,
+        Some(f) => {
+            let filter = PyDict::new(py);
+            filter.set_item("mean", f.mean.as_slice().to_vec().into_pyarray(py))?;
+            let dim = f.mean.len();
+            // Row-major, as numpy reads it; nalgebra keeps columns.
+            let cov = (0..dim).flat_map(|r| (0..dim).map(move |c| f.cov[(r, c)])).collect();
+            filter.set_item("covariance", rows(py, cov, dim)?)?;
+            filter.set_item("time", f.time)?;
+            filter.set_item("start_time", f.start_time)?;
+            out.set_item("filter", filter)?;
+        }
+    }
+    out.set_item("fruitless", state.fruitless.clone())?;
+    out.set_item("field_references", state.field_references.clone())?;
+    out.set_item("field_reference_variances", state.field_reference_variances.clone())?;
+    let candidates = state
+        .field_candidates
+        .as_ref()
+        .map(|all| all.iter().map(|c| c.map(|c| (c.field, c.count, c.duration))).collect::<Vec<_>>());
+    out.set_item("field_candidates", candidates)?;
+    Ok(out)
+}
+
+pub(crate) fn from_dict(state: &Bound<'_, PyDict>) -> PyResult<TrackerState> {
+    fn item<'py>(d: &Bound<'py, PyDict>, key: &str) -> PyResult<Bound<'py, PyAny>> {
+        d.get_item(key)?.ok_or_else(|| input_error(format!("tracker state: no '{key}'; give a dict from get_state")))
+    }
+    let samples_seen: usize = item(state, "samples_seen")?.extract()?;
+    let filter = item(state, "filter")?;
+    let filter = if filter.is_none() {
+        None
+    } else {
+        let filter = filter
+            .cast_into::<PyDict>()
+            .map_err(|_| input_error("tracker state: 'filter' must be a dict or None".into()))?;
+        let mean: PyReadonlyArray1<f64> = float_array(&item(&filter, "mean")?, "mean", "a 1-D array")?.extract()?;
+        let cov: PyReadonlyArray2<f64> =
+            float_array(&item(&filter, "covariance")?, "covariance", "a 2-D array")?.extract()?;
+        let cov = cov.as_array();
+        Some(FilterState {
+            mean: DVector::from_column_slice(mean.as_slice()?),
+            cov: DMatrix::from_fn(cov.nrows(), cov.ncols(), |r, c| cov[(r, c)]),
+            time: item(&filter, "time")?.extract()?,
+            start_time: item(&filter, "start_time")?.extract()?,
+        })
+    };
+    let fruitless: Option<(Vec<usize>, Vec<bool>)> = item(state, "fruitless")?.extract()?;
+    // Absent from states of trackers that read magnetometers as vectors, older ones too.
+    let field_references: Option<Vec<Option<[f64; 3]>>> = match state.get_item("field_references")? {
+        Some(v) => v.extract()?,
+        None => None,
+    };
+    // Absent from states saved before the references' variances were kept.
+    let field_reference_variances: Option<Vec<Option<f64>>> = match state.get_item("field_reference_variances")? {
+        Some(v) => v.extract()?,
+        None => None,
+    };
+    // Absent from states saved before the field candidates were kept.
+    let field_candidates: Option<Vec<Option<CandidateItem>>> = match state.get_item("field_candidates")? {
+        Some(v) => v.extract()?,
+        None => None,
+    };
+    let field_candidates = field_candidates.map(|all| {
+        all.into_iter().map(|c| c.map(|(field, count, duration)| FieldCandidate { field, count, duration })).collect()
+    });
+    let state =
+        TrackerState { samples_seen, filter, fruitless, field_references, field_reference_variances, field_candidates };
+    Ok(state)
+}
