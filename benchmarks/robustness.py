@@ -15,8 +15,9 @@ With `--iron`, every sensor is in the model's field but one, chosen per seed, ne
 its field's heading 30-60 degrees off the model's either way, dip 50-60 degrees, strength
 1.2-1.5.
 
-Each estimator runs with its defaults (the model's free base), with the magnetometers read as
-headings, with the gate at 0.9999, with the base held fixed (`free_base=False`, what a
+Each estimator runs with its defaults (the model's free base, the gate on the magnetometers),
+with every reading let in (`ungated`, the defaults before the gate), with the magnetometers
+read as headings, with the gate at 0.9999, with the base held fixed (`free_base=False`, what a
 static-base model does), and without magnetometers (`--no-mag`); the table
 gives the hinges' q RMSE after 5 s [deg], mean over seeds, and the runs that failed. The target
 of the real-recordings work is every hinge within 3 degrees and the twist within 5, with all
@@ -42,7 +43,8 @@ from limbtrack.spec import model_spec, without_channel
 
 MODEL = Path(__file__).parent / "models" / "chain9.toml"
 ESTIMATORS = ("ukf", "s2s1", "s2s1s2")
-SETTINGS = {"defaults": {}, "headings": {"magnetometer": "heading"},
+SETTINGS = {"defaults": {}, "ungated": {"gate_modalities": []},
+            "headings": {"magnetometer": "heading"},
             "gate 0.9999": {"gate": 0.9999}, "fixed base": {"free_base": False},
             "no magnetometers": {}}
 HINGES = ("h1", "h2", "h3")
@@ -83,10 +85,16 @@ def main() -> None:
     parser.add_argument("--save", type=Path, metavar="DIR")
     parser.add_argument("--iron", action="store_true",
                         help="the model's field at every sensor but one near local iron")
+    parser.add_argument("--default-gate", type=float, metavar="P",
+                        help="the defaults' gate on the magnetometers at P instead of the "
+                        "core's probability, to compare with it")
     parser.add_argument("--without", action="append", default=[], choices=ARTEFACTS,
                         help="leave this artefact out (repeatable), to see what each costs")
     args = parser.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
+    settings = dict(SETTINGS)
+    if args.default_gate is not None:
+        settings["defaults"] = {"gate": args.default_gate, "gate_modalities": ["mag"]}
     model = limbtrack.load_model(MODEL)
     without_mag = without_channel(model, "mag")
     hinges = [list(model.joint_names).index(h) for h in HINGES]
@@ -102,7 +110,7 @@ def main() -> None:
             limbtrack.save_recording(args.save / f"seed{seed}.csv", rec)
             limbtrack.save_truth(args.save / f"seed{seed}.truth.csv", truth)
         for name in ESTIMATORS:
-            for setting, params in SETTINGS.items():
+            for setting, params in settings.items():
                 key = (name, setting)
                 try:
                     with warnings.catch_warnings():
@@ -122,7 +130,7 @@ def main() -> None:
     print("| estimator | setting | " + " | ".join(HINGES) + " | failed runs |")
     print("|---|---|" + "---|" * (len(HINGES) + 1))
     for name in ESTIMATORS:
-        for setting in SETTINGS:
+        for setting in settings:
             key = (name, setting)
             mean = np.mean(errors[key], axis=0) if key in errors else [np.nan] * len(HINGES)
             cells = " | ".join(f"{v:.2f}" for v in mean)

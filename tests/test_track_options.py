@@ -87,7 +87,8 @@ def test_missing_skip_tracks_through_gaps(session, tmp_path, capsys):
     assert np.degrees(evaluate(estimate, truth, skip=1.0).rmse).max() < 3.0
 
     # The channel with a gap, all three axes, is what the update leaves out.
-    *_, rejected = Tracker(ARM5, "s2s1s2", {"missing": "skip"}).run(
+    # The gate off: a reading it refuses would be flagged too.
+    *_, rejected = Tracker(ARM5, "s2s1s2", {"missing": "skip", "gate_modalities": []}).run(
         with_gaps.t, with_gaps.z, rejected=True)
     channels = [c[:-2] for c in ARM5.measurement_columns()[::3]]
     expected = np.zeros_like(rejected)
@@ -110,15 +111,18 @@ def test_missing_skip_tracks_through_gaps(session, tmp_path, capsys):
 )
 def test_channels_left_out(session, tmp_path, capsys, options, removed):
     folder, recording = session
-    status, err = tracked(capsys, folder / "rec.csv", *options, "-o", tmp_path / "est.csv")
+    # The gate off: without accelerometers it refuses a few magnetometer readings and says so.
+    status, err = tracked(capsys, folder / "rec.csv", *options, "--no-gate",
+                          "-o", tmp_path / "est.csv")
     assert status == 0, err
     model = without_channels(ARM5, removed)
     ignored = [c for c in ARM5.measurement_columns() if c[:-2] in removed]
     assert err == (f"limbtrack: warning: {folder / 'rec.csv'}: ignoring the columns "
                    f"{', '.join(ignored)}: model {model.name!r} does not use them\n")
     estimate = load_estimate(tmp_path / "est.csv")
-    np.testing.assert_array_equal(estimate.mean, api_estimate(model, recording))
-    assert not np.array_equal(estimate.mean, api_estimate(ARM5, recording))
+    np.testing.assert_array_equal(estimate.mean, api_estimate(model, recording,
+                                                              gate_modalities=[]))
+    assert not np.array_equal(estimate.mean, api_estimate(ARM5, recording, gate_modalities=[]))
 
 
 CHANNEL_ERRORS = [
@@ -262,18 +266,20 @@ def test_batch_reports_ignored_columns_and_gaps_per_file(session, tmp_path):
 
 
 def test_magnetometer_headings_keep_a_disturbance_off_the_arm(tmp_path, capsys):
-    """A magnet near the forearm for 3 s: read as vectors the field drags the arm off by
-    degrees, read as headings (`--magnetometer heading`) the burst is left out."""
+    """A magnet near the forearm for 3 s: read as vectors that nothing tests the field drags
+    the arm off by degrees; the default gate, or headings (`--magnetometer heading`) with
+    their disturbance test, leave the burst out."""
     recording, truth = simulate(ARM5, "paper", duration=12.0, seed=4,
                                 mag_disturbances=[("forearm", 6.0, 9.0, [0.5, -0.3, 0.4])])
     save_recording(tmp_path / "rec.csv", recording)
     errors = {}
-    for mode in ("vector", "heading"):
-        out = tmp_path / f"{mode}.csv"
-        status, err = tracked(capsys, tmp_path / "rec.csv", "--magnetometer", mode, "-o", out)
+    for name, options in {"ungated": ["--no-gate"], "vector": [],
+                          "heading": ["--magnetometer", "heading"]}.items():
+        out = tmp_path / f"{name}.csv"
+        status, err = tracked(capsys, tmp_path / "rec.csv", *options, "-o", out)
         assert status == 0, err
-        errors[mode] = evaluate(load_estimate(out), truth, skip=5.0).rmse_deg.mean()
-    assert errors["vector"] > 1.0 and errors["heading"] < 0.3, errors
+        errors[name] = evaluate(load_estimate(out), truth, skip=5.0).rmse_deg.mean()
+    assert errors["ungated"] > 1.0 and errors["vector"] < 0.3 and errors["heading"] < 0.3, errors
     status, err = tracked(capsys, tmp_path / "rec.csv", "--field-time-constant", "5")
     assert status == 2 and "--magnetometer heading" in err
 
@@ -335,7 +341,7 @@ def test_the_readings_left_out_are_counted_per_channel_and_cause(tmp_path, capsy
                           "-o", tmp_path / "est.csv")
     assert status == 0, err
     line = next(x for x in err.splitlines() if "refused by the update" in x)
-    disturbed = int(line.split("forearm_mag ")[1].split(" ")[0])
+    disturbed = int(line.split("forearm_mag ")[1].split("disturbed ")[1].split(",")[0].split(")")[0])
     # The 3 s of the magnet at 100 Hz, give or take the edges where it is still weak.
     assert 250 <= disturbed <= 301 and "disturbed" in line and "upperarm" not in line, line
     status, err = tracked(capsys, tmp_path / "rec.csv", "--gate", "0.9", "-o", tmp_path / "g.csv")

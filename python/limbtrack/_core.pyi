@@ -182,6 +182,11 @@ class Tracker:
         """Time of the last sample processed; None before the first."""
 
     @property
+    def gate_probability(self) -> float | None:
+        """The probability with which the innovation gate passes a consistent reading of a
+        modality it tests; None when it tests none."""
+
+    @property
     def samples_seen(self) -> int:
         """Number of samples processed so far."""
 

@@ -79,12 +79,15 @@ class TrackerParams:
     init_std: Sequence[float] | None = None
     #: Innovation gate: a channel (3 axes of one modality of one sensor) whose innovation
     #: fails a chi-square test passed by a consistent reading with this probability (e.g.
-    #: 0.9999) is left out of that sample's update. None (default) lets every reading in.
+    #: 0.9999) is left out of that sample's update; the gate then tests the accelerometers
+    #: and the magnetometers. None (default): the core's gate of a model with magnetometers,
+    #: which tests them alone, at 0.999 (docs/estimators.md, "The gate").
     gate: float | None = None
     #: Time from the first sample before the gate closes, s (default 1).
     gate_warmup: float | None = None
-    #: Modalities the gate tests (default ``["acc", "mag"]``: the gyroscope carries the motion
-    #: itself and is never gated unless listed).
+    #: Modalities the gate tests (default ``["acc", "mag"]`` with ``gate``, ``["mag"]``
+    #: without: the gyroscope carries the motion itself and is never gated unless listed);
+    #: ``[]`` lets every reading in.
     gate_modalities: Sequence[str] | None = None
     #: ``"error"`` (default): a NaN or infinite reading stops tracking with an error naming
     #: it; ``"skip"``: its channel is left out of that sample's update and reported.

@@ -736,8 +736,12 @@ def left_out_note(tracker: Tracker, source: str | None, samples: int) -> str | N
     """One line counting, per channel, the readings ``tracker`` refused: a magnetometer's
     disturbance, or the gate; None if it refused none. Missing readings have a line of their
     own, from the reading of the recording (:func:`missing_note`)."""
+    # A gate passing consistent readings with probability p refuses some of them too; a
+    # channel is named only for more refusals than that explains.
+    probability = tracker.gate_probability
+    usual = 0 if probability is None else _usual_refusals(samples, 1.0 - probability)
     refused = [(channel, disturbed, gated) for channel, _, disturbed, gated in tracker.left_out()
-               if disturbed or gated]
+               if disturbed or gated > usual]
     if not refused:
         return None
     per_channel = ", ".join(
@@ -747,6 +751,27 @@ def left_out_note(tracker: Tracker, source: str | None, samples: int) -> str | N
         for channel, disturbed, gated in refused
     )
     return f"{source or '<recording>'}: readings refused by the update: {per_channel} (of {samples})"
+
+
+#: Probability with which a consistent channel is refused more often than
+#: :func:`_usual_refusals` says.
+_UNUSUAL_REFUSALS = 1e-3
+
+
+def _usual_refusals(samples: int, rate: float) -> int:
+    """The most refusals of ``samples`` consistent readings, each refused with probability
+    ``rate``, short of the :data:`_UNUSUAL_REFUSALS` tail (binomial)."""
+    if samples == 0 or rate <= 0.0:
+        return 0
+    log_rate, log_pass = math.log(rate), math.log1p(-rate)
+    below, k = 0.0, 0
+    while k < samples:
+        below += math.exp(math.lgamma(samples + 1) - math.lgamma(k + 1)
+                          - math.lgamma(samples - k + 1) + k * log_rate + (samples - k) * log_pass)
+        if 1.0 - below < _UNUSUAL_REFUSALS:
+            break
+        k += 1
+    return k
 
 
 def _missing_line(source: str | None, counts: dict[str, int], samples: int) -> str | None:

@@ -2,8 +2,10 @@
 //! their defaults, the settings give the tracker the core's defaults describe; and a state a
 //! tracker refuses leaves it as it was.
 
-use limbtrack_core::estimators::{Algorithm, DEFAULT_GYR_BIAS_WALK};
+use limbtrack_core::estimators::gating::Gating;
+use limbtrack_core::estimators::{Algorithm, DEFAULT_GYR_BIAS_WALK, DEFAULT_MAGNETOMETER_GATE};
 use limbtrack_core::simulate::{simulate, Scenario, Simulation, SimulationParams};
+use limbtrack_core::tracker::Start;
 use limbtrack_core::tracker::{Init, MagnetometerMode, Outputs, Settings, Tracker, DEFAULT_INIT_WINDOW};
 use limbtrack_core::{FilterParams, Model};
 use std::sync::Arc;
@@ -29,10 +31,29 @@ fn default_settings_give_the_core_defaults() {
     let mut from_settings = Tracker::with_settings(model.clone(), "s2s1s2", &Settings::default()).unwrap();
     let mut params = FilterParams::from_model(&model);
     params.set_gyr_bias_walk(&model, DEFAULT_GYR_BIAS_WALK);
+    params.gating = Some(Gating::magnetometers());
     let algorithm = Algorithm::named("s2s1s2", &model.chain, None, None).unwrap();
     let init = Init::FromSamples { window: DEFAULT_INIT_WINDOW };
     let mut by_hand = Tracker::new(model, algorithm, params, init, None).unwrap();
     assert_eq!(estimates(&mut from_settings, &sim), estimates(&mut by_hand, &sim));
+}
+
+#[test]
+fn the_default_gate_tests_the_magnetometers_after_a_fitted_start_only() {
+    let (model, _) = recording(1);
+    let gating = |settings: &Settings, model: &Model| settings.filter_params(model).unwrap().gating;
+    let default = gating(&Settings::default(), &model).unwrap();
+    assert_eq!((default.probability, default.modalities), (DEFAULT_MAGNETOMETER_GATE, [false, false, true]));
+    assert_eq!(gating(&Settings { init: Some(Start::Zero), ..Settings::default() }, &model), None);
+    assert_eq!(gating(&Settings { init: Some(Start::State), ..Settings::default() }, &model), None);
+    assert_eq!(gating(&Settings { gate_modalities: Some(vec![]), ..Settings::default() }, &model), None);
+    let chosen = gating(&Settings { gate: Some(0.9999), ..Settings::default() }, &model).unwrap();
+    assert_eq!(chosen.modalities, [false, true, true]);
+    let mut blind = (*model).clone();
+    for sensor in &mut blind.chain.sensors {
+        sensor.channels.retain(|c| *c != limbtrack_core::kinematics::Channel::Mag);
+    }
+    assert_eq!(gating(&Settings::default(), &blind), None);
 }
 
 #[test]

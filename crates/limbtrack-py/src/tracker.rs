@@ -336,6 +336,14 @@ impl PyTracker {
         self.set_state(state)
     }
 
+    /// The probability with which the innovation gate passes a consistent reading of a
+    /// modality it tests; None without a gate.
+    #[getter]
+    fn gate_probability(&self) -> PyResult<Option<f64>> {
+        let cell = self.cell()?;
+        Ok(cell.inner.gate_probability())
+    }
+
     #[getter]
     fn samples_seen(&self) -> PyResult<usize> {
         let cell = self.cell()?;

@@ -211,7 +211,9 @@ def add_tracker_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gate", type=probability, metavar="P",
                      help="leave out an accelerometer or magnetometer reading whose innovation "
                      "fails a chi-square test passed by a consistent reading with probability P "
-                     "(e.g. 0.9999); default: every reading is used")
+                     "(e.g. 0.9999); default: the magnetometers alone are tested, at 0.999")
+    parser.add_argument("--no-gate", action="store_true",
+                     help="let every reading into the update (no innovation gate)")
     parser.add_argument("--gyr-bias-walk", type=float, metavar="RATE",
                      help="random walk of the gyroscope bias estimated per sensor, "
                      "rad/s/sqrt(s) (default 1e-4); 0: no bias states, as in the paper")
@@ -289,6 +291,8 @@ def tracker_settings(args: argparse.Namespace) -> tuple[Model, str, TrackerParam
     init_std = args.init_std or {}
     if "bias" in init_std and args.gyr_bias_walk == 0:
         raise UsageError("--init-std bias: --gyr-bias-walk 0 leaves out the bias states")
+    if args.no_gate and args.gate is not None:
+        raise UsageError("--no-gate lets every reading in; leave out --gate")
     model = _tracked_model(args, load_model(args.model))
     params = TrackerParams(
         process_noise=args.process_noise, gyr_noise=args.gyr_noise,
@@ -298,6 +302,7 @@ def tracker_settings(args: argparse.Namespace) -> tuple[Model, str, TrackerParam
         x0=_start(model, args.init_state),
         init_std=[init_std[k] for k in ("q", "dq", "ddq")] if "q" in init_std else None,
         gyr_bias_std=init_std.get("bias"), gate=args.gate, missing=args.missing,
+        gate_modalities=[] if args.no_gate else None,
         gyr_bias_walk=args.gyr_bias_walk, latency=args.latency,
         magnetometer=args.magnetometer, field_time_constant=args.field_time_constant,
         free_base=args.free_base, base_excursion=args.base_excursion,

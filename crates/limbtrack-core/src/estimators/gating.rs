@@ -16,6 +16,8 @@ use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 /// Innovation gate on every channel.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Gating {
+    /// Probability with which a consistent channel passes.
+    pub probability: f64,
     /// Chi-square threshold of the squared Mahalanobis distance of a channel's innovation.
     pub threshold: f64,
     /// The same for a heading, one angle: the quantile of 1 degree of freedom at the
@@ -30,24 +32,57 @@ pub struct Gating {
     pub modalities: [bool; 3],
 }
 
+/// Probability with which the default gate passes a consistent magnetometer reading. Chosen
+/// with `benchmarks/robustness.py` (local fields and `--iron`, seeds 1-9; 0.9999 let more of
+/// a field of the sensor's own in) and checked to leave the BROAD tuning half unchanged
+/// (docs/results.md, "Magnetometers that never hurt").
+pub const DEFAULT_MAGNETOMETER_GATE: f64 = 0.999;
+
+/// Time from the first sample before the gate closes [s]: enough for an initial posture error
+/// to settle.
+pub const DEFAULT_GATE_WARMUP: f64 = 1.0;
+
 impl Gating {
+    /// The gate a model with magnetometers is tracked with unless told otherwise: it tests the
+    /// magnetometers alone. Their model, one field the same at every sensor, is the one the
+    /// real world breaks most (iron near a sensor, a field of each sensor's own); a reading
+    /// the prediction cannot explain then sends nothing, so a magnetometer can cost no more
+    /// than leaving it out. Accelerometers are not tested: a shaken or carried segment makes
+    /// them implausible for seconds, and shutting them out loses the tilt.
+    pub fn magnetometers() -> Self {
+        let mut gating = Gating::with_probability(DEFAULT_MAGNETOMETER_GATE, DEFAULT_GATE_WARMUP)
+            .expect("the default probability and warm-up are valid");
+        gating.modalities = [false, false, true];
+        gating
+    }
+
     /// A gate passing a consistent channel with probability `probability`.
     pub fn with_probability(probability: f64, warmup: f64) -> Result<Self> {
         if !(probability > 0.0 && probability < 1.0) {
             return Err(Error::Input(format!("gate probability must be in (0, 1), got {probability}")));
         }
+        let mut gating = Gating {
+            probability,
+            threshold: chi_square::quantile_3(probability),
+            heading_threshold: chi_square::quantile_1(probability),
+            warmup: 0.0,
+            modalities: [false, true, true],
+        };
+        gating.set_warmup(warmup)?;
+        Ok(gating)
+    }
+
+    /// Sets the time from the first sample before the gate closes [s].
+    pub fn set_warmup(&mut self, warmup: f64) -> Result<()> {
         if !(warmup.is_finite() && warmup >= 0.0) {
             return Err(Error::Input(format!("gate warm-up must be >= 0 s, got {warmup}")));
         }
-        Ok(Gating {
-            threshold: chi_square::quantile_3(probability),
-            heading_threshold: chi_square::quantile_1(probability),
-            warmup,
-            modalities: [false, true, true],
-        })
+        self.warmup = warmup;
+        Ok(())
     }
 
-    fn tests(&self, kind: Option<Channel>) -> bool {
+    /// Whether the gate tests channels of modality `kind` (a channel of no known modality: yes).
+    pub fn tests(&self, kind: Option<Channel>) -> bool {
         match kind {
             Some(c) => self.modalities[Channel::ALL.iter().position(|a| *a == c).unwrap_or(0)],
             None => true,

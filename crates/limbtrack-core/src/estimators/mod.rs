@@ -12,7 +12,8 @@ pub mod process;
 pub mod smoother;
 pub mod ukf;
 
-pub use params::{FilterParams, DEFAULT_GATE_WARMUP, DEFAULT_GYR_BIAS_WALK};
+pub use gating::{DEFAULT_GATE_WARMUP, DEFAULT_MAGNETOMETER_GATE};
+pub use params::{FilterParams, DEFAULT_GYR_BIAS_WALK};
 
 use crate::error::{Error, Result};
 use crate::gaussian::Moment;

@@ -16,10 +16,6 @@ use nalgebra::DVector;
 /// the order of a MEMS gyroscope's bias instability.
 pub const DEFAULT_GYR_BIAS_WALK: f64 = 1e-4;
 
-/// Default time from the first sample before the gate closes [s]: enough for an initial
-/// posture error to settle.
-pub const DEFAULT_GATE_WARMUP: f64 = 1.0;
-
 /// Tunable settings of a filter, SI units, validated once by [`FilterParams::validate`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct FilterParams {

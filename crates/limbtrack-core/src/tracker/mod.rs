@@ -277,6 +277,12 @@ impl Tracker {
     pub fn left_out(&self) -> &[LeftOut] {
         &self.left_out
     }
+
+    /// The probability with which the innovation gate passes a consistent reading of a
+    /// modality it tests, if there is a gate: what [`LeftOut::gated`] is to be held against.
+    pub fn gate_probability(&self) -> Option<f64> {
+        self.params.gating.map(|g| g.probability)
+    }
 }
 
 impl Tracker {

@@ -162,16 +162,36 @@ impl Settings {
                 "parameters 'base_excursion' and 'base_acceleration' size a free base's motion; the model's base is fixed (set free_base=True)".into(),
             ));
         }
-        if let Some(probability) = self.gate {
-            let mut gating = Gating::with_probability(probability, self.gate_warmup.unwrap_or(DEFAULT_GATE_WARMUP))?;
+        // Without a probability the gate is the default one: the magnetometers alone, once a
+        // start fitted to the readings has settled. A start not fitted (zero, or a given
+        // state) may be far off for longer than the warm-up, and a gate closed on it would
+        // refuse the very readings that bring it back (from zero, arm5's shoulder stayed
+        // 10-15 degrees off); with a probability, a warm-up or modalities the user has chosen
+        // the gate, start and all.
+        let magnetometers = model.chain.sensors.iter().any(|s| s.channels.contains(&Channel::Mag));
+        let fitted = matches!(self.init, None | Some(Start::Samples));
+        filter.gating = match self.gate {
+            Some(probability) => {
+                Some(Gating::with_probability(probability, self.gate_warmup.unwrap_or(DEFAULT_GATE_WARMUP))?)
+            }
+            None => {
+                let asked = self.gate_warmup.is_some() || self.gate_modalities.is_some();
+                (magnetometers && fitted || asked).then(Gating::magnetometers)
+            }
+        };
+        if let Some(gating) = &mut filter.gating {
+            if let Some(warmup) = self.gate_warmup {
+                gating.set_warmup(warmup)?;
+            }
             if let Some(channels) = &self.gate_modalities {
                 gating.modalities = [false; 3];
                 for c in channels {
                     gating.modalities[Channel::ALL.iter().position(|a| a == c).unwrap_or(0)] = true;
                 }
             }
-            filter.gating = Some(gating);
         }
+        // A gate that tests nothing is none.
+        filter.gating = filter.gating.filter(|g| g.modalities.contains(&true));
         Ok(filter)
     }
 
