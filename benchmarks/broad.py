@@ -21,7 +21,7 @@ import os
 import sys
 from dataclasses import replace
 
-from limbtrack.broad import BroadSettings, benchmark_and_report, trial_files
+from limbtrack.evaluation.broad import BroadSettings, benchmark_and_report, trial_files
 
 # The split of the 16 trials, by their numbers: every kind of disturbance has a trial to choose
 # on (tapping, vibration, the stationary magnet, the attached magnet near and far), and so do

@@ -18,8 +18,8 @@ import warnings
 import numpy as np
 
 import limbtrack
-from limbtrack.io import Recording
-from limbtrack.tracking import ReacquisitionWarning
+from limbtrack.io.recording import Recording
+from limbtrack.tracking.pipeline import ReacquisitionWarning
 
 ESTIMATORS = ("ukf", "s2s1", "s2s1s2", "s2s1s2-replace")
 

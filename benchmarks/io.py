@@ -40,7 +40,7 @@ ALGORITHMS = ("ukf", "s2s1", "s2s1s2")
 
 def formats() -> list[str]:
     # The package before the format registry wrote CSV whatever the extension.
-    return ["csv", "parquet"] if importlib.util.find_spec("limbtrack.formats") else ["csv"]
+    return ["csv", "parquet"] if importlib.util.find_spec("limbtrack.io.formats") else ["csv"]
 
 
 def best_of_each(repeats: int, actions: dict[str, Callable[[], object]]) -> dict[str, float]:

@@ -30,7 +30,7 @@ import numpy as np
 import pylsl
 
 import limbtrack
-from limbtrack.live import require_pylsl
+from limbtrack.live.lsl import require_pylsl
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from machine import describe, load  # noqa: E402

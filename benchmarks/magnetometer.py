@@ -23,7 +23,7 @@ import warnings
 import numpy as np
 
 import limbtrack
-from limbtrack.evaluation import evaluate_orientation
+from limbtrack.evaluation.scores import evaluate_orientation
 
 ESTIMATORS = ("ukf", "s2s1", "s2s1s2", "s2s1s2-replace")
 MODES = ("vector", "heading")

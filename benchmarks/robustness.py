@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 import limbtrack
-from limbtrack.spec import model_spec, without_channel
+from limbtrack.body.spec import model_spec, without_channel
 
 MODEL = Path(__file__).parent / "models" / "chain9.toml"
 ESTIMATORS = ("ukf", "s2s1", "s2s1s2")

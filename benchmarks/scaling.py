@@ -1,7 +1,7 @@
 """Cost per sample against model size: the full UKF against message passing (s2s1).
 
 Serial chains (the default): for n = 1..15 joints, a random serial chain
-(`limbtrack.chains.serial_chain`, fixed seed) with a sensor on every k-th segment and on the
+(`limbtrack.body.chains.serial_chain`, fixed seed) with a sensor on every k-th segment and on the
 last is simulated (`random` scenario, 100 Hz) and tracked by `Tracker.run` from the true
 initial state, so that only the filter step is timed, not the initial posture fit. Prints a
 Markdown table of microseconds per sample (best of several repeats) and q RMSE, fits the
@@ -9,7 +9,7 @@ growth exponent p of us/sample ~ n^p by least squares on log-log axes, and plots
 
     python benchmarks/scaling.py [--max-joints 15] [--every 3] [--plot docs/figures/scaling.png]
 
-Trees (`--trees`): for 1..6 limbs, `limbtrack.chains.limbed_tree` (a root of three joints on a
+Trees (`--trees`): for 1..6 limbs, `limbtrack.body.chains.limbed_tree` (a root of three joints on a
 free base with one sensor, carrying limbs of arm5's build with two sensors each: 8..33
 joints, 3..13 sensors) is simulated (`random`, carried about: 0.2 m peak below 0.8 Hz) and
 tracked as the chains are but from the start posture the trackers fit (the state of a free
@@ -28,7 +28,7 @@ from estimators import batch_us
 from machine import describe, load
 
 from limbtrack import _core
-from limbtrack.chains import limbed_tree, serial_chain
+from limbtrack.body.chains import limbed_tree, serial_chain
 
 ESTIMATORS = ("ukf", "s2s1")
 INIT_STD = [0.1, 1.0, 5.0]

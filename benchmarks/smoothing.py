@@ -23,8 +23,9 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 import limbtrack
-from limbtrack import experiment
 from limbtrack._core import Tracker
+from limbtrack.experiment import conditions, statistics
+from limbtrack.experiment.runs import run_synthetic
 
 ESTIMATORS = ("ukf", "s2s1", "s2s1s2")
 SCENARIOS = ("paper", "functional", "random")
@@ -42,28 +43,28 @@ def accuracy(runs: int, duration: float, jobs: int | None, seed: int, em: bool) 
           + em_header)
     print("|---|---|---|---|---|---|---|---|" + ("---|---|---|---|" if em else ""))
     for scenario in SCENARIOS:
-        result = experiment.run_synthetic(
-            experiment.Condition(scenario=scenario, duration=duration), runs=runs, seed=seed,
-            estimators=experiment.smoothed(ESTIMATORS, em), skip=SKIP, jobs=jobs,
+        result = run_synthetic(
+            conditions.Condition(scenario=scenario, duration=duration), runs=runs, seed=seed,
+            estimators=conditions.smoothed(ESTIMATORS, em), skip=SKIP, jobs=jobs,
         )
         n = len(result.joints)
-        bands = experiment.nees_band(3 * n, runs), experiment.nees_band(n, runs)
+        bands = statistics.nees_band(3 * n, runs), statistics.nees_band(n, runs)
         for e in ESTIMATORS:
             filtered = result.joint_mean_rmse(e)[:, 0]
-            smoothed = result.joint_mean_rmse(e + experiment.SMOOTHED)[:, 0]
-            ratio = experiment.spread(smoothed / filtered)
+            smoothed = result.joint_mean_rmse(e + conditions.SMOOTHED)[:, 0]
+            ratio = statistics.spread(smoothed / filtered)
             cells = []
             for (low, high), q_only in zip(bands, (False, True), strict=True):
-                value = float(np.mean(result.run_averaged_nees(e + experiment.SMOOTHED, q_only)))
+                value = float(np.mean(result.run_averaged_nees(e + conditions.SMOOTHED, q_only)))
                 verdict = "inside" if low <= value <= high else "outside"
                 cells.append(f"{value:.2f} ({verdict} [{low:.2f}, {high:.2f}])")
             filtered_nees = float(np.mean(result.run_averaged_nees(e)))
             em_cells = ""
             if em:
-                tuned = result.joint_mean_rmse(e + experiment.SMOOTHED_EM)[:, 0]
-                tuned_ratio = experiment.spread(tuned / filtered)
+                tuned = result.joint_mean_rmse(e + conditions.SMOOTHED_EM)[:, 0]
+                tuned_ratio = statistics.spread(tuned / filtered)
                 em_nees = [
-                    float(np.mean(result.run_averaged_nees(e + experiment.SMOOTHED_EM, q_only)))
+                    float(np.mean(result.run_averaged_nees(e + conditions.SMOOTHED_EM, q_only)))
                     for q_only in (False, True)
                 ]
                 em_cells = (f" {math.degrees(tuned.mean()):.4f} | {tuned_ratio.mean:.3f} "
@@ -75,7 +76,7 @@ def accuracy(runs: int, duration: float, jobs: int | None, seed: int, em: bool) 
                   f"{filtered_nees:.2f} |{em_cells}", flush=True)
     print(f"\n{runs} runs per cell (seeds {seed}-{seed + runs - 1}), {duration:g} s each; the "
           "ratio's interval is the 95 % confidence interval of the mean of the per-run ratios."
-          + (f" Jerk estimated: {experiment.EM_ROUNDS} rounds of expectation maximization "
+          + (f" Jerk estimated: {conditions.EM_ROUNDS} rounds of expectation maximization "
              "(em_iterations)." if em else ""))
 
 
@@ -95,8 +96,8 @@ def nees_by_quantity(runs: int, duration: float) -> None:
             mean, _, cov = tracker.finish(covariance=True) if params else out
             keep = recording.t >= recording.t[0] + SKIP
             error = mean[keep] - truth.mean[keep]
-            error[:, :5] = experiment.wrap_angle(error[:, :5])
-            values.append([np.mean(experiment.nees(error[:, b], cov[keep][:, b, b]))
+            error[:, :5] = statistics.wrap_angle(error[:, :5])
+            values.append([np.mean(statistics.nees(error[:, b], cov[keep][:, b, b]))
                            for b in blocks])
         print(f"| {label} | " + " | ".join(f"{v:.2f}" for v in np.mean(values, axis=0)) + " |")
     print(f"\nMean over {runs} runs (seeds 0-{runs - 1}) and the samples kept; a consistent "
@@ -111,7 +112,7 @@ def lagged_rmse(model: limbtrack.Model, scenario: str, seed: int, duration: floa
     params = {**SEED_MODEL, **({"smooth": True} if lag is None else {"lag": lag})}
     estimate = limbtrack.track(model, recording, estimator, params, check=False)
     keep = estimate.t >= estimate.t[0] + SKIP
-    error = experiment.wrap_angle(estimate.mean[keep, :5] - truth.mean[keep, :5])
+    error = statistics.wrap_angle(estimate.mean[keep, :5] - truth.mean[keep, :5])
     return math.degrees(float(np.mean(np.sqrt(np.mean(error**2, axis=0)))))
 
 

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import limbtrack
-from limbtrack.spec import model_spec
+from limbtrack.body.spec import model_spec
 
 
 def paper_motion(t: np.ndarray, gamma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -41,8 +41,8 @@ from machine import describe, load
 
 import limbtrack
 from limbtrack import _core
-from limbtrack.spec import model_spec
-from limbtrack.tracking import CHUNK_SIZE
+from limbtrack.body.spec import model_spec
+from limbtrack.tracking.pipeline import CHUNK_SIZE
 
 RATE_HZ = 100.0
 #: Initial standard deviations of q, dq, ddq given to both UKFs (limbtrack's default).

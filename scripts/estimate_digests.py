@@ -22,7 +22,7 @@ import sys
 import numpy as np
 
 import limbtrack
-from limbtrack.tracking import estimate_process_noise
+from limbtrack.tracking.pipeline import estimate_process_noise
 
 #: The bodies and the free-base setting each is tracked with, and the simulated length [s].
 BODIES = (("arm5", False, 6.0), ("upper-body", False, 4.0), ("full-body", True, 3.0))

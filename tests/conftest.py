@@ -3,7 +3,7 @@
 import pytest
 
 from limbtrack import Model, simulate
-from limbtrack.io import save_recording
+from limbtrack.io.recording import save_recording
 
 #: The seeds of the good recordings of :func:`recordings`.
 SEEDS = (1, 2, 3)
@@ -24,3 +24,8 @@ def recordings(tmp_path_factory):
     (folder / "broken.csv").write_text("\n".join(lines) + "\n")
     (folder / "notes.txt").write_text("not a recording\n")
     return folder
+
+
+@pytest.fixture(scope="module")
+def arm5():
+    return Model.builtin("arm5")

@@ -10,18 +10,18 @@ import numpy as np
 import pytest
 
 from limbtrack import Estimate, Model, load_estimate, load_model, load_truth, simulate, track
+from limbtrack.body.model import default_algorithm
+from limbtrack.body.spec import model_from_spec, model_spec
 from limbtrack.cli import main
-from limbtrack.io import (
+from limbtrack.io.formats.table import RecordingError
+from limbtrack.io.recording import (
     BASE_COLUMNS,
-    RecordingError,
     load_trajectory,
     save_estimate,
     save_recording,
     save_truth,
 )
-from limbtrack.model import default_algorithm
-from limbtrack.spec import model_from_spec, model_spec
-from limbtrack.tracking import track_arrays, track_file
+from limbtrack.tracking.pipeline import track_arrays, track_file
 
 BODY = load_model("upper-body")
 ARM5 = load_model("arm5")
@@ -218,7 +218,7 @@ def test_mot_maps_other_base_axes_and_refuses_what_it_cannot(carried, tmp_path, 
 
 def test_the_view_carries_the_body_with_its_base(carried, tmp_path):
     chunk = pytest.importorskip("rerun.chunk", reason="the 3D view needs rerun-sdk")
-    from limbtrack.orientation import sensor_pose
+    from limbtrack.body.orientation import sensor_pose
 
     _, truth, estimate = carried
     save_estimate(tmp_path / "est.csv", estimate)
@@ -247,7 +247,7 @@ def test_the_view_carries_the_body_with_its_base(carried, tmp_path):
 
 def test_the_figure_draws_the_base_path(carried, tmp_path):
     pytest.importorskip("matplotlib")
-    from limbtrack.view import chain_geometry
+    from limbtrack.live.view import chain_geometry
 
     _, truth, estimate = carried
     save_estimate(tmp_path / "est.csv", estimate)

@@ -4,7 +4,7 @@ defaults a new user meets; the tree default is the leaf-to-root sweep."""
 import numpy as np
 
 from limbtrack import Model, load_estimate, load_recording, load_truth
-from limbtrack.model import default_algorithm, is_tree, load_model
+from limbtrack.body.model import default_algorithm, is_tree, load_model
 from test_cli import run
 
 

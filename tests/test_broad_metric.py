@@ -9,10 +9,7 @@ import numpy as np
 import pytest
 
 import limbtrack
-from limbtrack.broad import gimbal_lock_fraction, orientation_errors, score_orientation
-from limbtrack.cli import main
-from limbtrack.io import save_truth
-from limbtrack.orientation import (
+from limbtrack.body.orientation import (
     earth_from_base,
     quat_about,
     quat_mul,
@@ -20,7 +17,9 @@ from limbtrack.orientation import (
     quat_to_matrix,
     sensor_orientation,
 )
-from limbtrack.readers import Reference
+from limbtrack.cli import main
+from limbtrack.evaluation.broad import gimbal_lock_fraction, orientation_errors, score_orientation
+from limbtrack.io.recording import Reference, save_truth
 
 RNG = np.random.default_rng(0)
 REFERENCE = quat_normalize(RNG.normal(size=(500, 4)))
@@ -86,7 +85,7 @@ def test_gimbal_lock_is_where_the_sensor_z_axis_points_east() -> None:
 def test_evaluate_reference_from_the_command_line(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from limbtrack.readers import save_reference
+    from limbtrack.io.reference import save_reference
 
     q = RNG.uniform(-1.0, 1.0, size=(200, 3))
     t = np.arange(200) * 0.01
@@ -114,8 +113,8 @@ def test_evaluate_reference_from_the_command_line(
 
 
 def test_carried_ahead_turns_by_the_body_rate_over_the_latency():
-    from limbtrack.broad import carried_ahead, orientation_errors
-    from limbtrack.orientation import quat_about, quat_mul
+    from limbtrack.body.orientation import orientation_errors, quat_about, quat_mul
+    from limbtrack.evaluation.broad import carried_ahead
 
     # A constant rate about a tilted body axis: the orientation 5 ms later is known exactly.
     axis = np.array([0.3, -0.4, 0.866])

@@ -6,14 +6,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from limbtrack.broad import (
+from limbtrack.evaluation.broad import (
     BENCHMARK_COLUMNS,
     BroadSettings,
     format_table,
     run_benchmark,
     track_trial,
 )
-from limbtrack.readers import load_broad
+from limbtrack.io.formats.broad import load_broad
 
 BROAD = Path(__file__).parent / "data" / "broad_10_excerpt.hdf5"
 

@@ -6,19 +6,7 @@ import numpy as np
 import pytest
 
 import limbtrack
-from limbtrack.calibration import (
-    apply_calibration,
-    detect_rest,
-    estimate_dip,
-    fit_ellipsoid,
-    gyro_bias,
-    heading_offset,
-    hinge_axes,
-    mounting_from_functional,
-    mounting_from_poses,
-    with_dip,
-)
-from limbtrack.orientation import (
+from limbtrack.body.orientation import (
     joint_axis,
     quat_about,
     quat_angle,
@@ -27,8 +15,22 @@ from limbtrack.orientation import (
     quat_normalize,
     quat_to_matrix,
 )
-from limbtrack.preprocess import stabilized_lowpass
-from limbtrack.spec import model_from_spec, model_spec, with_sensor_rotation
+from limbtrack.body.spec import model_from_spec, model_spec, with_sensor_rotation
+from limbtrack.calibration.mounting import (
+    heading_offset,
+    hinge_axes,
+    mounting_from_functional,
+    mounting_from_poses,
+)
+from limbtrack.calibration.sensors import (
+    apply_calibration,
+    detect_rest,
+    estimate_dip,
+    fit_ellipsoid,
+    gyro_bias,
+    with_dip,
+)
+from limbtrack.tracking.preprocess import stabilized_lowpass
 
 SEGMENT = limbtrack.load_model("segment3")
 

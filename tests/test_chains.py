@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from limbtrack import Model, TrackerParams, simulate, track
-from limbtrack.chains import limbed_tree, serial_chain
-from limbtrack.model import is_tree
+from limbtrack.body.chains import limbed_tree, serial_chain
+from limbtrack.body.model import is_tree
 
 
 @pytest.mark.parametrize(("n", "every", "frames"), [

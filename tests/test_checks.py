@@ -9,8 +9,8 @@ import pytest
 
 import limbtrack
 from limbtrack import Recording, RecordingError, load_model, save_recording
-from limbtrack.checks import InputWarning, check_readings
 from limbtrack.cli import main
+from limbtrack.tracking.checks import InputWarning, check_readings
 
 
 @pytest.fixture(scope="module")

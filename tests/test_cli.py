@@ -10,17 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from helpers import LIMBTRACK, run
 from limbtrack import Model, load_estimate, load_recording, load_truth
 from limbtrack.cli import main
-
-LIMBTRACK = [sys.executable, "-m", "limbtrack"]
-
-
-def run(*args, stdin=None, cwd=None):
-    return subprocess.run(
-        [*LIMBTRACK, *map(str, args)], input=stdin, capture_output=True, text=True, cwd=cwd,
-        timeout=300,
-    )
 
 
 def assert_clean_error(result, *fragments):

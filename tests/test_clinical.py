@@ -10,20 +10,12 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import oracle
-from limbtrack import Estimate, Model, load_model, save_estimate, save_truth, simulate
+from helpers import unit, wrap_deg
+from limbtrack import Estimate, load_model, save_estimate, save_truth, simulate
+from limbtrack.body.spec import model_from_spec, model_spec
 from limbtrack.cli import main
-from limbtrack.clinical import ISB_ANGLES, clinical_angles, isb_angles, isb_chain
-from limbtrack.io import load_trajectory
-from limbtrack.spec import model_from_spec, model_spec
-
-
-@pytest.fixture(scope="module")
-def arm5():
-    return Model.builtin("arm5")
-
-
-def _unit(v):
-    return v / np.linalg.norm(v)
+from limbtrack.evaluation.clinical import ISB_ANGLES, clinical_angles, isb_angles, isb_chain
+from limbtrack.io.recording import load_trajectory
 
 
 def _segments(q):
@@ -33,21 +25,17 @@ def _segments(q):
     shoulder = oracle.frame(q, 2)[:3, 3]
     elbow_pose, wrist_pose = oracle.frame(q, 3), oracle.frame(q, 5)
     elbow, wrist = elbow_pose[:3, 3], wrist_pose[:3, 3]
-    up = _unit(-oracle.GRAVITY)
+    up = unit(-oracle.GRAVITY)
     forward = np.array([0.0, 1.0, 0.0])
     thorax = np.column_stack([forward, up, np.cross(forward, up)])
     flexion_axis = elbow_pose[:3, 2]
-    y_h = _unit(shoulder - elbow)
+    y_h = unit(shoulder - elbow)
     humerus = np.column_stack([np.cross(y_h, flexion_axis), y_h, flexion_axis])
-    y_f = _unit(elbow - wrist)
+    y_f = unit(elbow - wrist)
     # Joint 5 turns the forearm about its distal axis, -Y_f.
     z_f = Rotation.from_rotvec(-y_f * q[4]).apply(flexion_axis)
     forearm = np.column_stack([np.cross(y_f, z_f), y_f, z_f])
     return thorax, humerus, forearm, (shoulder, elbow)
-
-
-def _wrap_deg(angle):
-    return (angle + 180.0) % 360.0 - 180.0
 
 
 def _expected(q):
@@ -56,7 +44,7 @@ def _expected(q):
     flexion, carrying, pronation = Rotation.from_matrix(humerus.T @ forearm).as_euler(
         "ZXY", degrees=True)
     # Ry(a) Rx(b) Ry(c) with b >= 0 is Ry(a - 180) Rx(-b) Ry(c + 180): elevation b >= 0.
-    return np.array([_wrap_deg(a - 180), b, _wrap_deg(c + 180), flexion, pronation]), carrying
+    return np.array([wrap_deg(a - 180), b, wrap_deg(c + 180), flexion, pronation]), carrying
 
 
 def _postures(count, seed):
@@ -79,7 +67,7 @@ def test_isb_angles_match_scipy_on_landmark_frames(arm5):
     ours = np.degrees(isb_angles(arm5, postures))
     for q, row in zip(postures, ours, strict=True):
         expected, carrying = _expected(q)
-        np.testing.assert_allclose(_wrap_deg(row - expected), 0.0, atol=1e-8)
+        np.testing.assert_allclose(wrap_deg(row - expected), 0.0, atol=1e-8)
         # arm5's elbow is a hinge square to the forearm: no carrying angle.
         assert abs(carrying) < 1e-8
 
@@ -87,10 +75,10 @@ def test_isb_angles_match_scipy_on_landmark_frames(arm5):
 def test_elevation_is_the_angle_between_the_humerus_and_the_downward_vertical(arm5):
     postures = _postures(200, seed=2)
     elevation = np.degrees(isb_angles(arm5, postures)[:, 1])
-    down = _unit(oracle.GRAVITY)
+    down = unit(oracle.GRAVITY)
     for q, angle in zip(postures, elevation, strict=True):
         _, _, _, (shoulder, elbow) = _segments(q)
-        expected = math.degrees(math.acos(np.dot(_unit(elbow - shoulder), down)))
+        expected = math.degrees(math.acos(np.dot(unit(elbow - shoulder), down)))
         assert angle == pytest.approx(expected, abs=1e-8)
 
 

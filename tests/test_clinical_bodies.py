@@ -11,15 +11,16 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import oracle
+from helpers import unit, wrap_deg
 from limbtrack import Estimate, load_model, save_estimate, save_truth, simulate
-from limbtrack.clinical import (
+from limbtrack.body.spec import model_from_spec, model_spec
+from limbtrack.evaluation.clinical import (
     ISB_ANGLES,
     clinical_angles,
     isb_angle_names,
     isb_angles,
     isb_chain,
 )
-from limbtrack.spec import model_from_spec, model_spec
 from test_cli import run
 
 if sys.version_info >= (3, 11):
@@ -32,14 +33,6 @@ FORWARD = np.array([0.0, 1.0, 0.0])
 RIGHT = np.cross(FORWARD, UP)
 #: Which way is lateral: ISB's frames are the right side's, a left segment's is mirrored.
 SIDES = {"l": -1.0, "r": 1.0}
-
-
-def _unit(v):
-    return v / np.linalg.norm(v)
-
-
-def _wrap_deg(angle):
-    return (angle + 180.0) % 360.0 - 180.0
 
 
 class Body:
@@ -87,8 +80,8 @@ class Body:
 def _frame(y, z, side):
     """ISB axes as columns: Y along ``y``, Z lateral (``z`` made square to Y), X forward;
     right-handed on the right, the mirror image on the left."""
-    y = _unit(y)
-    z = _unit(z - (z @ y) * y)
+    y = unit(y)
+    z = unit(z - (z @ y) * y)
     return np.column_stack([SIDES[side] * np.cross(y, z), y, z])
 
 
@@ -164,8 +157,8 @@ def _expected(name, body, q):
         if kind == "shoulder":
             a, b, c = rotation.as_euler("YXY", degrees=True)
             # Ry(a) Rx(b) Ry(c) with b >= 0 is Ry(a - 180) Rx(-b) Ry(c + 180).
-            values = {"plane_of_elevation": _wrap_deg(a - 180), "elevation": b,
-                      "axial_rotation": _wrap_deg(c + 180)}
+            values = {"plane_of_elevation": wrap_deg(a - 180), "elevation": b,
+                      "axial_rotation": wrap_deg(c + 180)}
             out.update({f"{prefix}shoulder_{k}": v for k, v in values.items()})
             continue
         a, b, c = rotation.as_euler("ZXY", degrees=True)
@@ -220,7 +213,7 @@ def test_isb_angles_match_scipy_on_landmark_frames(name):
         expected, zero = _expected(name, body, q)
         assert sorted(expected) == sorted(names)
         np.testing.assert_allclose(
-            _wrap_deg(row - np.array([expected[n] for n in names])), 0.0, atol=1e-6)
+            wrap_deg(row - np.array([expected[n] for n in names])), 0.0, atol=1e-6)
         np.testing.assert_allclose(zero, 0.0, atol=1e-6)
         np.testing.assert_allclose(row[held], 0.0, atol=1e-9)
 
@@ -371,7 +364,7 @@ def test_standard_deviations_agree_with_sampling():
     angles = clinical_angles(model, _estimate(model, q, q_std))
     samples = q + q_std * rng.standard_normal((20000, model.n_joints))
     sampled = np.degrees(isb_angles(model, samples))
-    spread = np.std(_wrap_deg(sampled - angles.angles[0]), axis=0)
+    spread = np.std(wrap_deg(sampled - angles.angles[0]), axis=0)
     # The hinges' held angles spread by rounding alone.
     np.testing.assert_allclose(angles.std[0], spread, rtol=0.05, atol=1e-9)
 

@@ -4,8 +4,6 @@ gives the local batch's files and reports, `Model` pickles through its TOML, and
 
 import pickle
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -13,15 +11,10 @@ import pytest
 
 import limbtrack
 from conftest import SEEDS
+from helpers import run
 from limbtrack import Model, simulate
 
-LIMBTRACK = [sys.executable, "-m", "limbtrack"]
 DOCS = Path(__file__).resolve().parent.parent / "docs" / "cohorts.md"
-
-
-def run(*args):
-    return subprocess.run([*LIMBTRACK, *map(str, args)], capture_output=True, text=True,
-                          timeout=300)
 
 
 MY_ARM = Model.builtin("arm5").to_toml().replace('name = "arm5"', 'name = "my_arm"')
@@ -124,8 +117,8 @@ def test_the_cluster_batch_is_the_local_batch(cluster, recordings, tmp_path):
 def test_track_files_on_cluster_takes_a_client_and_names_the_files_as_given(
         cluster, recordings, tmp_path, monkeypatch):
     distributed = pytest.importorskip("distributed")
-    from limbtrack.batch import track_files
-    from limbtrack.cluster import track_files_on_cluster
+    from limbtrack.tracking.batch import track_files
+    from limbtrack.tracking.cluster import track_files_on_cluster
 
     monkeypatch.chdir(recordings)
     sources = ["walk1.csv", "broken.csv"]

@@ -3,27 +3,21 @@ limbtrack recordings. The vendor files are written from the published layouts
 (tests/vendor_exports.py), and OpenSim's own Xsens reader reads the same files."""
 
 import math
-import subprocess
-import sys
 import warnings
 
 import numpy as np
 import pytest
 
 import limbtrack
-from limbtrack.checks import check_readings
-from limbtrack.convert import ConvertWarning, convert
-from limbtrack.formats.units import STANDARD_GRAVITY, channel_factor, field_scale, unwrap
-from limbtrack.io import RecordingError
+from helpers import run
+from limbtrack.io.convert import convert
+from limbtrack.io.formats.sources import ConvertWarning
+from limbtrack.io.formats.table import RecordingError
+from limbtrack.io.formats.units import STANDARD_GRAVITY, channel_factor, field_scale, unwrap
+from limbtrack.tracking.checks import check_readings
 from vendor_exports import SENSORS, apdm_file, block, cell, dot_files, mt_files, write_xsens_dot
 
-LIMBTRACK = [sys.executable, "-m", "limbtrack"]
 ARM5 = limbtrack.Model.builtin("arm5")
-
-
-def run(*args, cwd=None):
-    return subprocess.run([*LIMBTRACK, *map(str, args)], capture_output=True, text=True,
-                          timeout=300, cwd=cwd)
 
 
 @pytest.fixture(scope="module")

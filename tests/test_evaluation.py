@@ -3,8 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from limbtrack.evaluation import Evaluation, correlation, evaluate, rmse
-from limbtrack.io import Estimate
+from limbtrack.evaluation.scores import Evaluation, correlation, evaluate, rmse
+from limbtrack.io.recording import Estimate
 
 
 def test_rmse_by_hand():
@@ -122,7 +122,7 @@ def test_angle_errors_are_wrapped_before_the_rmse():
 
 
 def test_wrap_angle_range():
-    from limbtrack.evaluation import wrap_angle
+    from limbtrack.evaluation.scores import wrap_angle
 
     np.testing.assert_allclose(
         wrap_angle([np.pi, -np.pi, 3 * np.pi, 0.5, -0.5 - 4 * np.pi]),
@@ -188,7 +188,7 @@ def one_joint(t, q):
     ],
 )
 def test_orientation_error_splits_about_the_models_vertical(gravity, inclination, heading):
-    from limbtrack.evaluation import evaluate_orientation
+    from limbtrack.evaluation.scores import evaluate_orientation
 
     t = np.arange(5.0)
     truth = np.array([0.0, 0.5, -1.0, 2.0, np.nan])
@@ -209,8 +209,8 @@ def test_orientation_error_splits_about_the_models_vertical(gravity, inclination
 
 def test_orientation_inclination_is_the_angle_between_the_verticals_seen_by_each_sensor():
     from limbtrack import load_model
-    from limbtrack.evaluation import evaluate_orientation
-    from limbtrack.orientation import quat_conj, rotate, sensor_orientation
+    from limbtrack.body.orientation import quat_conj, rotate, sensor_orientation
+    from limbtrack.evaluation.scores import evaluate_orientation
 
     model = load_model("arm5")
     rng = np.random.default_rng(5)

@@ -7,24 +7,22 @@ from scipy import stats
 
 from limbtrack import Model
 from limbtrack.cli import main
-from limbtrack.experiment import (
+from limbtrack.experiment.conditions import (
     ESTIMATORS,
     SMOOTHED,
     SMOOTHED_EM,
     TWICE,
     Condition,
-    nees,
-    nees_band,
+    smoothed,
+)
+from limbtrack.experiment.runs import run_sweep, run_synthetic
+from limbtrack.experiment.statistics import nees, nees_band, spread, wrap_angle
+from limbtrack.experiment.tables import (
     nees_table,
     per_joint_table,
-    run_sweep,
-    run_synthetic,
     runs_table,
-    smoothed,
-    spread,
     sweep_tables,
     table_one,
-    wrap_angle,
 )
 
 SHORT = Condition(duration=3.0)

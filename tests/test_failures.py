@@ -5,19 +5,17 @@ import multiprocessing
 import os
 import signal
 import subprocess
-import sys
 import time
 
 import numpy as np
 import pytest
 
 import limbtrack
+from helpers import LIMBTRACK
 from limbtrack import Recording, RecordingError, Tracker, load_model, save_recording
-from limbtrack.batch import output_paths, track_files
+from limbtrack.body.spec import model_spec
 from limbtrack.cli import main
-from limbtrack.spec import model_spec
-
-LIMBTRACK = [sys.executable, "-m", "limbtrack"]
+from limbtrack.tracking.batch import output_paths, track_files
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +31,7 @@ def recording(model):
 def model_toml(model, **changes):
     spec = model_spec(model)
     spec.update(changes)
-    from limbtrack.spec import _to_toml
+    from limbtrack.body.spec import _to_toml
 
     return _to_toml(spec)
 
@@ -56,7 +54,7 @@ def test_an_overflowing_norm_or_unbounded_range_is_refused(model):
         limbtrack.Model.from_toml(model_toml(model, gravity=[1e200, 0.0, 0.0]))
     spec = model_spec(model)
     spec["joint"][0]["range_deg"] = [-1e308, 1e308]
-    from limbtrack.spec import _to_toml
+    from limbtrack.body.spec import _to_toml
 
     with pytest.raises(ValueError, match="range_deg"):
         limbtrack.Model.from_toml(_to_toml(spec))

@@ -11,9 +11,10 @@ pytest.importorskip("matplotlib", reason="figures need matplotlib (the 'plot' ex
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 
 from limbtrack import load_model, simulate, track  # noqa: E402
-from limbtrack import plots  # noqa: E402
-from limbtrack.experiment import Condition, run_sweep, run_synthetic  # noqa: E402
-from limbtrack.view import plot_chain  # noqa: E402
+from limbtrack.experiment import plots  # noqa: E402
+from limbtrack.experiment.conditions import Condition  # noqa: E402
+from limbtrack.experiment.runs import run_sweep, run_synthetic  # noqa: E402
+from limbtrack.live.view import plot_chain  # noqa: E402
 
 SHORT = Condition(duration=2.0)
 

@@ -8,16 +8,16 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-import limbtrack.formats.csv
-import limbtrack.formats.mot
-import limbtrack.formats.sto
-from limbtrack import Model, simulate
+import limbtrack.io.formats.csv
+import limbtrack.io.formats.mot
+import limbtrack.io.formats.sto
+from limbtrack import simulate
 from limbtrack.cli import main
-from limbtrack.formats import format_of
-from limbtrack.io import (
+from limbtrack.io.formats import format_of
+from limbtrack.io.formats.table import RecordingError
+from limbtrack.io.recording import (
     Estimate,
     Recording,
-    RecordingError,
     load_estimate,
     load_recording,
     load_trajectory,
@@ -26,11 +26,6 @@ from limbtrack.io import (
     save_recording,
     save_truth,
 )
-
-
-@pytest.fixture(scope="module")
-def arm5():
-    return Model.builtin("arm5")
 
 
 @pytest.fixture(scope="module")
@@ -51,15 +46,15 @@ def no_slow_reader(monkeypatch):
     def refuse(*args, **kwargs):
         raise AssertionError("the slow CSV reader was used")
 
-    monkeypatch.setattr(limbtrack.formats.csv, "_read_slow", refuse)
+    monkeypatch.setattr(limbtrack.io.formats.csv, "_read_slow", refuse)
 
 
 def test_registry_by_extension():
-    assert format_of("a.parquet") is format_of("B.PARQUET") is limbtrack.formats.parquet
-    assert format_of("a.mot") is format_of("A.MOT") is limbtrack.formats.mot
-    assert format_of("a.sto") is limbtrack.formats.sto
+    assert format_of("a.parquet") is format_of("B.PARQUET") is limbtrack.io.formats.parquet
+    assert format_of("a.mot") is format_of("A.MOT") is limbtrack.io.formats.mot
+    assert format_of("a.sto") is limbtrack.io.formats.sto
     for name in ("a.csv", "a.est", "-", "noextension"):
-        assert format_of(name) is limbtrack.formats.csv
+        assert format_of(name) is limbtrack.io.formats.csv
 
 
 def bits(array):
@@ -131,7 +126,7 @@ def test_csv_cells_are_the_text_pyarrow_writes(tmp_path):
              np.finfo(float).max, np.nan, np.inf, -np.inf, 1.5e-5, -123.456]
     x[: len(edges), 0] = edges
     x[:, 2] = rng.normal(scale=10.0 ** rng.integers(-12, 12, len(x)))
-    save_table = limbtrack.formats.csv.table_writer
+    save_table = limbtrack.io.formats.csv.table_writer
     with save_table(tmp_path / "ours.csv", ["t", "a", "b"]) as write:
         write(x[:, 0], x[:, 1:])
     table = pa.table({name: x[:, j] for j, name in enumerate(["t", "a", "b"])})
@@ -199,7 +194,7 @@ def test_pyarrow_reads_the_csv_file_natively(tmp_path, arm5, simulated, monkeypa
 def test_writing_by_blocks_changes_no_byte(tmp_path, simulated, monkeypatch):
     _, _, estimate = simulated
     save_estimate(tmp_path / "whole.csv", estimate)
-    monkeypatch.setattr(limbtrack.formats.csv, "BLOCK_ROWS", 7)
+    monkeypatch.setattr(limbtrack.io.formats.csv, "BLOCK_ROWS", 7)
     save_estimate(tmp_path / "blocks.csv", estimate)
     assert (tmp_path / "blocks.csv").read_bytes() == (tmp_path / "whole.csv").read_bytes()
 
@@ -221,14 +216,14 @@ def test_a_bad_cell_is_located_after_the_fast_path(tmp_path, arm5, simulated, mo
     lines[250] = ",".join(cells)
     path.write_text("\n".join(lines) + "\n")
     fast_results = []
-    fast = limbtrack.formats.csv._read_fast
+    fast = limbtrack.io.formats.csv._read_fast
 
     def spy(*args):
         # The rows pyarrow gave before it met the cell: none, the file is one batch.
         fast_results.append((yield from fast(*args)))
         return fast_results[-1]
 
-    monkeypatch.setattr(limbtrack.formats.csv, "_read_fast", spy)
+    monkeypatch.setattr(limbtrack.io.formats.csv, "_read_fast", spy)
     with pytest.raises(RecordingError) as info:
         load_recording(path, arm5)
     assert fast_results == [0]
@@ -264,7 +259,7 @@ def test_parquet_errors_name_the_column(tmp_path, arm5, simulated):
 def test_arrow_columns_keep_nulls_across_chunks_and_offsets():
     import pyarrow as pa
 
-    from limbtrack.formats.table import from_arrow, to_arrow
+    from limbtrack.io.formats.table import from_arrow, to_arrow
 
     values = pa.array(np.arange(20.0), mask=np.arange(20) % 7 == 3)
     column = pa.chunked_array([values.slice(3, 10), values.slice(13, 7)])

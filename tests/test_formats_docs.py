@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 import limbtrack
-from limbtrack.convert import ConvertWarning
-from limbtrack.formats.units import FIELD_UNITS, STANDARD_GRAVITY
+from limbtrack.io.formats.sources import ConvertWarning
+from limbtrack.io.formats.units import FIELD_UNITS, STANDARD_GRAVITY
 from vendor_exports import apdm_file, block, cell, dot_files, mt_files
 
 if sys.version_info >= (3, 11):

@@ -8,8 +8,8 @@ import pytest
 
 from limbtrack import evaluate, load_model, save_recording, save_truth, simulate, track
 from limbtrack._core import Model
+from limbtrack.body.spec import without_channels
 from limbtrack.cli import main
-from limbtrack.spec import without_channels
 
 ARM5 = load_model("arm5")
 FREE = Model.from_toml(ARM5.to_toml().replace("free = false", "free = true\nexcursion = 0.4"))

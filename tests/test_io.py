@@ -9,23 +9,18 @@ import numpy as np
 import pytest
 
 from limbtrack import Model
-from limbtrack.io import (
+from limbtrack.io.formats.table import RecordingError
+from limbtrack.io.recording import (
     Estimate,
     Recording,
-    RecordingError,
     load_estimate,
     load_recording,
     load_truth,
-    open_output,
     save_estimate,
     save_recording,
     save_truth,
 )
-
-
-@pytest.fixture(scope="module")
-def arm5():
-    return Model.builtin("arm5")
+from limbtrack.io.streams import open_output
 
 
 @pytest.fixture
@@ -274,9 +269,9 @@ def test_empty_cell(tmp_path, arm5, columns):
 
 
 def test_first_bad_cell_in_file_order_is_reported(tmp_path, arm5, columns, monkeypatch):
-    import limbtrack.formats.csv
+    import limbtrack.io.formats.csv
 
-    monkeypatch.setattr(limbtrack.formats.csv, "BLOCK_ROWS", 4)
+    monkeypatch.setattr(limbtrack.io.formats.csv, "BLOCK_ROWS", 4)
     rows = valid_rows(12, len(columns))
     rows[9][18] = "x"
     rows[10][1] = "y"
@@ -537,8 +532,8 @@ def load_error_with(path, model, missing):
 
 
 def test_unused_channel_columns_are_ignored_with_a_warning(tmp_path, columns):
-    from limbtrack.io import IgnoredColumnsWarning
-    from limbtrack.spec import without_channels
+    from limbtrack.body.spec import without_channels
+    from limbtrack.io.recording import IgnoredColumnsWarning
 
     model = without_channels(Model.builtin("arm5"), ["forearm_mag", "upperarm_acc"])
     rows = valid_rows(3, len(columns))
@@ -564,7 +559,7 @@ def test_unused_channel_columns_are_ignored_with_a_warning(tmp_path, columns):
     ],
 )
 def test_typos_stay_errors_next_to_unused_channels(tmp_path, columns, extra, fragment):
-    from limbtrack.spec import without_channels
+    from limbtrack.body.spec import without_channels
 
     model = without_channels(Model.builtin("arm5"), ["forearm_mag"])
     header = ["t", *columns, extra]

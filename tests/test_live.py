@@ -8,7 +8,6 @@ CI runs on two cores that other jobs share.
 import re
 import signal
 import subprocess
-import sys
 import threading
 import time
 import uuid
@@ -20,10 +19,10 @@ from processes import interruptible
 
 pylsl = pytest.importorskip("pylsl", reason="live streams need pylsl (the 'lsl' extra)")
 
+from helpers import LIMBTRACK  # noqa: E402
 from limbtrack import load_estimate, load_model, load_truth, save_recording, save_truth  # noqa: E402
-from limbtrack.simulation import simulate  # noqa: E402
+from limbtrack.experiment.simulation import simulate  # noqa: E402
 
-LIMBTRACK = [sys.executable, "-m", "limbtrack"]
 #: Generous bounds for a loaded two-core machine, s.
 RESOLVE = 60.0
 EXIT = 60.0
@@ -324,7 +323,6 @@ def test_replay_describes_its_channels(session):
     assert consumer.labels() == ["t", *MODEL.measurement_columns()]
     assert consumer.full.channel_format() == pylsl.cf_double64
     np.testing.assert_array_equal(rows, np.column_stack([recording.t, recording.z]))
-
 
 
 @pytest.mark.parametrize("stop, name", [("the input ends", "est.csv"),

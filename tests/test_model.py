@@ -58,7 +58,7 @@ def test_missing_toml_file(tmp_path):
 
 
 def test_without_channels_drops_exactly_the_named_ones():
-    from limbtrack.spec import without_channel, without_channels
+    from limbtrack.body.spec import without_channel, without_channels
 
     arm5 = load_model("arm5")
     model = without_channels(arm5, ["forearm_mag", "upperarm_acc", "forearm_mag"])
@@ -84,7 +84,7 @@ def test_without_channels_drops_exactly_the_named_ones():
     ],
 )
 def test_without_channels_refuses_what_it_cannot_do(channels, match):
-    from limbtrack.spec import without_channels
+    from limbtrack.body.spec import without_channels
 
     with pytest.raises(ValueError, match=match):
         without_channels(load_model("arm5"), channels)

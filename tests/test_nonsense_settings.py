@@ -11,8 +11,8 @@ import pytest
 
 from limbtrack import Model, Recording, TrackerParams, load_model, save_recording, simulate, track
 from limbtrack._core import MAX_START_SAMPLES
+from limbtrack.body.model import ModelWarning
 from limbtrack.cli import main
-from limbtrack.model import ModelWarning
 
 ARM5 = load_model("arm5")
 
@@ -83,7 +83,7 @@ def test_the_start_is_fitted_to_a_bounded_number_of_samples():
     whole = track(ARM5, recording, "ukf", params, chunk_size=100_000)
     small = track(ARM5, recording, "ukf", params, chunk_size=64)
     assert np.array_equal(whole.mean, small.mean)
-    from limbtrack.tracking import _start_rows
+    from limbtrack.tracking.pipeline import _start_rows
 
     assert _start_rows(recording.t, 0.3) == MAX_START_SAMPLES + 1
     first = Recording(recording.t[: MAX_START_SAMPLES + 1],

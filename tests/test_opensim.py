@@ -9,9 +9,9 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from limbtrack import Estimate, Model, simulate
+from limbtrack.body.spec import model_from_spec, model_spec
 from limbtrack.cli import main
-from limbtrack.io import save_estimate
-from limbtrack.spec import model_from_spec, model_spec
+from limbtrack.io.recording import save_estimate
 
 #: Why the tests that need OpenSim are skipped without it.
 opensim = pytest.importorskip(

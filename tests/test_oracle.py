@@ -4,18 +4,12 @@ import numpy as np
 import pytest
 
 import oracle
-from limbtrack import Model
 
 # Central differences with step H err by O(H^2): on the trajectories below (joint speeds up
 # to ~10 rad/s) halving H changes the oracle by < 3e-6 rad/s and < 1.2e-5 m/s^2, so its error
 # at H stays below ~4e-6 and ~2e-5; the tolerances leave a margin of about 5 over that.
 H = 1e-4
 TOL = {"gyr": 2e-5, "acc": 1e-4, "mag": 1e-12}
-
-
-@pytest.fixture(scope="module")
-def arm5():
-    return Model.builtin("arm5")
 
 
 def columns_of(model, channel):

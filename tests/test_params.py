@@ -93,7 +93,7 @@ def test_x0_alone_is_the_initial_state():
 
 def test_sensor_noise_is_checked_against_the_model():
     import limbtrack
-    from limbtrack.spec import without_channels
+    from limbtrack.body.spec import without_channels
 
     model = without_channels(limbtrack.load_model("arm5"), ["forearm_mag"])
     TrackerParams(sensor_noise={"forearm": {"acc": 1.0}}).check_model(model)

@@ -9,15 +9,10 @@ import numpy as np
 import pytest
 
 import limbtrack
-from limbtrack.calibration import (
-    apply_calibration,
-    detect_rest,
-    gyro_bias,
-    hinge_axes,
-    mounting_from_axis,
-)
-from limbtrack.readers import load_qmt
-from limbtrack.spec import with_sensor_rotation, without_channel
+from limbtrack.body.spec import with_sensor_rotation, without_channel
+from limbtrack.calibration.mounting import hinge_axes, mounting_from_axis
+from limbtrack.calibration.sensors import apply_calibration, detect_rest, gyro_bias
+from limbtrack.io.formats.qmt import load_qmt
 
 pytest.importorskip("scipy.io")
 

@@ -8,8 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from limbtrack.io import RecordingError
-from limbtrack.readers import Reference, load_broad, load_qmt, load_reference, save_reference
+from limbtrack.io.formats.broad import load_broad
+from limbtrack.io.formats.qmt import load_qmt
+from limbtrack.io.formats.table import RecordingError
+from limbtrack.io.recording import Reference
+from limbtrack.io.reference import load_reference, save_reference
 
 h5py = pytest.importorskip("h5py")
 scipy_io = pytest.importorskip("scipy.io")

@@ -1,7 +1,7 @@
-"""Notes that repeat (`limbtrack.repeats`): the first few in full, the rest counted, in a
+"""Notes that repeat (`limbtrack.tracking.repeats`): the first few in full, the rest counted, in a
 file's tracking and in a live stream's."""
 
-from limbtrack.repeats import IN_FULL, Repeats
+from limbtrack.tracking.repeats import IN_FULL, Repeats
 
 
 def test_a_file_s_notes_are_said_a_few_times_then_counted_once():

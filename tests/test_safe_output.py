@@ -9,12 +9,10 @@ import time
 
 import pytest
 
+from helpers import LIMBTRACK
 from limbtrack.cli import main
-from limbtrack.io import open_output, same_file
-from limbtrack.streams import write_behind
+from limbtrack.io.streams import open_output, same_file, write_behind
 from processes import interruptible
-
-LIMBTRACK = [sys.executable, "-m", "limbtrack"]
 
 
 @pytest.fixture(scope="module")
@@ -101,12 +99,12 @@ def _stopped_while_writing(recording, tmp_path, signum, output):
     script = (
         "import sys, time\n"
         "import limbtrack._core\n"
-        "import limbtrack.formats.csv\n"
+        "import limbtrack.io.formats.csv\n"
         "real = limbtrack._core.csv_rows\n"
         "def slow(*args):\n"
         "    time.sleep(0.02); return real(*args)\n"
         "limbtrack._core.csv_rows = slow\n"
-        "limbtrack.formats.csv.BLOCK_ROWS = 4\n"
+        "limbtrack.io.formats.csv.BLOCK_ROWS = 4\n"
         "from limbtrack.cli import main\n"
         "sys.exit(main(sys.argv[1:]))\n"
     )

@@ -1,12 +1,7 @@
 import numpy as np
 import pytest
 
-from limbtrack import Model, simulate
-
-
-@pytest.fixture(scope="module")
-def arm5():
-    return Model.builtin("arm5")
+from limbtrack import simulate
 
 
 def test_noise_free_readings_follow_the_measurement_model(arm5):

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-import limbtrack.tracking
+import limbtrack.tracking.pipeline
 from limbtrack import (
     Recording,
     TrackerParams,
@@ -179,7 +179,7 @@ def test_jerk_densities_estimated_from_the_smoothed_recording(random_motion, alg
                                                              em_iterations=3),
                   notes=notes.append)
     default = Tracker(ARM5, algorithm, {"gyr_bias_walk": 0.0}).jerk_density
-    found = limbtrack.tracking.estimate_process_noise(
+    found = limbtrack.tracking.pipeline.estimate_process_noise(
         ARM5, recording, algorithm,
         TrackerParams(gyr_bias_walk=0.0, smooth=True, em_iterations=3))
     assert len(found) == 5 and all(0 < f < d for f, d in zip(found, default, strict=True))
@@ -217,7 +217,7 @@ def test_an_empty_recording_is_estimated_empty_with_the_jerk_rounds_as_without(p
     assert len(rounds) == len(without) == 0 and rounds.columns == without.columns
     assert notes == []
     given = TrackerParams(smooth=True, em_iterations=2, process_noise=7.0)
-    assert limbtrack.tracking.estimate_process_noise(ARM5, empty, None, given) == [7.0] * 5
+    assert limbtrack.tracking.pipeline.estimate_process_noise(ARM5, empty, None, given) == [7.0] * 5
 
 
 def test_the_jerk_rounds_are_counted_on_a_terminal_and_too_many_warned_of(paper, monkeypatch):
@@ -228,18 +228,18 @@ def test_the_jerk_rounds_are_counted_on_a_terminal_and_too_many_warned_of(paper,
     recording, _ = paper
     short = Recording(recording.t[:30], recording.z[:30], recording.columns, "short")
     monkeypatch.setattr(sys, "stderr", Terminal())
-    limbtrack.tracking.estimate_process_noise(
+    limbtrack.tracking.pipeline.estimate_process_noise(
         ARM5, short, None, TrackerParams(smooth=True, em_iterations=2), progress=True)
     assert "estimating the jerk, round 2 of 2: " in sys.stderr.getvalue()
-    many = limbtrack.tracking.MANY_ROUNDS + 1
+    many = limbtrack.tracking.pipeline.MANY_ROUNDS + 1
     with pytest.warns(UserWarning, match=rf"^em_iterations={many} \(--em-iterations\): each "
                       rf"round smooths the whole recording once, {many + 1} smoothings in all"):
-        limbtrack.tracking.estimate_process_noise(
+        limbtrack.tracking.pipeline.estimate_process_noise(
             ARM5, short, None, TrackerParams(smooth=True, em_iterations=many))
 
 
 def test_live_tracking_refuses_smoothing():
-    from limbtrack.live import track_live
+    from limbtrack.live.lsl import track_live
 
     for params in (TrackerParams(smooth=True), TrackerParams(lag=0.1)):
         with pytest.raises(ValueError, match="'smooth' and 'lag' are for a recording"):

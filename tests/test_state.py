@@ -8,7 +8,7 @@ import pytest
 
 import limbtrack
 from limbtrack import Tracker, load_model
-from limbtrack.spec import without_channels
+from limbtrack.body.spec import without_channels
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""Tracking a file a chunk at a time (``limbtrack.tracking.track_file``, what ``limbtrack
+"""Tracking a file a chunk at a time (``limbtrack.tracking.pipeline.track_file``, what ``limbtrack
 track REC -o OUT`` runs) against the whole recording in memory: the same estimate file, byte
 for byte in CSV, the same warnings and the same errors, for a bad cell wherever it is."""
 
@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 import limbtrack
-import limbtrack.formats.parquet
+import limbtrack.io.formats.parquet
 from limbtrack import Model, RecordingError, TrackerParams, load_recording, save_estimate, track
-from limbtrack.checks import ReadingChecks, check_readings
 from limbtrack.cli import main
-from limbtrack.io import Recording, recording_blocks, save_recording
-from limbtrack.tracking import missing_note, track_file
+from limbtrack.io.recording import Recording, recording_blocks, save_recording
+from limbtrack.tracking.checks import ReadingChecks, check_readings
+from limbtrack.tracking.pipeline import missing_note, track_file
 
 pq = pytest.importorskip("pyarrow.parquet")
 
@@ -32,7 +32,7 @@ def recording():
 def parquet_batches(monkeypatch):
     """Parquet read in batches of 700 rows, so that a short file has several, as the CSV
     reader's blocks of 256 kB are some 730 rows."""
-    monkeypatch.setattr(limbtrack.formats.parquet, "BLOCK_ROWS", 700)
+    monkeypatch.setattr(limbtrack.io.formats.parquet, "BLOCK_ROWS", 700)
 
 
 def _with_gaps(recording):

@@ -1,20 +1,12 @@
 """`limbtrack track` over several recordings or a folder of them."""
 
-import subprocess
-import sys
 
 import pytest
 
 from conftest import SEEDS
+from helpers import run
 from limbtrack import load_estimate
-from limbtrack.batch import expand_inputs, output_paths
-
-LIMBTRACK = [sys.executable, "-m", "limbtrack"]
-
-
-def run(*args):
-    return subprocess.run([*LIMBTRACK, *map(str, args)], capture_output=True, text=True,
-                          timeout=300)
+from limbtrack.tracking.batch import expand_inputs, output_paths
 
 
 @pytest.fixture(scope="module")

@@ -22,10 +22,10 @@ from limbtrack import (
     track,
 )
 from limbtrack._core import Tracker
+from limbtrack.body.spec import without_channels
 from limbtrack.cli import main
-from limbtrack.evaluation import evaluate_orientation
-from limbtrack.spec import without_channels
-from limbtrack.tracking import ReacquisitionWarning
+from limbtrack.evaluation.scores import evaluate_orientation
+from limbtrack.tracking.pipeline import ReacquisitionWarning
 
 ARM5 = load_model("arm5")
 

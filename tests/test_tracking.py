@@ -2,12 +2,7 @@ import numpy as np
 import pytest
 
 import limbtrack
-from limbtrack import Model, Recording, TrackerParams, evaluate, simulate, track
-
-
-@pytest.fixture(scope="module")
-def arm5():
-    return Model.builtin("arm5")
+from limbtrack import Recording, TrackerParams, evaluate, simulate, track
 
 
 @pytest.fixture(scope="module")
@@ -116,7 +111,7 @@ def test_progress_bar_stays_off_without_a_terminal(arm5, session, capsys):
 
 
 def test_tracker_is_reexported():
-    assert limbtrack.tracking.Tracker is limbtrack.Tracker
+    assert limbtrack.tracking.pipeline.Tracker is limbtrack.Tracker
 
 
 def test_latency_reports_the_state_predicted_ahead():

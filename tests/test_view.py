@@ -8,6 +8,7 @@ import sys
 import numpy as np
 import pytest
 
+from helpers import LIMBTRACK
 from limbtrack import (
     load_estimate,
     load_model,
@@ -17,11 +18,10 @@ from limbtrack import (
     save_truth,
     track,
 )
-from limbtrack.orientation import frame_poses, quat_to_matrix, sensor_pose
-from limbtrack.simulation import simulate
-from limbtrack.view import chain_geometry, entity_paths, position_covariance
+from limbtrack.body.orientation import frame_poses, quat_to_matrix, sensor_pose
+from limbtrack.experiment.simulation import simulate
+from limbtrack.live.view import chain_geometry, entity_paths, position_covariance
 
-LIMBTRACK = [sys.executable, "-m", "limbtrack"]
 MODEL = load_model("arm5")
 
 

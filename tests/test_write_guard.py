@@ -12,7 +12,7 @@ import pytest
 
 from limbtrack import Model, Recording, load_recording
 from limbtrack.cli import main
-from limbtrack.io import save_recording
+from limbtrack.io.recording import save_recording
 from vendor_exports import mt_files
 
 UPPERARM, FOREARM = "MT_012005D6_009-001_00B421E6.txt", "MT_012005D6_009-001_00B421ED.txt"

@@ -14,11 +14,13 @@ from importlib.metadata import PackageNotFoundError as _PackageNotFoundError
 from importlib.metadata import version as _version
 
 from limbtrack._core import Model, Tracker, TrackingError
-from limbtrack.evaluation import Evaluation, correlation, evaluate, rmse
-from limbtrack.io import (
+from limbtrack.body.model import load_model
+from limbtrack.evaluation.scores import Evaluation, correlation, evaluate, rmse
+from limbtrack.experiment.simulation import SCENARIOS, simulate
+from limbtrack.io.formats.table import RecordingError
+from limbtrack.io.recording import (
     Estimate,
     Recording,
-    RecordingError,
     load_estimate,
     load_recording,
     load_truth,
@@ -26,10 +28,8 @@ from limbtrack.io import (
     save_recording,
     save_truth,
 )
-from limbtrack.model import load_model
-from limbtrack.params import ALGORITHMS, TrackerParams
-from limbtrack.simulation import SCENARIOS, simulate
-from limbtrack.tracking import track, track_arrays
+from limbtrack.tracking.params import ALGORITHMS, TrackerParams
+from limbtrack.tracking.pipeline import track, track_arrays
 
 try:
     __version__ = _version("limbtrack")

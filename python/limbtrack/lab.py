@@ -1,20 +1,5 @@
-"""The lab's axes, as ISB and OpenSim take them (x forward, y up, z right), in the coordinates
-of a model's base, whose axes a model file names in anatomical words (``[base] axes``,
-docs/conventions.md, "Sides")."""
+"""The old path of :mod:`limbtrack.body.lab`, kept for one release: import from there."""
 
-from __future__ import annotations
+# ruff: noqa: F401, F403, F405
 
-from collections.abc import Sequence
-
-import numpy as np
-
-
-def lab_axes(words: Sequence[str]) -> np.ndarray:
-    """X forward, Y up and Z right as columns, in the coordinates of a base whose axes point
-    as ``words`` say."""
-    opposite = {"forward": "backward", "up": "down", "right": "left"}
-    return np.array(
-        [[(word == direction) - (word == opposite[direction]) for direction in opposite]
-         for word in words],
-        dtype=np.float64,
-    )
+from limbtrack.body.lab import lab_axes

@@ -1,73 +1,7 @@
-"""Synthetic recordings with their ground truth."""
+"""The old path of :mod:`limbtrack.experiment.simulation`,
+kept for one release: import from there."""
 
-from __future__ import annotations
+# ruff: noqa: F401, F403, F405
 
-import os
-from typing import Any
-
-from limbtrack import _core
-from limbtrack._core import Model
-from limbtrack.io import Estimate, Recording
-from limbtrack.model import load_model
-
-__all__ = ["SCENARIOS", "simulate"]
-
-#: Motions the simulator knows: ``"paper"`` (the reference benchmark motion, 5-joint chains
-#: only), ``"static"`` (a held pose, ``pose``), ``"functional"`` (everyday movements from a
-#: relaxed posture and back) and ``"random"`` (band-limited random motion); both of the
-#: latter move every joint of any chain or tree within its range, a free base's root
-#: segment half as far.
-SCENARIOS = ("paper", "static", "functional", "random")
-
-
-def simulate(
-    model: Model | str | os.PathLike[str],
-    scenario: str = "paper",
-    duration: float = 60.0,
-    rate_hz: float = 100.0,
-    seed: int = 0,
-    time_jitter: float = 0.0,
-    **options: Any,
-) -> tuple[Recording, Estimate]:
-    """Simulate a session: the sensor readings and the true joint state at each sample.
-
-    Options (all optional; None means the core's default): ``gamma`` (speed of the
-    ``"paper"`` motion, rad/s); ``bandwidth`` (highest frequency of the ``"random"`` motion,
-    Hz); ``pose`` (joint angles held in the ``"static"`` scenario, rad); ``gyr_noise``
-    (rad/s), ``acc_noise`` (m/s^2), ``mag_noise`` (unit-free), each a noise standard
-    deviation; ``gyr_bias``, a constant gyroscope bias: one number is the standard deviation
-    of a random bias drawn per sensor, three numbers are the bias itself (x, y, z, rad/s).
-    ``time_jitter`` moves each time stamp at random by up to that fraction of the sampling
-    step (below 0.5), for irregular sampling. ``sensor_fields`` gives each sensor's local
-    magnetic field in the base frame (one ``[x, y, z]`` per sensor, unit-free like the
-    model's ``field``), in place of the model's; ``mag_disturbances`` adds bursts, each
-    ``(sensor, start_s, end_s, [x, y, z])``, a field added to that sensor's in the base frame
-    over that time. ``base_motion`` ``[amplitude_m, bandwidth_hz]`` translates the base (a
-    hand-held or walking root) smoothly along each axis, and every accelerometer reads its
-    acceleration; the truth then holds the base's state too (``base``, its position about
-    its mean, velocity and acceleration along the base axes). ``mount_wobble``
-    ``[amplitude_rad, bandwidth_hz]`` turns every sensor against its segment by a small
-    random angle (soft tissue under the mount): every channel is read in the turned frame,
-    and the gyroscope adds the turn's rate.
-
-    The same arguments and seed give the same recording.
-    """
-    model = load_model(model)
-    if duration <= 0:
-        raise ValueError(f"duration must be positive, not {duration!r} s")
-    if rate_hz <= 0:
-        raise ValueError(f"rate_hz must be positive, not {rate_hz!r} Hz")
-    # Lists rather than arrays: the core reads option values as plain sequences.
-    given = {
-        k: (v.tolist() if hasattr(v, "tolist") else v)
-        for k, v in options.items()
-        if v is not None
-    }
-    t, z, truth, base = _core.simulate(
-        model, scenario, float(duration), float(rate_hz), int(seed), given or None,
-        time_jitter=float(time_jitter), base=True,
-    )
-    source = f"simulate {scenario}"
-    recording = Recording(t, z, list(model.measurement_columns()), source)
-    return recording, Estimate(t, truth, None, list(model.state_columns()), source,
-                               base if base.shape[1] else None)
+from limbtrack.experiment.simulation import *
+from limbtrack.experiment.simulation import __all__

@@ -127,9 +127,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help(sys.stderr)
         return 2
-    from limbtrack.checks import InputWarning
-    from limbtrack.formats.sources import ConvertWarning
-    from limbtrack.io import IgnoredColumnsWarning, Terminated, signals_raise
+    from limbtrack.io.formats.sources import ConvertWarning
+    from limbtrack.io.recording import IgnoredColumnsWarning
+    from limbtrack.io.streams import Terminated, signals_raise
+    from limbtrack.tracking.checks import InputWarning
 
     try:
         with warnings.catch_warnings(), signals_raise():

@@ -40,9 +40,9 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
 
 
 def _angles(args: argparse.Namespace) -> int:
-    from limbtrack.clinical import clinical_angles, isb_chain, save_angles
-    from limbtrack.io import load_trajectory, model_of
-    from limbtrack.model import load_model
+    from limbtrack.body.model import load_model
+    from limbtrack.evaluation.clinical import clinical_angles, isb_chain, save_angles
+    from limbtrack.io.recording import load_trajectory, model_of
 
     check_writes([("the angles", args.output)],
                  [("the trajectory", args.trajectory), model_input(args.model)])

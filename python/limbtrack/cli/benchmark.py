@@ -46,7 +46,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
 def _benchmark_broad(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from limbtrack.broad import BroadSettings, benchmark_and_report, trial_files
+    from limbtrack.evaluation.broad import BroadSettings, benchmark_and_report, trial_files
 
     trials = trial_files(args.path)
     check_writes([("the table", args.out)], [("a trial", t) for t in trials])

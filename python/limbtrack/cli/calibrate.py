@@ -45,8 +45,9 @@ def _span(text: str) -> tuple[float, float]:
 
 def _load(path: str, model):  # type: ignore[no-untyped-def]
     """A recording from a CSV file, a BROAD trial (.hdf5) or a qmt .mat file."""
-    from limbtrack.io import load_recording
-    from limbtrack.readers import load_broad, load_qmt
+    from limbtrack.io.formats.broad import load_broad
+    from limbtrack.io.formats.qmt import load_qmt
+    from limbtrack.io.recording import load_recording
 
     lower = path.lower()
     if lower.endswith((".hdf5", ".h5")):
@@ -81,7 +82,7 @@ def _sensors_with(recording, channel: str) -> list[str]:  # type: ignore[no-unty
 
 
 def _rest(recording, sensor: str, span):  # type: ignore[no-untyped-def]
-    from limbtrack.calibration import detect_rest
+    from limbtrack.calibration.sensors import detect_rest
 
     if span is not None:
         return _in_span(recording, span, "--rest")
@@ -96,9 +97,9 @@ def _rest(recording, sensor: str, span):  # type: ignore[no-untyped-def]
 
 
 def _rest_noise(model, sensor: str) -> dict[str, float]:  # type: ignore[no-untyped-def]
-    """What :func:`~limbtrack.calibration.gyro_bias` takes rest to look like on ``sensor``:
+    """What :func:`~limbtrack.calibration.sensors.gyro_bias` takes rest to look like on ``sensor``:
     the model's noise, the sensor's own where it sets one, and its gravity."""
-    from limbtrack.spec import model_spec
+    from limbtrack.body.spec import model_spec
 
     spec = model_spec(model)
     noise = dict(spec["noise"])
@@ -108,7 +109,7 @@ def _rest_noise(model, sensor: str) -> dict[str, float]:  # type: ignore[no-unty
 
 
 def _write_model(model, path: str | None) -> None:  # type: ignore[no-untyped-def]
-    from limbtrack.io import open_output
+    from limbtrack.io.streams import open_output
 
     if path is not None:
         with open_output(path) as f:
@@ -116,9 +117,9 @@ def _write_model(model, path: str | None) -> None:  # type: ignore[no-untyped-de
 
 
 def _gyro_bias(args: argparse.Namespace) -> int:
-    from limbtrack.calibration import apply_calibration, gyro_bias
-    from limbtrack.io import save_recording
-    from limbtrack.model import load_model
+    from limbtrack.body.model import load_model
+    from limbtrack.calibration.sensors import apply_calibration, gyro_bias
+    from limbtrack.io.recording import save_recording
 
     _check_calibrated(args)
     model = load_model(args.model)
@@ -147,9 +148,9 @@ def _gyro_bias(args: argparse.Namespace) -> int:
 
 
 def _mag(args: argparse.Namespace) -> int:
-    from limbtrack.calibration import apply_calibration, fit_ellipsoid
-    from limbtrack.io import save_recording
-    from limbtrack.model import load_model
+    from limbtrack.body.model import load_model
+    from limbtrack.calibration.sensors import apply_calibration, fit_ellipsoid
+    from limbtrack.io.recording import save_recording
 
     _check_calibrated(args)
     recording = _load(args.recording, load_model(args.model))
@@ -174,8 +175,8 @@ def _mag(args: argparse.Namespace) -> int:
 
 
 def _field(args: argparse.Namespace) -> int:
-    from limbtrack.calibration import estimate_dip, with_dip
-    from limbtrack.model import load_model
+    from limbtrack.body.model import load_model
+    from limbtrack.calibration.sensors import estimate_dip, with_dip
 
     _check_model_update(args)
     model = load_model(args.model)
@@ -197,10 +198,10 @@ def _field(args: argparse.Namespace) -> int:
 
 
 def _mounting(args: argparse.Namespace) -> int:
-    from limbtrack.calibration import mounting_from_functional, mounting_from_poses
-    from limbtrack.model import load_model
-    from limbtrack.orientation import quat_angle
-    from limbtrack.spec import with_sensor_rotation
+    from limbtrack.body.model import load_model
+    from limbtrack.body.orientation import quat_angle
+    from limbtrack.body.spec import with_sensor_rotation
+    from limbtrack.calibration.mounting import mounting_from_functional, mounting_from_poses
 
     _check_model_update(args)
     model = load_model(args.model)
@@ -254,9 +255,9 @@ def _mounting(args: argparse.Namespace) -> int:
 
 
 def _heading(args: argparse.Namespace) -> int:
-    from limbtrack.calibration import heading_offset
-    from limbtrack.model import load_model
-    from limbtrack.readers import load_reference
+    from limbtrack.body.model import load_model
+    from limbtrack.calibration.mounting import heading_offset
+    from limbtrack.io.reference import load_reference
 
     model = load_model(args.model)
     reference = load_reference(args.reference)

@@ -104,7 +104,7 @@ def count(text: str) -> int:
 
 def add_model(parser: argparse.ArgumentParser, of_file: bool = False) -> None:
     """``--model``; ``of_file``: a file's joint states are read by its header without it, as
-    ``evaluate`` reads them (see :func:`limbtrack.io.model_of`)."""
+    ``evaluate`` reads them (see :func:`limbtrack.io.recording.model_of`)."""
     if of_file:
         parser.add_argument("--model", metavar="NAME|FILE.toml",
                             help="builtin model name or TOML model file (default: the builtin "
@@ -120,13 +120,13 @@ def check_writes(
     parents: bool = False,
 ) -> None:
     """Refuse, before the command does any work, what its writes would do wrong: an output
-    the system would not open as the file it reads as (:func:`limbtrack.streams.output_target`;
+    the system would not open as the file it reads as (:func:`limbtrack.io.streams.output_target`;
     with ``parents``, its missing folders are to be made), one that is an input (the same file
     by another path or a hard link: the atomic write would replace the input with the
     result), and two outputs that are one file (one would be lost). ``outputs`` and
     ``inputs`` are pairs of what the file is ("the estimate", "the model") and its path;
     None and ``"-"`` (standard input or output) are no file."""
-    from limbtrack.streams import file_identity, output_target
+    from limbtrack.io.streams import file_identity, output_target
 
     read = [(what, path, file_identity(path)) for what, path in inputs if path not in (None, "-")]
     written: dict[tuple[object, ...], tuple[str, str]] = {}
@@ -148,7 +148,7 @@ def check_writes(
 def model_input(name_or_path: str | None) -> tuple[str, str | None]:
     """The ``--model`` option as an input of :func:`check_writes`: its file, or no file for a
     builtin model's name or none given."""
-    from limbtrack.model import model_file
+    from limbtrack.body.model import model_file
 
     return ("the model", None if name_or_path is None else model_file(name_or_path))
 

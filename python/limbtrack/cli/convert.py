@@ -20,7 +20,7 @@ def _pair(what: str):  # type: ignore[no-untyped-def]
 
 def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Register ``convert``."""
-    from limbtrack.formats import SOURCES
+    from limbtrack.io.formats import SOURCES
 
     formats = "; ".join(f"{m.NAME}: {m.DESCRIPTION}" for m in SOURCES.values())
     cnv = command(
@@ -79,11 +79,12 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
 def _convert(args: argparse.Namespace) -> int:
     import warnings
 
-    from limbtrack.checks import InputWarning, check_readings
-    from limbtrack.convert import Input, convert
-    from limbtrack.io import save_recording
-    from limbtrack.model import load_model
-    from limbtrack.spec import without_channels
+    from limbtrack.body.model import load_model
+    from limbtrack.body.spec import without_channels
+    from limbtrack.io.convert import convert
+    from limbtrack.io.formats.sources import Input
+    from limbtrack.io.recording import save_recording
+    from limbtrack.tracking.checks import InputWarning, check_readings
 
     inputs = [Input.parse(text) for text in args.inputs]
     check_writes([("the recording", args.output)],

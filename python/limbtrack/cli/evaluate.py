@@ -39,9 +39,9 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from limbtrack.evaluation import evaluate, evaluate_orientation
-    from limbtrack.io import load_truth
-    from limbtrack.model import load_model
+    from limbtrack.body.model import load_model
+    from limbtrack.evaluation.scores import evaluate, evaluate_orientation
+    from limbtrack.io.recording import load_truth
 
     if (args.truth is None) == (args.reference is None):
         raise UsageError("give the reference as --truth TRUTH.csv or --reference REF")
@@ -66,8 +66,8 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def estimate_orientation(path: str, model):  # type: ignore[no-untyped-def]
-    from limbtrack.io import load_truth
-    from limbtrack.orientation import earth_from_base, quat_mul, sensor_orientation
+    from limbtrack.body.orientation import earth_from_base, quat_mul, sensor_orientation
+    from limbtrack.io.recording import load_truth
 
     estimate = load_truth(path, model)
     if len(model.sensor_names) != 1:
@@ -115,9 +115,9 @@ def _evaluate_reference(args: argparse.Namespace) -> int:
 
 
 def _evaluate_orientation(args: argparse.Namespace) -> int:
-    from limbtrack.broad import score_orientation
-    from limbtrack.model import load_model
-    from limbtrack.readers import load_reference
+    from limbtrack.body.model import load_model
+    from limbtrack.evaluation.broad import score_orientation
+    from limbtrack.io.reference import load_reference
 
     model = load_model(args.model or "segment3")
     reference = load_reference(args.reference)
@@ -130,9 +130,9 @@ def _evaluate_orientation(args: argparse.Namespace) -> int:
 
 
 def _evaluate_joint_angles(args: argparse.Namespace) -> int:
-    from limbtrack.alignment import evaluate_aligned
-    from limbtrack.io import load_truth
-    from limbtrack.model import load_model
+    from limbtrack.body.model import load_model
+    from limbtrack.evaluation.alignment import evaluate_aligned
+    from limbtrack.io.recording import load_truth
 
     model = load_model(args.model) if args.model else None
     estimate = load_truth(args.estimate, model)

@@ -21,8 +21,9 @@ from limbtrack.cli.common import (
 
 
 def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    from limbtrack.experiment import ESTIMATORS, SMOOTHED, SMOOTHED_EM, SWEEPS, TWICE
-    from limbtrack.simulation import SCENARIOS
+    from limbtrack.experiment.conditions import ESTIMATORS, SMOOTHED, SMOOTHED_EM, TWICE
+    from limbtrack.experiment.runs import SWEEPS
+    from limbtrack.experiment.simulation import SCENARIOS
 
     exp = command(
         commands,
@@ -115,8 +116,10 @@ def _experiment_missing(args: argparse.Namespace) -> int:
 def _experiment_synthetic(args: argparse.Namespace) -> int:
     import time
 
-    from limbtrack import experiment
-    from limbtrack.streams import output_folder
+    from limbtrack.experiment.conditions import Condition, smoothed
+    from limbtrack.experiment.runs import SWEEPS, run_sweep, run_synthetic
+    from limbtrack.experiment.tables import report, to_markdown, write_outputs
+    from limbtrack.io.streams import output_folder
 
     figure = os.path.join(args.figures, args.name) if args.figures else None
     markdown = os.path.join(args.output_dir, f"{args.name}.md") if args.output_dir else None
@@ -124,13 +127,13 @@ def _experiment_synthetic(args: argparse.Namespace) -> int:
     check_writes([("the tables", markdown), *(("a figure", f) for f in figures)],
                  [model_input(args.model)], parents=True)
     if args.figures:
-        from limbtrack.plots import require_matplotlib
+        from limbtrack.experiment.plots import require_matplotlib
 
         require_matplotlib()
     for directory in (args.output_dir, args.figures):
         if directory:
             os.makedirs(output_folder(directory), exist_ok=True)
-    condition = experiment.Condition(
+    condition = Condition(
         scenario=args.scenario, duration=args.duration, rate_hz=args.rate, gamma=args.gamma,
         noise_scale=args.noise_scale, assumed_noise_scale=args.assumed_noise_scale,
         gyr_bias=args.gyr_bias, init_error=args.init_error, process_noise=args.process_noise,
@@ -139,31 +142,31 @@ def _experiment_synthetic(args: argparse.Namespace) -> int:
         (sweep, values)
         for sweep, values in (
             (sweep, getattr(args, "sweep_" + sweep.name.replace("-", "_")))
-            for sweep in experiment.SWEEPS.values()
+            for sweep in SWEEPS.values()
         )
         if values is not None
     ]
     # Settings that cannot be run are reported before minutes of work, not after.
     for sweep, values in requested:
         sweep.conditions(condition, values)
-    estimators = experiment.smoothed(args.estimators) if args.smooth else args.estimators
+    estimators = smoothed(args.estimators) if args.smooth else args.estimators
     common = dict(
         runs=args.runs, seed=args.seed, estimators=estimators, model=args.model,
         skip=args.skip, jobs=args.jobs, progress=True,
     )
     start = time.perf_counter()
-    result = experiment.run_synthetic(condition, keep_example=bool(args.figures), **common)
+    result = run_synthetic(condition, keep_example=bool(args.figures), **common)
     sweeps = [
-        experiment.run_sweep(sweep, values, base=condition, **common)
+        run_sweep(sweep, values, base=condition, **common)
         for sweep, values in requested
     ]
     elapsed = time.perf_counter() - start
-    tables = experiment.report(result, sweeps)
-    sys.stdout.write(experiment.to_markdown(tables))
+    tables = report(result, sweeps)
+    sys.stdout.write(to_markdown(tables))
     if args.output_dir:
-        experiment.write_outputs(args.output_dir, tables, args.name)
+        write_outputs(args.output_dir, tables, args.name)
     if figure:
-        from limbtrack import plots
+        from limbtrack.experiment import plots
 
         plots.plot_tracking(result, f"{figure}_tracking.png")
         plots.plot_errors_over_time(result, f"{figure}_errors.png")

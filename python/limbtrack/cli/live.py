@@ -62,7 +62,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
 def _live(args: argparse.Namespace) -> int:
     import contextlib
 
-    from limbtrack.live import track_live
+    from limbtrack.live.lsl import track_live
 
     check_writes([("the view", args.view_save), ("the estimate", args.output)],
                  [model_input(args.model)])
@@ -70,7 +70,7 @@ def _live(args: argparse.Namespace) -> int:
     with contextlib.ExitStack() as stack:
         view = None
         if args.view or args.view_save:
-            from limbtrack.view import LiveView
+            from limbtrack.live.view import LiveView
 
             view = stack.enter_context(LiveView(model, args.view_save))
         print(f"limbtrack: live: tracking LSL stream {args.lsl_in!r} with model "

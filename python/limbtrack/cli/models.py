@@ -31,7 +31,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
 
 
 def _models_list(args: argparse.Namespace) -> int:
-    from limbtrack.model import load_model, model_names
+    from limbtrack.body.model import load_model, model_names
 
     for name in model_names():
         model = load_model(name)
@@ -43,8 +43,8 @@ def _models_list(args: argparse.Namespace) -> int:
 
 
 def _models_show(args: argparse.Namespace) -> int:
-    from limbtrack.io import stdout_stream
-    from limbtrack.model import load_model
+    from limbtrack.body.model import load_model
+    from limbtrack.io.streams import stdout_stream
 
     stdout_stream().write(load_model(args.model).to_toml())
     return 0

@@ -35,9 +35,9 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
 
 
 def _replay(args: argparse.Namespace) -> int:
-    from limbtrack.io import load_recording
-    from limbtrack.live import replay
-    from limbtrack.model import load_model
+    from limbtrack.body.model import load_model
+    from limbtrack.io.recording import load_recording
+    from limbtrack.live.lsl import replay
 
     model = load_model(args.model)
     # Gaps are sent as they are (NaN): what becomes of them is the tracker's business.

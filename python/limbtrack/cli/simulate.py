@@ -88,9 +88,9 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from limbtrack.io import save_recording, save_truth
-    from limbtrack.model import load_model
-    from limbtrack.simulation import simulate
+    from limbtrack.body.model import load_model
+    from limbtrack.experiment.simulation import simulate
+    from limbtrack.io.recording import save_recording, save_truth
 
     check_writes([("the recording", args.output), ("the truth", args.truth)],
                  [model_input(args.model)])

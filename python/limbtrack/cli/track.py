@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from limbtrack._core import Model
-    from limbtrack.params import TrackerParams
+    from limbtrack.tracking.params import TrackerParams
 from limbtrack.cli.common import (
     UsageError,
     add_model,
@@ -32,7 +32,7 @@ _ESTIMATE_SUFFIX = ".est.csv"
 
 
 def _sensor_noise(text: str) -> tuple[str, str, float]:
-    from limbtrack.io import CHANNELS
+    from limbtrack.io.recording import CHANNELS
 
     where, _, value = text.partition("=")
     sensor, _, channel = where.strip().rpartition(".")
@@ -243,7 +243,7 @@ def add_tracker_options(parser: argparse.ArgumentParser) -> None:
 
 
 def _track(args: argparse.Namespace) -> int:
-    from limbtrack.tracking import track_file
+    from limbtrack.tracking.pipeline import track_file
 
     if (args.glob is not None or args.exclude) and not any(map(os.path.isdir, args.recordings)):
         raise UsageError("--glob and --exclude choose the files of a folder; give one")
@@ -274,8 +274,8 @@ def tracker_settings(args: argparse.Namespace) -> tuple[Model, str, TrackerParam
     """The model (less the channels left out), the algorithm and the settings that the
     options of :func:`add_tracker_options` give; a mistake in them is an error here, before
     any recording is read."""
-    from limbtrack.model import default_algorithm, load_model
-    from limbtrack.params import TrackerParams
+    from limbtrack.body.model import default_algorithm, load_model
+    from limbtrack.tracking.params import TrackerParams
 
     algorithm = args.algorithm
     if args.schedule is not None:
@@ -329,7 +329,7 @@ def many(args: argparse.Namespace) -> bool:
 
 def _tracked_model(args: argparse.Namespace, model: Model) -> Model:
     """The model less the channels --ignore, --no-acc and --no-mag leave out."""
-    from limbtrack.spec import without_channels
+    from limbtrack.body.spec import without_channels
 
     ignore = list(args.ignore or [])
     for flag, channel in ((args.no_acc, "acc"), (args.no_mag, "mag")):
@@ -365,9 +365,9 @@ def _track_many(
 ) -> int:
     from tqdm import tqdm
 
-    from limbtrack.batch import expand_inputs, output_paths, track_files
-    from limbtrack.formats import BY_EXTENSION
-    from limbtrack.streams import output_folder
+    from limbtrack.io.formats import BY_EXTENSION
+    from limbtrack.io.streams import output_folder
+    from limbtrack.tracking.batch import expand_inputs, output_paths, track_files
 
     if "-" in args.recordings:
         raise UsageError("standard input ('-') is tracked only on its own, without --suffix")
@@ -398,7 +398,7 @@ def _track_many(
         if args.jobs is not None:
             raise UsageError("--jobs sets local worker processes; with --scheduler the "
                              "cluster's workers track the files")
-        from limbtrack.cluster import track_files_on_cluster
+        from limbtrack.tracking.cluster import track_files_on_cluster
 
         results = track_files_on_cluster(sources, outputs, model, algorithm, params,
                                          args.scheduler, strict=args.strict)

@@ -41,9 +41,9 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
 
 
 def _view(args: argparse.Namespace) -> int:
-    from limbtrack.io import load_estimate, load_recording, load_truth, model_of
-    from limbtrack.model import load_model
-    from limbtrack.view import plot_chain, write_view
+    from limbtrack.body.model import load_model
+    from limbtrack.io.recording import load_estimate, load_recording, load_truth, model_of
+    from limbtrack.live.view import plot_chain, write_view
 
     check_writes([("the view", args.save), ("the figure", args.figure)],
                  [("the estimate", args.estimate), ("the truth", args.truth),

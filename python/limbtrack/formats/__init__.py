@@ -1,67 +1,39 @@
-"""File formats of recordings, estimates and ground truths, one module per format, chosen by
-the file's extension; and the formats of other tools' recordings, which ``limbtrack
-convert`` reads.
+"""The old path of :mod:`limbtrack.io.formats`, kept for one release: import from there.
 
-A table format (CSV, Parquet) reads and writes a table of float columns under a header (see
-:mod:`limbtrack.formats.table`); what the columns must be is :mod:`limbtrack.io`'s business,
-the same for every format. An OpenSim format (``.mot``, ``.sto``) is written from the joint
-angles of an estimate or a truth and its model (``write_angles``), and its ``read_blocks`` and
-``table_writer`` refuse with the reason and the fix (:mod:`limbtrack.formats.opensim`).
-Each source module (:data:`SOURCES`) has a ``NAME``, a
-``DESCRIPTION``, ``detect(path, head)``, whether a file's first characters look like its
-format, and ``read(path, options)``, the file's sensors as
-:class:`~limbtrack.formats.sources.SensorStream` objects.
+``limbtrack.formats.<name>`` is the very module ``limbtrack.io.formats.<name>`` (the same
+object in :data:`sys.modules`), so that what is set on one, as tests do with ``BLOCK_ROWS``,
+holds for the other, and ``format_of`` gives the module under either name.
 """
 
-from __future__ import annotations
+# ruff: noqa: F401
 
-import os
-from collections.abc import Sequence
-from types import ModuleType
+import sys
 
-import numpy as np
-
-from limbtrack.formats import apdm, csv, mapping, mot, parquet, sto, xsens_dot, xsens_mt
-from limbtrack.formats.table import RecordingError
-from limbtrack.streams import PathOrFile
+from limbtrack.io.formats import (
+    BY_EXTENSION,
+    SOURCES,
+    apdm,
+    csv,
+    format_of,
+    mapping,
+    mot,
+    opensim,
+    parquet,
+    source_format_of,
+    sources,
+    sto,
+    table,
+    text,
+    units,
+    write_table,
+    xsens_dot,
+    xsens_mt,
+)
+from limbtrack.io.formats.table import RecordingError
+from limbtrack.io.streams import PathOrFile
 
 __all__ = ["BY_EXTENSION", "SOURCES", "format_of", "source_format_of", "write_table"]
 
-#: The format of a path by its extension, in lower case.
-BY_EXTENSION: dict[str, ModuleType] = {".csv": csv, ".parquet": parquet, ".mot": mot, ".sto": sto}
-
-
-def format_of(path_or_file: PathOrFile) -> ModuleType:
-    """The format module of a path; any other extension, ``"-"`` and an open file are CSV,
-    as they always were."""
-    if isinstance(path_or_file, (str, os.PathLike)):
-        extension = os.path.splitext(os.fspath(path_or_file))[1].lower()
-        return BY_EXTENSION.get(extension, csv)
-    return csv
-
-
-def write_table(
-    path_or_file: PathOrFile, header: Sequence[str], t: np.ndarray, *blocks: np.ndarray
-) -> None:
-    """Write ``t`` and the columns of ``blocks`` under ``header`` in the path's format."""
-    with format_of(path_or_file).table_writer(path_or_file, header) as write:
-        write(t, *blocks)
-
-
-#: Other tools' recordings by format name, in the order :func:`source_format_of` tries them.
-SOURCES: dict[str, ModuleType] = {m.NAME: m for m in (apdm, xsens_mt, xsens_dot, mapping)}
-
-
-def source_format_of(path: str) -> ModuleType:
-    """The source module whose format the file's first bytes show; an error naming the
-    formats otherwise."""
-    with open(path, "rb") as f:
-        head = f.read(1 << 14).decode("utf-8", errors="replace")
-    for module in SOURCES.values():
-        if module.detect(path, head):
-            return module
-    raise RecordingError(
-        path, "not a recording of a known tool",
-        fix="give its format with --format ("
-        + "; ".join(f"{m.NAME}: {m.DESCRIPTION}" for m in SOURCES.values()) + ")",
-    )
+for _module in (apdm, csv, mapping, mot, opensim, parquet, sources, sto, table, text, units,
+                xsens_dot, xsens_mt):
+    sys.modules[f"{__name__}.{_module.__name__.rpartition('.')[2]}"] = _module
