@@ -52,6 +52,7 @@ ACC_SCALE_TOLERANCE = 0.03
 
 
 def checked_rows(name: str, values: np.ndarray | Sequence[Sequence[float]]) -> np.ndarray:
+    """``values`` as float rows of three, or a ``ValueError`` naming ``name`` and the fault."""
     values = np.asarray(values, dtype=np.float64)
     if values.ndim != 2 or values.shape[1] != 3:
         raise ValueError(f"{name}: expected shape (N, 3), got {values.shape}")

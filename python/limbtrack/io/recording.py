@@ -13,6 +13,9 @@ column per state column, the base's last.
 
 Every path argument also accepts ``"-"`` (standard input or output) or an open text file,
 read and written as CSV.
+
+An orientation reference (:class:`Reference`, e.g. from optical motion capture) is a quaternion
+per sample; :mod:`limbtrack.io.reference` reads and writes it.
 """
 
 from __future__ import annotations
@@ -290,6 +293,53 @@ class Estimate:
             columns += [c + STD_SUFFIX for c in columns]
         return pd.DataFrame(np.hstack(self.state_blocks()), index=pd.Index(self.t, name="t"),
                             columns=columns)
+
+
+#: The quaternion columns of an orientation reference file, in order.
+QUAT_COLUMNS = ("qw", "qx", "qy", "qz")
+
+
+@dataclass
+class Reference:
+    """A reference orientation per sample, e.g. from optical motion capture.
+
+    Attributes:
+        t: sample times [s], shape (N,), strictly increasing.
+        quat: ``earth_from_sensor`` quaternions [w, x, y, z], shape (N, 4), earth frame ENU
+            (x east, y north, z up); rows of NaN where the reference is missing.
+        movement: samples to score (e.g. BROAD's movement phases), shape (N,), or None to
+            score every sample.
+        source: where it came from.
+    """
+
+    t: np.ndarray
+    quat: np.ndarray
+    movement: np.ndarray | None = None
+    source: str | None = None
+
+    def __post_init__(self) -> None:
+        self.t = np.ascontiguousarray(self.t, dtype=np.float64)
+        self.quat = np.ascontiguousarray(self.quat, dtype=np.float64)
+        if self.quat.shape != (len(self.t), 4):
+            raise ValueError(
+                f"Reference.quat must have shape ({len(self.t)}, 4), got {self.quat.shape}"
+            )
+        if self.movement is not None:
+            self.movement = np.ascontiguousarray(self.movement, dtype=bool)
+            if self.movement.shape != self.t.shape:
+                raise ValueError(
+                    f"Reference.movement must have shape {self.t.shape}, got {self.movement.shape}"
+                )
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    @property
+    def valid(self) -> np.ndarray:
+        """Samples with a reference orientation (finite and of non-zero norm)."""
+        finite = np.isfinite(self.quat).all(axis=1)
+        norm = np.linalg.norm(np.where(finite[:, None], self.quat, 0.0), axis=1)
+        return finite & (norm > 0.5)
 
 
 def _import_pandas():  # type: ignore[no-untyped-def]
@@ -776,48 +826,3 @@ def save_truth(path_or_file: PathOrFile, truth: Estimate, model: Model | None = 
     _write_states(path_or_file, truth, model, ["t", *truth.state_columns],
                   *(b for b in (truth.mean, truth.base) if b is not None))
 
-
-QUAT_COLUMNS = ("qw", "qx", "qy", "qz")
-
-
-@dataclass
-class Reference:
-    """A reference orientation per sample, e.g. from optical motion capture.
-
-    Attributes:
-        t: sample times [s], shape (N,), strictly increasing.
-        quat: ``earth_from_sensor`` quaternions [w, x, y, z], shape (N, 4), earth frame ENU
-            (x east, y north, z up); rows of NaN where the reference is missing.
-        movement: samples to score (e.g. BROAD's movement phases), shape (N,), or None to
-            score every sample.
-        source: where it came from.
-    """
-
-    t: np.ndarray
-    quat: np.ndarray
-    movement: np.ndarray | None = None
-    source: str | None = None
-
-    def __post_init__(self) -> None:
-        self.t = np.ascontiguousarray(self.t, dtype=np.float64)
-        self.quat = np.ascontiguousarray(self.quat, dtype=np.float64)
-        if self.quat.shape != (len(self.t), 4):
-            raise ValueError(
-                f"Reference.quat must have shape ({len(self.t)}, 4), got {self.quat.shape}"
-            )
-        if self.movement is not None:
-            self.movement = np.ascontiguousarray(self.movement, dtype=bool)
-            if self.movement.shape != self.t.shape:
-                raise ValueError(
-                    f"Reference.movement must have shape {self.t.shape}, got {self.movement.shape}"
-                )
-
-    def __len__(self) -> int:
-        return len(self.t)
-
-    @property
-    def valid(self) -> np.ndarray:
-        """Samples with a reference orientation (finite and of non-zero norm)."""
-        finite = np.isfinite(self.quat).all(axis=1)
-        norm = np.linalg.norm(np.where(finite[:, None], self.quat, 0.0), axis=1)
-        return finite & (norm > 0.5)

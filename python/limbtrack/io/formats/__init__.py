@@ -5,12 +5,14 @@ convert`` reads.
 A table format (CSV, Parquet) reads and writes a table of float columns under a header (see
 :mod:`limbtrack.io.formats.table`); what the columns must be is :mod:`limbtrack.io.recording`'s
 business, the same for every format. An OpenSim format (``.mot``, ``.sto``) is written from the
-joint angles of an estimate or a truth and its model (``write_angles``), and its ``read_blocks`` and
-``table_writer`` refuse with the reason and the fix (:mod:`limbtrack.io.formats.opensim`).
-Each source module (:data:`SOURCES`) has a ``NAME``, a
+joint angles of an estimate or a truth and its model (``write_angles``), and its
+``read_blocks`` and ``table_writer`` refuse with the reason and the fix
+(:mod:`limbtrack.io.formats.opensim`). Each source module (:data:`SOURCES`) has a ``NAME``, a
 ``DESCRIPTION``, ``detect(path, head)``, whether a file's first characters look like its
 format, and ``read(path, options)``, the file's sensors as
-:class:`~limbtrack.io.formats.sources.SensorStream` objects.
+:class:`~limbtrack.io.formats.sources.SensorStream` objects. BROAD trials
+(:mod:`limbtrack.io.formats.broad`) and qmt's ``.mat`` files (:mod:`limbtrack.io.formats.qmt`)
+are read straight into a recording, for calibration and evaluation.
 """
 
 from __future__ import annotations
