@@ -9,6 +9,7 @@ import contextlib
 import errno
 import io as _io
 import os
+import secrets
 import signal
 import stat
 import sys
@@ -102,8 +103,8 @@ def _copy(stream: IO[str] | IO[bytes]) -> Iterator[IO[bytes]]:
 
 
 def _default_mode() -> int:
-    # mkstemp creates files readable by the owner only; give the output the mode a plain
-    # open() would have.
+    # The temporary file is made readable by the owner only; give the output the mode a
+    # plain open() would have.
     umask = os.umask(0)
     os.umask(umask)
     return 0o666 & ~umask
@@ -252,20 +253,29 @@ def output_path(path: str | os.PathLike[str]) -> Iterator[str]:
             yield target
             return
         mode = stat.S_IMODE(status.st_mode)
+    prefix = os.path.join(directory, f".{os.path.basename(target)}.")
+    tmp = ""
     try:
-        fd, tmp = tempfile.mkstemp(
-            dir=directory, prefix=f".{os.path.basename(target)}.", suffix=".tmp"
-        )
-    except OSError as e:
-        raise type(e)(e.errno, e.strerror, os.fspath(path)) from None
-    os.close(fd)
-    try:
+        # Named before it is made, inside the block that removes it: a signal that lands just
+        # as the file appears (where a caller that waits for it sends one) still removes it,
+        # which it would not between tempfile.mkstemp's making and the block.
+        while True:
+            tmp = f"{prefix}{secrets.token_hex(4)}.tmp"
+            try:
+                os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+                break
+            except FileExistsError:
+                continue
+            except OSError as e:
+                tmp = ""
+                raise type(e)(e.errno, e.strerror, os.fspath(path)) from None
         yield tmp
         os.chmod(tmp, mode)
         os.replace(tmp, target)
     except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
+        if tmp:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
         raise
 
 
