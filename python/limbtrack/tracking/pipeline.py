@@ -15,7 +15,6 @@ import threading
 import time
 import warnings
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
-from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Literal
 
 import numpy as np
@@ -292,13 +291,15 @@ class _Discarded(Exception):
 
 
 class _Ahead:
-    """The tracking pass of :func:`track_file` on a thread of its own, over the blocks the
-    caller's checks' pass reads and hands it (:meth:`feed`), its estimate written by one more
-    thread (:func:`limbtrack.io.streams.write_behind`): on a machine with a core to spare, the
-    checks, the reading and the writing then cost little beyond the tracking itself. Its
-    output replaces ``output`` only after :meth:`keep`; its re-acquisition warnings are held
-    until then, so that they come after the checks' warnings, as they would one pass after
-    the other; its error is raised by :meth:`keep`, after any error of the checks' pass."""
+    """The tracking pass of :func:`track_file` on a thread it starts and owns, over the blocks
+    the caller's checks' pass reads and hands it (:meth:`feed`), its estimate written by one
+    more thread (:func:`limbtrack.io.streams.write_behind`): on a machine with a core to spare,
+    the checks, the reading and the writing then cost little beyond the tracking itself. Its
+    output replaces ``output`` only after :meth:`keep`; :meth:`cancel` is the one way to discard
+    it, which leaving the context without :meth:`keep` (findings, an error, a signal) does. Its
+    re-acquisition warnings are held until it is kept, so that they come after the checks'
+    warnings, as they would one pass after the other; its error is raised by :meth:`keep`,
+    after any error of the checks' pass."""
 
     #: Blocks read and not yet tracked, at most: the memory the feed may hold.
     DEPTH = 4
@@ -314,8 +315,10 @@ class _Ahead:
         self._decided = threading.Event()
         self._finished = threading.Event()
         self._kept = False
+        self._error: BaseException | None = None
         self._bar: Any = None
-        self._pool = ThreadPoolExecutor(1, thread_name_prefix="limbtrack-track")
+        self._thread = threading.Thread(target=self._track, args=self._args,
+                                        name="limbtrack-track")
 
     def __enter__(self) -> _Ahead:
         from limbtrack.io.recording import estimate_writer
@@ -331,21 +334,15 @@ class _Ahead:
                 estimate_writer(output, _state_columns(model, _tracker(model, algorithm, params)))
             )
             self._bar = self._stack.enter_context(_progress_bar(None, progress))
-            self._done = self._pool.submit(self._track, *self._args)
+            self._thread.start()
         except BaseException:
             self._stack.close()
             raise
         return self
 
     def __exit__(self, error: type[BaseException] | None, *exc: object) -> None:
-        # Not kept (findings, an error, a signal): the pass stops at its next chunk and
-        # removes its file before the caller goes on.
-        if error is not None:
-            self._kept = False
-        if not self._kept and self._bar is not None:
-            # The pass is done again without what the checks found, under a bar of its own.
-            self._bar.leave = False
-        self._decided.set()
+        if error is not None or not self._kept:
+            self.cancel()
         # A second signal (a batch's pool ends its other workers so once one has stopped)
         # must not cut this wait short: the pass would leave its temporary file behind. So
         # the wait polls a flag the pass sets last: a thread's join that a signal interrupts
@@ -356,9 +353,20 @@ class _Ahead:
                 time.sleep(0.005)
             except BaseException as e:
                 again = again or e
-        self._pool.shutdown(wait=False)
         if again is not None and error is None:
             raise again
+
+    def cancel(self) -> None:
+        """Discards the pass's output, even once kept: the pass stops at its next chunk, or
+        after its last write, and removes its file."""
+        self._kept = False
+        if self._bar is not None:
+            # The pass is done again without what the checks found, under a bar of its own.
+            self._bar.leave = False
+        self._decided.set()
+
+    def _cancelled(self) -> bool:
+        return self._decided.is_set() and not self._kept
 
     def feed(self, block: Recording | None) -> None:
         """Hands the pass the next block read (``None`` after the last); dropped once the
@@ -371,11 +379,11 @@ class _Ahead:
             self._blocks.append(block)
 
     def _fed(self) -> Iterator[Recording]:
-        """The blocks :meth:`feed` hands over, until the last or until the pass is not
-        wanted (the caller's pass has failed)."""
+        """The blocks :meth:`feed` hands over, until the last or until the pass is
+        cancelled (the caller's pass has failed)."""
         while True:
             if not self._blocks:
-                if self._decided.is_set() and not self._kept:
+                if self._cancelled():
                     raise _Discarded
                 time.sleep(0.002)
                 continue
@@ -400,11 +408,12 @@ class _Ahead:
             try:
                 _warn_reacquired(self._notes.get(timeout=0.05))
             except queue.Empty:
-                if self._done.done():
+                if self._finished.is_set():
                     break
         while not self._notes.empty():
             _warn_reacquired(self._notes.get())
-        self._done.result()
+        if self._error is not None:
+            raise self._error
 
     def _track(
         self, model: Model, algorithm: str | None, params: TrackerParams | None,
@@ -413,6 +422,10 @@ class _Ahead:
         try:
             with self._stack:
                 self._write(model, algorithm, params, window, chunk_size)
+        except _Discarded:
+            pass
+        except BaseException as e:
+            self._error = e
         finally:
             self._finished.set()
 
@@ -425,7 +438,7 @@ class _Ahead:
         with write_behind(self._write_rows) as write_later:
             for t, m, s in _estimates(model, tracker, chunks, params, self._bar,
                                       self._notes.put):
-                if self._decided.is_set() and not self._kept:
+                if self._cancelled():
                     raise _Discarded
                 write_later(t, m, s)
         # Decided only now that everything is written: a signal while the last writes go on
