@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import limbtrack
-from limbtrack.spec import without_channel
+from limbtrack.body.spec import without_channel
 
 ARM5 = limbtrack.load_model("arm5")
 ESTIMATORS = ("ukf", "s2s1", "s2s1s2")
