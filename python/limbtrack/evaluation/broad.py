@@ -164,7 +164,7 @@ class BroadSettings:
 
     The core's innovation gate (``params.gate``) and gyroscope-bias states
     (``params.gyr_bias_walk``, on by default elsewhere) are off here because on these
-    trials they measured worse (docs/results.md): the gate tests every channel, the
+    trials they measured worse (docs/history.md): the gate tests every channel, the
     gyroscope's included, and once a disturbance has pushed the state off it keeps rejecting
     good readings; the bias states
     take the unmodelled linear acceleration and field disturbances for bias. The magnetometer

@@ -373,7 +373,7 @@ fn send<M: MeasurementModel>(
 /// degree. At one point for all, the direction stays open until the motion tells. Where the base
 /// does not move there is no such direction, and each message is linearized at the belief as it
 /// stands, refined by those before it: on arm5 that converges from a start farther off
-/// (docs/results.md, "full-body"). So is each message of a schedule that sends a sensor again
+/// (docs/history.md, "full-body"). So is each message of a schedule that sends a sensor again
 /// (`s2s1s2`), which is there to linearize at the refined belief. For a linear model the point does
 /// not matter: the belief is the Kalman filter's either way.
 ///
