@@ -5,6 +5,7 @@ state of an n-joint model is ``q1..qn, dq1..dqn, ddq1..ddqn`` (rad, rad/s, rad/s
 order of :meth:`Model.state_columns`.
 """
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -245,6 +246,24 @@ def simulate(
     m the true field in its frame (identity and zero when left out). ``time_jitter`` shifts
     each time stamp at random by up to that fraction of the step (< 0.5). The same arguments
     give the same result. The GIL is released while it runs.
+    """
+
+def estimate_jerk_density(
+    model: Model,
+    algorithm: str,
+    params: dict[str, Any] | None,
+    t: _ArrayLike,
+    z: _ArrayLike,
+    rounds: int,
+    progress: Callable[[int], object] | None = None,
+) -> list[float]:
+    """Each joint's white-jerk density (rad^2/s^5) after ``rounds`` rounds of expectation
+    maximization over the recording ``t`` (N,), ``z`` (N, m), each round's tracker made as
+    ``Tracker(model, algorithm, params)`` with ``smooth`` set and, after the first round, the
+    densities replaced (:func:`limbtrack.tracking.estimate_process_noise`). ``progress`` is
+    called with the number of rounds done after each; an exception it raises, or Ctrl-C,
+    stops the rounds. A sample the recording's smoothing refuses is a
+    :class:`TrackingError`. The GIL is released while a round runs.
     """
 
 #: Names accepted as ``Tracker(model, algorithm)``.

@@ -20,7 +20,8 @@ from typing import Any, Literal
 
 import numpy as np
 
-from limbtrack._core import MAX_START_SAMPLES, Model, Tracker, TrackingError
+from limbtrack._core import (MAX_START_SAMPLES, Model, Tracker, TrackingError,
+                             estimate_jerk_density)
 from limbtrack.checks import Finding, InputWarning, ReadingChecks, check_readings, leave_out
 from limbtrack.io import BASE_COLUMNS, Estimate, Recording, RecordingError
 from limbtrack.model import default_algorithm, warn_unobserved
@@ -138,47 +139,32 @@ def estimate_process_noise(
                       f"recording once, {rounds + 1} smoothings in all; docs/results.md measured "
                       "5 rounds", stacklevel=3)
     params = dataclasses.replace(params, smooth=True, em_iterations=None)
-    log_psd: np.ndarray | None = None
-    before: tuple[np.ndarray, np.ndarray] | None = None
     bar = _progress_bar(rounds * len(recording), progress, desc="estimating the jerk")
-    for done in range(rounds):
-        bar.set_description(f"estimating the jerk, round {done + 1} of {rounds}")
-        if log_psd is not None:
-            params = dataclasses.replace(params, process_noise=np.exp(log_psd).tolist())
-        tracker = _tracker(model, algorithm, params)
-        chunks = (_rows(recording, a, b) for a, b in _chunks(recording.t, chunk_size, params))
-        for _ in _estimates(model, tracker, chunks, params, bar, lambda note: None):
-            pass
-        now = np.log(np.asarray(tracker.jerk_density, dtype=np.float64))
-        found = tracker.jerk_density_estimate()
-        if found is None:
-            # No sample, so no step to estimate from.
-            break
-        # A joint no step carried, or whose evidence round-off left at zero, stays.
-        change = np.array([
-            math.log(f) - u if f is not None and 0 < f < math.inf else 0.0
-            for f, u in zip(found, now, strict=True)
-        ])
-        step = change
-        if before is not None:
-            moved = now - before[0]
-            slope = np.divide(change - before[1], moved, out=np.zeros_like(moved),
-                              where=moved != 0)
-            # Where the change shrank as the density moved, the root of the line through
-            # the two rounds' changes; elsewhere the M-step itself.
-            secant = slope < 0
-            step = np.where(secant, -change / np.where(secant, slope, 1.0), change)
-        before = (now, change)
-        log_psd = now + np.clip(step, -_MOST_LOG_STEP, _MOST_LOG_STEP)
-    bar.close()
-    if log_psd is None:
-        return list(_tracker(model, algorithm, params).jerk_density)
-    return [float(v) for v in np.exp(log_psd)]
+
+    def round_done(done: int) -> None:
+        bar.update(len(recording))
+        if done < rounds:
+            bar.set_description(f"estimating the jerk, round {done + 1} of {rounds}")
+
+    if rounds:
+        bar.set_description(f"estimating the jerk, round 1 of {rounds}")
+    # The core (tracker::estimate_jerk_density) hands the recording over in one call, which
+    # gives what the chunks of track() give, their first holding the start's window: so
+    # chunk_size changes nothing here.
+    try:
+        return estimate_jerk_density(model, algorithm or default_algorithm(model),
+                                     params.to_dict(), recording.t, recording.z, rounds,
+                                     round_done)
+    except TrackingError as e:
+        # A sample the forward pass refused names its line, as track() names it; a failed
+        # backward pass, after every sample, has no line to name.
+        if e.sample < len(recording):
+            raise _at_sample(model, recording, 0, e) from None
+        raise
+    finally:
+        bar.close()
 
 
-#: The largest change of a joint's log jerk density in one round of
-#: :func:`estimate_process_noise`: tenfold.
-_MOST_LOG_STEP = math.log(10.0)
 #: Rounds of :func:`estimate_process_noise` beyond which it warns of their cost.
 MANY_ROUNDS = 100
 

@@ -11,6 +11,7 @@ mod gating;
 mod gaussian_forms;
 mod gyro_bias;
 mod initialization;
+mod jerk_em;
 mod linear_gaussian;
 mod magnetometer;
 mod measurement_model;

@@ -3,7 +3,7 @@
 //! None as absent, a value of the wrong kind refused with the key's name.
 
 use crate::errors::input_error;
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -36,6 +36,24 @@ pub(crate) fn float_array<'py>(value: &Bound<'py, PyAny>, name: &str, shape: &st
         return Err(PyTypeError::new_err(format!("parameter '{name}': expected {shape}, got shape {got:?}")));
     }
     Ok(array)
+}
+
+/// Times `t` (N,) and readings `z` (N, m) as the core takes them: the times, and the readings
+/// row after row.
+pub(crate) fn recording(t: &Bound<'_, PyAny>, z: &Bound<'_, PyAny>, m: usize) -> PyResult<(Vec<f64>, Vec<f64>)> {
+    let t: PyReadonlyArray1<f64> = float_array(t, "t", "a 1-D array (N,) of times")?.extract()?;
+    let z: PyReadonlyArray2<f64> = float_array(z, "z", "a 2-D array (N, m) of readings")?.extract()?;
+    let t = t.as_slice().map_err(|_| input_error("t must be a contiguous array".into()))?.to_vec();
+    let z_view = z.as_array();
+    if z_view.ncols() != m || z_view.nrows() != t.len() {
+        return Err(input_error(format!(
+            "z: expected shape ({}, {m}), got ({}, {})",
+            t.len(),
+            z_view.nrows(),
+            z_view.ncols()
+        )));
+    }
+    Ok((t, z_view.iter().copied().collect()))
 }
 
 pub(crate) fn rows<'py>(py: Python<'py>, data: Vec<f64>, width: usize) -> PyResult<Bound<'py, PyArray2<f64>>> {

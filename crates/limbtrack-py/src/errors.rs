@@ -19,6 +19,22 @@ pub(crate) fn value_error(e: Error) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
 
+/// A core error of a tracker that had processed `samples_seen` samples: a sample it refused,
+/// the next one, as a TrackingError carrying that index; any other as a ValueError.
+pub(crate) fn refusal(py: Python<'_>, e: Error, samples_seen: usize) -> PyResult<PyErr> {
+    match e {
+        Error::NotFinite { .. }
+        | Error::NonIncreasingTime { .. }
+        | Error::TimeGap { .. }
+        | Error::NotPositiveDefinite { .. } => {
+            let err = TrackingError::new_err(e.to_string());
+            err.value(py).setattr("sample", samples_seen)?;
+            Ok(err)
+        }
+        e => Ok(value_error(e)),
+    }
+}
+
 thread_local! {
     /// Where the last panic on this thread happened, for the error that replaces it.
     static PANIC_LOCATION: RefCell<Option<String>> = const { RefCell::new(None) };

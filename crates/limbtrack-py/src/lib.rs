@@ -3,6 +3,7 @@
 
 mod convert;
 mod errors;
+mod jerk_em;
 mod model;
 mod settings;
 mod simulate;
@@ -21,6 +22,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("TrackingError", m.py().get_type::<errors::TrackingError>())?;
     errors::install_panic_hook();
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(jerk_em::estimate_jerk_density, m)?)?;
     m.add_function(wrap_pyfunction!(text::csv_rows, m)?)?;
     m.add("ALGORITHMS", limbtrack_core::estimators::ALGORITHMS.to_vec())?;
     m.add("SCENARIOS", limbtrack_core::simulate::SCENARIOS.to_vec())?;

@@ -2,8 +2,8 @@
 //! the core runs; its settings are read once ([`crate::settings`]) and its state crosses as a
 //! dict ([`crate::state`]).
 
-use crate::convert::{float_array, rows, Row};
-use crate::errors::{guarded, input_error, panic_error, value_error, TrackingError};
+use crate::convert::{float_array, recording, rows, Row};
+use crate::errors::{guarded, input_error, panic_error, refusal};
 use crate::model::PyModel;
 use crate::{settings, state};
 use limbtrack_core::layout::csv_order;
@@ -11,7 +11,7 @@ use limbtrack_core::measurement::MeasurementModel;
 use limbtrack_core::tracker::replay::{Ready, Smoothing};
 use limbtrack_core::tracker::{Outputs, Tracker};
 use limbtrack_core::Error;
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
@@ -137,18 +137,8 @@ impl TrackerCell {
     fn settle(&mut self, py: Python<'_>, outcome: std::thread::Result<Result<(), Error>>) -> PyResult<()> {
         match outcome {
             Ok(Ok(())) => Ok(()),
-            Ok(Err(
-                e @ (Error::NotFinite { .. }
-                | Error::NonIncreasingTime { .. }
-                | Error::TimeGap { .. }
-                | Error::NotPositiveDefinite { .. }),
-            )) => {
-                let err = TrackingError::new_err(e.to_string());
-                // The samples before the refused one stay processed, so it is the next.
-                err.value(py).setattr("sample", self.inner.samples_seen())?;
-                Err(err)
-            }
-            Ok(Err(e)) => Err(value_error(e)),
+            // The samples before the refused one stay processed, so it is the next.
+            Ok(Err(e)) => Err(refusal(py, e, self.inner.samples_seen())?),
             Err(payload) => {
                 self.broken = true;
                 Err(panic_error(payload))
@@ -194,21 +184,9 @@ impl PyTracker {
     ) -> PyResult<Bound<'py, PyTuple>> {
         let mut cell = self.cell()?;
         cell.usable()?;
-        let t: PyReadonlyArray1<f64> = float_array(t, "t", "a 1-D array (N,) of times")?.extract()?;
-        let z: PyReadonlyArray2<f64> = float_array(z, "z", "a 2-D array (N, m) of readings")?.extract()?;
         let m = cell.inner.model().chain.measurement_dim();
         let n3 = 3 * cell.inner.model().chain.n_joints();
-        let t = t.as_slice().map_err(|_| input_error("t must be a contiguous array".into()))?.to_vec();
-        let z_view = z.as_array();
-        if z_view.ncols() != m || z_view.nrows() != t.len() {
-            return Err(input_error(format!(
-                "z: expected shape ({}, {m}), got ({}, {})",
-                t.len(),
-                z_view.nrows(),
-                z_view.ncols()
-            )));
-        }
-        let z: Vec<f64> = z_view.iter().copied().collect();
+        let (t, z) = recording(t, z, m)?;
         if cell.inner.smoothing() != Smoothing::Off {
             return cell.smoothed(py, Some((&t, &z)), covariance, rejected, bias, base);
         }

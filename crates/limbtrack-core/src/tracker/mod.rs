@@ -4,8 +4,10 @@
 //!
 //! This file holds what a tracker is made of and the settings that may change after it is
 //! made; the sample loop, its start, its re-acquisitions and its exported state each have a
-//! file of their own, all methods of the one [`Tracker`].
+//! file of their own, all methods of the one [`Tracker`], and so do the rounds that estimate
+//! the jerk densities from a whole recording with a tracker per round.
 
+mod jerk_em;
 mod reacquisition;
 pub mod replay;
 mod settings;
@@ -13,6 +15,7 @@ mod start;
 mod state;
 mod stepping;
 
+pub use jerk_em::{estimate_jerk_density, Stopped, MOST_LOG_STEP};
 pub use reacquisition::Reacquisition;
 pub use replay::Smoothing;
 pub use settings::{MagnetometerMode, Missing, PerJoint, Settings, Start};
