@@ -5,6 +5,7 @@ state of an n-joint model is ``q1..qn, dq1..dqn, ddq1..ddqn`` (rad, rad/s, rad/s
 order of :meth:`Model.state_columns`.
 """
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -34,6 +35,18 @@ class Model:
 
     def to_toml(self) -> str:
         """The model as TOML text that :meth:`from_toml` reads back."""
+
+    @property
+    def mountings(self) -> dict[str, tuple[list[float], list[float]]]:
+        """Where each sensor sits on its frame, in model order: ``{sensor: (position [x, y,
+        z] m, rotation frame_from_sensor [w, x, y, z])}``, the rotation a unit quaternion
+        (identity where the model file gives none)."""
+
+    def with_mountings(self, mountings: dict[str, tuple[Sequence[float], Sequence[float]]]) -> Model:
+        """The model with the named sensors mounted as ``mountings`` says (as
+        :attr:`mountings` gives them), every other sensor and key of its document as it was;
+        ``ValueError`` for an unknown sensor or a mounting the model file would refuse.
+        ``to_toml()`` of it is the model file of sensors strapped on where they sit."""
 
     @property
     def name(self) -> str:
@@ -236,10 +249,12 @@ def simulate(
     options: dict[str, Any] | None = None,
     time_jitter: float = 0.0,
     base: bool = False,
-) -> tuple[_Array, ...]:
+    mountings: bool = False,
+) -> tuple[Any, ...]:
     """Simulate a session; returns times t (N,), readings z (N, m) and the true state (N, 3n),
     then with ``base=True`` the base's true state (N, 9), columns :data:`BASE_COLUMNS`, (N, 0)
-    without a ``base_motion``.
+    without a ``base_motion``, then with ``mountings=True`` where each sensor sat, as
+    :attr:`Model.mountings` gives them.
 
     ``scenario`` is ``"paper"``, ``"static"``, ``"functional"`` or ``"random"``. Options:
     ``gamma`` (paper motion speed, rad/s), ``bandwidth`` (random motion, Hz), ``pose``
@@ -247,7 +262,9 @@ def simulate(
     (noise std), ``gyr_bias`` (std of a random constant bias, or the bias itself as three
     values, rad/s), ``mag_soft_iron`` (3 x 3 matrix, rows first) and ``mag_hard_iron`` (3
     values, field unit): every magnetometer reads ``soft_iron @ m + hard_iron`` before noise,
-    m the true field in its frame (identity and zero when left out). ``time_jitter`` shifts
+    m the true field in its frame (identity and zero when left out). ``mounting_error``
+    ``[angle, offset]`` (rad, m) turns each sensor by that angle about a random axis and moves
+    it by that offset in a random direction off the model's mounting. ``time_jitter`` shifts
     each time stamp at random by up to that fraction of the step (< 0.5). The same arguments
     give the same result. The GIL is released while it runs.
     """

@@ -185,6 +185,11 @@ class Estimate:
             [m/s^2]; None without one (a base that stays put).
         base_std: their marginal standard deviations, same shape; None for a ground truth
             and without ``base``.
+        mountings: for a simulated truth whose sensors sat off the model's mounting
+            (``simulate(..., mounting_error=...)``), where each really sat, as
+            :attr:`Model.mountings` gives them: ``{sensor: (position [m], rotation
+            frame_from_sensor [w, x, y, z])}``, what ``model.with_mountings`` takes to build
+            the true model; None otherwise.
     """
 
     t: np.ndarray
@@ -194,6 +199,7 @@ class Estimate:
     source: str | None = None
     base: np.ndarray | None = None
     base_std: np.ndarray | None = None
+    mountings: dict[str, tuple[list[float], list[float]]] | None = None
 
     def __post_init__(self) -> None:
         self.t = np.ascontiguousarray(self.t, dtype=np.float64)

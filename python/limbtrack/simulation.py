@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 from typing import Any
 
@@ -48,7 +49,14 @@ def simulate(
     its mean, velocity and acceleration along the base axes). ``mount_wobble``
     ``[amplitude_rad, bandwidth_hz]`` turns every sensor against its segment by a small
     random angle (soft tissue under the mount): every channel is read in the turned frame,
-    and the gyroscope adds the turn's rate.
+    and the gyroscope adds the turn's rate. ``mounting_error`` ``[angle_rad, offset_m]``
+    straps each sensor on off the model's mounting, as a hand does: turned by exactly
+    ``angle_rad`` (rad, like every angle here; at most pi) about a random axis and moved by
+    ``offset_m`` in a random direction, both drawn per sensor from the seed. The readings are
+    those of the sensors where they sit, and the truth's ``mountings`` says where that is,
+    the recording's model keeping its own; ``model.with_mountings(truth.mountings)`` is the
+    true model. Every other draw stays as without it: the same seed gives the same motion
+    and noise.
 
     The same arguments and seed give the same recording.
     """
@@ -57,17 +65,36 @@ def simulate(
         raise ValueError(f"duration must be positive, not {duration!r} s")
     if rate_hz <= 0:
         raise ValueError(f"rate_hz must be positive, not {rate_hz!r} Hz")
+    mounting_error = options.get("mounting_error")
+    if mounting_error is not None:
+        _check_mounting_error(mounting_error)
     # Lists rather than arrays: the core reads option values as plain sequences.
     given = {
         k: (v.tolist() if hasattr(v, "tolist") else v)
         for k, v in options.items()
         if v is not None
     }
-    t, z, truth, base = _core.simulate(
+    t, z, truth, base, mountings = _core.simulate(
         model, scenario, float(duration), float(rate_hz), int(seed), given or None,
-        time_jitter=float(time_jitter), base=True,
+        time_jitter=float(time_jitter), base=True, mountings=True,
     )
     source = f"simulate {scenario}"
     recording = Recording(t, z, list(model.measurement_columns()), source)
     return recording, Estimate(t, truth, None, list(model.state_columns()), source,
-                               base if base.shape[1] else None)
+                               base if base.shape[1] else None,
+                               mountings=mountings if mounting_error is not None else None)
+
+
+def _check_mounting_error(value: Any) -> None:
+    try:
+        angle, offset = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"mounting_error: expected [angle_rad, offset_m], two numbers, got {value!r}"
+        ) from None
+    if not 0 <= angle <= math.pi:
+        raise ValueError(
+            f"mounting_error: the angle must be between 0 and pi rad (180 degrees), got {angle!r}"
+        )
+    if not 0 <= offset < math.inf:
+        raise ValueError(f"mounting_error: the offset must be >= 0 m, got {offset!r}")

@@ -127,6 +127,14 @@ impl SensorNoise {
     }
 }
 
+/// Where a sensor sits on its frame: its origin [m] and its rotation frame_from_sensor as a
+/// unit quaternion [w, x, y, z], the `position` and `rotation` of its `[[sensor]]` table.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Mounting {
+    pub position: [f64; 3],
+    pub rotation: [f64; 4],
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct Model {
     pub spec: ModelSpec,
@@ -430,6 +438,40 @@ impl Model {
 
     pub fn name(&self) -> &str {
         &self.spec.name
+    }
+
+    /// Each sensor's mounting, in model order, its rotation normalized (identity where the
+    /// model gives none).
+    pub fn mountings(&self) -> Vec<Mounting> {
+        self.spec
+            .sensors
+            .iter()
+            .map(|s| {
+                let q = s.rotation.map_or_else(UnitQuaternion::identity, |[w, x, y, z]| {
+                    UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z))
+                });
+                Mounting { position: s.position, rotation: [q.w, q.i, q.j, q.k] }
+            })
+            .collect()
+    }
+
+    /// The model with its sensors mounted as `mountings` says (one per sensor, in model
+    /// order), every other key of its document as it was: a model of sensors strapped on
+    /// where they really sit, checked as a model file is.
+    pub fn with_mountings(&self, mountings: &[Mounting]) -> Result<Model> {
+        if mountings.len() != self.spec.sensors.len() {
+            return Err(Error::Input(format!(
+                "mountings: expected one per sensor ({}), got {}",
+                self.spec.sensors.len(),
+                mountings.len()
+            )));
+        }
+        let mut spec = self.spec.clone();
+        for (sensor, mounting) in spec.sensors.iter_mut().zip(mountings) {
+            sensor.position = mounting.position;
+            sensor.rotation = Some(mounting.rotation);
+        }
+        Model::from_spec(spec)
     }
 
     /// CSV column names of the stacked measurement: `<sensor>_<channel>_<axis>`.

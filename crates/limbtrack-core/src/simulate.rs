@@ -5,10 +5,10 @@ use crate::error::{Error, Result};
 use crate::imu::sensor_reading;
 use crate::kinematics::{Channel, JointState};
 use crate::measurement::MeasurementModel;
-use crate::model::Model;
+use crate::model::{Model, Mounting};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, Normal, StandardNormal};
+use rand_distr::{Distribution, Normal, StandardNormal, UnitSphere};
 use std::f64::consts::{PI, TAU};
 
 /// One joint's trajectory: q(t) = offset + sum of sinusoids + sum of bumps, all analytic.
@@ -252,6 +252,44 @@ pub struct SimulationParams {
     pub base_motion: Option<BaseMotion>,
     /// Soft-tissue wobble of every sensor's mount; none: the sensors sit rigidly.
     pub mount_wobble: Option<MountWobble>,
+    /// Sensors strapped on off the model's mounting; none: each sits where the model says.
+    pub mounting_error: Option<MountingError>,
+}
+
+/// Sensors strapped on by hand: each sits turned by `angle` [rad] about an axis drawn
+/// uniformly on the sphere, in its own frame, from the model's mounting rotation, and moved
+/// by `offset` [m] in a direction drawn likewise from the model's position. The readings are
+/// those of the sensors where they sit; a tracker knows only the model's mountings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MountingError {
+    pub angle: f64,
+    pub offset: f64,
+}
+
+impl MountingError {
+    /// Each sensor's true mounting, drawn from `seed` on a stream of its own, so that every
+    /// other draw of a simulation, and so its readings' noise, stays as without the error.
+    pub fn mountings(&self, model: &Model, seed: u64) -> Result<Vec<Mounting>> {
+        if !(self.angle.is_finite() && (0.0..=PI).contains(&self.angle)) {
+            return Err(Error::Input(format!("mounting error: angle must be in [0, pi] rad, got {}", self.angle)));
+        }
+        if !(self.offset.is_finite() && self.offset >= 0.0) {
+            return Err(Error::Input(format!("mounting error: offset must be >= 0 m, got {}", self.offset)));
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6d6f_756e);
+        let mut direction = || nalgebra::Unit::new_normalize(nalgebra::Vector3::from(UnitSphere.sample(&mut rng)));
+        Ok(model
+            .mountings()
+            .into_iter()
+            .map(|nominal| {
+                let [w, x, y, z] = nominal.rotation;
+                let rotation = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z))
+                    * nalgebra::UnitQuaternion::from_axis_angle(&direction(), self.angle);
+                let position = nalgebra::Vector3::from(nominal.position) + direction().into_inner() * self.offset;
+                Mounting { position: position.into(), rotation: [rotation.w, rotation.i, rotation.j, rotation.k] }
+            })
+            .collect())
+    }
 }
 
 /// Smooth random translation of the base along each axis: a sum of sines of random
@@ -347,6 +385,7 @@ impl Default for SimulationParams {
             mag_disturbances: Vec::new(),
             base_motion: None,
             mount_wobble: None,
+            mounting_error: None,
         }
     }
 }
@@ -364,6 +403,9 @@ pub struct Simulation {
     /// row-major, in the CSV layout of the joints' truth, its position x, y, z [m] about its
     /// mean, then its velocity [m/s], then its acceleration [m/s^2], in the base frame.
     pub base: Vec<f64>,
+    /// Where each sensor sat, in model order: the model's mountings, or with a mounting
+    /// error the true ones the readings come from.
+    pub mountings: Vec<Mounting>,
 }
 
 pub fn simulate(model: &Model, scenario: &Scenario, params: &SimulationParams) -> Result<Simulation> {
@@ -379,6 +421,14 @@ pub fn simulate(model: &Model, scenario: &Scenario, params: &SimulationParams) -
     if let Some(v) = params.noise.iter().flatten().find(|v| !(v.is_finite() && **v >= 0.0)) {
         return Err(Error::Input(format!("noise must be >= 0, got {v}")));
     }
+    let mounted;
+    let model = match &params.mounting_error {
+        Some(error) => {
+            mounted = model.with_mountings(&error.mountings(model, params.seed)?)?;
+            &mounted
+        }
+        None => model,
+    };
     let chain = &model.chain;
     let n = chain.n_joints();
     let m = chain.measurement_dim();
@@ -521,5 +571,5 @@ pub fn simulate(model: &Model, scenario: &Scenario, params: &SimulationParams) -
             }
         }
     }
-    Ok(Simulation { t, z, truth, gyr_bias, base: base_truth })
+    Ok(Simulation { t, z, truth, gyr_bias, base: base_truth, mountings: model.mountings() })
 }

@@ -16,6 +16,7 @@ mod magnetometer;
 mod measurement_model;
 mod messages;
 mod model_files;
+mod mounting;
 mod process_model;
 mod reacquisition;
 mod settings;

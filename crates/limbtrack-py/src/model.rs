@@ -5,10 +5,11 @@ use crate::errors::{guarded, input_error};
 use limbtrack_core::imu;
 use limbtrack_core::kinematics::JointState;
 use limbtrack_core::measurement::MeasurementModel;
-use limbtrack_core::model::BUILTIN_MODELS;
+use limbtrack_core::model::{Mounting, BUILTIN_MODELS};
 use limbtrack_core::Model;
 use numpy::{PyArray2, PyReadonlyArray2};
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 use std::sync::Arc;
 
 /// A kinematic chain with its sensors, gravity, field and default noise.
@@ -33,6 +34,19 @@ impl PyModel {
     }
 }
 
+/// `{sensor: (position, rotation)}` of `mountings`, one per sensor of `model` in its order.
+pub(crate) fn mountings_dict<'py>(
+    py: Python<'py>,
+    model: &Model,
+    mountings: &[Mounting],
+) -> PyResult<Bound<'py, PyDict>> {
+    let dict = PyDict::new(py);
+    for (sensor, m) in model.chain.sensors.iter().zip(mountings) {
+        dict.set_item(&sensor.name, (m.position.to_vec(), m.rotation.to_vec()))?;
+    }
+    Ok(dict)
+}
+
 #[pymethods]
 impl PyModel {
     #[staticmethod]
@@ -52,6 +66,29 @@ impl PyModel {
 
     fn to_toml(&self) -> String {
         self.inner.to_toml()
+    }
+
+    /// `{sensor: (position, rotation)}`: where each sensor sits on its frame, in model order.
+    #[getter]
+    fn mountings<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        mountings_dict(py, &self.inner, &self.inner.mountings())
+    }
+
+    /// The model with the named sensors mounted as `mountings` says, every other sensor and
+    /// key as it was.
+    fn with_mountings(&self, mountings: &Bound<'_, PyDict>) -> PyResult<Self> {
+        let mut all = self.inner.mountings();
+        for (name, value) in mountings.iter() {
+            let name: String = name.extract()?;
+            let s = self.sensor(&name)?;
+            let (position, rotation): ([f64; 3], [f64; 4]) = value.extract().map_err(|_| {
+                input_error(format!(
+                    "mounting of sensor '{name}': expected (position [x, y, z] m, rotation [w, x, y, z])"
+                ))
+            })?;
+            all[s] = Mounting { position, rotation };
+        }
+        Ok(PyModel { inner: Arc::new(guarded(|| self.inner.with_mountings(&all))?) })
     }
 
     /// Pickles as its TOML text, which is the whole model: batch workers and saved trackers

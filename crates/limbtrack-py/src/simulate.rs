@@ -2,11 +2,11 @@
 
 use crate::convert::{get, reject_unknown, rows};
 use crate::errors::{guarded, input_error, value_error};
-use crate::model::PyModel;
+use crate::model::{mountings_dict, PyModel};
 use limbtrack_core::measurement::MeasurementModel;
 use limbtrack_core::simulate::{
-    simulate as simulate_core, BaseMotion, GyroBias, MagDistortion, MagDisturbance, MountWobble, Scenario,
-    SimulationParams,
+    simulate as simulate_core, BaseMotion, GyroBias, MagDistortion, MagDisturbance, MountWobble, MountingError,
+    Scenario, SimulationParams,
 };
 use limbtrack_core::tracker::BASE_DIM;
 use nalgebra::{Matrix3, Vector3};
@@ -14,7 +14,7 @@ use numpy::{IntoPyArray, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
 
-const SIMULATION_OPTIONS: [&str; 13] = [
+const SIMULATION_OPTIONS: [&str; 14] = [
     "gamma",
     "gyr_noise",
     "acc_noise",
@@ -28,13 +28,15 @@ const SIMULATION_OPTIONS: [&str; 13] = [
     "mag_disturbances",
     "base_motion",
     "mount_wobble",
+    "mounting_error",
 ];
 
 /// Simulates a recording; returns t (N,), z (N, m) and truth (N, 3 n_joints), then with
 /// `base=True` the base's true state (N, 9) in the order of BASE_COLUMNS, (N, 0) without a
-/// base motion.
+/// base motion, then with `mountings=True` where each sensor sat, as Model.mountings gives
+/// them.
 #[pyfunction]
-#[pyo3(signature = (model, scenario = "paper", duration = 60.0, rate_hz = 100.0, seed = 0, options = None, time_jitter = 0.0, base = false))]
+#[pyo3(signature = (model, scenario = "paper", duration = 60.0, rate_hz = 100.0, seed = 0, options = None, time_jitter = 0.0, base = false, mountings = false))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn simulate<'py>(
     py: Python<'py>,
@@ -46,6 +48,7 @@ pub(crate) fn simulate<'py>(
     options: Option<&Bound<'py, PyDict>>,
     time_jitter: f64,
     base: bool,
+    mountings: bool,
 ) -> PyResult<Bound<'py, PyTuple>> {
     reject_unknown(options, &SIMULATION_OPTIONS, "simulation option")?;
     let (gamma, pose, bandwidth) = (get(options, "gamma")?, get(options, "pose")?, get(options, "bandwidth")?);
@@ -89,6 +92,8 @@ pub(crate) fn simulate<'py>(
             .map(|[amplitude, bandwidth]| BaseMotion { amplitude, bandwidth }),
         mount_wobble: get::<[f64; 2]>(options, "mount_wobble")?
             .map(|[amplitude, bandwidth]| MountWobble { amplitude, bandwidth }),
+        mounting_error: get::<[f64; 2]>(options, "mounting_error")?
+            .map(|[angle, offset]| MountingError { angle, offset }),
     };
     let inner = model.inner.clone();
     let sim = py.detach(|| guarded(|| simulate_core(&inner, &scenario, &params)))?;
@@ -100,6 +105,9 @@ pub(crate) fn simulate<'py>(
     if base {
         let width = if sim.base.is_empty() { 0 } else { BASE_DIM };
         items.push(sim.base.into_pyarray(py).reshape([count, width])?.into_any());
+    }
+    if mountings {
+        items.push(mountings_dict(py, &inner, &sim.mountings)?.into_any());
     }
     PyTuple::new(py, items)
 }

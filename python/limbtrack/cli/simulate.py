@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 
 from limbtrack.cli.common import (
     add_model,
@@ -28,6 +29,15 @@ def base_motion(text: str) -> list[float]:
         raise argparse.ArgumentTypeError(
             f"{text!r}: give M,HZ (peak metres >= 0, bandwidth Hz > 0), or 0 for a still base")
     return values
+
+
+def mounting_error(text: str) -> list[float]:
+    """``DEG,M``: each sensor turned by DEG degrees off its model mounting and moved by M m."""
+    values = numbers(text)
+    if len(values) != 2 or not (0 <= values[0] <= 180 and 0 <= values[1] < math.inf):
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: give DEG,M (an angle from 0 to 180 degrees, an offset >= 0 m)")
+    return [math.radians(values[0]), values[1]]
 
 
 def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -76,6 +86,11 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
                      f"(default: {DEFAULT_BASE_MOTION[0]:g},{DEFAULT_BASE_MOTION[1]:g} "
                      "on a model with a free base, except in the static scenario; still "
                      "otherwise)")
+    sim.add_argument("--mounting-error", type=mounting_error, metavar="DEG,M",
+                     help="strap each sensor on off its model mounting: turned by DEG degrees "
+                     "about a random axis and moved by M metres in a random direction, drawn "
+                     "per sensor from the seed; the recording still names the model, the true "
+                     "mountings go to --true-model (default: as the model says)")
     sim.add_argument("--pose", type=numbers, metavar="Q1,...",
                      help="joint angles held in the static scenario, rad (default: 0 for every "
                      "joint)")
@@ -84,15 +99,22 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
     sim.add_argument("--truth", metavar="TRUTH.csv",
                      help="where to write the true joint state (as track's -o: CSV, .parquet, "
                      "or for OpenSim .mot or .sto)")
+    sim.add_argument("--true-model", metavar="MODEL.toml",
+                     help="where to write the model with the sensors where they really sat "
+                     "(with --mounting-error), a model file to track the recording with")
     sim.set_defaults(run=_simulate)
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from limbtrack.io import save_recording, save_truth
+    from limbtrack.io import open_output, save_recording, save_truth
     from limbtrack.model import load_model
     from limbtrack.simulation import simulate
 
-    check_writes([("the recording", args.output), ("the truth", args.truth)],
+    if args.true_model and args.mounting_error is None:
+        raise ValueError("--true-model needs --mounting-error: without it the sensors sit "
+                         "where the model says")
+    check_writes([("the recording", args.output), ("the truth", args.truth),
+                  ("the true model", args.true_model)],
                  [model_input(args.model)])
     model = load_model(args.model)
     motion = args.base_motion
@@ -104,7 +126,11 @@ def _simulate(args: argparse.Namespace) -> int:
         time_jitter=args.time_jitter, bandwidth=args.bandwidth, gamma=args.gamma,
         gyr_noise=args.gyr_noise, acc_noise=args.acc_noise, mag_noise=args.mag_noise,
         gyr_bias=args.gyr_bias, pose=args.pose, base_motion=motion or None,
+        mounting_error=args.mounting_error,
     )
+    if args.true_model and truth.mountings is not None:
+        with open_output(args.true_model) as f:
+            f.write(model.with_mountings(truth.mountings).to_toml())
     if args.truth:
         save_truth(args.truth, truth, model=model)
     save_recording(args.output, recording)

@@ -1,0 +1,125 @@
+"""Sensors off their model mounting: what strapping sensors on by hand costs the tracker.
+
+Each sensor is simulated turned by the mounting error's angle about a random axis and moved
+by its offset in a random direction (`simulate(..., mounting_error=...)`), and the recording
+is tracked twice by each estimator at its defaults: with the nominal model (what a tracker
+knows today, there being no mounting calibration yet) and with the true model, the nominal
+one with the sensors where they sat (`Model.with_mountings`), the best a calibration could
+give. Each also without magnetometers (`without_channel`, what `--no-mag` tracks).
+
+Models: `arm5`, `chain9` (`benchmarks/models/chain9.toml`: a hand-held root on a free base,
+carried about 0.2 m below 0.8 Hz as `limbtrack simulate` carries it, a spherical joint,
+hinges) and `upper-body` (a torso on a free base, two arms). Functional and random motion,
+100 Hz, the models' noise, mounting errors of 5, 10 and 20 degrees with 2 cm. The table gives
+per joint class (root: a free base's orientation joints; spherical: a shoulder's three;
+hinge: the rest) the q RMSE after 2 s [deg] and the error's spread about its mean (the std
+over time of estimate - truth) [deg], each the mean over the class's joints and the seeds,
+`nominal / true`.
+
+    python benchmarks/mounting.py [--seeds 1,2,3] [--duration 60] [--models arm5,chain9,upper-body]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+import limbtrack
+from limbtrack.evaluation import wrap_angle
+from limbtrack.spec import without_channel
+
+MODELS = {"arm5": "arm5", "chain9": Path(__file__).parent / "models" / "chain9.toml",
+          "upper-body": "upper-body"}
+ESTIMATORS = ("ukf", "s2s1", "s2s1s2")
+ANGLES_DEG = (5.0, 10.0, 20.0)
+OFFSET_M = 0.02
+MOTIONS = ("functional", "random")
+CHANNELS = ("all", "no mag")
+CLASSES = ("root", "spherical", "hinge")
+#: Joints of each class by name: a free base's orientation joints, a shoulder's three.
+ROOT = ("r1", "r2", "r3", "t1", "t2", "t3")
+SPHERICAL = ("q1", "q2", "q3", "s1", "s2", "s3", "lsh1", "lsh2", "lsh3", "rsh1", "rsh2", "rsh3")
+SKIP_S = 2.0
+BASE_MOTION = [0.2, 0.8]
+
+
+def joint_class(name: str) -> str:
+    return "root" if name in ROOT else "spherical" if name in SPHERICAL else "hinge"
+
+
+def errors_deg(model, rec, truth, algorithm: str) -> np.ndarray:
+    """Each joint's angle error [deg] after the skip, samples by joints."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        est = limbtrack.track(model, rec, algorithm)
+    late = truth.t >= SKIP_S
+    return np.degrees(wrap_angle(est.q[late] - truth.q[late]))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--seeds", default="1,2,3")
+    parser.add_argument("--duration", type=float, default=60.0)
+    parser.add_argument("--models", default=",".join(MODELS))
+    args = parser.parse_args()
+    seeds = [int(s) for s in args.seeds.split(",")]
+    # (model, motion, angle, channels, estimator, mounting) -> per seed, per class (rmse, std)
+    cells: dict[tuple, list[dict[str, tuple[float, float]]]] = {}
+    started = time.perf_counter()
+    for name in args.models.split(","):
+        nominal = limbtrack.load_model(MODELS[name])
+        classes = [joint_class(j) for j in nominal.joint_names]
+        carried = {"base_motion": BASE_MOTION} if nominal.free_base else {}
+        for motion in MOTIONS:
+            for angle in ANGLES_DEG:
+                for seed in seeds:
+                    rec, truth = limbtrack.simulate(
+                        nominal, motion, duration=args.duration, seed=seed,
+                        mounting_error=[math.radians(angle), OFFSET_M], **carried)
+                    exact = nominal.with_mountings(truth.mountings)
+                    models = {("all", "nominal"): nominal, ("all", "true"): exact,
+                              ("no mag", "nominal"): without_channel(nominal, "mag"),
+                              ("no mag", "true"): without_channel(exact, "mag")}
+                    for (channels, mounting), model in models.items():
+                        for algorithm in ESTIMATORS:
+                            error = errors_deg(model, rec, truth, algorithm)
+                            rmse = np.sqrt(np.mean(error**2, axis=0))
+                            spread = np.std(error, axis=0)
+                            per_class = {
+                                c: (float(np.mean(rmse[[k == c for k in classes]])),
+                                    float(np.mean(spread[[k == c for k in classes]])))
+                                for c in CLASSES if c in classes}
+                            key = (name, motion, angle, channels, algorithm, mounting)
+                            cells.setdefault(key, []).append(per_class)
+    elapsed = time.perf_counter() - started
+    print(f"\nmounting errors {', '.join(f'{a:g}' for a in ANGLES_DEG)} deg with "
+          f"{100 * OFFSET_M:g} cm, {args.duration:g} s at 100 Hz, the models' noise, seeds "
+          f"{args.seeds}; q RMSE after {SKIP_S:g} s and the error's std [deg], mean over each "
+          f"class's joints and the seeds, nominal / true model ({elapsed:.0f} s)\n")
+    header = [f"{c} {what}" for c in CLASSES for what in ("RMSE", "std")]
+    print("| model | motion | error [deg] | channels | estimator | " + " | ".join(header) + " |")
+    print("|---|---|---|---|---|" + "---|" * len(header))
+    for (name, motion, angle, channels, algorithm, mounting), runs in cells.items():
+        if mounting != "nominal":
+            continue
+        exact = cells[(name, motion, angle, channels, algorithm, "true")]
+        row = []
+        for c in CLASSES:
+            for i in range(2):
+                if c not in runs[0]:
+                    row.append("-")
+                    continue
+                a = np.mean([r[c][i] for r in runs])
+                b = np.mean([r[c][i] for r in exact])
+                row.append(f"{a:.2f} / {b:.2f}")
+        print(f"| {name} | {motion} | {angle:g} | {channels} | {algorithm} | "
+              + " | ".join(row) + " |")
+
+
+if __name__ == "__main__":
+    main()
