@@ -14,9 +14,15 @@ hinges) and `upper-body` (a torso on a free base, two arms). Functional and rand
 per joint class (root: a free base's orientation joints; spherical: a shoulder's three;
 hinge: the rest) the q RMSE after 2 s [deg] and the error's spread about its mean (the std
 over time of estimate - truth) [deg], each the mean over the class's joints and the seeds,
-`nominal / true`.
+`nominal / true`: what of the error a constant offset does not explain.
 
-    python benchmarks/mounting.py [--seeds 1,2,3] [--duration 60] [--models arm5,chain9,upper-body]
+A root's three Euler-type angles have a second triple for each orientation, on which a
+tracker may settle, some 180 degrees off in each angle and right: the root's cells are
+therefore of its segment's orientation, the angle between the estimated and the true one.
+
+    python benchmarks/mounting.py [--seeds 1,2] [--duration 60] [--models arm5,chain9,upper-body]
+
+The default run (two seeds) takes some 8 minutes on two cores.
 """
 
 from __future__ import annotations
@@ -31,6 +37,7 @@ import numpy as np
 
 import limbtrack
 from limbtrack.evaluation import wrap_angle
+from limbtrack.orientation import orientation_errors, sensor_orientation
 from limbtrack.spec import without_channel
 
 MODELS = {"arm5": "arm5", "chain9": Path(__file__).parent / "models" / "chain9.toml",
@@ -52,18 +59,34 @@ def joint_class(name: str) -> str:
     return "root" if name in ROOT else "spherical" if name in SPHERICAL else "hinge"
 
 
-def errors_deg(model, rec, truth, algorithm: str) -> np.ndarray:
-    """Each joint's angle error [deg] after the skip, samples by joints."""
+def root_sensor(model) -> str | None:
+    """The sensor on a free base's root segment, whose orientation the root's joints set."""
+    root = {j for j, name in enumerate(model.joint_names) if joint_class(name) == "root"}
+    return next((s for s in model.sensor_names if root and set(model.depends_on(s)) == root),
+                None)
+
+
+def errors_deg(model, rec, truth, algorithm: str) -> dict[str, np.ndarray]:
+    """Per joint class, its joints' errors [deg] after the skip, samples by joints; the
+    root's the angle of its segment's orientation error, one column."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         est = limbtrack.track(model, rec, algorithm)
     late = truth.t >= SKIP_S
-    return np.degrees(wrap_angle(est.q[late] - truth.q[late]))
+    error = np.degrees(wrap_angle(est.q[late] - truth.q[late]))
+    classes = np.array([joint_class(j) for j in model.joint_names])
+    out = {c: error[:, classes == c] for c in CLASSES if c != "root" and c in classes}
+    sensor = root_sensor(model)
+    if sensor is not None:
+        turned = orientation_errors(sensor_orientation(model, est.q[late], sensor),
+                                    sensor_orientation(model, truth.q[late], sensor))
+        out["root"] = np.degrees(turned.total)[:, None]
+    return out
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--seeds", default="1,2,3")
+    parser.add_argument("--seeds", default="1,2")
     parser.add_argument("--duration", type=float, default=60.0)
     parser.add_argument("--models", default=",".join(MODELS))
     args = parser.parse_args()
@@ -73,7 +96,6 @@ def main() -> None:
     started = time.perf_counter()
     for name in args.models.split(","):
         nominal = limbtrack.load_model(MODELS[name])
-        classes = [joint_class(j) for j in nominal.joint_names]
         carried = {"base_motion": BASE_MOTION} if nominal.free_base else {}
         for motion in MOTIONS:
             for angle in ANGLES_DEG:
@@ -87,13 +109,10 @@ def main() -> None:
                               ("no mag", "true"): without_channel(exact, "mag")}
                     for (channels, mounting), model in models.items():
                         for algorithm in ESTIMATORS:
-                            error = errors_deg(model, rec, truth, algorithm)
-                            rmse = np.sqrt(np.mean(error**2, axis=0))
-                            spread = np.std(error, axis=0)
                             per_class = {
-                                c: (float(np.mean(rmse[[k == c for k in classes]])),
-                                    float(np.mean(spread[[k == c for k in classes]])))
-                                for c in CLASSES if c in classes}
+                                c: (float(np.mean(np.sqrt(np.mean(e**2, axis=0)))),
+                                    float(np.mean(np.std(e, axis=0))))
+                                for c, e in errors_deg(model, rec, truth, algorithm).items()}
                             key = (name, motion, angle, channels, algorithm, mounting)
                             cells.setdefault(key, []).append(per_class)
     elapsed = time.perf_counter() - started
