@@ -301,7 +301,7 @@ _NOTHING_BY_DEFAULT = {
     "--plots", "--output-dir", "--figures", "--view-save", "--output", "--schedule",
     "--init-state", "--ignore", "--npose", "--tpose", "--rest", "--move", "--joint",
     "--mapping", "--scheduler", "--sensor", "--exclude", "--noise", "--unit", "--em-iterations",
-    "--rate",
+    "--rate", "--true-model",
 }
 
 
