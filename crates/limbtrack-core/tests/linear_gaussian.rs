@@ -237,7 +237,8 @@ fn check_with(
     let n = model.dim();
     let initial = Moment::new(DVector::from_fn(n, |i, _| 0.1 * i as f64), DMatrix::identity(n, n) * 0.5);
     let algorithm = Algorithm::named(name, model.as_ref(), None, None).unwrap();
-    let mut filter = Filter::new(model.clone(), algorithm, params.clone(), initial.clone()).unwrap();
+    let mut filter = Filter::new(model.clone(), algorithm, params.clone()).unwrap();
+    let mut run = filter.start(initial.clone()).unwrap();
     let mut kf = initial;
     let r = [DMatrix::from_diagonal(&std[0].map(|v| v * v)), DMatrix::from_diagonal(&std[1].map(|v| v * v))];
     let mut t = 0.0;
@@ -255,11 +256,11 @@ fn check_with(
             kalman_update(&mut kf, &model.full_h(s), &model.c[s], &r[s], &z_sensor[s]);
         }
         kalman.push(KalmanStep { t, predicted, filtered: kf.clone() });
-        filter.advance(t).unwrap();
-        let predicted_mean = filter.state().mean.clone();
-        filter.correct(&z).unwrap();
-        records.push(StepMoments { t, predicted_mean, filtered: filter.state().clone(), fresh: Vec::new() });
-        let state = filter.state();
+        filter.advance(&mut run, t).unwrap();
+        let predicted_mean = run.moment.mean.clone();
+        filter.correct(&mut run, &z).unwrap();
+        records.push(StepMoments { t, predicted_mean, filtered: run.moment.clone(), fresh: Vec::new() });
+        let state = &run.moment;
         let mean_error = (&state.mean - &kf.mean).amax() / (1.0 + kf.mean.amax());
         let cov_error = (&state.cov - &kf.cov).amax() / kf.cov.amax();
         let name = format!("{name}, {shape:?}{}", if base.is_some() { ", free base" } else { "" });
@@ -358,7 +359,8 @@ fn check_fresh_start(name: &str, kf_sensor_sequence: &[usize]) {
     let n = model.dim();
     let initial = Moment::new(DVector::from_fn(n, |i, _| 0.1 * i as f64), DMatrix::identity(n, n) * 0.5);
     let algorithm = Algorithm::named(name, model.as_ref(), None, None).unwrap();
-    let mut filter = Filter::new(model.clone(), algorithm, params.clone(), initial.clone()).unwrap();
+    let mut filter = Filter::new(model.clone(), algorithm, params.clone()).unwrap();
+    let mut run = filter.start(initial.clone()).unwrap();
     let fresh: Vec<(usize, f64, f64)> = vec![(3, 0.4, 0.2), (4, 0.0, 1.0), (5, 0.0, 4.0)];
     // The joint Gaussian in information form over all STEPS states.
     let big = n * STEPS;
@@ -401,10 +403,10 @@ fn check_fresh_start(name: &str, kf_sensor_sequence: &[usize]) {
             let mut rows = vector.rows_mut(k * n, n);
             rows += h.transpose() * &r_inv * (&z_sensor[s] - &model.c[s]);
         }
-        filter.advance(t).unwrap();
+        filter.advance(&mut run, t).unwrap();
         let mut record_fresh = Vec::new();
         if k == RESTART {
-            let state = filter.state_mut();
+            let state = &mut run.moment;
             for &(i, mean, variance) in &fresh {
                 state.cov.row_mut(i).fill(0.0);
                 state.cov.column_mut(i).fill(0.0);
@@ -413,9 +415,9 @@ fn check_fresh_start(name: &str, kf_sensor_sequence: &[usize]) {
                 record_fresh.push((i, variance));
             }
         }
-        let predicted_mean = filter.state().mean.clone();
-        filter.correct(&z).unwrap();
-        records.push(StepMoments { t, predicted_mean, filtered: filter.state().clone(), fresh: record_fresh });
+        let predicted_mean = run.moment.mean.clone();
+        filter.correct(&mut run, &z).unwrap();
+        records.push(StepMoments { t, predicted_mean, filtered: run.moment.clone(), fresh: record_fresh });
     }
     let joint_cov = information.cholesky().unwrap().inverse();
     let joint_mean = &joint_cov * &vector;
@@ -474,13 +476,14 @@ fn expectation_maximization_finds_the_jerk_densities() {
         let params = linear_params(psd.clone(), &std, true, None);
         let initial = Moment::new(DVector::zeros(n), DMatrix::identity(n, n));
         let algorithm = Algorithm::named("ukf", model.as_ref(), None, None).unwrap();
-        let mut filter = Filter::new(model.clone(), algorithm, params.clone(), initial).unwrap();
+        let mut filter = Filter::new(model.clone(), algorithm, params.clone()).unwrap();
+        let mut run = filter.start(initial).unwrap();
         let mut records = Vec::new();
         for (&t, z) in times.iter().zip(&readings) {
-            filter.advance(t).unwrap();
-            let predicted_mean = filter.state().mean.clone();
-            filter.correct(z).unwrap();
-            records.push(StepMoments { t, predicted_mean, filtered: filter.state().clone(), fresh: Vec::new() });
+            filter.advance(&mut run, t).unwrap();
+            let predicted_mean = run.moment.mean.clone();
+            filter.correct(&mut run, z).unwrap();
+            records.push(StepMoments { t, predicted_mean, filtered: run.moment.clone(), fresh: Vec::new() });
         }
         psd = smooth(&params.blocks(), &records).1.density().into_iter().map(Option::unwrap).collect();
     }

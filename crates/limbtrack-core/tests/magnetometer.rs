@@ -94,9 +94,10 @@ fn a_heading_is_one_measurement() {
     let prior = Moment::new(mean, DMatrix::from_diagonal(&DVector::from_fn(3 * n, |i, _| [0.1, 1.0, 5.0][i % 3])));
     let mut heading = MagnetometerHeading::new(chain, &params.measurement_std, DEFAULT_FIELD_TIME_CONSTANT);
     let q: Vec<f64> = (0..n).map(|j| truth(3 * j)).collect();
-    heading.set_references(chain, &q, z, 1);
+    let mut fields = heading.fresh();
+    heading.set_references(&mut fields, chain, &q, z, 1);
     let mut read = vec![0.0; m];
-    heading.readings(chain, &prior.mean, z, &mut read, true);
+    heading.readings(&fields, chain, &prior.mean, z, &mut read, true);
     for (c, rows) in read.chunks_exact_mut(3).enumerate() {
         if c != FOREARM_MAG {
             rows.fill(f64::NAN);
@@ -107,10 +108,11 @@ fn a_heading_is_one_measurement() {
     for (name, linearization_error) in forms {
         let algorithm = Algorithm::named(name, chain, None, None).unwrap();
         let params = FilterParams { linearization_error, ..params.clone() };
-        let mut filter = Filter::new(graph.clone(), algorithm, params, prior.clone()).unwrap();
-        filter.advance(0.0).unwrap();
-        filter.correct_with_headings(&read, heading.axes()).unwrap();
-        let shrunk = (&prior.cov - &filter.state().cov).symmetric_eigenvalues();
+        let mut filter = Filter::new(graph.clone(), algorithm, params).unwrap();
+        let mut run = filter.start(prior.clone()).unwrap();
+        filter.advance(&mut run, 0.0).unwrap();
+        filter.correct_with_headings(&mut run, &read, heading.axes()).unwrap();
+        let shrunk = (&prior.cov - &run.moment.cov).symmetric_eigenvalues();
         let mut shrunk: Vec<f64> = shrunk.iter().map(|v| v.abs()).collect();
         shrunk.sort_by(|a, b| b.total_cmp(a));
         let name = format!("{name}, linearization error {linearization_error}");

@@ -56,10 +56,10 @@ fn one_message(
     z: &[f64],
 ) -> Moment {
     let schedule = Schedule { sensors: vec![s], reapply: Reapply::Add };
-    let mut filter =
-        Filter::new(model.clone(), Algorithm::MessagePassing(schedule), params.clone(), prior.clone()).unwrap();
-    filter.step(0.0, z).unwrap();
-    filter.state().clone()
+    let mut filter = Filter::new(model.clone(), Algorithm::MessagePassing(schedule), params.clone()).unwrap();
+    let mut run = filter.start(prior.clone()).unwrap();
+    filter.step(&mut run, 0.0, z).unwrap();
+    run.moment.clone()
 }
 
 fn difference(a: &Moment, b: &Moment) -> f64 {
@@ -130,10 +130,10 @@ fn order_of_a_pass(model: &Model, rng: &mut ChaCha8Rng, free_base: bool) {
         z.iter_mut().for_each(|v| *v += rng.random_range(-0.3..0.3));
         let after = |sensors: Vec<usize>| {
             let schedule = Schedule { sensors, reapply: Reapply::Add };
-            let mut filter =
-                Filter::new(graph.clone(), Algorithm::MessagePassing(schedule), params.clone(), prior.clone()).unwrap();
-            filter.step(0.0, &z).unwrap();
-            filter.state().clone()
+            let mut filter = Filter::new(graph.clone(), Algorithm::MessagePassing(schedule), params.clone()).unwrap();
+            let mut run = filter.start(prior.clone()).unwrap();
+            filter.step(&mut run, 0.0, &z).unwrap();
+            run.moment.clone()
         };
         let (leaf_first, root_first) = (after(vec![1, 0]), after(vec![0, 1]));
         let moved = difference(&leaf_first, &prior);

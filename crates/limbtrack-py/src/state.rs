@@ -4,7 +4,8 @@
 
 use crate::convert::{float_array, rows};
 use crate::errors::input_error;
-use limbtrack_core::estimators::heading::FieldCandidate;
+use limbtrack_core::estimators::heading::{FieldCandidate, FieldReference};
+use limbtrack_core::gaussian::Moment;
 use limbtrack_core::tracker::{FilterState, TrackerState};
 use nalgebra::{DMatrix, DVector};
 use numpy::{IntoPyArray, PyReadonlyArray1, PyReadonlyArray2};
@@ -17,27 +18,28 @@ type CandidateItem = ([f64; 3], u64, f64);
 pub(crate) fn to_dict<'py>(py: Python<'py>, state: &TrackerState) -> PyResult<Bound<'py, PyDict>> {
     let out = PyDict::new(py);
     out.set_item("samples_seen", state.samples_seen)?;
-    match &state.filter {
+    // A filter whose first sample failed has no clock yet: the dict leaves it out, and the
+    // tracker it is loaded into fits its start afresh.
+    match state.filter.as_ref().and_then(|f| Some((&f.moment, f.time?, f.start_time?))) {
         None => out.set_item("filter", py.None())?,
-        Some(f) => {
+        Some((moment, time, start_time)) => {
             let filter = PyDict::new(py);
-            filter.set_item("mean", f.mean.as_slice().to_vec().into_pyarray(py))?;
-            let dim = f.mean.len();
+            filter.set_item("mean", moment.mean.as_slice().to_vec().into_pyarray(py))?;
+            let dim = moment.mean.len();
             // Row-major, as numpy reads it; nalgebra keeps columns.
-            let cov = (0..dim).flat_map(|r| (0..dim).map(move |c| f.cov[(r, c)])).collect();
+            let cov = (0..dim).flat_map(|r| (0..dim).map(move |c| moment.cov[(r, c)])).collect();
             filter.set_item("covariance", rows(py, cov, dim)?)?;
-            filter.set_item("time", f.time)?;
-            filter.set_item("start_time", f.start_time)?;
+            filter.set_item("time", time)?;
+            filter.set_item("start_time", start_time)?;
             out.set_item("filter", filter)?;
         }
     }
     out.set_item("fruitless", state.fruitless.clone())?;
-    out.set_item("field_references", state.field_references.clone())?;
-    out.set_item("field_reference_variances", state.field_reference_variances.clone())?;
-    let candidates = state
-        .field_candidates
-        .as_ref()
-        .map(|all| all.iter().map(|c| c.map(|c| (c.field, c.count, c.duration))).collect::<Vec<_>>());
+    let fields = state.field_references.as_deref();
+    out.set_item("field_references", fields.map(|all| all.iter().map(|f| f.field).collect::<Vec<_>>()))?;
+    out.set_item("field_reference_variances", fields.map(|all| all.iter().map(|f| f.variance).collect::<Vec<_>>()))?;
+    let candidates =
+        fields.map(|all| all.iter().map(|f| f.candidate.map(|c| (c.field, c.count, c.duration))).collect::<Vec<_>>());
     out.set_item("field_candidates", candidates)?;
     Ok(out)
 }
@@ -59,10 +61,12 @@ pub(crate) fn from_dict(state: &Bound<'_, PyDict>) -> PyResult<TrackerState> {
             float_array(&item(&filter, "covariance")?, "covariance", "a 2-D array")?.extract()?;
         let cov = cov.as_array();
         Some(FilterState {
-            mean: DVector::from_column_slice(mean.as_slice()?),
-            cov: DMatrix::from_fn(cov.nrows(), cov.ncols(), |r, c| cov[(r, c)]),
-            time: item(&filter, "time")?.extract()?,
-            start_time: item(&filter, "start_time")?.extract()?,
+            moment: Moment::new(
+                DVector::from_column_slice(mean.as_slice()?),
+                DMatrix::from_fn(cov.nrows(), cov.ncols(), |r, c| cov[(r, c)]),
+            ),
+            time: Some(item(&filter, "time")?.extract()?),
+            start_time: Some(item(&filter, "start_time")?.extract()?),
         })
     };
     let fruitless: Option<(Vec<usize>, Vec<bool>)> = item(state, "fruitless")?.extract()?;
@@ -81,10 +85,27 @@ pub(crate) fn from_dict(state: &Bound<'_, PyDict>) -> PyResult<TrackerState> {
         Some(v) => v.extract()?,
         None => None,
     };
-    let field_candidates = field_candidates.map(|all| {
-        all.into_iter().map(|c| c.map(|(field, count, duration)| FieldCandidate { field, count, duration })).collect()
-    });
-    let state =
-        TrackerState { samples_seen, filter, fruitless, field_references, field_reference_variances, field_candidates };
-    Ok(state)
+    let field_references = match field_references {
+        None => None,
+        Some(references) => {
+            let count = references.len();
+            let variances = field_reference_variances.as_ref().map_or(count, Vec::len);
+            let candidates = field_candidates.as_ref().map_or(count, Vec::len);
+            if variances != count || candidates != count {
+                return Err(input_error(format!(
+                    "tracker state: {count} field references, with {variances} variances and {candidates} candidates"
+                )));
+            }
+            // A list left out of a state saved before it was kept: no variance (the tracker
+            // counts the reference as measured by one reading) and no candidate.
+            let variances = field_reference_variances.unwrap_or_else(|| vec![None; count]);
+            let candidates = field_candidates.unwrap_or_else(|| vec![None; count]);
+            let fields = references.into_iter().zip(variances).zip(candidates).map(|((field, variance), candidate)| {
+                let candidate = candidate.map(|(field, count, duration)| FieldCandidate { field, count, duration });
+                FieldReference { field, variance, candidate }
+            });
+            Some(fields.collect())
+        }
+    };
+    Ok(TrackerState { samples_seen, filter, fruitless, field_references })
 }

@@ -73,17 +73,27 @@ pub fn noise_stds<'a>(
     })
 }
 
-/// A sensor's magnetometer: its first row in the stacked reading, its noise standard
-/// deviation, its reference field in the base frame, once known, with the variance of that
-/// reference's heading [rad^2], and the field its refused readings agree on.
+/// A sensor's magnetometer: its first row in the stacked reading and its noise standard
+/// deviation. Its [`FieldReference`] changes per sample and is kept by the caller.
 #[derive(Debug, Clone)]
 struct Magnetometer {
     sensor: usize,
     row: usize,
     std: f64,
-    reference: Option<Vector3<f64>>,
-    reference_variance: Option<f64>,
-    candidate: Option<FieldCandidate>,
+}
+
+/// What changes of a magnetometer from one sample to the next: its reference field, the
+/// variance of that reference's heading, and the field its refused readings agree on. The
+/// caller keeps one per magnetometer ([`MagnetometerHeading::fresh`]) and hands them to every
+/// call, so a tracker's state holds them with the rest of what it carries over.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct FieldReference {
+    /// The reference field (base frame), once measured.
+    pub field: Option<[f64; 3]>,
+    /// The variance of the reference's heading [rad^2]; none in a state saved before they
+    /// were kept, which [`MagnetometerHeading::restore`] counts as measured by one reading.
+    pub variance: Option<f64>,
+    pub candidate: Option<FieldCandidate>,
 }
 
 /// The field a magnetometer's refused readings agree on, seen through the tracked posture
@@ -144,9 +154,6 @@ impl MagnetometerHeading {
                     sensor: s,
                     row: chain.measurement_offset(s) + CHANNEL_DIM * c,
                     std: noise[s][CHANNEL_DIM * c],
-                    reference: None,
-                    reference_variance: None,
-                    candidate: None,
                 })
             })
             .collect();
@@ -161,16 +168,16 @@ impl MagnetometerHeading {
         }
     }
 
-    /// The reference of every magnetometer: its mean reading over the `count` rows of `z`
-    /// (row-major, model order) turned into the base frame at the posture `q` (angles only).
-    /// A magnetometer without a finite reading there takes the model's field. The reference's
+    /// The reference of every magnetometer, into `fields`: its mean reading over the `count`
+    /// rows of `z` (row-major, model order) turned into the base frame at the posture `q`
+    /// (angles only). A magnetometer without a finite reading there takes the model's field. The reference's
     /// heading is as uncertain as the mean of the readings' headings: the channel's noise over
     /// the reference's horizontal strength, squared, over the readings averaged (one for the
     /// model's field, which the site's need not be).
-    pub fn set_references(&mut self, chain: &Chain, q: &[f64], z: &[f64], count: usize) {
+    pub fn set_references(&mut self, fields: &mut [FieldReference], chain: &Chain, q: &[f64], z: &[f64], count: usize) {
         let m = chain.measurement_dim();
         chain.frame_orientations(q, &mut self.frames);
-        for mag in &mut self.magnetometers {
+        for (mag, state) in self.magnetometers.iter().zip(fields) {
             let mut sum = Vector3::zeros();
             let mut seen = 0;
             for row in z.chunks_exact(m).take(count) {
@@ -182,55 +189,40 @@ impl MagnetometerHeading {
             }
             let base_from_sensor = base_from_sensor(&self.frames, chain, mag.sensor);
             let reference = if seen > 0 { base_from_sensor * (sum / seen as f64) } else { chain.field_base };
-            mag.reference = Some(reference);
-            mag.reference_variance = Some(reading_variance(mag.std, &reference, &self.up) / seen.max(1) as f64);
-            mag.candidate = None;
+            *state = FieldReference {
+                field: Some(reference.into()),
+                variance: Some(reading_variance(mag.std, &reference, &self.up) / seen.max(1) as f64),
+                candidate: None,
+            };
         }
     }
 
-    /// Each magnetometer's reference heading variance [rad^2] ([`Self::set_references`]), once
-    /// measured: with [`Self::references`], what a run carries besides the filter's state.
-    pub fn reference_variances(&self) -> Vec<Option<f64>> {
-        self.magnetometers.iter().map(|m| m.reference_variance).collect()
+    /// One [`FieldReference`] per magnetometer, in sensor order, none measured yet.
+    pub fn fresh(&self) -> Vec<FieldReference> {
+        vec![FieldReference::default(); self.magnetometers.len()]
     }
 
-    /// The sensors whose magnetometer has a reference, each with its reference heading's
-    /// variance [rad^2].
-    pub fn sensor_variances(&self) -> Vec<(usize, f64)> {
-        self.magnetometers.iter().filter_map(|m| Some((m.sensor, m.reference_variance?))).collect()
+    /// The sensors whose magnetometer has a reference in `fields`, each with its reference
+    /// heading's variance [rad^2].
+    pub fn sensor_variances(&self, fields: &[FieldReference]) -> Vec<(usize, f64)> {
+        self.magnetometers.iter().zip(fields).filter_map(|(m, f)| Some((m.sensor, f.variance?))).collect()
     }
 
-    /// Every magnetometer's reference field (base frame, in sensor order), once measured:
-    /// what a run carries from sample to sample besides the filter's state.
-    pub fn references(&self) -> Vec<Option<[f64; 3]>> {
-        self.magnetometers.iter().map(|m| m.reference.map(|v| [v.x, v.y, v.z])).collect()
-    }
-
-    /// Takes the references of [`MagnetometerHeading::references`] from a run made alike, and
-    /// their variances of [`MagnetometerHeading::reference_variances`]; without them (a state
-    /// saved before they were kept) each is taken as measured by one reading.
-    pub fn restore_references(
-        &mut self,
-        references: &[Option<[f64; 3]>],
-        variances: Option<&[Option<f64>]>,
-    ) -> crate::error::Result<()> {
+    /// Takes `fields` from a run made alike: refuses them unless there is one per
+    /// magnetometer, and counts a reference without a variance (a state saved before they
+    /// were kept) as measured by one reading.
+    pub fn restore(&self, fields: &mut [FieldReference]) -> crate::error::Result<()> {
         let count = self.magnetometers.len();
-        if references.len() != count || variances.is_some_and(|v| v.len() != count) {
+        if fields.len() != count {
             return Err(crate::error::Error::Input(format!(
-                "field references: {} given, with {} variances, for {count} magnetometers",
-                references.len(),
-                variances.map_or(0, |v| v.len()),
+                "field references: {} given for {count} magnetometers",
+                fields.len()
             )));
         }
-        for (k, reference) in references.iter().enumerate() {
-            let reference = reference.map(Vector3::from);
-            let variance = match (variances, &reference) {
-                (Some(v), _) => v[k],
-                (None, Some(r)) => Some(reading_variance(self.magnetometers[k].std, r, &self.up)),
-                (None, None) => None,
-            };
-            let mag = &mut self.magnetometers[k];
-            (mag.reference, mag.reference_variance) = (reference, variance);
+        for (mag, state) in self.magnetometers.iter().zip(fields) {
+            if let (Some(field), None) = (state.field, state.variance) {
+                state.variance = Some(reading_variance(mag.std, &Vector3::from(field), &self.up));
+            }
         }
         Ok(())
     }
@@ -242,9 +234,10 @@ impl MagnetometerHeading {
         chain.frame_orientations(&self.angles, &mut self.frames);
     }
 
-    /// The reference field of sensor `s`'s magnetometer (base frame), once measured.
-    pub fn reference(&self, s: usize) -> Option<Vector3<f64>> {
-        self.magnetometers.iter().find(|m| m.sensor == s).and_then(|m| m.reference)
+    /// The reference field of sensor `s`'s magnetometer in `fields` (base frame), once measured.
+    pub fn reference(&self, fields: &[FieldReference], s: usize) -> Option<Vector3<f64>> {
+        let k = self.magnetometers.iter().position(|m| m.sensor == s)?;
+        fields[k].field.map(Vector3::from)
     }
 
     /// Writes into `out` the readings `z` with every magnetometer's replaced by its heading
@@ -252,13 +245,21 @@ impl MagnetometerHeading {
     /// is missing, its heading undefined (a field along the vertical), or, unless
     /// `warming_up`, its strength or dip implausible for its reference; [`Self::axes`] then
     /// tells the estimators how to predict them.
-    pub fn readings(&mut self, chain: &Chain, mean: &DVector<f64>, z: &[f64], out: &mut [f64], warming_up: bool) {
+    pub fn readings(
+        &mut self,
+        fields: &[FieldReference],
+        chain: &Chain,
+        mean: &DVector<f64>,
+        z: &[f64],
+        out: &mut [f64],
+        warming_up: bool,
+    ) {
         out.copy_from_slice(z);
         self.turn_frames(chain, mean);
-        for mag in &self.magnetometers {
+        for (mag, state) in self.magnetometers.iter().zip(fields) {
             let rows = mag.row..mag.row + CHANNEL_DIM;
             self.axes[mag.row / CHANNEL_DIM] = None;
-            let Some(reference) = mag.reference else { continue };
+            let Some(reference) = state.field.map(Vector3::from) else { continue };
             let reading = Vector3::from_column_slice(&z[rows.clone()]);
             let base_from_sensor = base_from_sensor(&self.frames, chain, mag.sensor);
             let heading =
@@ -289,14 +290,21 @@ impl MagnetometerHeading {
     /// their reference alone; those refused as disturbed (finite in `z`) gather into the
     /// magnetometer's [`FieldCandidate`], which replaces the reference once they have agreed
     /// on it for [`NEW_FIELD_TIME`]. Returns whether a reference was so replaced.
-    pub fn follow(&mut self, chain: &Chain, mean: &DVector<f64>, z: &[f64], used: &[f64], dt: f64) -> bool {
+    pub fn follow(
+        &mut self,
+        fields: &mut [FieldReference],
+        chain: &Chain,
+        mean: &DVector<f64>,
+        z: &[f64],
+        used: &[f64],
+        dt: f64,
+    ) -> bool {
         let rate = (dt / self.time_constant).min(1.0);
         self.turn_frames(chain, mean);
         let mut replaced = false;
-        for k in 0..self.magnetometers.len() {
-            let mag = &self.magnetometers[k];
+        for (mag, state) in self.magnetometers.iter().zip(fields) {
             let rows = mag.row..mag.row + CHANNEL_DIM;
-            let Some(reference) = mag.reference else { continue };
+            let Some(reference) = state.field.map(Vector3::from) else { continue };
             let finite = |v: &[f64]| v[rows.clone()].iter().all(|x| x.is_finite());
             if !finite(z) {
                 continue;
@@ -304,12 +312,11 @@ impl MagnetometerHeading {
             let field =
                 base_from_sensor(&self.frames, chain, mag.sensor) * Vector3::from_column_slice(&z[rows.clone()]);
             if finite(used) {
-                let mag = &mut self.magnetometers[k];
-                mag.reference = Some(reference + rate * (field - reference));
-                mag.candidate = None;
+                state.field = Some((reference + rate * (field - reference)).into());
+                state.candidate = None;
                 continue;
             }
-            let candidate = match mag.candidate {
+            let candidate = match state.candidate {
                 Some(c) if !self.differs(&field, &Vector3::from(c.field), mag.std) => {
                     let count = c.count + 1;
                     let mean = Vector3::from(c.field) + (field - Vector3::from(c.field)) / count as f64;
@@ -319,35 +326,14 @@ impl MagnetometerHeading {
             };
             let variance =
                 reading_variance(mag.std, &Vector3::from(candidate.field), &self.up) / candidate.count as f64;
-            let mag = &mut self.magnetometers[k];
             if candidate.duration >= NEW_FIELD_TIME {
-                (mag.reference, mag.reference_variance, mag.candidate) =
-                    (Some(Vector3::from(candidate.field)), Some(variance), None);
+                *state = FieldReference { field: Some(candidate.field), variance: Some(variance), candidate: None };
                 replaced = true;
             } else {
-                mag.candidate = Some(candidate);
+                state.candidate = Some(candidate);
             }
         }
         replaced
-    }
-
-    /// Each magnetometer's [`FieldCandidate`], if its refused readings gather one: with the
-    /// references, what a run carries besides the filter's state.
-    pub fn candidates(&self) -> Vec<Option<FieldCandidate>> {
-        self.magnetometers.iter().map(|m| m.candidate).collect()
-    }
-
-    /// Takes the candidates of [`MagnetometerHeading::candidates`] from a run made alike.
-    pub fn restore_candidates(&mut self, candidates: &[Option<FieldCandidate>]) -> crate::error::Result<()> {
-        if candidates.len() != self.magnetometers.len() {
-            return Err(crate::error::Error::Input(format!(
-                "field candidates: {} given for {} magnetometers",
-                candidates.len(),
-                self.magnetometers.len()
-            )));
-        }
-        self.magnetometers.iter_mut().zip(candidates).for_each(|(m, c)| m.candidate = *c);
-        Ok(())
     }
 
     /// Whether the reading's strength or dip differs from the reference's by more than its

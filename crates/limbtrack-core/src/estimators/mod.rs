@@ -121,21 +121,32 @@ impl Algorithm {
     }
 }
 
-/// A streaming filter: state in, one sample in, estimate out. The state (`Moment`, time) is
-/// complete, so a run split in two and resumed equals one run.
+/// What a [`Filter`] changes from one sample to the next: the moments and the clock. The
+/// filter reads and writes it without keeping it, so its owner can copy it to split a run
+/// and resume it from the copy.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FilterState {
+    /// Mean and covariance in per-joint blocks [q, dq, ddq], then the bias and base blocks.
+    pub moment: Moment,
+    /// Time of the last sample processed; none until the first has been.
+    pub time: Option<f64>,
+    /// Time of the first sample corrected with, which the gate's warm-up counts from.
+    pub start_time: Option<f64>,
+}
+
+/// A streaming filter: a state in, one sample in, the state out. The [`FilterState`] is
+/// complete, so a run split in two and resumed equals one run; the filter itself holds what
+/// it is made with and the storage a step reuses.
 #[derive(Debug, Clone)]
 pub struct Filter<M: MeasurementModel> {
     model: Arc<M>,
     algorithm: Algorithm,
     params: FilterParams,
-    state: Moment,
-    time: Option<f64>,
     workspace: Workspace<M::Scratch>,
-    /// The state before the current sample, restored if the sample fails.
+    /// The moments before the current sample, restored if the sample fails.
     saved: Moment,
     /// Time of the sample advanced to and not yet corrected.
     pending: Option<f64>,
-    start_time: Option<f64>,
     /// Per channel (3 rows of the stacked reading), whether the last sample's reading was left out.
     rejected: Vec<bool>,
 }
@@ -148,58 +159,51 @@ enum Workspace<S> {
 }
 
 impl<M: MeasurementModel> Filter<M> {
-    /// A filter whose state at the first sample's time is `initial` (per-joint blocks).
-    pub fn new(model: Arc<M>, algorithm: Algorithm, params: FilterParams, initial: Moment) -> Result<Self> {
+    pub fn new(model: Arc<M>, algorithm: Algorithm, params: FilterParams) -> Result<Self> {
         params.validate(model.as_ref())?;
-        let n = 3 * model.n_blocks();
-        if initial.dim() != n || initial.cov.nrows() != n || initial.cov.ncols() != n {
-            return Err(Error::Input(format!("initial state: expected dimension {n}, got {}", initial.dim())));
-        }
-        if initial.mean.iter().chain(initial.cov.iter()).any(|v| !v.is_finite()) {
-            return Err(Error::Input("initial state has non-finite values".into()));
-        }
-        crate::gaussian::cholesky_factor(&initial.cov, "initial covariance")?;
         let workspace = match &algorithm {
             Algorithm::Ukf => Workspace::Ukf(Box::new(ukf::UkfWorkspace::new(model.as_ref(), &params)?)),
             Algorithm::MessagePassing(schedule) => Workspace::MessagePassing(Box::new(
                 message_passing::MessageWorkspace::new(model.as_ref(), &params, schedule.clone())?,
             )),
         };
-        let saved = initial.clone();
+        let saved = Moment::zeros(3 * model.n_blocks());
         let rejected = vec![false; model.measurement_dim() / crate::measurement::CHANNEL_DIM];
-        Ok(Filter {
-            model,
-            algorithm,
-            params,
-            state: initial,
-            time: None,
-            workspace,
-            saved,
-            pending: None,
-            start_time: None,
-            rejected,
-        })
+        Ok(Filter { model, algorithm, params, workspace, saved, pending: None, rejected })
     }
 
-    /// A filter that has processed samples from `start_time` to `time` and holds `state`
-    /// after the last: a run carried over from another filter made alike.
-    pub fn resume(
-        model: Arc<M>,
-        algorithm: Algorithm,
-        params: FilterParams,
-        state: Moment,
-        start_time: f64,
-        time: f64,
-    ) -> Result<Self> {
-        if !(start_time.is_finite() && time.is_finite() && start_time <= time) {
+    /// The state of a run whose first sample's time `initial` (per-joint blocks) refers to.
+    pub fn start(&self, initial: Moment) -> Result<FilterState> {
+        self.check_moment(&initial, "initial state", "initial covariance")?;
+        Ok(FilterState { moment: initial, time: None, start_time: None })
+    }
+
+    /// Refuses a state that a filter made alike cannot have reached: of another dimension,
+    /// not finite, not positive definite, or with a clock out of order.
+    pub fn check(&self, state: &FilterState) -> Result<()> {
+        let clock = [state.start_time, state.time];
+        if clock.iter().flatten().any(|t| !t.is_finite())
+            || state.start_time.zip(state.time).is_some_and(|(start, time)| start > time)
+            || (state.time.is_some() && state.start_time.is_none())
+        {
             return Err(Error::Input(format!(
-                "a resumed filter's start time {start_time} and last time {time} must be finite and in order"
+                "a resumed filter's start time {:?} and last time {:?} must be finite and in order",
+                state.start_time, state.time
             )));
         }
-        let mut filter = Filter::new(model, algorithm, params, state)?;
-        filter.start_time = Some(start_time);
-        filter.time = Some(time);
-        Ok(filter)
+        self.check_moment(&state.moment, "state", "covariance of the state")
+    }
+
+    fn check_moment(&self, moment: &Moment, what: &str, covariance: &'static str) -> Result<()> {
+        let n = 3 * self.model.n_blocks();
+        if moment.dim() != n || moment.cov.nrows() != n || moment.cov.ncols() != n {
+            return Err(Error::Input(format!("{what}: expected dimension {n}, got {}", moment.dim())));
+        }
+        if moment.mean.iter().chain(moment.cov.iter()).any(|v| !v.is_finite()) {
+            return Err(Error::Input(format!("{what} has non-finite values")));
+        }
+        crate::gaussian::cholesky_factor(&moment.cov, covariance)?;
+        Ok(())
     }
 
     pub fn model(&self) -> &M {
@@ -214,64 +218,45 @@ impl<M: MeasurementModel> Filter<M> {
         &self.params
     }
 
-    /// Current estimate, per-joint blocks [q, dq, ddq].
-    pub fn state(&self) -> &Moment {
-        &self.state
-    }
-
-    /// Mutable estimate, for callers that know more about the state than the filter does
-    /// (e.g. that joint angles are periodic and may be wrapped).
-    pub fn state_mut(&mut self) -> &mut Moment {
-        &mut self.state
-    }
-
     /// Per channel (model order: sensors, then gyr, acc, mag), whether the last sample's
     /// reading was left out of the update, being missing or failing the gate.
     pub fn rejected(&self) -> &[bool] {
         &self.rejected
     }
 
-    /// Time of the first processed sample.
-    pub fn start_time(&self) -> Option<f64> {
-        self.start_time
-    }
-
-    /// Time of the last processed sample.
-    pub fn time(&self) -> Option<f64> {
-        self.time
-    }
-
-    /// Temporal update over `dt` (seed eq. 13).
-    pub fn predict(&mut self, dt: f64) {
+    /// Temporal update of `state` over `dt` (seed eq. 13).
+    pub fn predict(&self, state: &mut FilterState, dt: f64) {
         let blocks = self.params.blocks();
-        blocks.predict_mean(&mut self.state.mean, dt);
-        blocks.predict_covariance(&mut self.state.cov, dt);
+        blocks.predict_mean(&mut state.moment.mean, dt);
+        blocks.predict_covariance(&mut state.moment.cov, dt);
     }
 
-    /// Processes one sample: temporal update from the previous sample's time (none for the
-    /// first sample, whose time the initial state refers to), then the evidence update.
-    /// `z` is the stacked measurement in model order. On error the state is left unchanged.
-    pub fn step(&mut self, t: f64, z: &[f64]) -> Result<()> {
-        self.advance(t)?;
-        self.correct(z)
+    /// Processes one sample: temporal update of `state` from the previous sample's time (none
+    /// for the first sample, whose time the initial state refers to), then the evidence
+    /// update. `z` is the stacked measurement in model order. On error `state` is left
+    /// unchanged.
+    pub fn step(&mut self, state: &mut FilterState, t: f64, z: &[f64]) -> Result<()> {
+        self.advance(state, t)?;
+        self.correct(state, z)
     }
 
     /// The first half of [`Filter::step`]: the temporal update to the sample at `t`. A caller
     /// that knows more than the prediction (a fresh fit after a gap) or reads the readings
     /// in its light (magnetometer headings) does so between this and [`Filter::correct`].
-    pub fn advance(&mut self, t: f64) -> Result<()> {
-        if let Some(previous) = self.time {
+    pub fn advance(&mut self, state: &mut FilterState, t: f64) -> Result<()> {
+        if let Some(previous) = state.time {
             let dt = t - previous;
             if !(dt > 0.0) {
                 return Err(Error::NonIncreasingTime { index: 0, previous, t });
             }
         }
-        self.saved.mean.copy_from(&self.state.mean);
-        self.saved.cov.copy_from(&self.state.cov);
-        if let Some(previous) = self.time {
-            self.predict(t - previous);
-            if !(0..self.state.cov.nrows()).all(|i| self.state.cov[(i, i)].is_finite()) {
-                self.restore();
+        self.saved.mean.copy_from(&state.moment.mean);
+        self.saved.cov.copy_from(&state.moment.cov);
+        if let Some(previous) = state.time {
+            self.predict(state, t - previous);
+            let cov = &state.moment.cov;
+            if !(0..cov.nrows()).all(|i| cov[(i, i)].is_finite()) {
+                self.restore(state);
                 return Err(Error::TimeGap { index: 0, previous, t });
             }
         }
@@ -280,20 +265,25 @@ impl<M: MeasurementModel> Filter<M> {
     }
 
     /// The second half of [`Filter::step`]: the evidence update with the sample's readings.
-    /// On error the state is as before [`Filter::advance`].
-    pub fn correct(&mut self, z: &[f64]) -> Result<()> {
-        self.correct_with_headings(z, &[])
+    /// On error `state` is as before [`Filter::advance`].
+    pub fn correct(&mut self, state: &mut FilterState, z: &[f64]) -> Result<()> {
+        self.correct_with_headings(state, z, &[])
     }
 
     /// [`Filter::correct`] with the channels `headings` holds (none, or one entry per channel,
     /// model order) read as headings ([`heading`]): their readings are the angles of
     /// [`heading::MagnetometerHeading::readings`].
-    pub fn correct_with_headings(&mut self, z: &[f64], headings: &[Option<heading::HeadingAxes>]) -> Result<()> {
+    pub fn correct_with_headings(
+        &mut self,
+        state: &mut FilterState,
+        z: &[f64],
+        headings: &[Option<heading::HeadingAxes>],
+    ) -> Result<()> {
         let Some(t) = self.pending.take() else {
             return Err(Error::Input("a filter's correction needs its advance to the sample first".into()));
         };
         if z.len() != self.model.measurement_dim() {
-            self.restore();
+            self.restore(state);
             return Err(Error::Input(format!(
                 "measurement: expected {} values, got {}",
                 self.model.measurement_dim(),
@@ -301,28 +291,28 @@ impl<M: MeasurementModel> Filter<M> {
             )));
         }
         if !(headings.is_empty() || headings.len() == self.rejected.len()) {
-            self.restore();
+            self.restore(state);
             return Err(Error::Input(format!(
                 "headings: expected none or {} (one per channel), got {}",
                 self.rejected.len(),
                 headings.len()
             )));
         }
-        let start = *self.start_time.get_or_insert(t);
+        let start = *state.start_time.get_or_insert(t);
         let warming_up = self.params.gating.is_some_and(|g| t - start < g.warmup);
-        let (model, params, state, rejected) = (self.model.as_ref(), &self.params, &mut self.state, &mut self.rejected);
+        let (model, params, moment, rejected) =
+            (self.model.as_ref(), &self.params, &mut state.moment, &mut self.rejected);
         let outcome = match &mut self.workspace {
-            Workspace::Ukf(ws) => ukf::update(model, params, ws, state, z, warming_up, rejected, headings),
+            Workspace::Ukf(ws) => ukf::update(model, params, ws, moment, z, warming_up, rejected, headings),
             Workspace::MessagePassing(ws) => {
-                message_passing::update(model, params, ws, state, z, warming_up, rejected, headings)
+                message_passing::update(model, params, ws, moment, z, warming_up, rejected, headings)
             }
         };
         // Readings near the largest floats overflow the update into infinities and NaN, which
         // must not leave as an estimate.
-        let n = self.state.dim();
+        let n = moment.dim();
         let outcome = outcome.and_then(|()| {
-            let finite =
-                self.state.mean.iter().all(|v| v.is_finite()) && (0..n).all(|i| self.state.cov[(i, i)].is_finite());
+            let finite = moment.mean.iter().all(|v| v.is_finite()) && (0..n).all(|i| moment.cov[(i, i)].is_finite());
             if finite {
                 Ok(())
             } else {
@@ -333,18 +323,18 @@ impl<M: MeasurementModel> Filter<M> {
         });
         match outcome {
             Ok(()) => {
-                self.time = Some(t);
+                state.time = Some(t);
                 Ok(())
             }
             Err(e) => {
-                self.restore();
+                self.restore(state);
                 Err(e)
             }
         }
     }
 
-    fn restore(&mut self) {
-        self.state.mean.copy_from(&self.saved.mean);
-        self.state.cov.copy_from(&self.saved.cov);
+    fn restore(&self, state: &mut FilterState) {
+        state.moment.mean.copy_from(&self.saved.mean);
+        state.moment.cov.copy_from(&self.saved.cov);
     }
 }

@@ -15,12 +15,13 @@ mod start;
 mod state;
 mod stepping;
 
+pub use crate::estimators::FilterState;
 pub use jerk_em::{estimate_jerk_density, Stopped, MOST_LOG_STEP};
 pub use reacquisition::Reacquisition;
 pub use replay::Smoothing;
 pub use settings::{MagnetometerMode, Missing, PerJoint, Settings, Start};
 pub use start::{Init, InitStd, DEFAULT_BIAS_STD, DEFAULT_INIT_WINDOW, MAX_START_SAMPLES};
-pub use state::{FilterState, TrackerState};
+pub use state::TrackerState;
 
 use crate::error::{Error, Result};
 use crate::estimators::heading::MagnetometerHeading;
@@ -65,12 +66,22 @@ pub const BASE_DIM: usize = 3 * process::BASE_BLOCKS;
 pub struct Tracker {
     model: Arc<Model>,
     graph: Arc<ImuGraph>,
-    algorithm: Algorithm,
     params: FilterParams,
     init: Init,
     init_std: InitStd,
-    /// What changes from one sample to the next.
-    stream: Stream,
+    /// Everything that changes from one sample to the next, in the one value that
+    /// [`Tracker::export_state`] copies and [`Tracker::import_state`] replaces.
+    state: TrackerState,
+    /// The filter's settings and the storage its steps reuse; its moments and clock are in
+    /// `state`.
+    filter: Filter<ImuGraph>,
+    /// Magnetometers read as headings, when so set: how, and the storage a sample's reading
+    /// reuses; their references are in `state`.
+    heading: Option<MagnetometerHeading>,
+    /// The heading no reading tells, which the reported spread adds ([`UnknownHeading`]):
+    /// derived from the start and the magnetometers' references whenever either is set
+    /// ([`Tracker::know_references`]), so not carried in `state`.
+    unknown_heading: Option<UnknownHeading>,
     columns: Vec<String>,
     /// Treat non-finite readings as missing (left out of the update) instead of an error.
     skip_missing: bool,
@@ -80,37 +91,19 @@ pub struct Tracker {
     ahead: Moment,
     /// The state reported with the spread of the heading no reading tells.
     reported: Moment,
-    /// Re-acquisitions since the last [`Tracker::take_reacquisitions`].
+    /// Re-acquisitions since the last [`Tracker::take_reacquisitions`]: a report for the user
+    /// to take, not in `state`, since no later sample depends on it; an imported state drops
+    /// those not yet taken.
     reacquisitions: Vec<Reacquisition>,
     /// A sample's readings with the magnetometers read as headings, when so set.
     reading: Vec<f64>,
     /// Smoothed estimates, when so set: the backward pass and what it keeps of the forward.
+    /// Not in `state`: a tracker whose smoothing holds moments not yet reported refuses to
+    /// export, so what it keeps never needs to be carried over.
     smoother: Option<Smoother<TrackerState>>,
     /// Per channel (model order), the readings left out of the updates since the tracker was
     /// made, by cause: what a user needs to trust an estimate, not a state to resume.
     left_out: Vec<LeftOut>,
-}
-
-/// Everything of a [`Tracker`] that changes from one sample to the next and carries over to
-/// the next run, in one value: what [`Tracker::export_state`] exports and
-/// [`Tracker::import_state`] replaces whole. Not in it, being no state to resume: the
-/// re-acquisitions and left-out readings reported since the tracker was made (counts for the
-/// user), the smoothing's moments (a tracker holding some refuses to export), and the
-/// storage a sample's work reuses. The filter's moments and clock live in its [`Filter`],
-/// the magnetometers' references in their [`MagnetometerHeading`].
-#[derive(Debug, Clone, Default)]
-struct Stream {
-    /// From the first sample on.
-    filter: Option<Filter<ImuGraph>>,
-    samples_seen: usize,
-    /// The joints found lost and the channels present when a fit last could not help them
-    /// (a joint no present channel determines); the fit is not repeated until either changes.
-    fruitless: Option<(Vec<usize>, Vec<bool>)>,
-    /// Magnetometers read as headings, when so set.
-    heading: Option<MagnetometerHeading>,
-    /// The heading no reading tells, which the reported spread adds ([`UnknownHeading`]):
-    /// it follows from the start and the magnetometers' references.
-    unknown_heading: Option<UnknownHeading>,
 }
 
 /// How many readings of one channel were left out of the updates, by cause.
@@ -169,14 +162,17 @@ impl Tracker {
         let columns = model.measurement_columns();
         let ahead = Moment::zeros(3 * graph.n_blocks());
         let reported = Moment::zeros(3 * graph.n_blocks());
+        let filter = Filter::new(graph.clone(), algorithm, params.clone())?;
         let mut tracker = Tracker {
             model,
             graph,
-            algorithm,
             params,
             init,
             init_std,
-            stream: Stream::default(),
+            state: TrackerState::default(),
+            filter,
+            heading: None,
+            unknown_heading: None,
             columns,
             skip_missing: false,
             latency: 0.0,
@@ -216,10 +212,10 @@ impl Tracker {
     /// How magnetometer readings enter the update; [`Magnetometer::Vector`] unless set. Set it
     /// before the first sample: a heading needs the references measured at the start.
     pub fn set_magnetometer(&mut self, mode: Magnetometer) -> Result<()> {
-        if self.stream.filter.is_some() {
+        if self.state.filter.is_some() {
             return Err(Error::Input("the magnetometer mode is set before the first sample".into()));
         }
-        self.stream.heading = match mode {
+        self.heading = match mode {
             Magnetometer::Vector => None,
             Magnetometer::Heading { field_time_constant } => {
                 if !(field_time_constant > 0.0) {
@@ -230,6 +226,7 @@ impl Tracker {
                 Some(MagnetometerHeading::new(self.graph.chain(), &self.params.measurement_std, field_time_constant))
             }
         };
+        self.state.field_references = self.heading.as_ref().map(MagnetometerHeading::fresh);
         self.reading = vec![0.0; self.graph.chain().measurement_dim()];
         Ok(())
     }
@@ -240,11 +237,11 @@ impl Tracker {
 
     /// Current estimate (per-joint blocks), once the first sample has been processed.
     pub fn state(&self) -> Option<&Moment> {
-        self.stream.filter.as_ref().map(|f| f.state())
+        self.state.filter.as_ref().map(|f| &f.moment)
     }
 
     pub fn time(&self) -> Option<f64> {
-        self.stream.filter.as_ref().and_then(|f| f.time())
+        self.state.filter.as_ref().and_then(|f| f.time)
     }
 
     /// Dimension of the filters' state: the joints' blocks, then the biases' and the base's.
@@ -272,7 +269,7 @@ impl Tracker {
     }
 
     pub fn samples_seen(&self) -> usize {
-        self.stream.samples_seen
+        self.state.samples_seen
     }
 
     /// Per channel (sensors in model order, then gyr, acc, mag), the readings left out of the
@@ -332,7 +329,7 @@ impl Tracker {
             biases: self.graph.n_biases(),
             base_dim: self.base_dim(),
             channels: self.graph.chain().measurement_dim() / CHANNEL_DIM,
-            unknown_heading: self.stream.unknown_heading.as_ref(),
+            unknown_heading: self.unknown_heading.as_ref(),
         }
     }
 }

@@ -41,16 +41,16 @@ impl Tracker {
         let floor = self.init_std.q.powi(2);
         // The common case costs n comparisons and allocates nothing.
         if (0..n).all(|j| state.cov[(3 * j, 3 * j)] <= floor) {
-            self.stream.fruitless = None;
+            self.state.fruitless = None;
             return None;
         }
         // While a joint stays lost and unfittable (heading without a magnetometer) this runs
         // at every sample: the comparison reuses the last key's storage.
-        let mut key = self.stream.fruitless.take().unwrap_or_default();
+        let mut key = self.state.fruitless.take().unwrap_or_default();
         let same = key.0.iter().copied().eq((0..n).filter(|&j| state.cov[(3 * j, 3 * j)] > floor))
             && key.1.iter().copied().eq(z.chunks_exact(CHANNEL_DIM).map(|c| c.iter().all(|v| v.is_finite())));
         if same {
-            self.stream.fruitless = Some(key);
+            self.state.fruitless = Some(key);
             return None;
         }
         key.0.clear();
@@ -58,8 +58,8 @@ impl Tracker {
         key.1.clear();
         key.1.extend(z.chunks_exact(CHANNEL_DIM).map(|c| c.iter().all(|v| v.is_finite())));
         let mut rest = rest_directions(chain, &self.params.measurement_std, z, 1);
-        if let Some(heading) = &self.stream.heading {
-            rest.iter_mut().enumerate().for_each(|(s, r)| r.field_reference = heading.reference(s));
+        if let (Some(heading), Some(fields)) = (&self.heading, &self.state.field_references) {
+            rest.iter_mut().enumerate().for_each(|(s, r)| r.field_reference = heading.reference(fields, s));
         }
         let replaced: Vec<usize> = match static_posture(chain, &rest) {
             Ok(posture) => {
@@ -84,10 +84,10 @@ impl Tracker {
             Err(_) => Vec::new(),
         };
         if replaced.is_empty() {
-            self.stream.fruitless = Some(key);
+            self.state.fruitless = Some(key);
             None
         } else {
-            self.stream.fruitless = None;
+            self.state.fruitless = None;
             Some(replaced)
         }
     }

@@ -3,7 +3,7 @@
 
 use super::Tracker;
 use crate::error::Result;
-use crate::estimators::heading::{MagnetometerHeading, DISTURBANCE_PROBABILITY};
+use crate::estimators::heading::DISTURBANCE_PROBABILITY;
 use crate::estimators::init::{fields_agree, rest_directions, static_posture, UNKNOWN_ANGLE_STD};
 use crate::estimators::process;
 use crate::gaussian::Moment;
@@ -85,8 +85,7 @@ impl Tracker {
                 // as vectors they are not spared: the start would then disagree with the
                 // update that follows, which pulls towards the model's field (measured worse
                 // in benchmarks/robustness.py).
-                if self.stream.heading.is_some() && !fields_agree(&rest, posture.field_misfit, DISTURBANCE_PROBABILITY)
-                {
+                if self.heading.is_some() && !fields_agree(&rest, posture.field_misfit, DISTURBANCE_PROBABILITY) {
                     rest.iter_mut().for_each(|r| r.field_std *= UNKNOWN_FIELD_WEIGHT);
                     posture = static_posture(chain, &rest)?;
                 }
@@ -95,9 +94,9 @@ impl Tracker {
                 }
             }
         }
-        if let Some(heading) = &mut self.stream.heading {
+        if let (Some(heading), Some(fields)) = (&mut self.heading, &mut self.state.field_references) {
             let q: Vec<f64> = (0..n).map(|j| mean[3 * j]).collect();
-            heading.set_references(chain, &q, z, rows);
+            heading.set_references(fields, chain, &q, z, rows);
         }
         self.know_references();
         let var = [self.init_std.q.powi(2), self.init_std.dq.powi(2), self.init_std.ddq.powi(2)];
@@ -124,8 +123,11 @@ impl Tracker {
             return;
         }
         let start_std = if matches!(self.init, Init::State(_)) { self.init_std.q } else { UNKNOWN_ANGLE_STD };
-        let references = self.stream.heading.as_ref().map(MagnetometerHeading::sensor_variances).unwrap_or_default();
-        self.stream.unknown_heading = UnknownHeading::of(self.graph.chain(), start_std, &references);
+        let references = match (&self.heading, &self.state.field_references) {
+            (Some(heading), Some(fields)) => heading.sensor_variances(fields),
+            _ => Vec::new(),
+        };
+        self.unknown_heading = UnknownHeading::of(self.graph.chain(), start_std, &references);
     }
 
     /// Rows at the start of `t`, `z` that the start is fitted to: those of the init window,

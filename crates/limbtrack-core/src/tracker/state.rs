@@ -2,37 +2,34 @@
 //! and resumed from the exported state equals one run bit for bit.
 
 use super::replay::{Replay, Smoother};
-use super::{Stream, Tracker};
+use super::Tracker;
 use crate::error::{Error, Result};
-use crate::estimators::heading::FieldCandidate;
+use crate::estimators::heading::FieldReference;
 use crate::estimators::smoother::StepMoments;
-use crate::estimators::Filter;
-use crate::gaussian::Moment;
-use crate::imu::ImuGraph;
+use crate::estimators::FilterState;
 use crate::measurement::{MeasurementModel, CHANNEL_DIM};
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DMatrix;
 
-/// What a [`Tracker`] carries from one sample to the next, beyond what it is made with (the
-/// model, the algorithm, the settings): a run split in two, with this exported after the
-/// first part and imported into a tracker made alike, equals one run bit for bit. Live use
-/// needs it to survive a restart.
-#[derive(Debug, Clone, PartialEq)]
+/// Everything a [`Tracker`] changes from one sample to the next, beyond what it is made with
+/// (the model, the algorithm, the settings) and what it derives from those: the tracker
+/// keeps its state in one such value and its steps read and write it there, so a run split
+/// in two, with this exported after the first part and imported into a tracker made alike,
+/// equals one run bit for bit. Live use needs it to survive a restart.
+///
+/// Not in it, being reports for the user rather than anything a later sample depends on: the
+/// re-acquisitions not yet taken and the readings left out since the tracker was made. Nor
+/// the smoothing's moments: a tracker holding some refuses to export.
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct TrackerState {
     pub samples_seen: usize,
     /// None before the first sample: the next run fits its start as a fresh tracker does.
     pub filter: Option<FilterState>,
-    /// The joints and channels of the last fruitless re-acquisition, which decide whether the
-    /// next sample fits the posture again.
+    /// The joints found lost and the channels present when a fit last could not help them (a
+    /// joint no present channel determines): the fit is not repeated until either changes.
     pub fruitless: Option<(Vec<usize>, Vec<bool>)>,
-    /// With magnetometers read as headings, each magnetometer's reference field (base frame);
-    /// None otherwise.
-    pub field_references: Option<Vec<Option<[f64; 3]>>>,
-    /// The variance of each reference's heading [rad^2]; None in a state saved before they
-    /// were kept, which then counts each reference as measured by one reading.
-    pub field_reference_variances: Option<Vec<Option<f64>>>,
-    /// The field each magnetometer's refused readings agree on; None in a state saved before
-    /// they were kept, which then starts them afresh.
-    pub field_candidates: Option<Vec<Option<FieldCandidate>>>,
+    /// With magnetometers read as headings, each magnetometer's reference field, in sensor
+    /// order; None otherwise.
+    pub field_references: Option<Vec<FieldReference>>,
 }
 
 impl Replay for Tracker {
@@ -47,24 +44,12 @@ impl Replay for Tracker {
     }
 
     fn covariance(state: TrackerState) -> DMatrix<f64> {
-        state.filter.expect("a checkpoint is taken after a sample").cov
+        state.filter.expect("a checkpoint is taken after a sample").moment.cov
     }
 
     fn process(&mut self, t: &[f64], z: &[f64], k: usize, record: Option<&mut StepMoments>) -> Result<()> {
         Tracker::process(self, t, z, k, record)
     }
-}
-
-/// The filter's part of a [`TrackerState`].
-#[derive(Debug, Clone, PartialEq)]
-pub struct FilterState {
-    /// Mean and covariance in per-joint blocks [q, dq, ddq], then the bias blocks.
-    pub mean: DVector<f64>,
-    pub cov: DMatrix<f64>,
-    /// Time of the last sample processed.
-    pub time: f64,
-    /// Time of the first, which the gate's warm-up counts from.
-    pub start_time: f64,
 }
 
 impl Tracker {
@@ -75,37 +60,17 @@ impl Tracker {
                 "a smoothing tracker holds estimates not yet reported; finish it before exporting its state".into(),
             ));
         }
-        let filter = self.stream.filter.as_ref().and_then(|f| {
-            // A filter whose first sample failed has no clock yet and is started afresh.
-            let (time, start_time) = (f.time()?, f.start_time()?);
-            Some(FilterState { mean: f.state().mean.clone(), cov: f.state().cov.clone(), time, start_time })
-        });
-        Ok(TrackerState {
-            samples_seen: self.stream.samples_seen,
-            filter,
-            fruitless: self.stream.fruitless.clone(),
-            field_references: self.stream.heading.as_ref().map(|h| h.references()),
-            field_reference_variances: self.stream.heading.as_ref().map(|h| h.reference_variances()),
-            field_candidates: self.stream.heading.as_ref().map(|h| h.candidates()),
-        })
+        Ok(self.state.clone())
     }
 
     /// Continues from `state`, exported by a tracker made with the same model, algorithm
     /// and settings. Re-acquisitions not yet taken are dropped. A state refused leaves the
     /// tracker as it was.
     pub fn import_state(&mut self, state: &TrackerState) -> Result<()> {
-        let mut heading = self.stream.heading.clone();
-        match (&mut heading, &state.field_references) {
-            (Some(heading), Some(references)) => {
-                let variances = state.field_reference_variances.as_deref();
-                heading
-                    .restore_references(references, variances)
-                    .map_err(|e| Error::Input(format!("tracker state: {e}")))?;
-                let none = vec![None; references.len()];
-                heading
-                    .restore_candidates(state.field_candidates.as_deref().unwrap_or(&none))
-                    .map_err(|e| Error::Input(format!("tracker state: {e}")))?;
-            }
+        let mut state = state.clone();
+        let refused = |e: Error| Error::Input(format!("tracker state: {e}"));
+        match (&self.heading, &mut state.field_references) {
+            (Some(heading), Some(fields)) => heading.restore(fields).map_err(refused)?,
             (None, None) => {}
             (Some(_), None) => {
                 return Err(Error::Input(
@@ -118,7 +83,16 @@ impl Tracker {
                 ))
             }
         }
-        let filter = state.filter.as_ref().map(|s| self.resumed_filter(s)).transpose()?;
+        if let Some(filter) = &state.filter {
+            let dim = 3 * self.graph.n_blocks();
+            if filter.moment.mean.len() != dim || filter.moment.cov.shape() != (dim, dim) {
+                return Err(Error::Input(format!(
+                    "tracker state: dimension {} for a tracker of dimension {dim} (another model, or bias states on in one and off in the other)",
+                    filter.moment.mean.len()
+                )));
+            }
+            self.filter.check(filter).map_err(refused)?;
+        }
         let n = self.graph.chain().n_joints();
         let channels = self.graph.chain().measurement_dim() / CHANNEL_DIM;
         if let Some((joints, present)) = &state.fruitless {
@@ -129,35 +103,9 @@ impl Tracker {
                 )));
             }
         }
-        self.stream = Stream {
-            filter,
-            samples_seen: state.samples_seen,
-            fruitless: state.fruitless.clone(),
-            heading,
-            unknown_heading: None,
-        };
+        self.state = state;
         self.know_references();
         self.reacquisitions.clear();
         Ok(())
-    }
-
-    /// A filter in `state`.
-    fn resumed_filter(&self, state: &FilterState) -> Result<Filter<ImuGraph>> {
-        let dim = 3 * self.graph.n_blocks();
-        if state.mean.len() != dim || state.cov.shape() != (dim, dim) {
-            return Err(Error::Input(format!(
-                "tracker state: dimension {} for a tracker of dimension {dim} (another model, or bias states on in one and off in the other)",
-                state.mean.len()
-            )));
-        }
-        Filter::resume(
-            self.graph.clone(),
-            self.algorithm.clone(),
-            self.params.clone(),
-            Moment::new(state.mean.clone(), state.cov.clone()),
-            state.start_time,
-            state.time,
-        )
-        .map_err(|e| Error::Input(format!("tracker state: {e}")))
     }
 }

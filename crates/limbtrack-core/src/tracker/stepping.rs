@@ -8,8 +8,7 @@ use super::{Outputs, Reacquisition, Tracker};
 use crate::error::{Error, Result};
 use crate::estimators::heading::HEADING_WARMUP;
 use crate::estimators::smoother::StepMoments;
-use crate::estimators::Filter;
-use crate::imu::ImuGraph;
+use crate::estimators::FilterState;
 use crate::layout::{wrap_angles, write_blocks_layout, write_csv_covariance, write_csv_layout};
 use crate::measurement::{MeasurementModel, CHANNEL_DIM};
 
@@ -76,10 +75,9 @@ impl Tracker {
         for k in 0..t.len() {
             self.process(t, z, k, None)?;
             if let Some(out) = &mut out {
-                let filter = self.stream.filter.as_ref().expect("initialized");
-                let mut state = filter.state();
+                let mut state = &self.state.filter.as_ref().expect("initialized").moment;
                 if self.latency > 0.0 {
-                    let (ahead, blocks) = (&mut self.ahead, filter.params().blocks());
+                    let (ahead, blocks) = (&mut self.ahead, self.params.blocks());
                     ahead.mean.copy_from(&state.mean);
                     ahead.cov.copy_from(&state.cov);
                     blocks.predict_mean(&mut ahead.mean, self.latency);
@@ -87,7 +85,7 @@ impl Tracker {
                     wrap_angles(self.graph.chain(), &mut ahead.mean);
                     state = &self.ahead;
                 }
-                if let Some(unknown) = &self.stream.unknown_heading {
+                if let Some(unknown) = &self.unknown_heading {
                     self.reported.mean.copy_from(&state.mean);
                     self.reported.cov.copy_from(&state.cov);
                     unknown.widen(self.graph.chain(), &mut self.reported);
@@ -95,7 +93,7 @@ impl Tracker {
                 }
                 if let Some(rejected) = out.rejected.as_deref_mut() {
                     let c = m / CHANNEL_DIM;
-                    rejected[k * c..(k + 1) * c].copy_from_slice(filter.rejected());
+                    rejected[k * c..(k + 1) * c].copy_from_slice(self.filter.rejected());
                 }
                 write_csv_layout(state, n, &mut out.mean[k * n3..(k + 1) * n3], &mut out.std[k * n3..(k + 1) * n3]);
                 if let Some(cov) = out.cov.as_deref_mut() {
@@ -117,21 +115,21 @@ impl Tracker {
     /// keeping in `record`, when given, what a backward pass needs of it.
     pub(crate) fn process(&mut self, t: &[f64], z: &[f64], k: usize, record: Option<&mut StepMoments>) -> Result<()> {
         let m = self.graph.chain().measurement_dim();
-        let index = self.stream.samples_seen;
+        let index = self.state.samples_seen;
         let zk = &z[k * m..(k + 1) * m];
         self.check_finite(index, t[k], zk)?;
-        if self.stream.filter.is_none() {
+        if self.state.filter.is_none() {
             let initial = self.initial_state(&t[k..], &z[k * m..])?;
-            self.stream.filter =
-                Some(Filter::new(self.graph.clone(), self.algorithm.clone(), self.params.clone(), initial)?);
+            self.state.filter = Some(self.filter.start(initial)?);
         }
-        let mut filter = self.stream.filter.take().expect("initialized above");
+        // Out of the state while the step also writes the rest of it.
+        let mut filter = self.state.filter.take().expect("initialized above");
         let outcome = self.step_filter(&mut filter, index, t[k], zk, record);
-        self.stream.filter = Some(filter);
+        self.state.filter = Some(filter);
         outcome.map_err(|e| with_index(e, index))?;
-        let filter = self.stream.filter.as_mut().expect("put back above");
-        wrap_angles(self.graph.chain(), &mut filter.state_mut().mean);
-        self.stream.samples_seen += 1;
+        let filter = self.state.filter.as_mut().expect("put back above");
+        wrap_angles(self.graph.chain(), &mut filter.moment.mean);
+        self.state.samples_seen += 1;
         Ok(())
     }
 
@@ -140,36 +138,36 @@ impl Tracker {
     /// the correction started from and its result, before the angles are wrapped.
     fn step_filter(
         &mut self,
-        filter: &mut Filter<ImuGraph>,
+        filter: &mut FilterState,
         index: usize,
         t: f64,
         z_raw: &[f64],
         mut record: Option<&mut StepMoments>,
     ) -> Result<()> {
         let z = z_raw;
-        let previous = filter.time();
-        filter.advance(t)?;
-        let replaced = self.reacquire(filter.state_mut(), z);
+        let previous = filter.time;
+        self.filter.advance(filter, t)?;
+        let replaced = self.reacquire(&mut filter.moment, z);
         if let Some(record) = record.as_deref_mut() {
-            let state = filter.state();
+            let state = &filter.moment;
             record.predicted_mean.copy_from(&state.mean);
             record.fresh.clear();
             for i in replaced.iter().flatten().flat_map(|&j| 3 * j..3 * j + 3) {
                 record.fresh.push((i, state.cov[(i, i)]));
             }
         }
-        let z = match &mut self.stream.heading {
-            Some(heading) => {
+        let z = match (&mut self.heading, &self.state.field_references) {
+            (Some(heading), Some(fields)) => {
                 let warmup = self.params.gating.map_or(HEADING_WARMUP, |g| g.warmup);
-                let warming_up = filter.start_time().is_none_or(|start| t - start < warmup);
-                heading.readings(self.graph.chain(), &filter.state().mean, z, &mut self.reading, warming_up);
+                let warming_up = filter.start_time.is_none_or(|start| t - start < warmup);
+                heading.readings(fields, self.graph.chain(), &filter.moment.mean, z, &mut self.reading, warming_up);
                 &self.reading
             }
-            None => z,
+            _ => z,
         };
-        filter.correct_with_headings(z, self.stream.heading.as_ref().map_or(&[], |h| h.axes()))?;
-        let used = if self.stream.heading.is_some() { &self.reading[..] } else { z_raw };
-        for (c, _) in filter.rejected().iter().enumerate().filter(|(_, &out)| out) {
+        self.filter.correct_with_headings(filter, z, self.heading.as_ref().map_or(&[], |h| h.axes()))?;
+        let used = if self.heading.is_some() { &self.reading[..] } else { z_raw };
+        for (c, _) in self.filter.rejected().iter().enumerate().filter(|(_, &out)| out) {
             let rows = CHANNEL_DIM * c..CHANNEL_DIM * (c + 1);
             let finite = |z: &[f64]| z[rows.clone()].iter().all(|v| v.is_finite());
             let count = &mut self.left_out[c];
@@ -183,10 +181,11 @@ impl Tracker {
         }
         if let Some(record) = record {
             record.t = t;
-            record.filtered.clone_from(filter.state());
+            record.filtered.clone_from(&filter.moment);
         }
-        if let (Some(heading), Some(previous)) = (&mut self.stream.heading, previous) {
-            if heading.follow(self.graph.chain(), &filter.state().mean, z_raw, &self.reading, t - previous) {
+        let fields = self.state.field_references.as_deref_mut();
+        if let (Some(heading), Some(fields), Some(previous)) = (&mut self.heading, fields, previous) {
+            if heading.follow(fields, self.graph.chain(), &filter.moment.mean, z_raw, &self.reading, t - previous) {
                 self.know_references();
             }
         }
@@ -222,7 +221,7 @@ impl Tracker {
         let outcome = (0..t.len()).try_for_each(|k| {
             let mut record = StepMoments::zeros(dim);
             self.process(t, z, k, Some(&mut record))?;
-            let rejected = self.stream.filter.as_ref().expect("processed").rejected();
+            let rejected = self.filter.rejected();
             smoother.push(self, &self.smoothing_context(), record, &z[k * m..(k + 1) * m], rejected, ready)
         });
         self.smoother = Some(smoother);
