@@ -4,13 +4,16 @@ limbtrack recordings. The vendor files are written from the published layouts
 
 import math
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 import limbtrack
 from helpers import run
-from limbtrack.io.convert import convert
+from limbtrack.body.spec import without_channel
+from limbtrack.io.convert import convert, load_qmt
+from limbtrack.io.formats.qmt import QMT_FULL_BODY
 from limbtrack.io.formats.sources import ConvertWarning
 from limbtrack.io.formats.table import RecordingError
 from limbtrack.io.formats.units import STANDARD_GRAVITY, channel_factor, field_scale, unwrap
@@ -461,3 +464,42 @@ def test_one_file_for_two_sensors_is_refused_naming_both(simulated, tmp_path):
     assert result.returncode == 2, result.stderr
     assert result.stderr.startswith(f"limbtrack: error: {same}, both from {one}")
     assert not (tmp_path / "rec.csv").exists()
+
+
+# --- qmt example files ------------------------------------------------------------------------
+
+QMT_EXCERPT = Path(__file__).parent / "data" / "qmt_left_arm_excerpt.mat"
+
+
+def test_a_qmt_file_converts_for_the_model_its_segments_are_known_in(tmp_path):
+    """The shipped excerpt (qmt's full-body example, left arm) read by ``convert`` for
+    arm5-left, whose sensors the format knows the segments as, equals it read whole."""
+    pytest.importorskip("scipy.io")
+    out = tmp_path / "rec.csv"
+    assert run("convert", QMT_EXCERPT, "--model", "arm5-left", "-o", out).returncode == 0
+    converted = limbtrack.load_recording(
+        out, without_channel(limbtrack.load_model("arm5-left"), "mag"))
+    whole = load_qmt(QMT_EXCERPT)
+    np.testing.assert_allclose(converted.t, whole.t - whole.t[0], atol=1e-9)
+    np.testing.assert_allclose(converted.z, whole.z, rtol=1e-12, atol=1e-12)
+
+
+def test_every_full_body_sensor_has_its_qmt_segment(tmp_path):
+    """A file with the full-body example's 16 segments gives a recording of every one of the
+    full-body model's 15 sensors; the lower back, no sensor of the model, is left out and
+    said."""
+    scipy_io = pytest.importorskip("scipy.io")
+    n = 50
+    rng = np.random.default_rng(3)
+    structs = {segment: {"gyr": rng.normal(size=(n, 3)), "acc": rng.normal(size=(n, 3))}
+               for segment in [*QMT_FULL_BODY.values(), "lower_back"]}
+    path = tmp_path / "full.mat"
+    scipy_io.savemat(path, {"t": np.arange(n) / 100.0, **structs})
+    model = limbtrack.load_model("full-body")
+    with pytest.warns(ConvertWarning) as said:
+        recording = convert([str(path)], model)
+    assert any("lower_back" in str(w.message) for w in said)
+    assert recording.columns == without_channel(model, "mag").measurement_columns()
+    for sensor, segment in QMT_FULL_BODY.items():
+        k = recording.columns.index(f"{sensor}_gyr_x")
+        np.testing.assert_array_equal(recording.z[:, k:k + 3], structs[segment]["gyr"])

@@ -12,7 +12,7 @@ import limbtrack
 from limbtrack.body.spec import with_sensor_rotation, without_channel
 from limbtrack.calibration.mounting import hinge_axes, mounting_from_axis
 from limbtrack.calibration.sensors import apply_calibration, detect_rest, gyro_bias
-from limbtrack.io.formats.qmt import load_qmt
+from limbtrack.io.convert import load_qmt
 
 pytest.importorskip("scipy.io")
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from limbtrack.io.formats.broad import load_broad
-from limbtrack.io.formats.qmt import load_qmt
+from limbtrack.io.convert import load_qmt
 from limbtrack.io.formats.table import RecordingError
 from limbtrack.io.recording import Reference
 from limbtrack.io.reference import load_reference, save_reference

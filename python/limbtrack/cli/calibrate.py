@@ -46,7 +46,7 @@ def _span(text: str) -> tuple[float, float]:
 def _load(path: str, model):  # type: ignore[no-untyped-def]
     """A recording from a CSV file, a BROAD trial (.hdf5) or a qmt .mat file."""
     from limbtrack.io.formats.broad import load_broad
-    from limbtrack.io.formats.qmt import load_qmt
+    from limbtrack.io.convert import load_qmt
     from limbtrack.io.recording import load_recording
 
     lower = path.lower()

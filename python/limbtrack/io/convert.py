@@ -20,6 +20,7 @@ import numpy as np
 from limbtrack._core import Model
 from limbtrack.io.formats import SOURCES, source_format_of
 from limbtrack.io.formats import mapping as mapping_format
+from limbtrack.io.formats.qmt import QMT_LEFT_ARM, read_segments
 from limbtrack.io.formats.sources import ConvertWarning, Input, ReadOptions, SensorStream, assemble
 from limbtrack.io.formats.units import (
     MAG_UNITS,
@@ -27,10 +28,10 @@ from limbtrack.io.formats.units import (
     check_mag_unit,
     parse_field_strength,
 )
-from limbtrack.io.recording import Recording
+from limbtrack.io.recording import AXES, Recording
 from limbtrack.io.streams import same_file
 
-__all__ = ["ConvertWarning", "Input", "convert", "read_sensors"]
+__all__ = ["ConvertWarning", "Input", "convert", "load_qmt", "read_sensors"]
 
 
 def read_sensors(
@@ -146,3 +147,27 @@ def _checked_units(units: Mapping[str, str]) -> dict[str, str]:
             raise ValueError(f"unknown channel {channel!r} for a unit; channels: gyr, acc, mag "
                              f"(mag units: {', '.join(MAG_UNITS)})")
     return dict(units)
+
+
+def load_qmt(path: str | os.PathLike[str], segments: Mapping[str, str] | None = None) -> Recording:
+    """Read segments of a qmt-style ``.mat`` file (a time vector ``t`` and one struct per
+    segment with ``gyr`` and ``acc``, N x 3) as a recording, for a model whose sensors are
+    the segments' (:mod:`limbtrack.io.formats.qmt`; ``limbtrack convert`` reads any of them
+    for any model).
+
+    ``segments`` maps limbtrack sensor names to struct names (default: the left arm,
+    ``QMT_LEFT_ARM``, for arm5-left; ``QMT_RIGHT_ARM`` is the right arm, for arm5). Columns
+    are ``<sensor>_gyr_<axis>`` and ``<sensor>_acc_<axis>``; a struct's ``mag``, when present, is
+    read too.
+    """
+    segments = dict(QMT_LEFT_ARM if segments is None else segments)
+    if not segments:
+        raise ValueError("load_qmt: name at least one segment")
+    source, t, readings = read_segments(path, list(segments.values()))
+    columns: list[str] = []
+    blocks: list[np.ndarray] = []
+    for sensor, struct in segments.items():
+        for channel, values in readings[struct].items():
+            blocks.append(values)
+            columns += [f"{sensor}_{channel}_{a}" for a in AXES]
+    return Recording(t, np.hstack(blocks), columns, source)

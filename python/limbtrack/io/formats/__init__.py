@@ -23,7 +23,7 @@ from types import ModuleType
 
 import numpy as np
 
-from limbtrack.io.formats import apdm, csv, mapping, mot, parquet, sto, xsens_dot, xsens_mt
+from limbtrack.io.formats import apdm, csv, mapping, mot, parquet, qmt, sto, xsens_dot, xsens_mt
 from limbtrack.io.formats.table import RecordingError
 from limbtrack.io.streams import PathOrFile
 
@@ -51,7 +51,7 @@ def write_table(
 
 
 #: Other tools' recordings by format name, in the order :func:`source_format_of` tries them.
-SOURCES: dict[str, ModuleType] = {m.NAME: m for m in (apdm, xsens_mt, xsens_dot, mapping)}
+SOURCES: dict[str, ModuleType] = {m.NAME: m for m in (apdm, xsens_mt, xsens_dot, qmt, mapping)}
 
 
 def source_format_of(path: str) -> ModuleType:

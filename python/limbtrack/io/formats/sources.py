@@ -73,6 +73,8 @@ class SensorStream:
         readings: channel -> (N, 3): gyr in rad/s, acc in m/s^2, mag in ``mag_unit``.
         mag_unit: the magnetometer's unit (:data:`limbtrack.io.formats.units.MAG_UNITS`).
         sensor: the model sensor the command line named for it, if any.
+        aliases: per model name, the model sensor the format knows it as (a vendor example's
+            segments as a built-in body's sensors); the command line's names come first.
     """
 
     label: str
@@ -84,6 +86,7 @@ class SensorStream:
     readings: dict[str, np.ndarray]
     mag_unit: str | None = None
     sensor: str | None = None
+    aliases: dict[str, str] = field(default_factory=dict)
 
     def __len__(self) -> int:
         return len(self.t)
@@ -245,6 +248,10 @@ def _name(
     for stream in streams:
         if stream.sensor is None and stream.label in by_label:
             stream.sensor = by_label[stream.label]
+        elif stream.sensor is None and model.name in stream.aliases:
+            named = stream.aliases[model.name]
+            # A sensor the command line gave another stream keeps that one.
+            stream.sensor = named if named not in names else None
         if stream.sensor is not None and stream.sensor not in sensors:
             raise ValueError(f"{stream.sensor}={stream.source}: model {model.name!r} has no "
                              f"sensor {stream.sensor!r}; its sensors are {', '.join(sensors)}")
