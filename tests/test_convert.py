@@ -499,6 +499,9 @@ def test_every_full_body_sensor_has_its_qmt_segment(tmp_path):
     with pytest.warns(ConvertWarning) as said:
         recording = convert([str(path)], model)
     assert any("lower_back" in str(w.message) for w in said)
+    # No segment has a magnetometer: one line says so, not one a sensor.
+    lacking = [str(w.message) for w in said if "no mag readings" in str(w.message)]
+    assert len(lacking) == 1 and lacking[0].endswith("track it with --no-mag"), lacking
     assert recording.columns == without_channel(model, "mag").measurement_columns()
     for sensor, segment in QMT_FULL_BODY.items():
         k = recording.columns.index(f"{sensor}_gyr_x")

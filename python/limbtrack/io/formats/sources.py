@@ -203,14 +203,13 @@ def assemble(
     t = reference.t[rows[0]] - t0
     norm = _field_norm(model)
     blocks, columns = [], []
+    # Per channel, the model's sensors whose input has none: one line each, not one a sensor.
+    lacking: dict[str, list[tuple[str, SensorStream]]] = {}
     for sensor, stream, index in zip(model.sensor_names, ordered, rows, strict=True):
         for channel in CHANNELS:
             if channel not in stream.readings:
                 if channel in model.channels(sensor):
-                    warnings.warn(ConvertWarning(
-                        f"{stream.where()} has no {channel} readings, which model "
-                        f"{model.name!r} uses: track it with --ignore {sensor}_{channel}"
-                    ), stacklevel=2)
+                    lacking.setdefault(channel, []).append((sensor, stream))
                 continue
             values = stream.readings[channel][index]
             if channel == "mag":
@@ -227,6 +226,20 @@ def assemble(
                 f"{stream.where()}: {left_out} of {len(stream)} samples have no counterpart in "
                 "every other sensor and are left out"
             ), stacklevel=2)
+    for channel, missing in lacking.items():
+        if len(missing) == 1:
+            (sensor, stream), = missing
+            what = f"{stream.where()} has"
+            fix = f"--ignore {sensor}_{channel}"
+        else:
+            what = f"{len(missing)} sensors ({', '.join(s for s, _ in missing)}) have"
+            every = len(missing) == sum(channel in model.channels(s) for s in model.sensor_names)
+            fix = (f"--no-{channel}" if every and channel != "gyr"
+                   else "--ignore " + ",".join(f"{s}_{channel}" for s, _ in missing))
+        warnings.warn(ConvertWarning(
+            f"{what} no {channel} readings, which model {model.name!r} uses: track it with "
+            f"{fix}"
+        ), stacklevel=2)
     return t, np.hstack(blocks), columns
 
 
