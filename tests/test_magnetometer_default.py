@@ -2,7 +2,7 @@
 what it keeps off the elbow against reading every magnetometer as a vector, and that it costs
 nothing on a clean recording. It does not yet make the magnetometers harmless on arm5: there
 the elbow stays 0.5-7 degrees off where leaving the magnetometers out gives 0.1
-(docs/results.md, "Magnetometers that never hurt")."""
+(docs/results.md, "Magnetometers in fields of their own: the default gate")."""
 
 import math
 import warnings

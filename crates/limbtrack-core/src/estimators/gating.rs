@@ -35,7 +35,7 @@ pub struct Gating {
 /// Probability with which the default gate passes a consistent magnetometer reading. Chosen
 /// with `benchmarks/robustness.py` (local fields and `--iron`, seeds 1-9; 0.9999 let more of
 /// a field of the sensor's own in) and checked to leave the BROAD tuning half unchanged
-/// (docs/results.md, "Magnetometers that never hurt").
+/// (docs/results.md, "Magnetometers in fields of their own: the default gate").
 pub const DEFAULT_MAGNETOMETER_GATE: f64 = 0.999;
 
 /// Time from the first sample before the gate closes [s]: enough for an initial posture error
@@ -46,9 +46,10 @@ impl Gating {
     /// The gate a model with magnetometers is tracked with unless told otherwise: it tests the
     /// magnetometers alone. Their model, one field the same at every sensor, is the one the
     /// real world breaks most (iron near a sensor, a field of each sensor's own); a reading
-    /// the prediction cannot explain then sends nothing, so a magnetometer can cost no more
-    /// than leaving it out. Accelerometers are not tested: a shaken or carried segment makes
-    /// them implausible for seconds, and shutting them out loses the tilt.
+    /// the prediction cannot explain then sends nothing. A field off by less than the state's
+    /// spread explains still passes, and turns the chain (docs/results.md). Accelerometers are
+    /// not tested: a shaken or carried segment makes them implausible for seconds, and
+    /// shutting them out loses the tilt.
     pub fn magnetometers() -> Self {
         let mut gating = Gating::with_probability(DEFAULT_MAGNETOMETER_GATE, DEFAULT_GATE_WARMUP)
             .expect("the default probability and warm-up are valid");
