@@ -12,6 +12,7 @@ import pytest
 
 import limbtrack
 from limbtrack.body.spec import without_channel
+from limbtrack.tracking.pipeline import _usual_refusals
 
 ARM5 = limbtrack.load_model("arm5")
 ESTIMATORS = ("ukf", "s2s1", "s2s1s2")
@@ -64,3 +65,13 @@ def test_on_a_clean_recording_the_default_gate_costs_nothing():
         default = rmse(ARM5, recording, truth, estimator)
         ungated = rmse(ARM5, recording, truth, estimator, gate_modalities=[])
         assert np.all(default <= 1.05 * ungated), (estimator, default, ungated)
+
+
+@pytest.mark.parametrize("samples, rate", [(400, 1e-3), (800, 1e-3), (10, 0.1),
+                                           (360_000, 1e-3), (8_640_000, 1e-3)])
+def test_usual_refusals_are_the_binomial_tail(samples, rate):
+    """The summary line names a channel past the refusals consistent readings reach with
+    probability 1e-3: the binomial's tail, against scipy's, up to a day at 100 Hz."""
+    binom = pytest.importorskip("scipy.stats").binom
+    k = _usual_refusals(samples, rate)
+    assert binom.sf(k, samples, rate) < 1e-3 <= binom.sf(k - 1, samples, rate)

@@ -774,13 +774,14 @@ def _usual_refusals(samples: int, rate: float) -> int:
     ``rate``, short of the :data:`_UNUSUAL_REFUSALS` tail (binomial)."""
     if samples == 0 or rate <= 0.0:
         return 0
-    log_rate, log_pass = math.log(rate), math.log1p(-rate)
-    below, k = 0.0, 0
-    while k < samples:
-        below += math.exp(math.lgamma(samples + 1) - math.lgamma(k + 1)
-                          - math.lgamma(samples - k + 1) + k * log_rate + (samples - k) * log_pass)
-        if 1.0 - below < _UNUSUAL_REFUSALS:
-            break
+    # log P(K = k) by its ratio to P(K = k - 1), from P(K = 0) = (1 - rate)^samples: in logs,
+    # as P(K = 0) of a day's samples is below the smallest float.
+    log_pmf = samples * math.log1p(-rate)
+    log_odds = math.log(rate) - math.log1p(-rate)
+    below, k = math.exp(log_pmf), 0
+    while k < samples and 1.0 - below >= _UNUSUAL_REFUSALS:
+        log_pmf += math.log((samples - k) / (k + 1)) + log_odds
+        below += math.exp(log_pmf)
         k += 1
     return k
 

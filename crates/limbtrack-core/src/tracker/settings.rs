@@ -76,8 +76,9 @@ pub struct Settings {
     pub free_base: Option<bool>,
     pub base_excursion: Option<f64>,
     pub base_acceleration: Option<f64>,
-    /// The innovation gate's probability, none for no gate; its warm-up [s] and the
-    /// modalities it tests.
+    /// The innovation gate's probability (on the accelerometers and magnetometers unless
+    /// `gate_modalities` says otherwise), none for the default gate (`filter_params`); its
+    /// warm-up [s] and the modalities it tests, none of them for no gate.
     pub gate: Option<f64>,
     pub gate_warmup: Option<f64>,
     pub gate_modalities: Option<Vec<Channel>>,
