@@ -171,8 +171,16 @@ def _sphere(theta: float, phi: float) -> np.ndarray:
     return np.array([np.cos(theta) * np.cos(phi), np.cos(theta) * np.sin(phi), np.sin(theta)])
 
 
+def _spherical(v: np.ndarray) -> list[float]:
+    v = v / np.linalg.norm(v)
+    return [float(np.arcsin(np.clip(v[2], -1.0, 1.0))), float(np.arctan2(v[1], v[0]))]
+
+
 def hinge_axes(
-    gyr_a: np.ndarray, gyr_b: np.ndarray, iterations: int = 50
+    gyr_a: np.ndarray,
+    gyr_b: np.ndarray,
+    iterations: int = 50,
+    start: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Axis of a hinge joint in the frames of sensor a and sensor b on either side of it.
 
@@ -184,7 +192,8 @@ def hinge_axes(
     positively, as they do when both point the same way.
 
     Needs movement about more than one axis of the proximal segment (a hinge moved alone fits
-    any axis on one side).
+    any axis on one side). ``start``: axes to start from alone (e.g. a longer recording's), in
+    place of a few spread starts.
     """
     a = checked_rows("gyr_a", gyr_a)
     b = checked_rows("gyr_b", gyr_b)
@@ -197,8 +206,12 @@ def hinge_axes(
 
     best: tuple[float, np.ndarray] | None = None
     # A few starts: the cost has a basin per sign pattern and can have shallow local minima.
-    for start in ([0.3, 0.4, 0.3, 0.4], [-0.5, 2.0, 0.5, -1.0], [1.0, -2.5, -1.0, 2.5]):
-        p = np.array(start, dtype=np.float64)
+    starts = ([0.3, 0.4, 0.3, 0.4], [-0.5, 2.0, 0.5, -1.0], [1.0, -2.5, -1.0, 2.5])
+    if start is not None:
+        starts = (_spherical(np.asarray(start[0], dtype=np.float64))
+                  + _spherical(np.asarray(start[1], dtype=np.float64)),)
+    for first in starts:
+        p = np.array(first, dtype=np.float64)
         for _ in range(iterations):
             r = residual(p)
             jac = np.empty((len(r), 4))

@@ -45,8 +45,8 @@ def _span(text: str) -> tuple[float, float]:
 
 def _load(path: str, model):  # type: ignore[no-untyped-def]
     """A recording from a CSV file, a BROAD trial (.hdf5) or a qmt .mat file."""
-    from limbtrack.io.formats.broad import load_broad
     from limbtrack.io.convert import load_qmt
+    from limbtrack.io.formats.broad import load_broad
     from limbtrack.io.recording import load_recording
 
     lower = path.lower()
@@ -254,6 +254,24 @@ def _mounting(args: argparse.Namespace) -> int:
     return 0
 
 
+def _model(args: argparse.Namespace) -> int:
+    import sys
+
+    from limbtrack.body.model import load_model
+    from limbtrack.calibration.model import calibrate_model
+
+    check_writes([("the calibrated model", args.output)], [("the recording", args.recording)])
+    model = load_model(args.model)
+    calibration = calibrate_model(model, _load(args.recording, model))
+    print("sensor  turned [deg]  std [deg]  from  left open", file=sys.stderr)
+    for c in calibration.changes:
+        std = f"{c.std_deg:.2f}" if c.std_deg is not None else "-"
+        print(f"{c.sensor}  {c.turned_deg:.2f}  {std}  {','.join(c.joints) or '-'}  "
+              f"{c.open or 'nothing'}", file=sys.stderr)
+    _write_model(calibration.model, args.output)
+    return 0
+
+
 def _heading(args: argparse.Namespace) -> int:
     from limbtrack.body.model import load_model
     from limbtrack.calibration.mounting import heading_offset
@@ -273,7 +291,8 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
     cal = command(
         commands,
         "calibrate",
-        help="calibrate real sensors: gyroscope bias, magnetometer, field, mounting, heading",
+        help="calibrate real sensors: gyroscope bias, magnetometer, field, mounting, model, "
+        "heading",
         description=(
             "Calibrate real sensors: estimate what differs between them and the model. Recordings "
             "are CSV files, BROAD trials (.hdf5) or qmt .mat files; times are "
@@ -287,9 +306,10 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "--write-model arm.toml\n"
         "  limbtrack calibrate mounting rec.csv --sensor forearm --rest 0:1 --move 16:20 "
         "--joint q4\n"
+        "  limbtrack calibrate model rec.csv --model arm.toml -o arm-calibrated.toml\n"
         "  limbtrack calibrate heading est.csv --reference trial.hdf5 --model segment3-nomag",
     )
-    cal.set_defaults(run=choose_one("calibrate", "gyro-bias, mag, field, mounting, heading"))
+    cal.set_defaults(run=choose_one("calibrate", "gyro-bias, mag, field, mounting, model, heading"))
     steps = cal.add_subparsers(dest="calibrate_command", metavar="STEP")
 
     def step(name: str, help_text: str, run) -> argparse.ArgumentParser:  # type: ignore[no-untyped-def]
@@ -377,6 +397,16 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "--write-model", metavar="OUT.toml", help="write the model with this sensor's "
         "rotation (the --model file itself to update it in place)"
     )
+
+    md = step(
+        "model",
+        "estimate every sensor's rotation on its segment that the recording's motion "
+        "determines, through the hinges between sensors' segments",
+        _model,
+    )
+    recording_args(md)
+    md.add_argument("-o", "--output", metavar="OUT.toml", help="write the calibrated model "
+                    "(the --model file itself to update it in place)")
 
     hd = step(
         "heading",

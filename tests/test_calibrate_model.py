@@ -1,0 +1,88 @@
+"""Sensor rotations calibrated from a recording's own motion, through the hinges between
+sensors (limbtrack.calibration.model), against simulated recordings of known mountings."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import limbtrack
+from limbtrack.body.orientation import joint_axis, quat_to_matrix
+from limbtrack.calibration.model import calibrate_model
+from limbtrack.cli import main
+
+CHAIN9 = Path(__file__).parents[1] / "benchmarks" / "models" / "chain9.toml"
+
+
+@pytest.fixture(scope="module")
+def chain9():
+    return limbtrack.load_model(CHAIN9)
+
+
+@pytest.fixture(scope="module")
+def off_by_10(chain9):
+    return limbtrack.simulate(chain9, "random", duration=60.0, rate_hz=40.0, seed=1,
+                              mounting_error=[math.radians(10), 0.0])
+
+
+def test_each_hinge_axis_is_within_3_std_of_the_truth(chain9, off_by_10):
+    rec, truth = off_by_10
+    calibration = calibrate_model(chain9, rec)
+    zero = np.zeros(chain9.n_joints)
+    assert [f.joint for f in calibration.axes] == ["h1", "h2", "h3"]
+    for fit in calibration.axes:
+        assert fit.used
+        for sensor, seen in ((fit.proximal, fit.axis_proximal), (fit.distal, fit.axis_distal)):
+            turned = quat_to_matrix(truth.mountings[sensor][1])
+            true = turned.T @ joint_axis(chain9, fit.joint, sensor, zero)
+            error = math.degrees(math.acos(min(1.0, abs(float(true @ seen)))))
+            assert error <= 3 * fit.std_deg, (fit.joint, sensor, error, fit.std_deg)
+
+
+def test_a_sensor_between_two_hinges_is_turned_back_whole(chain9, off_by_10):
+    rec, truth = off_by_10
+    calibration = calibrate_model(chain9, rec)
+    changes = {c.sensor: c for c in calibration.changes}
+    for sensor in ("fore", "wrist"):
+        assert changes[sensor].open == ""
+        got = quat_to_matrix(calibration.model.mountings[sensor][1])
+        true = quat_to_matrix(truth.mountings[sensor][1])
+        error = math.degrees(math.acos(min(1.0, (np.trace(got @ true.T) - 1) / 2)))
+        assert error <= 3 * changes[sensor].std_deg, (sensor, error, changes[sensor].std_deg)
+    # One hinge leaves the turn about its axis open; the root has no hinge to a sensor.
+    assert changes["upper"].open == "the turn about the axis of h1"
+    assert changes["root"].std_deg is None and changes["root"].open.startswith("kept")
+    assert calibration.model.mountings["root"] == chain9.mountings["root"]
+
+
+def test_the_twist_between_two_calibrated_sensors_is_tracked_well(chain9, off_by_10):
+    rec, truth = off_by_10
+    calibrated = calibrate_model(chain9, rec).model
+    h2 = list(chain9.joint_names).index("h2")
+    rmse = [limbtrack.evaluate(limbtrack.track(m, rec, "ukf", {}), truth, skip=5.0).rmse_deg[h2]
+            for m in (chain9, calibrated)]
+    assert rmse[1] < 1.0 < rmse[0]
+
+
+def test_a_still_recording_changes_nothing_and_says_so(chain9):
+    rec, _ = limbtrack.simulate(chain9, "static", duration=10.0, rate_hz=40.0, seed=2)
+    calibration = calibrate_model(chain9, rec)
+    assert not any(f.used for f in calibration.axes)
+    for change in calibration.changes:
+        assert change.open.startswith("kept"), change
+    assert calibration.model.mountings == chain9.mountings
+
+
+def test_the_command_writes_a_model_that_loads_and_tracks(tmp_path, chain9, off_by_10, capsys):
+    rec, _ = off_by_10
+    path = tmp_path / "rec.csv"
+    limbtrack.save_recording(path, rec)
+    out = tmp_path / "calibrated.toml"
+    assert main(["calibrate", "model", str(path), "--model", str(CHAIN9), "-o", str(out)]) == 0
+    table = capsys.readouterr().err
+    assert "wrist" in table and "the turn about the axis of h3" in table
+    calibrated = limbtrack.load_model(out)
+    assert calibrated.joint_names == chain9.joint_names
+    assert calibrated.mountings["wrist"] != chain9.mountings["wrist"]
+    assert main(["track", str(path), "--model", str(out), "-o", str(tmp_path / "est.csv")]) == 0
