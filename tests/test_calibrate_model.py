@@ -86,3 +86,23 @@ def test_the_command_writes_a_model_that_loads_and_tracks(tmp_path, chain9, off_
     assert calibrated.joint_names == chain9.joint_names
     assert calibrated.mountings["wrist"] != chain9.mountings["wrist"]
     assert main(["track", str(path), "--model", str(out), "-o", str(tmp_path / "est.csv")]) == 0
+
+
+def test_track_calibrates_first_and_keeps_the_model(tmp_path, chain9, off_by_10, capsys):
+    rec, truth = off_by_10
+    path = tmp_path / "rec.csv"
+    limbtrack.save_recording(path, rec)
+    est, out = tmp_path / "est.csv", tmp_path / "calibrated.toml"
+    assert main(["track", str(path), "--model", str(CHAIN9), "--calibrate",
+                 "--write-model", str(out), "-o", str(est)]) == 0
+    assert "left open" in capsys.readouterr().err
+    calibrated = limbtrack.load_model(out)
+    assert calibrated.mountings["fore"] != chain9.mountings["fore"]
+    h2 = list(chain9.joint_names).index("h2")
+    estimate = limbtrack.load_estimate(est, chain9)
+    assert limbtrack.evaluate(estimate, truth, skip=5.0).rmse_deg[h2] < 1.0
+
+
+def test_write_model_without_calibrate_is_a_usage_error(tmp_path, capsys):
+    assert main(["track", "rec.csv", "--write-model", str(tmp_path / "m.toml")]) == 2
+    assert "--calibrate" in capsys.readouterr().err

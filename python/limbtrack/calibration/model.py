@@ -31,7 +31,8 @@ from limbtrack.body.orientation import joint_axis, quat_from_matrix, quat_to_mat
 from limbtrack.body.spec import model_spec, with_sensor_rotation
 from limbtrack.calibration.mounting import hinge_axes, wahba
 
-__all__ = ["AxisFit", "SensorChange", "ModelCalibration", "calibrate_model", "BLOCKS",
+__all__ = ["AxisFit", "SensorChange", "ModelCalibration", "calibrate_model",
+           "calibrate_recording", "summary", "BLOCKS",
            "MAX_AXIS_STD_DEG"]
 
 #: Blocks of the recording whose axes give each axis's spread.
@@ -179,6 +180,38 @@ def calibrate_model(model: Model, recording) -> ModelCalibration:  # type: ignor
         changes.append(SensorChange(sensor, turned, std, joints, left_open))
         calibrated = with_sensor_rotation(calibrated, sensor, quat_from_matrix(rotation))
     return ModelCalibration(calibrated, fits, changes)
+
+
+def summary(calibration: ModelCalibration) -> str:
+    """The table a user reads: each sensor's turn from the model's, its std, the hinges it
+    came from, and what the motion left open."""
+    lines = ["sensor  turned [deg]  std [deg]  hinges  left open"]
+    for c in calibration.changes:
+        std = f"{c.std_deg:.2f}" if c.std_deg is not None else "-"
+        lines.append(f"{c.sensor}  {c.turned_deg:.2f}  {std}  {','.join(c.joints) or '-'}  "
+                     f"{c.open or 'nothing'}")
+    return "\n".join(lines)
+
+
+def calibrate_recording(model: Model, tracked: Model, recording,  # type: ignore[no-untyped-def]
+                        output: str | None = None) -> Model:
+    """``model`` with the sensor rotations :func:`calibrate_model` finds for ``tracked``
+    (the model less the channels left out, which ``recording`` is read for); the table
+    (:func:`summary`) on standard error, and the model written to ``output`` when given.
+    The model keeps every key and channel of its own."""
+    import sys
+
+    from limbtrack.io.streams import open_output
+
+    calibration = calibrate_model(tracked, recording)
+    print(summary(calibration), file=sys.stderr)
+    calibrated = model
+    for sensor, (_, rotation) in calibration.model.mountings.items():
+        calibrated = with_sensor_rotation(calibrated, sensor, rotation)
+    if output is not None:
+        with open_output(output) as f:
+            f.write(calibrated.to_toml())
+    return calibrated
 
 
 def _smallest_turn(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -255,20 +255,12 @@ def _mounting(args: argparse.Namespace) -> int:
 
 
 def _model(args: argparse.Namespace) -> int:
-    import sys
-
     from limbtrack.body.model import load_model
-    from limbtrack.calibration.model import calibrate_model
+    from limbtrack.calibration.model import calibrate_recording
 
     check_writes([("the calibrated model", args.output)], [("the recording", args.recording)])
     model = load_model(args.model)
-    calibration = calibrate_model(model, _load(args.recording, model))
-    print("sensor  turned [deg]  std [deg]  from  left open", file=sys.stderr)
-    for c in calibration.changes:
-        std = f"{c.std_deg:.2f}" if c.std_deg is not None else "-"
-        print(f"{c.sensor}  {c.turned_deg:.2f}  {std}  {','.join(c.joints) or '-'}  "
-              f"{c.open or 'nothing'}", file=sys.stderr)
-    _write_model(calibration.model, args.output)
+    calibrate_recording(model, model, _load(args.recording, model), args.output)
     return 0
 
 

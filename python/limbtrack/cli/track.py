@@ -120,6 +120,12 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
                      help="with --smooth: estimate each joint's jerk density (the process "
                      "noise) from the smoothed recording by N rounds of expectation "
                      "maximization first, each one more smoothing (5 is plenty)")
+    trk.add_argument("--calibrate", action="store_true",
+                     help="first turn each sensor on its segment to what the recording's "
+                     "motion shows (as 'calibrate model' does), then track with that model; "
+                     "one recording")
+    trk.add_argument("--write-model", metavar="OUT.toml",
+                     help="with --calibrate: write the calibrated model")
     trk.add_argument("-o", "--output", metavar="EST.csv|DIR",
                      help="where to write the estimate (default: standard output): CSV, or "
                      "by the extension Parquet (.parquet), OpenSim's joint angles in degrees "
@@ -250,8 +256,13 @@ def _track(args: argparse.Namespace) -> int:
     if (args.glob is not None or args.exclude) and not any(map(os.path.isdir, args.recordings)):
         raise UsageError("--glob and --exclude choose the files of a folder; give one")
     batch = many(args)
+    if args.write_model is not None and not args.calibrate:
+        raise UsageError("--write-model keeps the model --calibrate makes; give --calibrate")
+    if args.calibrate and (batch or args.recordings[0] == "-"):
+        raise UsageError("--calibrate calibrates from one recording file; give one, or "
+                         "calibrate with 'calibrate model' and track the others with its model")
     if not batch:
-        check_writes([("the estimate", args.output)],
+        check_writes([("the estimate", args.output), ("the calibrated model", args.write_model)],
                      [("the recording", args.recordings[0]), model_input(args.model)])
     if args.smooth_memory is not None and not (args.smooth or args.lag):
         raise UsageError("--smooth-memory sizes what --smooth or --lag keeps; give one with it")
@@ -267,6 +278,15 @@ def _track(args: argparse.Namespace) -> int:
     if args.scheduler is not None:
         raise UsageError("--scheduler runs a batch: give a folder or several recordings (or "
                          "--suffix)")
+    if args.calibrate:
+        from limbtrack.body.model import load_model
+        from limbtrack.calibration.model import calibrate_recording
+        from limbtrack.io.recording import load_recording
+
+        recording = load_recording(args.recordings[0], model, missing=args.missing or "error")
+        calibrated = calibrate_recording(load_model(args.model), model, recording,
+                                         args.write_model)
+        model = _tracked_model(args, calibrated)
     track_file(model, args.recordings[0], args.output or "-", algorithm, params, progress=True,
                strict=args.strict, notes=lambda note: print(f"limbtrack: {note}", file=sys.stderr))
     return 0
