@@ -10,6 +10,7 @@ import pytest
 import limbtrack
 from limbtrack.body.orientation import joint_axis, quat_to_matrix
 from limbtrack.calibration.model import calibrate_model
+from limbtrack.calibration.mounting import _frame_up
 from limbtrack.cli import main
 
 CHAIN9 = Path(__file__).parents[1] / "benchmarks" / "models" / "chain9.toml"
@@ -106,3 +107,58 @@ def test_track_calibrates_first_and_keeps_the_model(tmp_path, chain9, off_by_10,
 def test_write_model_without_calibrate_is_a_usage_error(tmp_path, capsys):
     assert main(["track", "rec.csv", "--write-model", str(tmp_path / "m.toml")]) == 2
     assert "--calibrate" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def arm5_off_by_10():
+    arm5 = limbtrack.load_model("arm5")
+    return (arm5, *limbtrack.simulate(arm5, "random", duration=40.0, seed=1,
+                                      mounting_error=[math.radians(10), 0.0]))
+
+
+def _open_axis(change):
+    (text,) = [p for p in change.open.split("the turn about ")[1:]]
+    return np.array([float(v) for v in text.strip(" [],").split(",")])
+
+
+@pytest.mark.parametrize("algorithm", ["ukf", "s2s1", "s2s1s2"])
+def test_em_finds_what_the_motion_shows_within_3_std(arm5_off_by_10, algorithm):
+    # arm5 has no hinge between two sensors' segments: EM over the smoothed motion. What
+    # the gyroscopes show of each sensor is where the next or last joint's axis lies in its
+    # frame; the turn about it (the upper arm's about the elbow, the forearm's about the
+    # pronation axis) is open, kept from the model and named.
+    arm5, rec, truth = arm5_off_by_10
+    calibration = calibrate_model(arm5, rec, algorithm)
+    for change in calibration.changes:
+        assert change.std_deg is not None and change.std_deg < 5.0, change
+        axis = _open_axis(change)
+        axis /= np.linalg.norm(axis)
+        got = quat_to_matrix(calibration.model.mountings[change.sensor][1])
+        true = quat_to_matrix(truth.mountings[change.sensor][1])
+        seen = true.T @ (got @ axis)
+        error = math.degrees(math.acos(min(1.0, abs(float(seen @ axis)))))
+        assert error <= 3 * change.std_deg, (algorithm, change.sensor, error, change.std_deg)
+    q = limbtrack.evaluate(limbtrack.track(calibration.model, rec, algorithm), truth, skip=5.0)
+    nominal = limbtrack.evaluate(limbtrack.track(arm5, rec, algorithm), truth, skip=5.0)
+    # The shoulder's elevation and rotation come back; the open turns stay as joint zeros.
+    assert q.rmse_deg[1] < 0.5 < nominal.rmse_deg[1]
+    assert q.rmse_deg[2] < 0.5 < nominal.rmse_deg[2]
+
+
+def test_single_joint_movements_show_nothing_and_a_held_pose_sets_the_tilt():
+    arm5 = limbtrack.load_model("arm5")
+    rec, truth = limbtrack.simulate(arm5, "functional", duration=30.0, seed=1,
+                                    mounting_error=[math.radians(10), 0.0])
+    alone = calibrate_model(arm5, rec, "ukf")
+    assert all(c.open.startswith("kept") for c in alone.changes)
+    assert alone.model.mountings == arm5.mountings
+    # Still for the first second at the relaxed posture: gravity sets each sensor's tilt,
+    # the turn about the vertical stays open.
+    posed = calibrate_model(arm5, rec, "ukf", pose=(truth.q[0], rec.t < 0.9))
+    for change in posed.changes:
+        assert change.open.startswith("the turn about")
+        got = quat_to_matrix(posed.model.mountings[change.sensor][1])
+        true = quat_to_matrix(truth.mountings[change.sensor][1])
+        up = _frame_up(arm5, change.sensor, truth.q[0])
+        tilt = math.degrees(math.acos(min(1.0, float((got.T @ up) @ (true.T @ up)))))
+        assert tilt < 0.5, (change.sensor, tilt)

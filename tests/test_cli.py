@@ -293,7 +293,7 @@ _NOTHING_BY_DEFAULT = {
     "--plots", "--output-dir", "--figures", "--view-save", "--output", "--schedule",
     "--init-state", "--ignore", "--npose", "--tpose", "--rest", "--move", "--joint",
     "--mapping", "--scheduler", "--sensor", "--exclude", "--noise", "--unit", "--em-iterations",
-    "--rate", "--true-model",
+    "--rate", "--true-model", "--pose", "--at",
 }
 
 

@@ -1,6 +1,6 @@
 """Each sensor's rotation on its segment, calibrated from a recording's own motion.
 
-What arbitrary motion determines without a pose, from gyroscopes alone: a hinge lets the
+Two stages. The first needs no tracking: a hinge lets the
 segments on either side differ only by a turn about its axis, so the axis is seen in both
 sensors' frames (:func:`~limbtrack.calibration.mounting.hinge_axes`, Seel et al.). Where the
 model says where that axis lies in each segment, the sensor's rotation follows:
@@ -17,28 +17,60 @@ blocks of the recording scatter about the whole recording's as its own error doe
 the errors' correlation in time within a block. An axis the motion leaves undetermined
 (a hinge never moved, a proximal segment turned about one axis only) scatters widely and is
 not used.
+
+The second reaches every sensor, whatever joints lie between: expectation maximization of
+the recording's likelihood over the sensors' rotations. The E step smooths the recording
+with the model as it stands (any estimator, any tracker settings); the M step turns each
+sensor so that the readings the smoothed motion predicts for its segment match its own
+gyroscope's (and, on a base that stays put, accelerometer's) best, weighted by their noise
+(Wahba's problem per sensor, in closed form). A turn that the joints before the sensor can
+take up (a sensor after a spherical joint, the turn about a distal hinge) leaves the
+smoothed motion as explained as before, so EM does not move it: the fixed point keeps it
+where it started. SQUAREM (Varadhan and Roland 2008) takes EM's slow linear steps in a few
+extrapolated ones. The rotations' covariance follows from the rate at which EM moves them
+(supplemented EM, Meng and Rubin 1991): V = (I - J)^-1 I_c^-1, with J the Jacobian of one EM
+step at its fixed point, by finite differences, and I_c the M step's own information. A
+direction whose standard deviation exceeds ``MAX_STD_DEG`` is one the motion does not show:
+it is kept from the first stage, and said.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from limbtrack._core import Model
-from limbtrack.body.orientation import joint_axis, quat_from_matrix, quat_to_matrix
+from limbtrack.body.orientation import frame_rotations, joint_axis, quat_from_matrix, quat_to_matrix
 from limbtrack.body.spec import model_spec, with_sensor_rotation
 from limbtrack.calibration.mounting import hinge_axes, wahba
 
+if TYPE_CHECKING:
+    from limbtrack.tracking.params import TrackerParams
+
 __all__ = ["AxisFit", "SensorChange", "ModelCalibration", "calibrate_model",
            "calibrate_recording", "summary", "BLOCKS",
-           "MAX_AXIS_STD_DEG"]
+           "MAX_AXIS_STD_DEG", "MAX_STD_DEG", "MAX_ROUNDS", "TOLERANCE_DEG"]
 
 #: Blocks of the recording whose axes give each axis's spread.
 BLOCKS = 8
 #: An axis less certain than this [deg] is left unused: the motion does not determine it.
 MAX_AXIS_STD_DEG = 5.0
+#: A direction of a sensor's rotation less certain than this [deg] is kept: the motion does
+#: not show it.
+MAX_STD_DEG = 5.0
+#: SQUAREM rounds at most (three smoothings each), and the step [deg] below which EM stops.
+MAX_ROUNDS = 10
+TOLERANCE_DEG = 0.01
+#: Finite-difference step of the EM map's Jacobian [rad].
+JACOBIAN_STEP = 2e-3
+#: Newton steps to EM's fixed point, each one more smoothing.
+NEWTON_STEPS = 3
+#: Postures of the smoothed motion at which what no motion shows is found.
+POSTURES = 200
 
 
 @dataclass(frozen=True)
@@ -118,10 +150,18 @@ def _fit(gyr_a: np.ndarray, gyr_b: np.ndarray, nominal_a: np.ndarray,
     return ja, jb
 
 
-def calibrate_model(model: Model, recording) -> ModelCalibration:  # type: ignore[no-untyped-def]
-    """Every sensor's rotation on its segment that the recording's motion determines through
-    the hinges between sensors (see the module's description); the rest of ``model`` as it
-    is. ``recording`` holds the model's gyroscope columns (``load_recording``)."""
+@dataclass(frozen=True)
+class _Stage:
+    """Per sensor: its rotation matrix frame_from_sensor, and for the sensors a stage turned,
+    the joints it came from, the std [deg] and the axes (sensor frame) of the turns it left
+    open."""
+
+    rotations: dict[str, np.ndarray]
+    turned: dict[str, tuple[tuple[str, ...], float, list[np.ndarray]]]
+
+
+def _hinge_stage(model: Model,  # type: ignore[no-untyped-def]
+                 recording) -> tuple[_Stage, list[AxisFit]]:
     zero = np.zeros(model.n_joints)
     mountings = model.mountings
     fits: list[AxisFit] = []
@@ -152,40 +192,374 @@ def calibrate_model(model: Model, recording) -> ModelCalibration:  # type: ignor
         if fit.used:
             seen.setdefault(proximal, []).append((ja, in_a, std, joint))
             seen.setdefault(distal, []).append((jb, in_b, std, joint))
-    calibrated = model
-    changes = []
-    for sensor in model.sensor_names:
-        nominal = quat_to_matrix(mountings[sensor][1])
-        pairs = seen.get(sensor, [])
-        if not pairs:
-            why = ("no hinge between it and another sensor's segment"
-                   if not any(sensor in (f.proximal, f.distal) for f in fits)
-                   else "the motion does not determine its hinges' axes")
-            changes.append(SensorChange(sensor, 0.0, None, (), f"kept: {why}"))
-            continue
+    rotations = {s: quat_to_matrix(mountings[s][1]) for s in model.sensor_names}
+    turned = {}
+    for sensor, pairs in seen.items():
         joints = tuple(p[3] for p in pairs)
         std = math.sqrt(np.mean([p[2] ** 2 for p in pairs]))
         if len(pairs) >= 2:
-            rotation = quat_to_matrix(wahba(np.array([p[0] for p in pairs]),
-                                            np.array([p[1] for p in pairs])))
-            left_open = ""
+            rotations[sensor] = quat_to_matrix(wahba(np.array([p[0] for p in pairs]),
+                                                     np.array([p[1] for p in pairs])))
+            left_open = []
         else:
             # The smallest turn that lays the axis the sensor sees onto the model's; the
             # turn about it is what the motion cannot show.
-            seen_axis, frame_axis = nominal @ pairs[0][0], pairs[0][1] / np.linalg.norm(pairs[0][1])
-            rotation = _smallest_turn(seen_axis, frame_axis) @ nominal
-            left_open = f"the turn about the axis of {joints[0]}"
-        cos_turn = (np.trace(rotation @ nominal.T) - 1) / 2
+            frame_axis = pairs[0][1] / np.linalg.norm(pairs[0][1])
+            seen_axis = rotations[sensor] @ pairs[0][0]
+            rotations[sensor] = _smallest_turn(seen_axis, frame_axis) @ rotations[sensor]
+            left_open = [pairs[0][0]]
+        turned[sensor] = (joints, std, left_open)
+    return _Stage(rotations, turned), fits
+
+
+def _with_rotations(model: Model, rotations: dict[str, np.ndarray]) -> Model:
+    for sensor, rotation in rotations.items():
+        model = with_sensor_rotation(model, sensor, quat_from_matrix(rotation))
+    return model
+
+
+class _EM:
+    """One EM step over the sensors' rotations, each a rotation vector (sensor frame) from
+    the stage before's: smoothing with the model they give, then each sensor's Wahba."""
+
+    def __init__(self, model: Model, recording, start: dict[str, np.ndarray],  # type: ignore[no-untyped-def]
+                 free: list[str], algorithm: str | None, params: TrackerParams) -> None:
+        self.model, self.recording, self.start = model, recording, start
+        self.algorithm = algorithm
+        self.params = replace(params, smooth=True, lag=None, em_iterations=None)
+        #: The sensors EM turns, in the rotations' order; the others stay at `start`.
+        self.sensors = free
+        spec = model_spec(model)
+        noise = spec["noise"]
+        self.rows: list[list[tuple[int, float]]] = []
+        for sensor in free:
+            entry = next(e for e in spec["sensor"] if e["name"] == sensor)
+            own = {**noise, **entry.get("noise", {})}
+            rows = []
+            channels = model.channels(entry["name"])
+            # Without the base's acceleration in the predicted readings, a free base's
+            # accelerometers would turn a sensor by the base's motion.
+            for channel in ("gyr",) + (("acc",) if not model.free_base else ()):
+                if channel in channels:
+                    rows.append((recording.columns.index(f"{entry['name']}_{channel}_x"),
+                                 float(own[channel])))
+            self.rows.append(rows)
+        self.finite = np.all(np.isfinite(recording.z), axis=1)
+        #: The joint angles last smoothed (N, n).
+        self.postures = np.zeros((0, model.n_joints))
+
+    def rotations(self, theta: np.ndarray) -> dict[str, np.ndarray]:
+        """Every sensor's rotation: the free ones turned by theta, the rest at the start."""
+        turned = dict(self.start)
+        for k, s in enumerate(self.sensors):
+            turned[s] = self.start[s] @ Rotation.from_rotvec(theta[3 * k : 3 * k + 3]).as_matrix()
+        return turned
+
+    def _predicted(self, theta: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """The rotations at theta, and the readings the motion smoothed with them predicts."""
+        import warnings
+
+        from limbtrack.tracking.pipeline import track
+
+        current = self.rotations(theta)
+        model = _with_rotations(self.model, current)
+        with warnings.catch_warnings():
+            # The notes of every smoothing but the user's own run would repeat each other.
+            warnings.simplefilter("ignore")
+            estimate = track(model, self.recording, self.algorithm, self.params, check=False)
+        self.postures = estimate.q
+        return current, model.measure(estimate.q, estimate.dq, estimate.ddq)
+
+    def _wahba(self, current: dict[str, np.ndarray], predicted: np.ndarray,
+               rows: np.ndarray) -> np.ndarray:
+        """The M step on the samples `rows` (a boolean mask): each free sensor's turn from
+        its start that best lays its readings onto those its segment's smoothed motion
+        predicts, weighted by their noise."""
+        out = np.empty(3 * len(self.sensors))
+        for k, sensor in enumerate(self.sensors):
+            seen, known = [], []
+            for column, std in self.rows[k]:
+                seen.append(self.recording.z[rows, column : column + 3] / std)
+                known.append(predicted[rows, column : column + 3] @ current[sensor].T / std)
+            s_rows, f_rows = np.vstack(seen), np.vstack(known)
+            u, _, vt = np.linalg.svd(f_rows.T @ s_rows)
+            rotation = u @ np.diag([1.0, 1.0, np.linalg.det(u) * np.linalg.det(vt)]) @ vt
+            turn = Rotation.from_matrix(self.start[sensor].T @ rotation)
+            out[3 * k : 3 * k + 3] = turn.as_rotvec()
+        return out
+
+    def __call__(self, theta: np.ndarray) -> np.ndarray:
+        current, predicted = self._predicted(theta)
+        return self._wahba(current, predicted, self.finite)
+
+    def unturned(self) -> np.ndarray:
+        """Directions (columns, the rotations' coordinates) about which no free sensor's
+        gyroscope turned beyond its noise enough to tell a turn of MAX_STD_DEG: a turn delta
+        changes a reading w by w x delta, so a gyroscope tells delta by sum [w]x^T [w]x over
+        its noise squared, less what its noise alone gives (2 per reading and axis); a
+        recording held still tells none, however the smoothing fits it."""
+        found = []
+        floor = 1.0 / math.radians(MAX_STD_DEG) ** 2
+        for k, rows in enumerate(self.rows):
+            column, std = rows[0]
+            w = self.recording.z[self.finite, column : column + 3] / std
+            information = np.sum(w * w) * np.eye(3) - w.T @ w - 2.0 * len(w) * np.eye(3)
+            values, vectors = np.linalg.eigh(information)
+            for value, vector in zip(values, vectors.T):
+                if value < floor:
+                    column_vector = np.zeros(3 * len(self.sensors))
+                    column_vector[3 * k : 3 * k + 3] = vector
+                    found.append(column_vector)
+        return np.array(found).T if found else np.zeros((3 * len(self.sensors), 0))
+
+    def block_covariance(self, theta: np.ndarray) -> np.ndarray:
+        """Covariance of the M step's result with the motion smoothed at theta, by batch
+        means: its results on BLOCKS consecutive parts of the recording scatter about the
+        whole recording's BLOCKS times as much, in variance, less one for the mean fitted
+        from the same data."""
+        current, predicted = self._predicted(theta)
+        whole = self._wahba(current, predicted, self.finite)
+        deviations = []
+        for block in np.array_split(np.flatnonzero(self.finite), BLOCKS):
+            rows = np.zeros(len(self.finite), dtype=bool)
+            rows[block] = True
+            deviations.append(self._wahba(current, predicted, rows) - whole)
+        d = np.array(deviations)
+        return d.T @ d / (BLOCKS * (BLOCKS - 1))
+
+
+def _squarem(step: _EM, theta: np.ndarray) -> np.ndarray:
+    for _ in range(MAX_ROUNDS):
+        first = step(theta)
+        second = step(first)
+        r, v = first - theta, second - 2 * first + theta
+        if math.degrees(float(np.max(np.abs(r)))) < TOLERANCE_DEG:
+            return second
+        # SQUAREM's S3 step length, at least a plain EM step's.
+        alpha = min(-float(np.linalg.norm(r)) / max(float(np.linalg.norm(v)), 1e-300), -1.0)
+        theta = step(theta - 2 * alpha * r + alpha * alpha * v)
+    return theta
+
+
+def _jacobian(step: _EM, theta: np.ndarray) -> np.ndarray:
+    """The EM map's Jacobian at theta, by central differences: EM's rate near 1 is what the
+    rotations' variance divides by, so its error is the variance's."""
+    jac = np.empty((len(theta), len(theta)))
+    for i in range(len(theta)):
+        moved = np.zeros(len(theta))
+        moved[i] = JACOBIAN_STEP
+        jac[:, i] = (step(theta + moved) - step(theta - moved)) / (2 * JACOBIAN_STEP)
+    return jac
+
+
+def _unshown(model: Model, rotations: dict[str, np.ndarray], postures: np.ndarray,
+             free: list[str]) -> np.ndarray:
+    """Orthonormal directions (columns, the rotations' coordinates) that the motion cannot
+    show: turns of sensors that a change of the joint angles takes up at every posture of
+    `postures` (M, n), so that every sensor's orientation, and so every gyroscope reading,
+    stays as it was. Turning sensor s by delta_s (its frame) and the joints by dq turns it,
+    to first order, by M_s^T R_f^T sum_j dq_j z_j + delta_s, with z_j joint j's axis (the z
+    of its parent frame) in the base frame for each joint j before s. The joints may change
+    differently at each posture (a spherical joint takes up a constant turn of its segment
+    by angles that vary with the posture), so at each the part of delta's effect outside
+    what dq can do must vanish; what does at every posture is what no motion of these
+    postures tells (a sensor after a spherical joint: all but its turn of the next joint's
+    axis; the turn about the axis of the joint its segment ends). The sensors not `free`
+    stay as they are; the directions are in the free sensors' coordinates."""
+    spec = model_spec(model)
+    names = [j["name"] for j in spec["joint"]]
+    parents = [j.get("parent", names[k - 1] if k else "base") for k, j in enumerate(spec["joint"])]
+    frames = frame_rotations(model, postures)
+    sensors = list(model.sensor_names)
+    n, m, d = len(names), len(postures), 3 * len(sensors)
+    columns = np.concatenate([np.arange(3 * k, 3 * k + 3)
+                              for k, s in enumerate(sensors) if s in free])
+    joints = np.zeros((m, d, n))
+    for k, sensor in enumerate(sensors):
+        entry = next(e for e in spec["sensor"] if e["name"] == sensor)
+        seen = frames[entry["frame"]] @ rotations[sensor]
+        for j in model.depends_on(sensor):
+            axis = frames[parents[j]][:, :, 2]
+            joints[:, 3 * k : 3 * k + 3, j] = np.einsum("kji,kj->ki", seen, axis)
+    outside = []
+    for a in joints:
+        u, singular, _ = np.linalg.svd(a, full_matrices=False)
+        u = u[:, singular > 1e-9 * max(float(singular[0]), 1e-300)]
+        outside.append((np.eye(d) - u @ u.T)[:, columns])
+    # Each posture's rows project: a direction they all leave alone has singular value 0,
+    # one that some show about sqrt(postures) or a share of it.
+    _, singular, vt = np.linalg.svd(np.vstack(outside))
+    return vt[singular < 1e-6 * math.sqrt(m)].T
+
+
+def _open(*directions: np.ndarray) -> np.ndarray:
+    """Orthonormal columns spanning all of `directions` (each a matrix of columns)."""
+    stacked = np.hstack(directions)
+    if stacked.shape[1] == 0:
+        return stacked
+    u, singular, _ = np.linalg.svd(stacked, full_matrices=False)
+    return u[:, singular > 1e-6]
+
+
+def _newton(step: _EM, theta: np.ndarray, jac: np.ndarray, shown: np.ndarray) -> np.ndarray:
+    """Steps to EM's fixed point within the directions `shown` (orthonormal columns): EM's
+    own step times (I - J)^-1, which EM's slow directions need."""
+    reduced = shown.T @ (np.eye(len(theta)) - jac) @ shown
+    for _ in range(NEWTON_STEPS):
+        # EM's own step is no measure of the distance left: along a direction where it
+        # recovers a thousandth of the information, it is a thousandth of it.
+        newton = shown @ np.linalg.solve(reduced, shown.T @ (step(theta) - theta))
+        theta = theta + newton
+        if math.degrees(float(np.max(np.abs(newton), initial=0.0))) < TOLERANCE_DEG:
+            break
+    return theta
+
+
+def calibrate_model(model: Model, recording, algorithm: str | None = None,  # type: ignore[no-untyped-def]
+                    params: TrackerParams | None = None,
+                    pose: tuple[np.ndarray, np.ndarray] | None = None) -> ModelCalibration:
+    """Every sensor's rotation on its segment that the recording's motion determines (see
+    the module's description); the rest of ``model`` as it is. ``recording`` holds the
+    model's columns (``load_recording``); ``algorithm`` and ``params`` are the tracker's, as
+    :func:`limbtrack.track` takes them, for the second stage's smoothing. ``pose``: joint
+    angles [rad] held still on the samples of a boolean mask, which sets the turns the
+    motion leaves open (:func:`_held_pose`)."""
+    from limbtrack.tracking.params import TrackerParams
+
+    hinges, fits = _hinge_stage(model, recording)
+    # The hinges' own constraint, which no tracking biases, keeps what it calibrated; EM
+    # takes the sensors it could not reach.
+    free = [s for s in model.sensor_names if s not in hinges.turned]
+    step = _EM(model, recording, hinges.rotations, free, algorithm,
+               params if params is not None else TrackerParams())
+    n = 3 * len(free)
+    theta = np.zeros(n)
+    cov = np.zeros((n, n))
+    unshown = np.zeros((n, 0))
+    if free:
+        step(theta)
+        postures = step.postures[:: max(1, len(step.postures) // POSTURES)]
+        unshown = _open(_unshown(model, step.rotations(theta), postures, free), step.unturned())
+    if unshown.shape[1] < n:
+        theta = _squarem(step, theta)
+        jac = _jacobian(step, theta)
+        shown = np.linalg.svd(np.eye(n) - unshown @ unshown.T)[0][:, : n - unshown.shape[1]]
+        theta = _newton(step, theta, jac, shown)
+        # The rotations solve theta = F(theta), EM's map; the M step's scatter C (batch
+        # means of its blocks: the smoothed motion's errors are correlated in time, which
+        # the readings' white noise alone would not say) reaches them through the
+        # fixed point's slope: V = (I - J)^-1 C (I - J)^-T, within what the motion shows.
+        conditional = step.block_covariance(theta)
+        slope = np.linalg.inv(shown.T @ (np.eye(n) - jac) @ shown)
+        cov = shown @ slope @ (shown.T @ conditional @ shown) @ slope.T @ shown.T
+    rotations = dict(hinges.rotations)
+    if free:
+        # What is open, seen from where EM ends: the joint axes there are what it found.
+        unshown = _open(_unshown(model, step.rotations(theta), postures, free), step.unturned())
+    for sensor, rotation in step.rotations(theta).items():
+        if sensor not in free:
+            continue
+        k = free.index(sensor)
+        hidden, singular, _ = np.linalg.svd(unshown[3 * k : 3 * k + 3], full_matrices=False)
+        axes = [hidden[:, i] for i in range(len(singular)) if singular[i] > 0.5]
+        if len(axes) == 1:
+            # EM's fixed points run along the turn about this axis; keep the stage before's
+            # turn about it, with the axis where EM put it: the smallest turn from there
+            # that lays the axis the sensor sees onto where EM's rotation puts it.
+            start = hinges.rotations[sensor]
+            rotation = _smallest_turn(start @ axes[0], rotation @ axes[0]) @ start
+        elif len(axes) > 1:
+            rotation = hinges.rotations[sensor]
+        rotations[sensor] = rotation
+    records = {}
+    for sensor in model.sensor_names:
+        if sensor in hinges.turned:
+            records[sensor] = hinges.turned[sensor]
+            continue
+        k = free.index(sensor)
+        rows = slice(3 * k, 3 * k + 3)
+        # The sensor's part of what the motion leaves open, as axes of its own frame.
+        hidden, singular, _ = np.linalg.svd(unshown[rows], full_matrices=False)
+        axes = [hidden[:, i] for i in range(len(singular)) if singular[i] > 0.5]
+        std = math.degrees(math.sqrt(max(float(np.trace(cov[rows, rows])), 0.0)))
+        if len(axes) >= 3 or std > MAX_STD_DEG:
+            # Not shown, or shown too poorly to turn the sensor by: as the stage before.
+            rotations[sensor] = hinges.rotations[sensor]
+            records[sensor] = ((), None, [np.eye(3)[i] for i in range(3)])
+            continue
+        records[sensor] = ((), std, axes)
+    if pose is not None:
+        records = _held_pose(model, recording, pose, rotations, records)
+    changes = []
+    for sensor, (joints, std, axes) in records.items():
+        nominal = quat_to_matrix(model.mountings[sensor][1])
+        cos_turn = (np.trace(rotations[sensor] @ nominal.T) - 1) / 2
         turned = math.degrees(math.acos(float(np.clip(cos_turn, -1, 1))))
+        if std is None:
+            left_open = "kept: the motion does not show its rotation"
+        elif len(joints) == 1 and len(axes) == 1 and sensor in hinges.turned:
+            left_open = f"the turn about the axis of {joints[0]}"
+        else:
+            left_open = ", ".join("the turn about [" + ", ".join(f"{v:+.2f}" for v in axis) + "]"
+                                  for axis in axes)
         changes.append(SensorChange(sensor, turned, std, joints, left_open))
-        calibrated = with_sensor_rotation(calibrated, sensor, quat_from_matrix(rotation))
-    return ModelCalibration(calibrated, fits, changes)
+    return ModelCalibration(_with_rotations(model, rotations), fits, changes)
+
+
+def _acc_noise(model: Model, sensor: str) -> float:
+    spec = model_spec(model)
+    entry = next(e for e in spec["sensor"] if e["name"] == sensor)
+    return float({**spec["noise"], **entry.get("noise", {})}["acc"])
+
+
+def _held_pose(model: Model, recording, pose: tuple[np.ndarray, np.ndarray],  # type: ignore[no-untyped-def]
+               rotations: dict[str, np.ndarray],
+               records: dict[str, tuple[tuple[str, ...], float | None, list[np.ndarray]]]
+               ) -> dict[str, tuple[tuple[str, ...], float | None, list[np.ndarray]]]:
+    """Turns each sensor about what the motion left open so that, held at the pose
+    (``pose``: the joint angles [rad] and a boolean mask of the samples it is held for),
+    its accelerometer reads up where the model's segment has it: about the one axis left
+    open, the turn that lays gravity best (what is left open then is none); a sensor with
+    more left open takes the smallest turn that lays gravity, and keeps the turn about the
+    vertical open. The pose counts as held exactly: its own error goes into the zeros."""
+    from limbtrack.calibration.mounting import _frame_up
+
+    angles, held = pose
+    out = dict(records)
+    for sensor, (joints, std, axes) in records.items():
+        column = f"{sensor}_acc_x"
+        if not axes or column not in recording.columns:
+            continue
+        i = recording.columns.index(column)
+        acc = recording.z[held, i : i + 3]
+        acc = acc[np.all(np.isfinite(acc), axis=1)]
+        if len(acc) == 0:
+            continue
+        rotation = rotations[sensor]
+        seen = rotation @ (acc.mean(axis=0) / np.linalg.norm(acc.mean(axis=0)))
+        # The held direction's own noise: the accelerometer's over gravity, averaged.
+        noise = math.degrees(_acc_noise(model, sensor) / np.linalg.norm(acc.mean(axis=0))
+                             / math.sqrt(len(acc)))
+        up = _frame_up(model, sensor, angles)
+        if len(axes) == 1:
+            axis = rotation @ axes[0]
+            flat = [v - axis * (axis @ v) for v in (seen, up)]
+            if min(np.linalg.norm(v) for v in flat) < 0.1:
+                continue  # gravity along the axis cannot tell a turn about it
+            angle = math.atan2(float(axis @ np.cross(flat[0], flat[1])), float(flat[0] @ flat[1]))
+            rotations[sensor] = Rotation.from_rotvec(axis * angle).as_matrix() @ rotation
+            out[sensor] = (joints, math.hypot(std or 0.0, noise / np.linalg.norm(flat[0])), [])
+        else:
+            rotations[sensor] = _smallest_turn(seen, up) @ rotation
+            vertical = rotations[sensor].T @ up
+            out[sensor] = (joints, math.hypot(std or 0.0, noise), [vertical])
+    return out
 
 
 def summary(calibration: ModelCalibration) -> str:
-    """The table a user reads: each sensor's turn from the model's, its std, the hinges it
-    came from, and what the motion left open."""
-    lines = ["sensor  turned [deg]  std [deg]  hinges  left open"]
+    """The table a user reads: each sensor's turn from the model's, its std, the hinges the
+    first stage used, and what the motion left open."""
+    lines = ["sensor  turned [deg]  std [deg]  hinges  left open (sensor frame)"]
     for c in calibration.changes:
         std = f"{c.std_deg:.2f}" if c.std_deg is not None else "-"
         lines.append(f"{c.sensor}  {c.turned_deg:.2f}  {std}  {','.join(c.joints) or '-'}  "
@@ -194,16 +568,18 @@ def summary(calibration: ModelCalibration) -> str:
 
 
 def calibrate_recording(model: Model, tracked: Model, recording,  # type: ignore[no-untyped-def]
-                        output: str | None = None) -> Model:
-    """``model`` with the sensor rotations :func:`calibrate_model` finds for ``tracked``
-    (the model less the channels left out, which ``recording`` is read for); the table
+                        output: str | None = None, algorithm: str | None = None,
+                        params: TrackerParams | None = None,
+                        pose: tuple[np.ndarray, np.ndarray] | None = None) -> Model:
+    """``model`` with the sensor rotations ``calibrate_model`` finds for ``tracked`` (the
+    model less the channels left out, which ``recording`` is read for); the table
     (:func:`summary`) on standard error, and the model written to ``output`` when given.
     The model keeps every key and channel of its own."""
     import sys
 
     from limbtrack.io.streams import open_output
 
-    calibration = calibrate_model(tracked, recording)
+    calibration = calibrate_model(tracked, recording, algorithm, params, pose)
     print(summary(calibration), file=sys.stderr)
     calibrated = model
     for sensor, (_, rotation) in calibration.model.mountings.items():

@@ -14,8 +14,10 @@ from limbtrack.cli.common import (
     command,
     model_input,
     numbers,
+    span,
 )
 from limbtrack.cli.evaluate import estimate_orientation, on_times
+from limbtrack.cli.track import add_pose_options, add_tracker_options, held_pose
 
 
 def _check_calibrated(args: argparse.Namespace) -> None:
@@ -28,19 +30,6 @@ def _check_model_update(args: argparse.Namespace) -> None:
     # from is an update in place, which --write-model's help offers.
     check_writes([("the calibrated model", args.write_model)],
                  [("the recording", args.recording)])
-
-
-def _span(text: str) -> tuple[float, float]:
-    parts = text.split(":")
-    try:
-        start, stop = (float(p) for p in parts)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"{text!r} is not a time span START:STOP in seconds, e.g. 0:2.5"
-        ) from None
-    if not stop > start:
-        raise argparse.ArgumentTypeError(f"{text!r}: STOP must come after START")
-    return start, stop
 
 
 def _load(path: str, model):  # type: ignore[no-untyped-def]
@@ -257,10 +246,13 @@ def _mounting(args: argparse.Namespace) -> int:
 def _model(args: argparse.Namespace) -> int:
     from limbtrack.body.model import load_model
     from limbtrack.calibration.model import calibrate_recording
+    from limbtrack.cli.track import tracker_settings
 
     check_writes([("the calibrated model", args.output)], [("the recording", args.recording)])
-    model = load_model(args.model)
-    calibrate_recording(model, model, _load(args.recording, model), args.output)
+    tracked, algorithm, params = tracker_settings(args)
+    recording = _load(args.recording, tracked)
+    calibrate_recording(load_model(args.model), tracked, recording, args.output, algorithm,
+                        params, held_pose(args, tracked, recording))
     return 0
 
 
@@ -324,7 +316,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
     recording_args(gb)
     gb.add_argument(
         "--rest",
-        type=_span,
+        type=span,
         metavar="START:STOP",
         help="the still part (default: found by rest detection)",
     )
@@ -349,7 +341,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
     fd.add_argument("--sensor", help="sensor to use (default: the first with a magnetometer)")
     fd.add_argument(
         "--rest",
-        type=_span,
+        type=span,
         metavar="START:STOP",
         help="the still part (default: found by rest detection)",
     )
@@ -368,8 +360,8 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
     )
     recording_args(mt)
     mt.add_argument("--sensor", required=True, help="the sensor to calibrate")
-    mt.add_argument("--npose", type=_span, metavar="START:STOP", help="still in the N-pose (q = 0)")
-    mt.add_argument("--tpose", type=_span, metavar="START:STOP", help="still in the T-pose")
+    mt.add_argument("--npose", type=span, metavar="START:STOP", help="still in the N-pose (q = 0)")
+    mt.add_argument("--tpose", type=span, metavar="START:STOP", help="still in the T-pose")
     mt.add_argument(
         "--tpose-q",
         type=numbers,
@@ -377,10 +369,10 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
         help="joint angles of the T-pose, degrees (default: 90 on the second joint, "
         "arm5's abduction, 0 elsewhere)",
     )
-    mt.add_argument("--rest", type=_span, metavar="START:STOP", help="still at q = 0")
+    mt.add_argument("--rest", type=span, metavar="START:STOP", help="still at q = 0")
     mt.add_argument(
         "--move",
-        type=_span,
+        type=span,
         metavar="START:STOP",
         help="a movement of --joint alone, out in its positive direction and back",
     )
@@ -397,6 +389,8 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
         _model,
     )
     recording_args(md)
+    add_tracker_options(md)
+    add_pose_options(md)
     md.add_argument("-o", "--output", metavar="OUT.toml", help="write the calibrated model "
                     "(the --model file itself to update it in place)")
 

@@ -166,3 +166,16 @@ def command(
     """A command's parser, its description wrapped and its examples kept as written."""
     kwargs["description"] = wrap(kwargs["description"])
     return commands.add_parser(name, formatter_class=Formatter, **kwargs)  # type: ignore[no-any-return]
+
+
+def span(text: str) -> tuple[float, float]:
+    parts = text.split(":")
+    try:
+        start, stop = (float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a time span START:STOP in seconds, e.g. 0:2.5"
+        ) from None
+    if not stop > start:
+        raise argparse.ArgumentTypeError(f"{text!r}: STOP must come after START")
+    return start, stop

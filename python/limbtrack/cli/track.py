@@ -25,6 +25,7 @@ from limbtrack.cli.common import (
     positive,
     positive_or_inf,
     probability,
+    span,
 )
 
 #: What `track` puts in place of a recording's .csv to name its estimate.
@@ -126,6 +127,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:  # type: ignore[ty
                      "one recording")
     trk.add_argument("--write-model", metavar="OUT.toml",
                      help="with --calibrate: write the calibrated model")
+    add_pose_options(trk)
     trk.add_argument("-o", "--output", metavar="EST.csv|DIR",
                      help="where to write the estimate (default: standard output): CSV, or "
                      "by the extension Parquet (.parquet), OpenSim's joint angles in degrees "
@@ -256,8 +258,8 @@ def _track(args: argparse.Namespace) -> int:
     if (args.glob is not None or args.exclude) and not any(map(os.path.isdir, args.recordings)):
         raise UsageError("--glob and --exclude choose the files of a folder; give one")
     batch = many(args)
-    if args.write_model is not None and not args.calibrate:
-        raise UsageError("--write-model keeps the model --calibrate makes; give --calibrate")
+    if (args.write_model is not None or args.pose is not None) and not args.calibrate:
+        raise UsageError("--write-model and --pose belong to --calibrate; give --calibrate")
     if args.calibrate and (batch or args.recordings[0] == "-"):
         raise UsageError("--calibrate calibrates from one recording file; give one, or "
                          "calibrate with 'calibrate model' and track the others with its model")
@@ -285,11 +287,40 @@ def _track(args: argparse.Namespace) -> int:
 
         recording = load_recording(args.recordings[0], model, missing=args.missing or "error")
         calibrated = calibrate_recording(load_model(args.model), model, recording,
-                                         args.write_model)
+                                         args.write_model, algorithm, params,
+                                         held_pose(args, model, recording))
         model = _tracked_model(args, calibrated)
     track_file(model, args.recordings[0], args.output or "-", algorithm, params, progress=True,
                strict=args.strict, notes=lambda note: print(f"limbtrack: {note}", file=sys.stderr))
     return 0
+
+
+def add_pose_options(parser: argparse.ArgumentParser) -> None:
+    """A pose held still, which sets what the motion leaves open of the sensors' rotations
+    (read by :func:`held_pose`)."""
+    parser.add_argument("--pose", type=numbers, metavar="DEG,...",
+                        help="joint angles [deg] held still during --at (e.g. standing, arms "
+                        "down), which set the turns the motion leaves open (a hinge's zero)")
+    parser.add_argument("--at", type=span, metavar="START:STOP",
+                        help="when --pose is held, in the recording's seconds")
+
+
+def held_pose(args: argparse.Namespace, model: Model, recording):  # type: ignore[no-untyped-def]
+    """(angles [rad], samples held) from --pose and --at, or None without them."""
+    import numpy as np
+
+    if (args.pose is None) != (args.at is None):
+        raise UsageError("--pose and --at go together: the angles held, and when")
+    if args.pose is None:
+        return None
+    if len(args.pose) != model.n_joints:
+        raise UsageError(f"--pose: {len(args.pose)} angles for the {model.n_joints} joints of "
+                         f"model {model.name!r} ({', '.join(model.joint_names)})")
+    held = (recording.t >= args.at[0]) & (recording.t <= args.at[1])
+    if not held.any():
+        raise ValueError(f"--at {args.at[0]:g}:{args.at[1]:g} s holds no sample; the recording "
+                         f"spans {recording.t[0]:g} to {recording.t[-1]:g} s")
+    return np.radians(args.pose), held
 
 
 def tracker_settings(args: argparse.Namespace) -> tuple[Model, str, TrackerParams]:
