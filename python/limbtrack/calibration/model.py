@@ -18,20 +18,18 @@ the errors' correlation in time within a block. An axis the motion leaves undete
 (a hinge never moved, a proximal segment turned about one axis only) scatters widely and is
 not used.
 
-The second reaches every sensor, whatever joints lie between: expectation maximization of
-the recording's likelihood over the sensors' rotations. The E step smooths the recording
-with the model as it stands (any estimator, any tracker settings); the M step turns each
-sensor so that the readings the smoothed motion predicts for its segment match its own
-gyroscope's (and, on a base that stays put, accelerometer's) best, weighted by their noise
-(Wahba's problem per sensor, in closed form). A turn that the joints before the sensor can
-take up (a sensor after a spherical joint, the turn about a distal hinge) leaves the
-smoothed motion as explained as before, so EM does not move it: the fixed point keeps it
-where it started. SQUAREM (Varadhan and Roland 2008) takes EM's slow linear steps in a few
-extrapolated ones. The rotations' covariance follows from the rate at which EM moves them
-(supplemented EM, Meng and Rubin 1991): V = (I - J)^-1 I_c^-1, with J the Jacobian of one EM
-step at its fixed point, by finite differences, and I_c the M step's own information. A
-direction whose standard deviation exceeds ``MAX_STD_DEG`` is one the motion does not show:
-it is kept from the first stage, and said.
+The second takes the sensors the first did not reach, whatever joints lie between:
+expectation maximization of the recording's fit over their rotations. The E step smooths
+the recording with the model as it stands (any estimator, any tracker settings); the M step
+turns each sensor so that the readings the smoothed motion predicts for its segment match
+its own gyroscope's (and, on a base that stays put, accelerometer's) best, weighted by their
+noise (Wahba's problem per sensor, in closed form). SQUAREM (Varadhan and Roland 2008) takes
+EM's slow linear steps in a few extrapolated ones, Newton steps on the fixed point the rest.
+What no motion shows (:func:`_unshown`, :meth:`_EM.unturned`) is kept from the model and
+named. The rotations' covariance: V = (I - J)^-1 C (I - J)^-T, J the EM map's Jacobian at
+its fixed point, C the M step's scatter by batch means; a sensor whose standard deviation
+exceeds ``MAX_STD_DEG`` keeps the model's rotation. A pose held still sets what the motion
+left open (:func:`_held_pose`).
 """
 
 from __future__ import annotations
