@@ -41,7 +41,7 @@ def shown_error(change, got: np.ndarray, true: np.ndarray) -> float | None:
         return None
     if not axes:
         return math.degrees(math.acos(min(1.0, (np.trace(got @ true.T) - 1) / 2)))
-    if not axes[0][0] in "+-0123456789":
+    if axes[0][0] not in "+-0123456789":
         # "the axis of h1": the hinge stage's, the joint's axis in the segment frame.
         return None
     axis = np.array([float(v) for v in axes[0].split(",")])

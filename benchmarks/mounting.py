@@ -20,7 +20,12 @@ A root's three Euler-type angles have a second triple for each orientation, on w
 tracker may settle, some 180 degrees off in each angle and right: the root's cells are
 therefore of its segment's orientation, the angle between the estimated and the true one.
 
+With `--calibrate`, the recording is also tracked with the model `calibrate_model` makes
+from it (UKF smoothing; without magnetometers for the "no mag" rows), and the cells read
+`nominal / calibrated / true`.
+
     python benchmarks/mounting.py [--seeds 1,2] [--duration 60] [--models arm5,chain9,upper-body]
+                                  [--calibrate]
 
 The default run (two seeds) takes some 8 minutes on two cores.
 """
@@ -36,9 +41,10 @@ from pathlib import Path
 import numpy as np
 
 import limbtrack
-from limbtrack.evaluation import wrap_angle
 from limbtrack.body.orientation import orientation_errors, sensor_orientation
 from limbtrack.body.spec import without_channel
+from limbtrack.calibration.model import calibrate_model
+from limbtrack.evaluation import wrap_angle
 
 MODELS = {"arm5": "arm5", "chain9": Path(__file__).parent / "models" / "chain9.toml",
           "upper-body": "upper-body"}
@@ -89,7 +95,10 @@ def main() -> None:
     parser.add_argument("--seeds", default="1,2")
     parser.add_argument("--duration", type=float, default=60.0)
     parser.add_argument("--models", default=",".join(MODELS))
+    parser.add_argument("--calibrate", action="store_true",
+                        help="also track with the model calibrated from the recording")
     args = parser.parse_args()
+    mountings = ("nominal", "calibrated", "true") if args.calibrate else ("nominal", "true")
     seeds = [int(s) for s in args.seeds.split(",")]
     # (model, motion, angle, channels, estimator, mounting) -> per seed, per class (rmse, std)
     cells: dict[tuple, list[dict[str, tuple[float, float]]]] = {}
@@ -107,6 +116,13 @@ def main() -> None:
                     models = {("all", "nominal"): nominal, ("all", "true"): exact,
                               ("no mag", "nominal"): without_channel(nominal, "mag"),
                               ("no mag", "true"): without_channel(exact, "mag")}
+                    if args.calibrate:
+                        with warnings.catch_warnings():
+                            warnings.simplefilter("ignore")
+                            for channels in CHANNELS:
+                                model = models[(channels, "nominal")]
+                                models[(channels, "calibrated")] = calibrate_model(
+                                    model, rec, "ukf").model
                     for (channels, mounting), model in models.items():
                         for algorithm in ESTIMATORS:
                             per_class = {
@@ -119,23 +135,21 @@ def main() -> None:
     print(f"\nmounting errors {', '.join(f'{a:g}' for a in ANGLES_DEG)} deg with "
           f"{100 * OFFSET_M:g} cm, {args.duration:g} s at 100 Hz, the models' noise, seeds "
           f"{args.seeds}; q RMSE after {SKIP_S:g} s and the error's std [deg], mean over each "
-          f"class's joints and the seeds, nominal / true model ({elapsed:.0f} s)\n")
+          f"class's joints and the seeds, {' / '.join(mountings)} model ({elapsed:.0f} s)\n")
     header = [f"{c} {what}" for c in CLASSES for what in ("RMSE", "std")]
     print("| model | motion | error [deg] | channels | estimator | " + " | ".join(header) + " |")
     print("|---|---|---|---|---|" + "---|" * len(header))
     for (name, motion, angle, channels, algorithm, mounting), runs in cells.items():
         if mounting != "nominal":
             continue
-        exact = cells[(name, motion, angle, channels, algorithm, "true")]
+        others = [cells[(name, motion, angle, channels, algorithm, m)] for m in mountings]
         row = []
         for c in CLASSES:
             for i in range(2):
                 if c not in runs[0]:
                     row.append("-")
                     continue
-                a = np.mean([r[c][i] for r in runs])
-                b = np.mean([r[c][i] for r in exact])
-                row.append(f"{a:.2f} / {b:.2f}")
+                row.append(" / ".join(f"{np.mean([r[c][i] for r in o]):.2f}" for o in others))
         print(f"| {name} | {motion} | {angle:g} | {channels} | {algorithm} | "
               + " | ".join(row) + " |")
 

@@ -162,3 +162,23 @@ def test_single_joint_movements_show_nothing_and_a_held_pose_sets_the_tilt():
         up = _frame_up(arm5, change.sensor, truth.q[0])
         tilt = math.degrees(math.acos(min(1.0, float((got.T @ up) @ (true.T @ up)))))
         assert tilt < 0.5, (change.sensor, tilt)
+
+
+def test_the_written_model_keeps_its_keys_and_says_each_std(tmp_path, chain9, off_by_10):
+    import tomllib
+
+    rec, _ = off_by_10
+    out = tmp_path / "calibrated.toml"
+    from limbtrack.calibration.model import calibrate_recording
+
+    calibrated = calibrate_recording(chain9, chain9, rec, str(out))
+    written = tomllib.loads(out.read_text())
+    nominal = tomllib.loads(chain9.to_toml())
+    assert {k for k in written if k != "sensor"} == {k for k in nominal if k != "sensor"}
+    stds = {s["name"]: s.get("rotation_std_deg") for s in written["sensor"]}
+    assert stds["root"] is None  # kept: the motion does not show it
+    assert 0 < stds["fore"] < 1.0
+    # A model with the key loads, and putting another rotation in drops the std.
+    assert limbtrack.load_model(out).mountings == calibrated.mountings
+    moved = calibrated.with_mountings(chain9.mountings)
+    assert all("rotation_std_deg" not in s for s in tomllib.loads(moved.to_toml())["sensor"])

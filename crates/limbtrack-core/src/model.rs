@@ -74,6 +74,11 @@ pub struct SensorSpec {
     /// Mounting rotation frame_from_sensor as a quaternion [w, x, y, z]; identity by default.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rotation: Option<[f64; 4]>,
+    /// How well a calibration from a recording knows `rotation` [deg], as `limbtrack
+    /// calibrate model` writes it: the root-mean-square angle of its error in what the motion
+    /// showed. A record for the user; the tracker does not read it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rotation_std_deg: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub channels: Option<Vec<String>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -468,6 +473,10 @@ impl Model {
         }
         let mut spec = self.spec.clone();
         for (sensor, mounting) in spec.sensors.iter_mut().zip(mountings) {
+            // A calibration's std is of the rotation it found, not of one put in its place.
+            if sensor.rotation != Some(mounting.rotation) {
+                sensor.rotation_std_deg = None;
+            }
             sensor.position = mounting.position;
             sensor.rotation = Some(mounting.rotation);
         }

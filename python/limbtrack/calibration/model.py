@@ -22,8 +22,8 @@ The second takes the sensors the first did not reach, whatever joints lie betwee
 expectation maximization of the recording's fit over their rotations. The E step smooths
 the recording with the model as it stands (any estimator, any tracker settings); the M step
 turns each sensor so that the readings the smoothed motion predicts for its segment match
-its own gyroscope's (and, on a base that stays put, accelerometer's) best, weighted by their
-noise (Wahba's problem per sensor, in closed form). SQUAREM (Varadhan and Roland 2008) takes
+its own gyroscope's and accelerometer's best (a free base's smoothed acceleration added to
+the predicted accelerometers), weighted by their noise (Wahba's problem per sensor, in closed form). SQUAREM (Varadhan and Roland 2008) takes
 EM's slow linear steps in a few extrapolated ones, Newton steps on the fixed point the rest.
 What no motion shows (:func:`_unshown`, :meth:`_EM.unturned`) is kept from the model and
 named. The rotations' covariance: V = (I - J)^-1 C (I - J)^-T, J the EM map's Jacobian at
@@ -45,6 +45,7 @@ from limbtrack._core import Model
 from limbtrack.body.orientation import frame_rotations, joint_axis, quat_from_matrix, quat_to_matrix
 from limbtrack.body.spec import model_spec, with_sensor_rotation
 from limbtrack.calibration.mounting import hinge_axes, wahba
+from limbtrack.io.recording import BASE_COLUMNS
 
 if TYPE_CHECKING:
     from limbtrack.tracking.params import TrackerParams
@@ -124,13 +125,15 @@ def _line_angle_deg(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def _hinges(model: Model) -> list[tuple[str, str, str]]:
-    """(joint, proximal sensor, distal sensor) for every joint with a sensor rigid with the
-    segment on each side: the gyroscopes then differ by that joint's rate alone."""
+    """(joint, proximal sensor, distal sensor) for every joint with a sensor with a gyroscope
+    rigid with the segment on each side: the gyroscopes then differ by that joint's rate
+    alone."""
     spec = model_spec(model)
     names = [j["name"] for j in spec["joint"]]
-    on = {}
+    on: dict[str, str] = {}
     for sensor in spec["sensor"]:
-        on.setdefault(sensor["frame"], sensor["name"])
+        if "gyr" in model.channels(sensor["name"]):
+            on.setdefault(sensor["frame"], sensor["name"])
     found = []
     for k, joint in enumerate(spec["joint"]):
         parent = joint.get("parent", names[k - 1] if k else "base")
@@ -229,17 +232,19 @@ class _EM:
         self.sensors = free
         spec = model_spec(model)
         noise = spec["noise"]
-        self.rows: list[list[tuple[int, float]]] = []
+        #: Per free sensor, its channels the M step uses: the recording's column, the
+        #: model's (of the predicted readings) and the noise.
+        self.rows: list[list[tuple[int, int, float]]] = []
+        predicted = model.measurement_columns()
         for sensor in free:
             entry = next(e for e in spec["sensor"] if e["name"] == sensor)
             own = {**noise, **entry.get("noise", {})}
             rows = []
             channels = model.channels(entry["name"])
-            # Without the base's acceleration in the predicted readings, a free base's
-            # accelerometers would turn a sensor by the base's motion.
-            for channel in ("gyr",) + (("acc",) if not model.free_base else ()):
+            for channel in ("gyr", "acc"):
                 if channel in channels:
-                    rows.append((recording.columns.index(f"{entry['name']}_{channel}_x"),
+                    name = f"{entry['name']}_{channel}_x"
+                    rows.append((recording.columns.index(name), predicted.index(name),
                                  float(own[channel])))
             self.rows.append(rows)
         self.finite = np.all(np.isfinite(recording.z), axis=1)
@@ -266,7 +271,22 @@ class _EM:
             warnings.simplefilter("ignore")
             estimate = track(model, self.recording, self.algorithm, self.params, check=False)
         self.postures = estimate.q
-        return current, model.measure(estimate.q, estimate.dq, estimate.ddq)
+        predicted = model.measure(estimate.q, estimate.dq, estimate.ddq)
+        if estimate.base is not None:
+            # A free base's acceleration, which the chain's own readings leave out, reaches
+            # every accelerometer: R_s^T a_b, R_s the sensor's orientation.
+            spec = model_spec(model)
+            frames = frame_rotations(model, estimate.q)
+            columns = model.measurement_columns()
+            first = BASE_COLUMNS.index("ddbase_x")
+            accel = estimate.base[:, first : first + 3]
+            for entry in spec["sensor"]:
+                name = f"{entry['name']}_acc_x"
+                if name in columns:
+                    i = columns.index(name)
+                    seen = frames[entry["frame"]] @ current[entry["name"]]
+                    predicted[:, i : i + 3] += np.einsum("kji,kj->ki", seen, accel)
+        return current, predicted
 
     def _wahba(self, current: dict[str, np.ndarray], predicted: np.ndarray,
                rows: np.ndarray) -> np.ndarray:
@@ -276,9 +296,10 @@ class _EM:
         out = np.empty(3 * len(self.sensors))
         for k, sensor in enumerate(self.sensors):
             seen, known = [], []
-            for column, std in self.rows[k]:
+            for column, model_column, std in self.rows[k]:
                 seen.append(self.recording.z[rows, column : column + 3] / std)
-                known.append(predicted[rows, column : column + 3] @ current[sensor].T / std)
+                known.append(predicted[rows, model_column : model_column + 3]
+                             @ current[sensor].T / std)
             s_rows, f_rows = np.vstack(seen), np.vstack(known)
             u, _, vt = np.linalg.svd(f_rows.T @ s_rows)
             rotation = u @ np.diag([1.0, 1.0, np.linalg.det(u) * np.linalg.det(vt)]) @ vt
@@ -299,11 +320,11 @@ class _EM:
         found = []
         floor = 1.0 / math.radians(MAX_STD_DEG) ** 2
         for k, rows in enumerate(self.rows):
-            column, std = rows[0]
+            column, _, std = rows[0]
             w = self.recording.z[self.finite, column : column + 3] / std
             information = np.sum(w * w) * np.eye(3) - w.T @ w - 2.0 * len(w) * np.eye(3)
             values, vectors = np.linalg.eigh(information)
-            for value, vector in zip(values, vectors.T):
+            for value, vector in zip(values, vectors.T, strict=True):
                 if value < floor:
                     column_vector = np.zeros(3 * len(self.sensors))
                     column_vector[3 * k : 3 * k + 3] = vector
@@ -340,13 +361,13 @@ def _squarem(step: _EM, theta: np.ndarray) -> np.ndarray:
 
 
 def _jacobian(step: _EM, theta: np.ndarray) -> np.ndarray:
-    """The EM map's Jacobian at theta, by central differences: EM's rate near 1 is what the
-    rotations' variance divides by, so its error is the variance's."""
+    """The EM map's Jacobian at theta, by forward differences: one smoothing a column."""
+    fixed = step(theta)
     jac = np.empty((len(theta), len(theta)))
     for i in range(len(theta)):
-        moved = np.zeros(len(theta))
-        moved[i] = JACOBIAN_STEP
-        jac[:, i] = (step(theta + moved) - step(theta - moved)) / (2 * JACOBIAN_STEP)
+        moved = theta.copy()
+        moved[i] += JACOBIAN_STEP
+        jac[:, i] = (step(moved) - fixed) / JACOBIAN_STEP
     return jac
 
 
@@ -427,7 +448,8 @@ def calibrate_model(model: Model, recording, algorithm: str | None = None,  # ty
     hinges, fits = _hinge_stage(model, recording)
     # The hinges' own constraint, which no tracking biases, keeps what it calibrated; EM
     # takes the sensors it could not reach.
-    free = [s for s in model.sensor_names if s not in hinges.turned]
+    free = [s for s in model.sensor_names
+            if s not in hinges.turned and "gyr" in model.channels(s)]
     step = _EM(model, recording, hinges.rotations, free, algorithm,
                params if params is not None else TrackerParams())
     n = 3 * len(free)
@@ -473,6 +495,10 @@ def calibrate_model(model: Model, recording, algorithm: str | None = None,  # ty
     for sensor in model.sensor_names:
         if sensor in hinges.turned:
             records[sensor] = hinges.turned[sensor]
+            continue
+        if sensor not in free:
+            # Without a gyroscope nothing here turns it.
+            records[sensor] = ((), None, [np.eye(3)[i] for i in range(3)])
             continue
         k = free.index(sensor)
         rows = slice(3 * k, 3 * k + 3)
@@ -554,6 +580,21 @@ def _held_pose(model: Model, recording, pose: tuple[np.ndarray, np.ndarray],  # 
     return out
 
 
+def _with_stds(model: Model, calibration: ModelCalibration) -> Model:
+    """``model`` (its own keys and channels) with the calibrated rotations, and each turned
+    sensor's std as its optional ``rotation_std_deg``."""
+    from limbtrack.body.spec import model_from_spec
+
+    spec = model_spec(model)
+    rotations = calibration.model.mountings
+    for change in calibration.changes:
+        entry = next(e for e in spec["sensor"] if e["name"] == change.sensor)
+        entry["rotation"] = [float(v) for v in rotations[change.sensor][1]]
+        if change.std_deg is not None:
+            entry["rotation_std_deg"] = float(change.std_deg)
+    return model_from_spec(spec)
+
+
 def summary(calibration: ModelCalibration) -> str:
     """The table a user reads: each sensor's turn from the model's, its std, the hinges the
     first stage used, and what the motion left open."""
@@ -579,9 +620,7 @@ def calibrate_recording(model: Model, tracked: Model, recording,  # type: ignore
 
     calibration = calibrate_model(tracked, recording, algorithm, params, pose)
     print(summary(calibration), file=sys.stderr)
-    calibrated = model
-    for sensor, (_, rotation) in calibration.model.mountings.items():
-        calibrated = with_sensor_rotation(calibrated, sensor, rotation)
+    calibrated = _with_stds(model, calibration)
     if output is not None:
         with open_output(output) as f:
             f.write(calibrated.to_toml())
