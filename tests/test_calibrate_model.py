@@ -182,3 +182,17 @@ def test_the_written_model_keeps_its_keys_and_says_each_std(tmp_path, chain9, of
     assert limbtrack.load_model(out).mountings == calibrated.mountings
     moved = calibrated.with_mountings(chain9.mountings)
     assert all("rotation_std_deg" not in s for s in tomllib.loads(moved.to_toml())["sensor"])
+
+
+def test_sensors_turned_in_one_smoothing_share_no_neighbour():
+    from limbtrack.calibration.model import _colours, _neighbours
+
+    full = limbtrack.load_model("full-body")
+    sensors = list(full.sensor_names)
+    neighbours = _neighbours(full, sensors)
+    assert sorted(sensors[i] for i in neighbours[sensors.index("lshank")]) == ["lfoot", "lthigh"]
+    colours = _colours(neighbours)
+    for k, near in enumerate(neighbours):
+        seen = [colours[k], *(colours[m] for m in near)]
+        assert len(seen) == len(set(seen)), sensors[k]
+    assert max(colours) + 1 == 5

@@ -23,7 +23,8 @@ expectation maximization of the recording's fit over their rotations. The E step
 the recording with the model as it stands (any estimator, any tracker settings); the M step
 turns each sensor so that the readings the smoothed motion predicts for its segment match
 its own gyroscope's and accelerometer's best (a free base's smoothed acceleration added to
-the predicted accelerometers), weighted by their noise (Wahba's problem per sensor, in closed form). SQUAREM (Varadhan and Roland 2008) takes
+the predicted accelerometers), weighted by their noise (Wahba's problem per sensor, in
+closed form). SQUAREM (Varadhan and Roland 2008) takes
 EM's slow linear steps in a few extrapolated ones, Newton steps on the fixed point the rest.
 What no motion shows (:func:`_unshown`, :meth:`_EM.unturned`) is kept from the model and
 named. The rotations' covariance: V = (I - J)^-1 C (I - J)^-T, J the EM map's Jacobian at
@@ -360,14 +361,63 @@ def _squarem(step: _EM, theta: np.ndarray) -> np.ndarray:
     return theta
 
 
+def _neighbours(model: Model, sensors: list[str]) -> list[set[int]]:
+    """For each of `sensors`, the others whose segment is next to its own in the tree of
+    the segments that carry them (the nearest one towards the base, those for which it is
+    that, and those on its own segment)."""
+    spec = model_spec(model)
+    frame = {e["name"]: e["frame"] for e in spec["sensor"]}
+    names = [j["name"] for j in spec["joint"]]
+
+    def carried_above(sensor: str) -> str | None:
+        # The nearest frame towards the base that carries one of `sensors`.
+        carried = {frame[s] for s in sensors}
+        for j in reversed(model.depends_on(sensor)):
+            if names[j] != frame[sensor] and names[j] in carried:
+                return names[j]
+        return "base" if "base" in carried and frame[sensor] != "base" else None
+
+    out: list[set[int]] = [set() for _ in sensors]
+    for k, sensor in enumerate(sensors):
+        above = carried_above(sensor)
+        for m, other in enumerate(sensors):
+            if m != k and (frame[other] == frame[sensor] or frame[other] == above):
+                out[k].add(m)
+                out[m].add(k)
+    return out
+
+
+def _colours(neighbours: list[set[int]]) -> list[int]:
+    """A colour per sensor such that no sensor has two of one colour among itself and its
+    neighbours (a distance-2 colouring, greedy)."""
+    colours: list[int] = []
+    for k in range(len(neighbours)):
+        near = set(neighbours[k]) | {n2 for n in neighbours[k] for n2 in neighbours[n]}
+        taken = {colours[m] for m in near if m < k}
+        colours.append(next(c for c in range(len(neighbours) + 1) if c not in taken))
+    return colours
+
+
 def _jacobian(step: _EM, theta: np.ndarray) -> np.ndarray:
-    """The EM map's Jacobian at theta, by forward differences: one smoothing a column."""
+    """The EM map's Jacobian at theta, by forward differences. A sensor's EM step answers
+    the turns of its own and of its neighbours' sensors (the smoothing couples segments
+    through the joints between them), so sensors that share no neighbour are turned in one
+    smoothing (Curtis, Powell and Reid 1974): one smoothing per colour and axis, not per
+    sensor and axis."""
     fixed = step(theta)
-    jac = np.empty((len(theta), len(theta)))
-    for i in range(len(theta)):
-        moved = theta.copy()
-        moved[i] += JACOBIAN_STEP
-        jac[:, i] = (step(moved) - fixed) / JACOBIAN_STEP
+    neighbours = _neighbours(step.model, step.sensors)
+    colours = _colours(neighbours)
+    jac = np.zeros((len(theta), len(theta)))
+    for colour in sorted(set(colours)):
+        turned = [k for k, c in enumerate(colours) if c == colour]
+        for axis in range(3):
+            moved = theta.copy()
+            for k in turned:
+                moved[3 * k + axis] += JACOBIAN_STEP
+            response = (step(moved) - fixed) / JACOBIAN_STEP
+            for k in turned:
+                for m in {k} | neighbours[k]:
+                    jac[3 * m : 3 * m + 3, 3 * k + axis] = response[3 * m : 3 * m + 3]
     return jac
 
 
