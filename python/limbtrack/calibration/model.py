@@ -55,7 +55,7 @@ __all__ = ["AxisFit", "SensorChange", "ModelCalibration", "calibrate_model",
            "calibrate_recording", "summary", "BLOCKS",
            "MAX_AXIS_STD_DEG", "MAX_STD_DEG", "MAX_ROUNDS", "TOLERANCE_DEG"]
 
-#: Blocks of the recording whose axes give each axis's spread.
+#: Consecutive parts of the recording whose fits give, by batch means, the stds of both stages.
 BLOCKS = 8
 #: An axis less certain than this [deg] is left unused: the motion does not determine it.
 MAX_AXIS_STD_DEG = 5.0
@@ -529,9 +529,7 @@ def calibrate_model(model: Model, recording, algorithm: str | None = None,  # ty
     for sensor, rotation in step.rotations(theta).items():
         if sensor not in free:
             continue
-        k = free.index(sensor)
-        hidden, singular, _ = np.linalg.svd(unshown[3 * k : 3 * k + 3], full_matrices=False)
-        axes = [hidden[:, i] for i in range(len(singular)) if singular[i] > 0.5]
+        axes = _sensor_axes(unshown, free.index(sensor))
         if len(axes) == 1:
             # EM's fixed points run along the turn about this axis; keep the stage before's
             # turn about it, with the axis where EM put it: the smallest turn from there
@@ -552,9 +550,7 @@ def calibrate_model(model: Model, recording, algorithm: str | None = None,  # ty
             continue
         k = free.index(sensor)
         rows = slice(3 * k, 3 * k + 3)
-        # The sensor's part of what the motion leaves open, as axes of its own frame.
-        hidden, singular, _ = np.linalg.svd(unshown[rows], full_matrices=False)
-        axes = [hidden[:, i] for i in range(len(singular)) if singular[i] > 0.5]
+        axes = _sensor_axes(unshown, k)
         std = math.degrees(math.sqrt(max(float(np.trace(cov[rows, rows])), 0.0)))
         if len(axes) >= 3 or std > MAX_STD_DEG:
             # Not shown, or shown too poorly to turn the sensor by: as the stage before.
@@ -578,6 +574,13 @@ def calibrate_model(model: Model, recording, algorithm: str | None = None,  # ty
                                   for axis in axes)
         changes.append(SensorChange(sensor, turned, std, joints, left_open))
     return ModelCalibration(_with_rotations(model, rotations), fits, changes)
+
+
+def _sensor_axes(unshown: np.ndarray, k: int) -> list[np.ndarray]:
+    """Free sensor k's part of what the motion leaves open (`unshown`'s columns), as axes
+    of its own frame."""
+    hidden, singular, _ = np.linalg.svd(unshown[3 * k : 3 * k + 3], full_matrices=False)
+    return [hidden[:, i] for i in range(len(singular)) if singular[i] > 0.5]
 
 
 def _acc_noise(model: Model, sensor: str) -> float:
