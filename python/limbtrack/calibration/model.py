@@ -500,7 +500,12 @@ def calibrate_model(model: Model, recording, algorithm: str | None = None,  # ty
     # takes the sensors it could not reach.
     free = [s for s in model.sensor_names
             if s not in hinges.turned and "gyr" in model.channels(s)]
-    step = _EM(model, recording, hinges.rotations, free, algorithm,
+    start = dict(hinges.rotations)
+    if pose is not None:
+        # The pose's tilt first: EM then starts nearer, sensors strapped on far off included.
+        _held_pose(model, recording, pose, start,
+                   {s: ((), None, [np.eye(3)[i] for i in range(3)]) for s in free})
+    step = _EM(model, recording, start, free, algorithm,
                params if params is not None else TrackerParams())
     n = 3 * len(free)
     theta = np.zeros(n)
@@ -522,7 +527,7 @@ def calibrate_model(model: Model, recording, algorithm: str | None = None,  # ty
         conditional = step.block_covariance(theta)
         slope = np.linalg.inv(shown.T @ (np.eye(n) - jac) @ shown)
         cov = shown @ slope @ (shown.T @ conditional @ shown) @ slope.T @ shown.T
-    rotations = dict(hinges.rotations)
+    rotations = dict(start)
     if free:
         # What is open, seen from where EM ends: the joint axes there are what it found.
         unshown = _open(_unshown(model, step.rotations(theta), postures, free), step.unturned())
@@ -534,10 +539,10 @@ def calibrate_model(model: Model, recording, algorithm: str | None = None,  # ty
             # EM's fixed points run along the turn about this axis; keep the stage before's
             # turn about it, with the axis where EM put it: the smallest turn from there
             # that lays the axis the sensor sees onto where EM's rotation puts it.
-            start = hinges.rotations[sensor]
-            rotation = _smallest_turn(start @ axes[0], rotation @ axes[0]) @ start
+            before = start[sensor]
+            rotation = _smallest_turn(before @ axes[0], rotation @ axes[0]) @ before
         elif len(axes) > 1:
-            rotation = hinges.rotations[sensor]
+            rotation = start[sensor]
         rotations[sensor] = rotation
     records = {}
     for sensor in model.sensor_names:
@@ -554,7 +559,7 @@ def calibrate_model(model: Model, recording, algorithm: str | None = None,  # ty
         std = math.degrees(math.sqrt(max(float(np.trace(cov[rows, rows])), 0.0)))
         if len(axes) >= 3 or std > MAX_STD_DEG:
             # Not shown, or shown too poorly to turn the sensor by: as the stage before.
-            rotations[sensor] = hinges.rotations[sensor]
+            rotations[sensor] = start[sensor]
             records[sensor] = ((), None, [np.eye(3)[i] for i in range(3)])
             continue
         records[sensor] = ((), std, axes)
