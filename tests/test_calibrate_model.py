@@ -196,3 +196,13 @@ def test_sensors_turned_in_one_smoothing_share_no_neighbour():
         seen = [colours[k], *(colours[m] for m in near)]
         assert len(seen) == len(set(seen)), sensors[k]
     assert max(colours) + 1 == 5
+
+
+def test_a_rotation_put_in_by_hand_drops_the_calibrated_std(tmp_path, chain9, off_by_10):
+    from limbtrack.body.spec import model_spec, with_sensor_rotation
+    from limbtrack.calibration.model import calibrate_recording
+
+    calibrated = calibrate_recording(chain9, chain9, off_by_10[0])
+    assert model_spec(calibrated)["sensor"][2].get("rotation_std_deg") is not None
+    turned = with_sensor_rotation(calibrated, "fore", [1.0, 0.0, 0.0, 0.0])
+    assert "rotation_std_deg" not in model_spec(turned)["sensor"][2]

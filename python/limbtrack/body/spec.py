@@ -43,7 +43,11 @@ def with_sensor_rotation(model: Model, sensor: str, frame_from_sensor: Iterable[
     """The same model with one sensor's mounting rotation replaced (quaternion [w, x, y, z])."""
     spec = model_spec(model)
     entry = _sensor_entry(spec, sensor)
-    entry["rotation"] = [float(v) for v in frame_from_sensor]
+    rotation = [float(v) for v in frame_from_sensor]
+    if entry.get("rotation") != rotation:
+        # A calibration's std is of the rotation it found, as Model.with_mountings has it.
+        entry.pop("rotation_std_deg", None)
+    entry["rotation"] = rotation
     return model_from_spec(spec)
 
 

@@ -236,7 +236,7 @@ class _EM:
         #: Per free sensor, its channels the M step uses: the recording's column, the
         #: model's (of the predicted readings) and the noise.
         self.rows: list[list[tuple[int, int, float]]] = []
-        predicted = model.measurement_columns()
+        model_columns = model.measurement_columns()
         for sensor in free:
             entry = next(e for e in spec["sensor"] if e["name"] == sensor)
             own = {**noise, **entry.get("noise", {})}
@@ -245,12 +245,13 @@ class _EM:
             for channel in ("gyr", "acc"):
                 if channel in channels:
                     name = f"{entry['name']}_{channel}_x"
-                    rows.append((recording.columns.index(name), predicted.index(name),
+                    rows.append((recording.columns.index(name), model_columns.index(name),
                                  float(own[channel])))
             self.rows.append(rows)
         self.finite = np.all(np.isfinite(recording.z), axis=1)
         #: The joint angles last smoothed (N, n).
         self.postures = np.zeros((0, model.n_joints))
+        self._last: tuple[bytes, dict[str, np.ndarray], np.ndarray] | None = None
 
     def rotations(self, theta: np.ndarray) -> dict[str, np.ndarray]:
         """Every sensor's rotation: the free ones turned by theta, the rest at the start."""
@@ -260,11 +261,15 @@ class _EM:
         return turned
 
     def _predicted(self, theta: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray]:
-        """The rotations at theta, and the readings the motion smoothed with them predicts."""
+        """The rotations at theta, and the readings the motion smoothed with them predicts;
+        the last theta's kept, since a smoothing is what the calibration's time goes to."""
         import warnings
 
         from limbtrack.tracking.pipeline import track
 
+        key = theta.tobytes()
+        if self._last is not None and self._last[0] == key:
+            return self._last[1], self._last[2]
         current = self.rotations(theta)
         model = _with_rotations(self.model, current)
         with warnings.catch_warnings():
@@ -287,6 +292,7 @@ class _EM:
                     i = columns.index(name)
                     seen = frames[entry["frame"]] @ current[entry["name"]]
                     predicted[:, i : i + 3] += np.einsum("kji,kj->ki", seen, accel)
+        self._last = (key, current, predicted)
         return current, predicted
 
     def _wahba(self, current: dict[str, np.ndarray], predicted: np.ndarray,
