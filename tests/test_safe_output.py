@@ -11,7 +11,14 @@ import pytest
 
 from helpers import LIMBTRACK
 from limbtrack.cli import main
-from limbtrack.io.streams import open_output, same_file, write_behind
+from limbtrack.io.streams import (
+    Terminated,
+    open_output,
+    same_file,
+    signals_held,
+    signals_raise,
+    write_behind,
+)
 from processes import interruptible
 
 
@@ -175,3 +182,17 @@ def test_writes_behind_keep_their_order_and_stop_at_an_error():
             for i in range(10):
                 write(i)
     assert written == [0, 1, 2]
+
+
+@pytest.mark.parametrize("signum, raised", [(signal.SIGINT, KeyboardInterrupt),
+                                            (signal.SIGTERM, Terminated)])
+def test_a_held_signal_waits_for_the_block_and_then_stops_it_as_before(signum, raised):
+    done = []
+    with signals_raise(), pytest.raises(raised):
+        with signals_held():
+            os.kill(os.getpid(), signum)
+            # Enough bytecodes for an unheld signal to have been raised here.
+            for k in range(1000):
+                done.append(k)
+        done.append("after")
+    assert done == list(range(1000))

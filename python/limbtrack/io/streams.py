@@ -33,6 +33,7 @@ __all__ = [
     "stdout_stream",
     "Terminated",
     "signals_raise",
+    "signals_held",
     "write_behind",
 ]
 
@@ -373,4 +374,28 @@ def signals_raise() -> Iterator[None]:
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
+
+
+@contextlib.contextmanager
+def signals_held() -> Iterator[None]:
+    """Inside, SIGINT, SIGTERM and SIGHUP wait: each is delivered again, to whatever handles
+    it outside, once the block is done, so that steps that must happen together (an estimate
+    published and written) are not split by Ctrl-C. Only the main thread gets signals in
+    Python; elsewhere this does nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held: list[int] = []
+
+    def hold(signum: int, frame: object) -> None:
+        held.append(signum)
+
+    previous = {s: signal.signal(s, hold) for s in (signal.SIGINT, *_ENDING_SIGNALS)}
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+        for s in dict.fromkeys(held):
+            signal.raise_signal(s)
 

@@ -40,7 +40,7 @@ from limbtrack.io.recording import (
     measurement_indices,
     writes_rows,
 )
-from limbtrack.io.streams import Terminated
+from limbtrack.io.streams import Terminated, signals_held
 from limbtrack.tracking.params import TrackerParams
 from limbtrack.tracking.pipeline import _CORE_SAMPLE
 from limbtrack.tracking.repeats import Repeats
@@ -467,13 +467,15 @@ class _Live:
             self.note(f"{self.source}: posture re-fitted", f"{self.source}: at t = {t_at!r} s, "
                       f"{gap:.3f} s after the previous sample: {', '.join(joints)} less certain "
                       "than a fresh start; posture re-fitted there", f"t = {t_at!r} s")
-        for k, s in enumerate(samples):
-            self.outlet.push_sample([s.t, *mean[k], *std[k]], s.stamp)
-            now = self.clock()
-            self.report.latency.append(now - s.stamp)
-            self.report.processing.append(now - s.pulled)
-            for sink in self.sinks:
-                sink.add(s.t, mean[k], std[k])
+        # Held together, so that an estimate published is one written.
+        with signals_held():
+            for k, s in enumerate(samples):
+                self.outlet.push_sample([s.t, *mean[k], *std[k]], s.stamp)
+                now = self.clock()
+                self.report.latency.append(now - s.stamp)
+                self.report.processing.append(now - s.pulled)
+                for sink in self.sinks:
+                    sink.add(s.t, mean[k], std[k])
         self.report.tracked += len(samples)
         self.last_t = float(t[-1])
 
