@@ -53,3 +53,17 @@ def test_model_by_name_and_bad_arguments():
         simulate("arm5", duration=0.0)
     with pytest.raises(ValueError, match="walking"):
         simulate("arm5", "walking")
+
+
+def test_iron_in_the_room_changes_only_the_magnetometers(arm5):
+    clean, _ = simulate(arm5, "random", duration=2.0, seed=4, gyr_noise=0.0, acc_noise=0.0,
+                        mag_noise=0.0)
+    near, _ = simulate(arm5, "random", duration=2.0, seed=4, gyr_noise=0.0, acc_noise=0.0,
+                       mag_noise=0.0, magnetic_dipoles=[([0.3, 0.4, 0.0], [0.0, 0.02, 0.01])])
+    mag = np.array(["_mag_" in c for c in clean.columns])
+    np.testing.assert_array_equal(near.z[:, ~mag], clean.z[:, ~mag])
+    added = np.linalg.norm((near.z - clean.z)[:, mag].reshape(len(near), -1, 3), axis=2)
+    # It changes as the arm moves the sensors through it.
+    assert added.min() > 0.01 and added.max() > 1.2 * added.min()
+    with pytest.raises(ValueError, match="finite"):
+        simulate(arm5, duration=1.0, magnetic_dipoles=[([np.nan, 0.0, 0.0], [0.0, 0.0, 1.0])])

@@ -247,6 +247,10 @@ pub struct SimulationParams {
     pub sensor_fields: Vec<nalgebra::Vector3<f64>>,
     /// Bursts of magnetic disturbance (a magnet or a steel tool passing by).
     pub mag_disturbances: Vec<MagDisturbance>,
+    /// Iron in the room, each piece a magnetic dipole fixed in the base frame: its field adds
+    /// to every sensor's local field and changes as the sensor moves, so that a segment
+    /// carried past it reads another field at every posture.
+    pub magnetic_dipoles: Vec<MagneticDipole>,
     /// Translation of the base (a hand-held or walking root), which every accelerometer
     /// reads; none: the base stays put.
     pub base_motion: Option<BaseMotion>,
@@ -364,6 +368,24 @@ pub struct MagDisturbance {
     pub field: nalgebra::Vector3<f64>,
 }
 
+/// A magnetic dipole at `position` [m, base frame] of moment `moment` (base frame, in field
+/// units times m^3): its field at r from it is (3 (m . u) u - m) / |r|^3, u = r / |r|.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MagneticDipole {
+    pub position: nalgebra::Vector3<f64>,
+    pub moment: nalgebra::Vector3<f64>,
+}
+
+impl MagneticDipole {
+    /// The field at `point` [m, base frame].
+    pub fn field_at(&self, point: &nalgebra::Vector3<f64>) -> nalgebra::Vector3<f64> {
+        let r = point - self.position;
+        let distance = r.norm();
+        let u = r / distance;
+        (3.0 * self.moment.dot(&u) * u - self.moment) / distance.powi(3)
+    }
+}
+
 /// Hard and soft iron: what nearby ferromagnetic material and offsets do to a magnetometer.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MagDistortion {
@@ -383,6 +405,7 @@ impl Default for SimulationParams {
             mag_distortion: None,
             sensor_fields: Vec::new(),
             mag_disturbances: Vec::new(),
+            magnetic_dipoles: Vec::new(),
             base_motion: None,
             mount_wobble: None,
             mounting_error: None,
@@ -438,6 +461,9 @@ pub fn simulate(model: &Model, scenario: &Scenario, params: &SimulationParams) -
             chain.sensors.len(),
             params.sensor_fields.len()
         )));
+    }
+    if params.magnetic_dipoles.iter().any(|d| !(d.position.iter().chain(d.moment.iter()).all(|v| v.is_finite()))) {
+        return Err(Error::Input("magnetic dipoles: position and moment must be finite".into()));
     }
     if let Some(d) = params.mag_disturbances.iter().find(|d| d.sensor >= chain.sensors.len() || !(d.start < d.end)) {
         return Err(Error::Input(format!(
@@ -524,11 +550,18 @@ pub fn simulate(model: &Model, scenario: &Scenario, params: &SimulationParams) -
             let out = &mut row[offset..offset + sensor.dim()];
             sensor_reading(chain, s, |i| states[joints[i]], out);
             let local = params.sensor_fields.get(s).copied().unwrap_or(chain.field_base);
-            let field = params
+            let mut field = params
                 .mag_disturbances
                 .iter()
                 .filter(|d| d.sensor == s && (d.start..d.end).contains(&tk))
                 .fold(local, |f, d| f + d.field);
+            let has_mag = sensor.channels.contains(&Channel::Mag);
+            if has_mag && !params.magnetic_dipoles.is_empty() {
+                angles.iter_mut().zip(&states).for_each(|(a, x)| *a = x.q);
+                let carried = base_wave.as_ref().map_or_else(nalgebra::Vector3::zeros, |wave| wave.at(tk, 0));
+                let at = chain.sensor_pose(s, &angles).translation.vector + carried;
+                field = params.magnetic_dipoles.iter().fold(field, |f, d| f + d.field_at(&at));
+            }
             let mag = sensor.channels.iter().position(|c| *c == Channel::Mag).filter(|_| field != chain.field_base);
             let acc = sensor.channels.iter().position(|c| *c == Channel::Acc).filter(|_| base.is_some());
             if mag.is_some() || acc.is_some() {

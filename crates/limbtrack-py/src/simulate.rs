@@ -5,7 +5,8 @@ use crate::errors::{guarded, input_error, value_error};
 use crate::model::{mountings_dict, PyModel};
 use limbtrack_core::measurement::MeasurementModel;
 use limbtrack_core::simulate::{
-    simulate as simulate_core, BaseMotion, GyroBias, MagDistortion, MagDisturbance, MountWobble, MountingError,
+    simulate as simulate_core, BaseMotion, GyroBias, MagDistortion, MagDisturbance, MagneticDipole, MountWobble,
+    MountingError,
     Scenario, SimulationParams,
 };
 use limbtrack_core::tracker::BASE_DIM;
@@ -14,7 +15,7 @@ use numpy::{IntoPyArray, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
 
-const SIMULATION_OPTIONS: [&str; 14] = [
+const SIMULATION_OPTIONS: [&str; 15] = [
     "gamma",
     "gyr_noise",
     "acc_noise",
@@ -26,6 +27,7 @@ const SIMULATION_OPTIONS: [&str; 14] = [
     "mag_hard_iron",
     "sensor_fields",
     "mag_disturbances",
+    "magnetic_dipoles",
     "base_motion",
     "mount_wobble",
     "mounting_error",
@@ -78,6 +80,7 @@ pub(crate) fn simulate<'py>(
             Ok(MagDisturbance { sensor, start, end, field: Vector3::from(field) })
         })
         .collect::<PyResult<_>>()?;
+    let dipoles: Vec<([f64; 3], [f64; 3])> = get(options, "magnetic_dipoles")?.unwrap_or_default();
     let params = SimulationParams {
         duration,
         rate_hz,
@@ -88,6 +91,10 @@ pub(crate) fn simulate<'py>(
         mag_distortion,
         sensor_fields: sensor_fields.into_iter().map(Vector3::from).collect(),
         mag_disturbances,
+        magnetic_dipoles: dipoles
+            .into_iter()
+            .map(|(position, moment)| MagneticDipole { position: Vector3::from(position), moment: Vector3::from(moment) })
+            .collect(),
         base_motion: get::<[f64; 2]>(options, "base_motion")?
             .map(|[amplitude, bandwidth]| BaseMotion { amplitude, bandwidth }),
         mount_wobble: get::<[f64; 2]>(options, "mount_wobble")?

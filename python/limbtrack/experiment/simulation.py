@@ -43,7 +43,11 @@ def simulate(
     magnetic field in the base frame (one ``[x, y, z]`` per sensor, unit-free like the
     model's ``field``), in place of the model's; ``mag_disturbances`` adds bursts, each
     ``(sensor, start_s, end_s, [x, y, z])``, a field added to that sensor's in the base frame
-    over that time. ``base_motion`` ``[amplitude_m, bandwidth_hz]`` translates the base (a
+    over that time. ``magnetic_dipoles`` puts iron in the room: each
+    ``([x, y, z], [mx, my, mz])`` a magnetic dipole at that position (m, base frame) of that
+    moment (field units times m^3), whose field (3 (m . u) u - m) / r^3 adds to every
+    magnetometer's where it is, so that a sensor moved about reads a field that changes with
+    its position. ``base_motion`` ``[amplitude_m, bandwidth_hz]`` translates the base (a
     hand-held or walking root) smoothly along each axis, and every accelerometer reads its
     acceleration; the truth then holds the base's state too (``base``, its position about
     its mean, velocity and acceleration along the base axes). ``mount_wobble``
