@@ -206,3 +206,22 @@ def test_a_rotation_put_in_by_hand_drops_the_calibrated_std(tmp_path, chain9, of
     assert model_spec(calibrated)["sensor"][2].get("rotation_std_deg") is not None
     turned = with_sensor_rotation(calibrated, "fore", [1.0, 0.0, 0.0, 0.0])
     assert "rotation_std_deg" not in model_spec(turned)["sensor"][2]
+
+
+def test_a_held_pose_signs_a_hinge_by_the_side_of_its_range_it_bends_into(chain9):
+    from limbtrack.body.spec import model_spec
+    from limbtrack.calibration.model import _flexes_into_range
+
+    # functional motion starts still at q = 0 and bends each joint one way: h1 (range -10 to
+    # 150 deg) into its range, h2 (-90 to 90) as far into it either way.
+    rec, _ = limbtrack.simulate(chain9, "functional", duration=60.0, rate_hz=40.0, seed=1)
+    pose = (np.zeros(chain9.n_joints), rec.t < 0.9)
+    joints = {j["name"]: j for j in model_spec(chain9)["joint"]}
+    zero = np.zeros(chain9.n_joints)
+    for joint, proximal, distal, tells in (("h1", "upper", "fore", True),
+                                           ("h2", "fore", "wrist", False)):
+        ja, jb = (quat_to_matrix(chain9.mountings[s][1]).T @ joint_axis(chain9, joint, s, zero)
+                  for s in (proximal, distal))
+        assert _flexes_into_range(rec, joints[joint], proximal, distal, ja, jb, pose, 0.0)
+        flipped = _flexes_into_range(rec, joints[joint], proximal, distal, -ja, -jb, pose, 0.0)
+        assert flipped is not tells, joint

@@ -162,9 +162,49 @@ class _Stage:
     turned: dict[str, tuple[tuple[str, ...], float, list[np.ndarray]]]
 
 
-def _hinge_stage(model: Model,  # type: ignore[no-untyped-def]
-                 recording) -> tuple[_Stage, list[AxisFit]]:
+def _flexes_into_range(recording, joint: dict, proximal: str, distal: str,  # type: ignore[no-untyped-def]
+                       ja: np.ndarray, jb: np.ndarray,
+                       pose: tuple[np.ndarray, np.ndarray], angle: float) -> bool:
+    """Whether the hinge, its axes signed as ``ja`` and ``jb``, bends into its range from
+    the pose rather than out of it. An axis fits the gyroscopes as well either way; which
+    way the joint turns is the sign. The accelerometers tell the angle the two segments
+    turn against each other about the axis from where the pose held them: the turn from
+    gravity's direction about ``ja`` in the proximal sensor to its direction about ``jb`` in
+    the distal one, less that at the pose. A knee or an elbow, whose range lies on one side
+    of the pose, then spends most of the recording inside it with the right sign and outside
+    it with the other. Without a range, or where gravity lies along the axis at the pose,
+    the signs stay as given."""
+    if "range_deg" not in joint:
+        return True
+    _, held = pose
+    turns = []
+    for sensor, axis in ((proximal, ja), (distal, jb)):
+        column = f"{sensor}_acc_x"
+        if column not in recording.columns:
+            return True
+        i = recording.columns.index(column)
+        acc = np.asarray(recording.z[:, i : i + 3], dtype=np.float64)
+        rest = acc[held & np.all(np.isfinite(acc), axis=1)]
+        if len(rest) == 0:
+            return True
+        g = rest.mean(axis=0)
+        across = g - axis * (axis @ g)
+        if np.linalg.norm(across) < 0.3 * np.linalg.norm(g):
+            return True
+        u = across / np.linalg.norm(across)
+        turns.append(np.arctan2(acc @ np.cross(axis, u), acc @ u))
+    bend = np.angle(np.exp(1j * (turns[0] - turns[1])))
+    low, high = np.radians(joint["range_deg"])
+    inside = [np.nanmean((angle + sign * bend >= low) & (angle + sign * bend <= high))
+              for sign in (1.0, -1.0)]
+    return bool(inside[0] >= inside[1])
+
+
+def _hinge_stage(model: Model, recording,  # type: ignore[no-untyped-def]
+                 pose: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[_Stage, list[AxisFit]]:
     zero = np.zeros(model.n_joints)
+    joints = {j["name"]: j for j in model_spec(model)["joint"]}
+    names = list(model.joint_names)
     mountings = model.mountings
     fits: list[AxisFit] = []
     seen: dict[str, list[tuple[np.ndarray, np.ndarray, float, str]]] = {}
@@ -180,6 +220,11 @@ def _hinge_stage(model: Model,  # type: ignore[no-untyped-def]
             raise ValueError(f"{len(gyr_a)} samples with both gyroscopes of {proximal!r} and "
                              f"{distal!r}: calibrating needs {10 * BLOCKS} at least")
         ja, jb = _fit(gyr_a, gyr_b, nominal_a)
+        # The nominal mounting signs the axes; a pose held, where the range tells, does.
+        angle = 0.0 if pose is None else float(pose[0][names.index(joint)])
+        if pose is not None and not _flexes_into_range(recording, joints[joint], proximal,
+                                                       distal, ja, jb, pose, angle):
+            ja, jb = -ja, -jb
         spread = []
         for block in np.array_split(np.arange(len(gyr_a)), BLOCKS):
             # From the whole recording's axes: a block's fit is to scatter about them, not
@@ -501,7 +546,7 @@ def calibrate_model(model: Model, recording, algorithm: str | None = None,  # ty
     motion leaves open (:func:`_held_pose`)."""
     from limbtrack.tracking.params import TrackerParams
 
-    hinges, fits = _hinge_stage(model, recording)
+    hinges, fits = _hinge_stage(model, recording, pose)
     # The hinges' own constraint, which no tracking biases, keeps what it calibrated; EM
     # takes the sensors it could not reach.
     free = [s for s in model.sensor_names
