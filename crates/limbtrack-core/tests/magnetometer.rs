@@ -97,7 +97,7 @@ fn a_heading_is_one_measurement() {
     let mut fields = heading.fresh();
     heading.set_references(&mut fields, chain, &q, z, 1);
     let mut read = vec![0.0; m];
-    heading.readings(&fields, chain, &prior.mean, z, &mut read, true);
+    heading.readings(&fields, chain, &prior, z, &mut read, true);
     for (c, rows) in read.chunks_exact_mut(3).enumerate() {
         if c != FOREARM_MAG {
             rows.fill(f64::NAN);

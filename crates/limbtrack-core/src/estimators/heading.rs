@@ -28,6 +28,7 @@
 use crate::estimators::chi_square;
 use crate::kinematics::{Chain, Channel};
 use crate::measurement::{MeasurementModel, CHANNEL_DIM};
+use crate::gaussian::Moment;
 use nalgebra::{DVector, Matrix3, Vector3};
 
 /// A channel read as a heading, for the estimators: the heading of a predicted reading `h`
@@ -241,30 +242,30 @@ impl MagnetometerHeading {
     }
 
     /// Writes into `out` the readings `z` with every magnetometer's replaced by its heading
-    /// at the posture of `mean` (per-joint blocks) and two zeros, or by NaN where the reading
-    /// is missing, its heading undefined (a field along the vertical), or, unless
-    /// `warming_up`, its strength or dip implausible for its reference; [`Self::axes`] then
-    /// tells the estimators how to predict them.
+    /// at the posture of `state`'s mean (per-joint blocks) and two zeros, or by NaN where the
+    /// reading is missing, its heading undefined (a field along the vertical), or, unless
+    /// `warming_up`, its strength or dip implausible for its reference and the posture's
+    /// spread; [`Self::axes`] then tells the estimators how to predict them.
     pub fn readings(
         &mut self,
         fields: &[FieldReference],
         chain: &Chain,
-        mean: &DVector<f64>,
+        state: &Moment,
         z: &[f64],
         out: &mut [f64],
         warming_up: bool,
     ) {
         out.copy_from_slice(z);
-        self.turn_frames(chain, mean);
-        for (mag, state) in self.magnetometers.iter().zip(fields) {
+        self.turn_frames(chain, &state.mean);
+        for (mag, field) in self.magnetometers.iter().zip(fields) {
             let rows = mag.row..mag.row + CHANNEL_DIM;
             self.axes[mag.row / CHANNEL_DIM] = None;
-            let Some(reference) = state.field.map(Vector3::from) else { continue };
+            let Some(reference) = field.field.map(Vector3::from) else { continue };
             let reading = Vector3::from_column_slice(&z[rows.clone()]);
             let base_from_sensor = base_from_sensor(&self.frames, chain, mag.sensor);
             let heading =
                 heading_reading(&base_from_sensor, &reading, &reference, &chain.field_base, &self.up, mag.std)
-                    .filter(|_| warming_up || !self.disturbed(&base_from_sensor, &reading, &reference, mag.std));
+                    .filter(|_| warming_up || !self.disturbed(chain, state, mag, &reading, &reference));
             match heading {
                 Some((angle, axes)) => {
                     out[rows].copy_from_slice(&[angle, 0.0, 0.0]);
@@ -317,7 +318,7 @@ impl MagnetometerHeading {
                 continue;
             }
             let candidate = match state.candidate {
-                Some(c) if !self.differs(&field, &Vector3::from(c.field), mag.std) => {
+                Some(c) if !self.differs(&field, &Vector3::from(c.field), mag.std, 0.0) => {
                     let count = c.count + 1;
                     let mean = Vector3::from(c.field) + (field - Vector3::from(c.field)) / count as f64;
                     FieldCandidate { field: mean.into(), count, duration: c.duration + dt }
@@ -336,24 +337,42 @@ impl MagnetometerHeading {
         replaced
     }
 
-    /// Whether the reading's strength or dip differs from the reference's by more than its
-    /// noise explains.
+    /// Whether the reading's strength or dip, seen through the posture of `state` (the frames
+    /// turned to its mean), differs from the reference's by more than the reading's noise and
+    /// the posture's uncertainty explain: a sensor's tilt, as uncertain as its joints make it,
+    /// turns the dip seen through it by as much, and a test of the noise alone would refuse
+    /// good readings while the posture is unsure, when they are needed most.
     fn disturbed(
         &self,
-        base_from_sensor: &Matrix3<f64>,
+        chain: &Chain,
+        state: &Moment,
+        mag: &Magnetometer,
         reading: &Vector3<f64>,
         reference: &Vector3<f64>,
-        std: f64,
     ) -> bool {
-        self.differs(&(base_from_sensor * reading), reference, std)
+        let seen = base_from_sensor(&self.frames, chain, mag.sensor) * reading;
+        let horizontal = (seen - self.up * seen.dot(&self.up)).norm();
+        // A joint turning by dq about its axis a turns the field seen by a x v dq, and its dip
+        // by a . (v x up) / |v_h| dq.
+        let ancestors = chain.frame_ancestors(chain.sensors[mag.sensor].frame);
+        let slope = |j: usize| self.frames[chain.joints[j].parent].column(2).dot(&seen.cross(&self.up)) / horizontal;
+        let tilt: f64 = if horizontal > 0.0 {
+            ancestors
+                .iter()
+                .map(|&i| ancestors.iter().map(|&j| slope(i) * slope(j) * state.cov[(3 * i, 3 * j)]).sum::<f64>())
+                .sum()
+        } else {
+            0.0
+        };
+        self.differs(&seen, reference, mag.std, tilt.max(0.0))
     }
 
     /// Whether `field`'s strength or dip (base frame) differs from `reference`'s by more than
-    /// a reading's noise `std` explains.
-    fn differs(&self, field: &Vector3<f64>, reference: &Vector3<f64>, std: f64) -> bool {
+    /// a reading's noise `std` and a variance `tilt` [rad^2] of the dip explain.
+    fn differs(&self, field: &Vector3<f64>, reference: &Vector3<f64>, std: f64, tilt: f64) -> bool {
         let strength = (field.norm() - reference.norm()) / std;
         let dip = |v: &Vector3<f64>| (v.dot(&self.up) / v.norm()).clamp(-1.0, 1.0).asin();
-        let dip = (dip(field) - dip(reference)) * reference.norm() / std;
+        let dip = (dip(field) - dip(reference)) / ((std / reference.norm()).powi(2) + tilt).sqrt();
         strength * strength + dip * dip > self.threshold
     }
 }
@@ -411,6 +430,48 @@ fn heading_turn(field: &Vector3<f64>, reference: &Vector3<f64>, up: &Vector3<f64
 mod tests {
     use super::*;
     use nalgebra::{Rotation3, Unit};
+
+    /// A reading whose dip is off by what the posture's tilt spread explains is no
+    /// disturbance; the same reading seen through a posture known to a tenth of a degree is.
+    #[test]
+    fn the_disturbance_test_allows_for_the_postures_tilt() {
+        let chain = crate::model::Model::builtin("arm5").unwrap().chain;
+        let noise: Vec<DVector<f64>> =
+            chain.sensors.iter().map(|s| DVector::from_element(CHANNEL_DIM * s.channels.len(), 0.01)).collect();
+        let mut heading = MagnetometerHeading::new(&chain, &noise, 10.0);
+        let n = chain.n_joints();
+        let q = [0.3, 0.4, -0.2, 0.9, 0.1];
+        let mut frames = Vec::new();
+        chain.frame_orientations(&q, &mut frames);
+        let m = chain.measurement_dim();
+        let (magnetometers, up) = (heading.magnetometers.clone(), heading.up);
+        let reading = |tilt: f64| {
+            let mut z = vec![0.0; m];
+            for mag in &magnetometers {
+                let sensor = base_from_sensor(&frames, &chain, mag.sensor);
+                // The field tipped about a horizontal axis across it: its dip changes.
+                let across = up.cross(&chain.field_base).normalize();
+                let field = Rotation3::from_axis_angle(&Unit::new_normalize(across), tilt) * chain.field_base;
+                z[mag.row..mag.row + CHANNEL_DIM].copy_from_slice((sensor.tr_mul(&field)).as_slice());
+            }
+            z
+        };
+        let mut fields = heading.fresh();
+        heading.set_references(&mut fields, &chain, &q, &reading(0.0), 1);
+        let tipped = reading(3f64.to_radians());
+        let mut out = vec![0.0; m];
+        for (spread_deg, disturbed) in [(0.1, true), (5.0, false)] {
+            let mut state = Moment::zeros(3 * n);
+            for (j, &angle) in q.iter().enumerate() {
+                state.mean[3 * j] = angle;
+                state.cov[(3 * j, 3 * j)] = f64::to_radians(spread_deg).powi(2);
+            }
+            heading.readings(&fields, &chain, &state, &tipped, &mut out, false);
+            for mag in &magnetometers {
+                assert_eq!(out[mag.row].is_nan(), disturbed, "sensor {}, spread {spread_deg} deg", mag.sensor);
+            }
+        }
+    }
 
     /// The angle read is the heading of the reading from the sensor's own reference, whatever
     /// the reading's dip and strength, and the axes give a predicted reading that heading from

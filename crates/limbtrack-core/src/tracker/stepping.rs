@@ -160,7 +160,7 @@ impl Tracker {
             (Some(heading), Some(fields)) => {
                 let warmup = self.params.gating.map_or(HEADING_WARMUP, |g| g.warmup);
                 let warming_up = filter.start_time.is_none_or(|start| t - start < warmup);
-                heading.readings(fields, self.graph.chain(), &filter.moment.mean, z, &mut self.reading, warming_up);
+                heading.readings(fields, self.graph.chain(), &filter.moment, z, &mut self.reading, warming_up);
                 &self.reading
             }
             _ => z,
