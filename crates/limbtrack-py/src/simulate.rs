@@ -6,8 +6,7 @@ use crate::model::{mountings_dict, PyModel};
 use limbtrack_core::measurement::MeasurementModel;
 use limbtrack_core::simulate::{
     simulate as simulate_core, BaseMotion, GyroBias, MagDistortion, MagDisturbance, MagneticDipole, MountWobble,
-    MountingError,
-    Scenario, SimulationParams,
+    MountingError, Scenario, SimulationParams,
 };
 use limbtrack_core::tracker::BASE_DIM;
 use nalgebra::{Matrix3, Vector3};
@@ -93,7 +92,10 @@ pub(crate) fn simulate<'py>(
         mag_disturbances,
         magnetic_dipoles: dipoles
             .into_iter()
-            .map(|(position, moment)| MagneticDipole { position: Vector3::from(position), moment: Vector3::from(moment) })
+            .map(|(position, moment)| MagneticDipole {
+                position: Vector3::from(position),
+                moment: Vector3::from(moment),
+            })
             .collect(),
         base_motion: get::<[f64; 2]>(options, "base_motion")?
             .map(|[amplitude, bandwidth]| BaseMotion { amplitude, bandwidth }),

@@ -26,9 +26,9 @@
 //! no field that stays.
 
 use crate::estimators::chi_square;
+use crate::gaussian::Moment;
 use crate::kinematics::{Chain, Channel};
 use crate::measurement::{MeasurementModel, CHANNEL_DIM};
-use crate::gaussian::Moment;
 use nalgebra::{DVector, Matrix3, Vector3};
 
 /// A channel read as a heading, for the estimators: the heading of a predicted reading `h`
