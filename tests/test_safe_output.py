@@ -184,8 +184,17 @@ def test_writes_behind_keep_their_order_and_stop_at_an_error():
     assert written == [0, 1, 2]
 
 
+@pytest.fixture
+def ctrl_c_raises():
+    """Python's own Ctrl-C handler, which a test worker may have set to ignore the signal."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
 @pytest.mark.parametrize("signum, raised", [(signal.SIGINT, KeyboardInterrupt),
                                             (signal.SIGTERM, Terminated)])
+@pytest.mark.usefixtures("ctrl_c_raises")
 def test_a_held_signal_waits_for_the_block_and_then_stops_it_as_before(signum, raised):
     done = []
     with signals_raise(), pytest.raises(raised):
