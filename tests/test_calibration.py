@@ -19,6 +19,7 @@ from limbtrack.body.spec import model_from_spec, model_spec, with_sensor_rotatio
 from limbtrack.calibration.mounting import (
     heading_offset,
     hinge_axes,
+    hinge_information,
     mounting_from_functional,
     mounting_from_poses,
 )
@@ -233,6 +234,24 @@ def test_hinge_axes_from_two_gyroscopes_within_1_degree() -> None:
     sign = np.sign(ja @ true_a)
     assert np.degrees(np.arccos(min(1.0, sign * ja @ true_a))) < 1.0
     assert np.degrees(np.arccos(min(1.0, sign * jb @ true_b))) < 1.0
+
+
+def test_a_still_joint_tells_its_axis_less_than_a_moving_one() -> None:
+    """Segments turning together, the elbow held, fit many axes (any pair the fixed turn
+    between them maps onto each other): their samples carry far less of the axis than as
+    many in which the elbow bends as well."""
+    from scipy.spatial.transform import Rotation
+
+    model = with_sensor_rotation(_elbow_arm(), "forearm", MOUNT)
+    rec, _ = limbtrack.simulate(model, "random", duration=20.0, seed=5, bandwidth=1.0)
+    gyr_a, gyr_b = rec.z[:, 0:3], rec.z[:, 9:12]
+    ja, jb = hinge_axes(gyr_a, gyr_b)
+    # The forearm rigid on the upper arm, turned so that the axes match: its gyroscope reads
+    # the upper arm's rate in its own frame.
+    fixed, _ = Rotation.align_vectors([jb], [ja])
+    still = gyr_a @ fixed.as_matrix().T
+    told = hinge_information(gyr_a, gyr_b, ja, jb)
+    assert hinge_information(gyr_a, still, ja, jb) < 0.01 * told
 
 
 def test_heading_offset_of_a_turned_earth_frame() -> None:

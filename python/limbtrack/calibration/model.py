@@ -45,7 +45,7 @@ from scipy.spatial.transform import Rotation
 from limbtrack._core import Model
 from limbtrack.body.orientation import frame_rotations, joint_axis, quat_from_matrix, quat_to_matrix
 from limbtrack.body.spec import model_spec, with_sensor_rotation
-from limbtrack.calibration.mounting import hinge_axes, wahba
+from limbtrack.calibration.mounting import hinge_axes, hinge_information, wahba
 from limbtrack.io.recording import BASE_COLUMNS
 
 if TYPE_CHECKING:
@@ -225,15 +225,22 @@ def _hinge_stage(model: Model, recording,  # type: ignore[no-untyped-def]
         if pose is not None and not _flexes_into_range(recording, joints[joint], proximal,
                                                        distal, ja, jb, pose, angle):
             ja, jb = -ja, -jb
-        spread = []
+        spread, information = [], []
         for block in np.array_split(np.arange(len(gyr_a)), BLOCKS):
             # From the whole recording's axes: a block's fit is to scatter about them, not
             # to find another basin of a shorter recording's cost.
             ba, bb = _fit(gyr_a[block], gyr_b[block], ja, start=(ja, jb))
-            spread += [_line_angle_deg(ba, ja) ** 2, _line_angle_deg(bb, jb) ** 2]
-        # Batch means: a block's axis scatters BLOCKS times as much, in variance, as the
-        # whole recording's, about it; (BLOCKS - 1) for the mean fitted from the same data.
-        std = math.sqrt(np.mean(spread) / (BLOCKS - 1))
+            spread.append((_line_angle_deg(ba, ja) ** 2 + _line_angle_deg(bb, jb) ** 2) / 2)
+            information.append(hinge_information(gyr_a[block], gyr_b[block], ja, jb))
+        # Batch means: a block's axis scatters, in variance, as much more than the whole
+        # recording's as it tells less (its information against the sum of the blocks'),
+        # about it; (BLOCKS - 1) for the mean fitted from the same data. Blocks in which the
+        # joint keeps still (a rest, the arms' turn in a whole-body recording) scatter
+        # widely and tell the whole recording's axis next to nothing.
+        weights = np.array(information)
+        if not np.sum(weights) > 0:
+            weights = np.ones(BLOCKS)
+        std = math.sqrt(float(np.sum(weights * np.array(spread)) / np.sum(weights)) / (BLOCKS - 1))
         fit = AxisFit(joint, proximal, distal, ja, jb, std)
         fits.append(fit)
         if fit.used:

@@ -36,6 +36,7 @@ __all__ = [
     "heading_offset",
     "align_heading",
     "hinge_axes",
+    "hinge_information",
     "mounting_from_axis",
     "mounting_from_functional",
     "mounting_from_poses",
@@ -176,6 +177,35 @@ def _spherical(v: np.ndarray) -> list[float]:
     return [float(np.arcsin(np.clip(v[2], -1.0, 1.0))), float(np.arctan2(v[1], v[0]))]
 
 
+def _hinge_residual(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """|gyr_a x j_a| - |gyr_b x j_b| per sample, the axes as spherical coordinates ``p``."""
+    ja, jb = _sphere(p[0], p[1]), _sphere(p[2], p[3])
+    return np.linalg.norm(np.cross(a, ja), axis=1) - np.linalg.norm(np.cross(b, jb), axis=1)
+
+
+def _hinge_jacobian(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """The residual's derivatives in ``p`` (N x 4), by central differences."""
+    jac = np.empty((len(a), 4))
+    for i in range(4):
+        step = np.zeros(4)
+        step[i] = 1e-6
+        jac[:, i] = (_hinge_residual(a, b, p + step) - _hinge_residual(a, b, p - step)) / 2e-6
+    return jac
+
+
+def hinge_information(gyr_a: np.ndarray, gyr_b: np.ndarray, ja: np.ndarray,
+                      jb: np.ndarray) -> float:
+    """How much the samples tell of the hinge's axes ``ja``, ``jb`` (those of
+    :func:`hinge_axes`): the smallest eigenvalue of J^T J, J the constraint's derivatives in
+    the axes' spherical coordinates there. Samples in which the two segments turn together,
+    the joint still, fit many axes as well as the true one and tell little; those in which
+    the joint moves while the segments turn about other axes tell the most."""
+    p = np.array(_spherical(np.asarray(ja, dtype=np.float64))
+                 + _spherical(np.asarray(jb, dtype=np.float64)))
+    jac = _hinge_jacobian(checked_rows("gyr_a", gyr_a), checked_rows("gyr_b", gyr_b), p)
+    return float(np.linalg.eigvalsh(jac.T @ jac)[0])
+
+
 def hinge_axes(
     gyr_a: np.ndarray,
     gyr_b: np.ndarray,
@@ -201,8 +231,7 @@ def hinge_axes(
         raise ValueError(f"gyr_a has {len(a)} samples but gyr_b has {len(b)}")
 
     def residual(p: np.ndarray) -> np.ndarray:
-        ja, jb = _sphere(p[0], p[1]), _sphere(p[2], p[3])
-        return np.linalg.norm(np.cross(a, ja), axis=1) - np.linalg.norm(np.cross(b, jb), axis=1)
+        return _hinge_residual(a, b, p)
 
     best: tuple[float, np.ndarray] | None = None
     # A few starts: the cost has a basin per sign pattern and can have shallow local minima.
@@ -214,11 +243,7 @@ def hinge_axes(
         p = np.array(first, dtype=np.float64)
         for _ in range(iterations):
             r = residual(p)
-            jac = np.empty((len(r), 4))
-            for i in range(4):
-                step = np.zeros(4)
-                step[i] = 1e-6
-                jac[:, i] = (residual(p + step) - residual(p - step)) / 2e-6
+            jac = _hinge_jacobian(a, b, p)
             delta, *_ = np.linalg.lstsq(jac, -r, rcond=None)
             p = p + delta
             if np.linalg.norm(delta) < 1e-10:
