@@ -225,3 +225,22 @@ def test_a_held_pose_signs_a_hinge_by_the_side_of_its_range_it_bends_into(chain9
         assert _flexes_into_range(rec, joints[joint], proximal, distal, ja, jb, pose, 0.0)
         flipped = _flexes_into_range(rec, joints[joint], proximal, distal, -ja, -jb, pose, 0.0)
         assert flipped is not tells, joint
+
+
+def test_em_goes_on_with_plain_steps_where_an_extrapolation_diverges():
+    from limbtrack._core import TrackingError
+    from limbtrack.calibration.model import _squarem
+
+    # A contraction towards 1 whose smoothing "diverges" at every point EM itself did not
+    # reach: each round's extrapolated step fails, and the plain steps carry on.
+    reached = {np.zeros(1).tobytes()}
+
+    def step(theta: np.ndarray) -> np.ndarray:
+        if theta.tobytes() not in reached:
+            raise TrackingError("the estimate diverged")
+        out = 1.0 + 0.5 * (theta - 1.0)
+        reached.add(out.tobytes())
+        return out
+
+    theta = _squarem(step, np.zeros(1))
+    assert abs(float(theta[0]) - 1.0) < 1e-3

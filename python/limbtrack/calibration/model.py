@@ -36,13 +36,14 @@ left open (:func:`_held_pose`).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from limbtrack._core import Model
+from limbtrack._core import Model, TrackingError
 from limbtrack.body.orientation import frame_rotations, joint_axis, quat_from_matrix, quat_to_matrix
 from limbtrack.body.spec import model_spec, with_sensor_rotation
 from limbtrack.calibration.mounting import hinge_axes, hinge_information, wahba
@@ -406,7 +407,7 @@ class _EM:
         return d.T @ d / (BLOCKS * (BLOCKS - 1))
 
 
-def _squarem(step: _EM, theta: np.ndarray) -> np.ndarray:
+def _squarem(step: Callable[[np.ndarray], np.ndarray], theta: np.ndarray) -> np.ndarray:
     for _ in range(MAX_ROUNDS):
         first = step(theta)
         second = step(first)
@@ -415,7 +416,12 @@ def _squarem(step: _EM, theta: np.ndarray) -> np.ndarray:
             return second
         # SQUAREM's S3 step length, at least a plain EM step's.
         alpha = min(-float(np.linalg.norm(r)) / max(float(np.linalg.norm(v)), 1e-300), -1.0)
-        theta = step(theta - 2 * alpha * r + alpha * alpha * v)
+        try:
+            theta = step(theta - 2 * alpha * r + alpha * alpha * v)
+        except TrackingError:
+            # An extrapolation can reach mountings whose smoothing diverges: the two plain
+            # steps, which stay where the recording was tracked, stand instead.
+            theta = second
     return theta
 
 
@@ -532,11 +538,17 @@ def _newton(step: _EM, theta: np.ndarray, jac: np.ndarray, shown: np.ndarray) ->
     """Steps to EM's fixed point within the directions `shown` (orthonormal columns): EM's
     own step times (I - J)^-1, which EM's slow directions need."""
     reduced = shown.T @ (np.eye(len(theta)) - jac) @ shown
+    previous = theta
     for _ in range(NEWTON_STEPS):
         # EM's own step is no measure of the distance left: along a direction where it
         # recovers a thousandth of the information, it is a thousandth of it.
-        newton = shown @ np.linalg.solve(reduced, shown.T @ (step(theta) - theta))
-        theta = theta + newton
+        try:
+            newton = shown @ np.linalg.solve(reduced, shown.T @ (step(theta) - theta))
+        except TrackingError:
+            # Mountings whose smoothing diverges: the last step went too far; keep the one
+            # before it.
+            return previous
+        previous, theta = theta, theta + newton
         if math.degrees(float(np.max(np.abs(newton), initial=0.0))) < TOLERANCE_DEG:
             break
     return theta
