@@ -6,7 +6,7 @@ Markdown tables: RMSE of q, dq, ddq averaged over the joints and runs (whole rec
 state initialized from the first 0.1 s), per-joint q RMSE, and microseconds per sample of the
 batch call and of the streaming call (one `Tracker.step` per sample) from Python.
 
-    python benchmarks/estimators.py [--runs 10] [--duration 60]
+    python benchmarks/estimators.py [--runs 10] [--duration 60] [--magnetometer heading]
 """
 
 from __future__ import annotations
@@ -66,7 +66,10 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=10)
     parser.add_argument("--duration", type=float, default=60.0)
     parser.add_argument("--scenario", default="paper")
+    parser.add_argument("--magnetometer", choices=("vector", "heading"), default="vector",
+                        help="how the magnetometers are read")
     args = parser.parse_args()
+    settings = {**SEED_MODEL, "magnetometer": args.magnetometer}
 
     model = limbtrack.load_model("arm5")
     n = model.n_joints
@@ -77,13 +80,14 @@ def main() -> None:
         t, z, truth = _core.simulate(model, args.scenario, args.duration, 100.0, seed)
         samples += len(t)
         for name in ESTIMATORS:
-            tracker = _core.Tracker(model, name, SEED_MODEL)
+            tracker = _core.Tracker(model, name, settings)
             start = time.perf_counter()
             mean, _ = tracker.run(t, z)
             seconds[name] += time.perf_counter() - start
             rmse[name].append(np.sqrt(np.mean((mean - truth) ** 2, axis=0)))
 
     print(f"{args.runs} runs x {args.duration:g} s, scenario {args.scenario}, "
+          f"magnetometers as {args.magnetometer}s, "
           f"{platform.processor() or platform.machine()}, Python {platform.python_version()}\n")
     print("| | " + " | ".join(ESTIMATORS) + " |")
     print("|---|" + "---|" * len(ESTIMATORS))
@@ -95,7 +99,7 @@ def main() -> None:
             cells.append(f"{per_run.mean():.5f} +- {spread:.5f}")
         print(f"| {label} | " + " | ".join(cells) + " |")
     batch = [f"{1e6 * seconds[name] / samples:.1f}" for name in ESTIMATORS]
-    streaming = [f"{streaming_us(model, name, t, z):.1f}" for name in ESTIMATORS]
+    streaming = [f"{streaming_us(model, name, t, z, settings):.1f}" for name in ESTIMATORS]
     print("| us/sample, batch | " + " | ".join(batch) + " |")
     print("| us/sample, streaming | " + " | ".join(streaming) + " |")
     print("\nPer-joint q RMSE [deg], mean over runs:\n")

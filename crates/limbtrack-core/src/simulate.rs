@@ -555,18 +555,22 @@ pub fn simulate(model: &Model, scenario: &Scenario, params: &SimulationParams) -
                 .iter()
                 .filter(|d| d.sensor == s && (d.start..d.end).contains(&tk))
                 .fold(local, |f, d| f + d.field);
-            let has_mag = sensor.channels.contains(&Channel::Mag);
-            if has_mag && !params.magnetic_dipoles.is_empty() {
+            let mut pose = None;
+            if sensor.channels.contains(&Channel::Mag) && !params.magnetic_dipoles.is_empty() {
                 angles.iter_mut().zip(&states).for_each(|(a, x)| *a = x.q);
                 let carried = base_wave.as_ref().map_or_else(nalgebra::Vector3::zeros, |wave| wave.at(tk, 0));
-                let at = chain.sensor_pose(s, &angles).translation.vector + carried;
+                let at = *pose.insert(chain.sensor_pose(s, &angles));
+                let at = at.translation.vector + carried;
                 field = params.magnetic_dipoles.iter().fold(field, |f, d| f + d.field_at(&at));
             }
             let mag = sensor.channels.iter().position(|c| *c == Channel::Mag).filter(|_| field != chain.field_base);
             let acc = sensor.channels.iter().position(|c| *c == Channel::Acc).filter(|_| base.is_some());
             if mag.is_some() || acc.is_some() {
-                angles.iter_mut().zip(&states).for_each(|(a, x)| *a = x.q);
-                let sensor_from_base = chain.sensor_pose(s, &angles).rotation.inverse();
+                let pose = pose.unwrap_or_else(|| {
+                    angles.iter_mut().zip(&states).for_each(|(a, x)| *a = x.q);
+                    chain.sensor_pose(s, &angles)
+                });
+                let sensor_from_base = pose.rotation.inverse();
                 if let Some(c) = mag {
                     out[3 * c..3 * c + 3].copy_from_slice((sensor_from_base * field).as_slice());
                 }

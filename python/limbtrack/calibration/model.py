@@ -196,7 +196,7 @@ def _flexes_into_range(recording, joint: dict, proximal: str, distal: str,  # ty
         turns.append(np.arctan2(acc @ np.cross(axis, u), acc @ u))
     bend = np.angle(np.exp(1j * (turns[0] - turns[1])))
     low, high = np.radians(joint["range_deg"])
-    inside = [np.nanmean((angle + sign * bend >= low) & (angle + sign * bend <= high))
+    inside = [np.mean((angle + sign * bend >= low) & (angle + sign * bend <= high))
               for sign in (1.0, -1.0)]
     return bool(inside[0] >= inside[1])
 

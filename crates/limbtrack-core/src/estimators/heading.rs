@@ -355,7 +355,8 @@ impl MagnetometerHeading {
         // A joint turning by dq about its axis a turns the field seen by a x v dq, and its dip
         // by a . (v x up) / |v_h| dq.
         let ancestors = chain.frame_ancestors(chain.sensors[mag.sensor].frame);
-        let slope = |j: usize| self.frames[chain.joints[j].parent].column(2).dot(&seen.cross(&self.up)) / horizontal;
+        let across = seen.cross(&self.up) / horizontal;
+        let slope = |j: usize| self.frames[chain.joints[j].parent].column(2).dot(&across);
         let tilt: f64 = if horizontal > 0.0 {
             ancestors
                 .iter()
